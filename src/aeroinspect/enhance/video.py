@@ -3,10 +3,15 @@
 For every frame the entropy H (nats) of its grey-level histogram is compared with that of
 the frame the stored curve came from; while |H − H_stored| ≤ ``entropy_gate`` (0.05) the
 stored curve γ(l) is reused, otherwise it is recomputed from the current frame, whose
-entropy is stored. What the reuse saves is the full-resolution histogram: the gate reads
-a histogram of every ``gate_row_step``-th row (an estimate of H within ~1e-3 nats), and
-only a recompute pays for the full one, so a recompute frame's output equals the per-frame
-method's.
+entropy is stored.
+
+What reuse can save is the full-resolution histogram, not the curve: the 256-entry curve
+costs ~20 µs, the histogram of a 752×480 frame ~200 µs. So the gate reads a histogram of
+every ``gate_row_step``-th row only (default 8: 60 of 480 rows, an entropy estimate within
+a few 1e-3 nats, with the same bias for both frames compared), and only a recompute pays
+for the full histogram; a recompute frame's output therefore equals the per-frame method's.
+With ``gate_row_step=1`` the gate costs as much as the method itself and reuse saves
+nothing measurable (benchmarks/enhance.py).
 
 ``compensate=True`` (ours, not the thesis') re-indexes the stored γ by the ratio of mean
 brightness, γ_now(l) = γ_stored(l · m_stored / m_now): AGCWD of a uniformly darker frame is
@@ -57,7 +62,7 @@ class VideoEnhancer:
         method: str = "agcwd",
         config: Any = None,
         entropy_gate: float = 0.05,
-        gate_row_step: int = 4,
+        gate_row_step: int = 8,
         compensate: bool = True,
     ) -> None:
         defaults = {"agcwd": AGCWDConfig, "iagcwd": IAGCWDConfig, "afe": AFEConfig}
