@@ -202,3 +202,24 @@ def test_output_name_collision(run, tmp_path: Path, dark: np.ndarray) -> None:
         "enhance", tmp_path / "a" / "x.png", tmp_path / "b" / "x.png", "-o", tmp_path / "out"
     )
     assert result.code == 2 and "both be written" in result.err
+
+
+def test_config_file_then_param(run, tmp_path: Path, dark: np.ndarray) -> None:
+    write_image(tmp_path / "in.png", dark)
+    (tmp_path / "afe.yaml").write_text("beta_con: 0.8\nsigma: 3.0\n")
+    result = run(
+        "enhance",
+        tmp_path / "in.png",
+        "-o",
+        tmp_path / "o.png",
+        "--config",
+        tmp_path / "afe.yaml",
+        "-p",
+        "sigma=2",
+        "--json",
+        tmp_path / "r.json",
+    )
+    assert result.code == 0, result.err
+    expected = afe(dark, AFEConfig(beta_con=0.8, sigma=2.0))
+    np.testing.assert_array_equal(read_image(tmp_path / "o.png"), expected)
+    assert json.loads((tmp_path / "r.json").read_text())["config"]["sigma"] == 2.0

@@ -11,6 +11,7 @@ import typer
 from rich.table import Table
 
 from aeroinspect.cli._common import Staging, console, progress_bar, staged_output, write_json
+from aeroinspect.config import build_config, load_yaml
 from aeroinspect.datasets.media import (
     Source,
     VideoSink,
@@ -29,7 +30,6 @@ from aeroinspect.enhance import (
     VideoEnhancer,
     get_method,
     image_stats,
-    parse_params,
 )
 from aeroinspect.errors import InputError
 from aeroinspect.report.enhance import comparison_figure
@@ -203,11 +203,16 @@ def _frame_total(jobs: list[Job]) -> int:
 
 
 def enhance_command(
-    inputs: Annotated[list[Path], typer.Argument(help="Image files, folders of images, videos.")],
+    inputs: Annotated[
+        list[Path], typer.Argument(metavar="INPUT...", help="Image files, image folders, videos.")
+    ],
     output: Annotated[Path, typer.Option("--output", "-o", help="Output file or folder.")],
     method: Annotated[
         str, typer.Option("--method", "-m", help=f"One of: {', '.join(METHODS)}.")
     ] = "afe",
+    config_file: Annotated[
+        Path | None, typer.Option("--config", help="YAML file of the method's parameters.")
+    ] = None,
     param: Annotated[
         list[str] | None,
         typer.Option("--param", "-p", help="Override a parameter, key=value (repeatable)."),
@@ -233,7 +238,8 @@ def enhance_command(
     Example: aeroinspect enhance frames/ -o out/ --method afe --param beta_con=0.4 --stats
     """
     entry = get_method(method)
-    config = parse_params(entry.config_type, param or [])
+    mapping = load_yaml(config_file) if config_file else None
+    config = build_config(entry.config_type, mapping, param or [])
     jobs = plan_jobs(resolve_inputs(inputs), output)
     want_stats = stats or json_path is not None
     with staged_output(output) as staging, progress_bar() as bar:

@@ -17,7 +17,7 @@ from aeroinspect.enhance.gamma import (
     iagcwd_lut,
     weighted_gamma,
 )
-from aeroinspect.enhance.registry import METHODS, Method, enhance, get_method, parse_params
+from aeroinspect.enhance.registry import METHODS, Method, enhance, get_method
 from aeroinspect.enhance.stats import ImageStats, contrast, entropy, image_stats
 from aeroinspect.enhance.video import CURVE_METHODS, VideoEnhancer
 
@@ -48,7 +48,6 @@ __all__ = [
     "identity",
     "image_stats",
     "on_luminance",
-    "parse_params",
     "to_grey",
     "weighted_gamma",
 ]

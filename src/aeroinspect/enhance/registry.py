@@ -1,7 +1,6 @@
-"""Enhancement methods by name, with their configuration types and ``key=value`` overrides."""
+"""Enhancement methods by name, with their configuration types."""
 
-import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,28 +43,6 @@ def get_method(name: str) -> Method:
         raise ConfigError(
             f"unknown enhancement method {name!r}; choose one of: {', '.join(METHODS)}"
         ) from None
-
-
-def parse_params(config_type: type, params: Sequence[str]) -> Any:
-    """Build ``config_type`` from its defaults overridden by ``key=value`` strings."""
-    fields = {f.name: f for f in dataclasses.fields(config_type)}
-    values: dict[str, Any] = {}
-    for item in params:
-        key, sep, raw = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ConfigError(f"parameter {item!r} is not of the form key=value")
-        if key not in fields:
-            valid = ", ".join(fields) or "none"
-            raise ConfigError(
-                f"unknown parameter {key!r} for {config_type.__name__}; valid: {valid}"
-            )
-        kind = fields[key].type
-        try:
-            values[key] = kind(raw) if kind is not int else int(raw, 10)
-        except ValueError:
-            raise ConfigError(f"parameter {key}={raw!r} is not a valid {kind.__name__}") from None
-    return config_type(**values)
 
 
 def enhance(image: np.ndarray, method: str = "afe", config: Any = None) -> np.ndarray:

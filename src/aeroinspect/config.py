@@ -1,0 +1,70 @@
+"""Configuration: frozen dataclasses with documented defaults, from YAML and ``key=value``.
+
+Every part of the toolkit describes its settings as a frozen dataclass whose defaults are
+the thesis' numbers. :func:`build_config` makes one from a YAML mapping and command-line
+overrides, checking names and types; :func:`load_yaml` reads a settings file, including
+OpenCV-style files that start with a ``%YAML:1.0`` directive (which PyYAML rejects).
+"""
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from aeroinspect.errors import ConfigError, InputError
+
+
+def load_yaml(path: Path) -> dict[str, Any]:
+    """The top-level mapping of a YAML file; :class:`InputError` / :class:`ConfigError`."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    lines = path.read_text().splitlines()
+    if lines and lines[0].startswith("%YAML"):
+        lines = lines[1:]
+    try:
+        data = yaml.safe_load("\n".join(lines))
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of settings, got {type(data).__name__}")
+    return data
+
+
+def _coerce(kind: type, key: str, value: object) -> object:
+    if isinstance(value, str):
+        try:
+            return int(value, 10) if kind is int else kind(value)
+        except ValueError:
+            raise ConfigError(f"parameter {key}={value!r} is not a valid {kind.__name__}") from None
+    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, kind) and not (kind is int and isinstance(value, bool)):
+        return value
+    raise ConfigError(f"parameter {key}={value!r} is not a valid {kind.__name__}")
+
+
+def build_config(
+    config_type: type, mapping: Mapping[str, object] | None = None, overrides: Sequence[str] = ()
+) -> Any:
+    """``config_type`` from its defaults, then ``mapping`` (e.g. a YAML file), then
+    ``key=value`` ``overrides``; unknown keys and ill-typed values raise :class:`ConfigError`."""
+    fields = {f.name: f.type for f in dataclasses.fields(config_type)}
+    items: list[tuple[str, object]] = list((mapping or {}).items())
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"parameter {item!r} is not of the form key=value")
+        items.append((key.strip(), raw.strip()))
+    values: dict[str, object] = {}
+    for key, value in items:
+        if key not in fields:
+            valid = ", ".join(fields) or "none"
+            raise ConfigError(
+                f"unknown parameter {key!r} for {config_type.__name__}; valid: {valid}"
+            )
+        values[key] = _coerce(fields[key], key, value)
+    return config_type(**values)
