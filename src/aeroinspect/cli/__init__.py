@@ -9,6 +9,7 @@ import typer
 from aeroinspect import __version__
 from aeroinspect.cli.demo import demo_command
 from aeroinspect.cli.enhance import enhance_command
+from aeroinspect.cli.features import app as features_app
 from aeroinspect.errors import AeroinspectError
 
 app = typer.Typer(
@@ -37,6 +38,7 @@ def _root(
 
 app.command("enhance")(enhance_command)
 app.command("demo")(demo_command)
+app.add_typer(features_app, name="features")
 
 
 def _fail(message: str) -> int:

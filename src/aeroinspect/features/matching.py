@@ -1,0 +1,151 @@
+"""Descriptor matching: Hamming nearest neighbours with a ratio test and ORB-SLAM's rotation
+consistency check, and stereo matching along the rows of a rectified pair."""
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from aeroinspect.errors import ConfigError
+from aeroinspect.features._kernels import sad_refine
+from aeroinspect.features.orb import Features, ORBExtractor
+
+
+def hamming_matrix(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
+    """All Hamming distances ``(N1, N2) int32`` between two sets of ``(N, 32) uint8`` rows,
+    as |a| + |b| − 2·a·b over the unpacked bits (one BLAS product, exact in float32)."""
+    a = np.unpackbits(desc1, axis=1).astype(np.float32)
+    b = np.unpackbits(desc2, axis=1).astype(np.float32)
+    return (a.sum(1)[:, None] + b.sum(1)[None, :] - 2.0 * (a @ b.T)).astype(np.int32)
+
+
+def hamming_matches(
+    desc1: np.ndarray,
+    desc2: np.ndarray,
+    ratio: float = 0.8,
+    max_distance: int = 256,
+    mutual: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest neighbours of ``desc1`` rows among ``desc2`` rows by Hamming distance.
+
+    Keeps a match when best < ``ratio`` · second best and best ≤ ``max_distance``; with
+    ``mutual`` also when it is the nearest the other way. Returns pairs ``(M, 2) int64``
+    (index in 1, index in 2) and their distances ``(M,) int32``.
+    """
+    if len(desc1) == 0 or len(desc2) < 2:
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int32)
+    dist, idx = cv2.batchDistance(desc1, desc2, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2)
+    ok = (dist[:, 0] < ratio * dist[:, 1]) & (dist[:, 0] <= max_distance)
+    if mutual:
+        _, back = cv2.batchDistance(desc2, desc1, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
+        ok &= back[idx[:, 0], 0] == np.arange(len(desc1))
+    rows = np.flatnonzero(ok)
+    return np.stack([rows, idx[rows, 0]], axis=1).astype(np.int64), dist[rows, 0]
+
+
+def rotation_consistent(
+    angle1: np.ndarray, angle2: np.ndarray, bins: int = 30, min_share: float = 0.1
+) -> np.ndarray:
+    """Mask of matches whose rotation (angle1 − angle2) falls in one of the three most
+    populated of ``bins`` histogram bins; the 2nd and 3rd count only if they hold at least
+    ``min_share`` of the 1st (ORB-SLAM's check)."""
+    if angle1.size == 0:
+        return np.zeros(0, dtype=bool)
+    rot = np.mod(angle1 - angle2, 360.0)
+    b = np.rint(rot * bins / 360.0).astype(np.int64) % bins
+    counts = np.bincount(b, minlength=bins)
+    top = np.argsort(-counts, kind="stable")[:3]
+    keep = [top[0]] + [t for t in top[1:] if counts[t] >= min_share * counts[top[0]]]
+    return np.isin(b, keep)
+
+
+@dataclass(frozen=True)
+class StereoMatches:
+    """Left index, right index, disparity (level-0 px, left x − right x) and SAD cost."""
+
+    left: np.ndarray
+    right: np.ndarray
+    disparity: np.ndarray
+    sad: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.left)
+
+
+def stereo_match(
+    left: Features,
+    right: Features,
+    left_image: np.ndarray,
+    right_image: np.ndarray,
+    extractor: ORBExtractor,
+    max_disparity: float = 128.0,
+    min_disparity: float = 0.0,
+    max_hamming: int = 75,
+    half_window: int = 5,
+    search: int = 5,
+) -> StereoMatches:
+    """Match keypoints of a rectified pair along rows, refine with SAD, reject outliers.
+
+    ORB-SLAM's scheme: each left keypoint takes the right keypoint of least Hamming
+    distance (≤ ``max_hamming``) on its row — within 2·scale rows of the right keypoint, at
+    an adjacent or equal octave, with disparity in [min, max] — then the SAD of an
+    11×11 window over ±``search`` px at the keypoint's octave gives a sub-pixel parabola
+    fit. For keypoints above octave 0 a second SAD pass at full resolution, ±⌈scale⌉ px
+    around that result, gives the sub-pixel disparity (an octave-k estimate is only good to
+    ~0.3·1.2^k px). Matches whose SAD exceeds 2.1 × the median SAD are dropped.
+    """
+    if left_image.shape != right_image.shape:
+        raise ConfigError(
+            f"stereo images differ in size: {left_image.shape} vs {right_image.shape}"
+        )
+    empty = StereoMatches(*(np.zeros(0, t) for t in (np.int64, np.int64, np.float32, np.int64)))
+    if len(left) == 0 or len(right) == 0:
+        return empty
+    dist = hamming_matrix(left.descriptors, right.descriptors)
+    dy = np.abs(left.xy[:, None, 1] - right.xy[None, :, 1])
+    disparity = left.xy[:, None, 0] - right.xy[None, :, 0]
+    allowed = (
+        (dy <= 2.0 * right.scale[None, :])
+        & (np.abs(left.octave[:, None] - right.octave[None, :]) <= 1)
+        & (disparity >= min_disparity)
+        & (disparity <= max_disparity)
+    )
+    dist = np.where(allowed, dist, np.iinfo(np.int32).max)
+    best = np.argmin(dist, axis=1)
+    candidates = np.flatnonzero(dist[np.arange(len(left)), best] <= max_hamming)
+    levels_l = extractor.pyramid(left_image)
+    levels_r = extractor.pyramid(right_image)
+    li, ri, disp, cost = [], [], [], []
+    for octave in np.unique(left.octave[candidates]):
+        group = candidates[left.octave[candidates] == octave]
+        s = float(extractor.scales[octave])
+        xl = np.rint(left.xy[group, 0] / s).astype(np.int64)
+        yl = np.rint(left.xy[group, 1] / s).astype(np.int64)
+        xr = np.rint(right.xy[best[group], 0] / s).astype(np.int64)
+        ur, sad, ok = sad_refine(
+            levels_l[octave], levels_r[octave], xl, yl, xr, half_window, search
+        )
+        right_x = s * ur
+        if octave > 0:  # the octave fixes the match; level 0 gives the sub-pixel disparity
+            x0 = np.rint(left.xy[group, 0]).astype(np.int64)
+            y0 = np.rint(left.xy[group, 1]).astype(np.int64)
+            coarse = np.rint(right_x).astype(np.int64)
+            right_x, sad, ok0 = sad_refine(
+                levels_l[0], levels_r[0], x0, y0, coarse, half_window, int(np.ceil(s))
+            )
+            ok &= ok0
+        d = left.xy[group, 0] - right_x
+        ok &= (d >= min_disparity) & (d <= max_disparity)
+        li.append(group[ok])
+        ri.append(best[group][ok])
+        disp.append(np.maximum(d[ok], 0.01))
+        cost.append(sad[ok])
+    if not li:
+        return empty
+    li_a, ri_a = np.concatenate(li), np.concatenate(ri)
+    disp_a, cost_a = np.concatenate(disp).astype(np.float32), np.concatenate(cost)
+    inlier = cost_a <= 1.5 * 1.4 * np.median(cost_a)
+    order = np.argsort(li_a[inlier], kind="stable")
+    return StereoMatches(
+        li_a[inlier][order], ri_a[inlier][order], disp_a[inlier][order], cost_a[inlier][order]
+    )

@@ -1,0 +1,217 @@
+"""An ORB-SLAM-style ORB extractor with fixed or contrast-adaptive FAST thresholds.
+
+Per pyramid level (8 levels, scale 1.2, a geometric per-level budget):
+
+1. FAST at θ_ini over the whole level, with non-maximum suppression. The level is divided
+   into cells of about ``cell_size`` px; running FAST over the whole level evaluates every
+   pixel of every cell, which is what ORB-SLAM's 3 px cell overlap exists for.
+2. FAST at θ_min, masked to the cells where step 1 found nothing.
+3. Quadtree distribution down to the level's budget, strongest corner per node
+   (:mod:`aeroinspect.features.quadtree`).
+4. Orientation by intensity centroid over a radius-15 disc.
+
+Descriptors are OpenCV's rBRIEF (``cv2.ORB.compute`` on our keypoints, with the angles
+set here). OpenCV uses the same 256-pair pattern and the same 7×7, σ = 2 smoothing of
+each level as ORB-SLAM.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from aeroinspect.enhance import check_image, contrast, histogram, to_grey
+from aeroinspect.errors import ConfigError
+from aeroinspect.features._kernels import (
+    centroid_angles,
+    corner_scores,
+    disc_half_widths,
+)
+from aeroinspect.features.quadtree import distribute
+from aeroinspect.features.thresholds import POLICIES, fast_thresholds
+
+PATCH_SIZE = 31
+HALF_PATCH = 15
+
+
+@dataclass(frozen=True)
+class ORBConfig:
+    """Extractor settings. ``threshold``: ``fixed`` (ini/min) or ``adaptive`` (Eq. 5.18–5.19)."""
+
+    n_features: int = 1000
+    scale_factor: float = 1.2
+    n_levels: int = 8
+    cell_size: int = 30
+    threshold: str = "fixed"
+    ini_threshold: int = 20
+    min_threshold: int = 7
+    omega: float = 128.0
+
+    def __post_init__(self) -> None:
+        if self.threshold not in POLICIES:
+            raise ConfigError(f"threshold must be one of {POLICIES}, got {self.threshold!r}")
+        if self.n_features < 1 or self.n_levels < 1 or self.cell_size < 8:
+            raise ConfigError("n_features and n_levels must be >= 1 and cell_size >= 8")
+        if self.scale_factor <= 1.0:
+            raise ConfigError(f"scale_factor must be > 1, got {self.scale_factor}")
+
+    def level_budgets(self) -> list[int]:
+        """ORB-SLAM's per-level feature budget: a geometric series summing to n_features."""
+        f = 1.0 / self.scale_factor
+        per = self.n_features * (1 - f) / (1 - f**self.n_levels)
+        budgets = [round(per * f**i) for i in range(self.n_levels - 1)]
+        return [*budgets, max(self.n_features - sum(budgets), 0)]
+
+
+@dataclass(frozen=True)
+class Features:
+    """Keypoints in level-0 pixel coordinates and their 256-bit descriptors.
+
+    xy ``(N, 2) float32``; octave ``(N,) int32``; scale, angle (degrees, image axes),
+    response ``(N,) float32``; descriptors ``(N, 32) uint8``.
+    """
+
+    xy: np.ndarray
+    octave: np.ndarray
+    scale: np.ndarray
+    angle: np.ndarray
+    response: np.ndarray
+    descriptors: np.ndarray
+    thresholds: tuple[int, int]
+    second_pass_cells: int
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+    def keypoints(self) -> list[cv2.KeyPoint]:
+        """As ``cv2.KeyPoint`` objects (for drawing, or OpenCV calls)."""
+        return [
+            cv2.KeyPoint(float(x), float(y), PATCH_SIZE * float(s), float(a), float(r), int(o))
+            for (x, y), s, a, r, o in zip(
+                self.xy, self.scale, self.angle, self.response, self.octave, strict=True
+            )
+        ]
+
+
+UMAX = disc_half_widths(HALF_PATCH)
+
+
+def _fast(image: np.ndarray, threshold: int, mask: np.ndarray | None) -> np.ndarray:
+    """OpenCV's SIMD FAST-9 with non-maximum suppression: positions ``(N, 2) int32``."""
+    kps = cv2.FastFeatureDetector_create(threshold, True).detect(image, mask)
+    return _positions(kps).astype(np.int32)
+
+
+def _positions(kps: Sequence[cv2.KeyPoint]) -> np.ndarray:
+    """``(N, 2) float32`` positions of keypoints (OpenCV returns a bare tuple for none)."""
+    return (
+        np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2)
+        if kps
+        else (np.zeros((0, 2), np.float32))
+    )
+
+
+class ORBExtractor:
+    """Stateless apart from its settings and OpenCV objects; reuse one per camera."""
+
+    def __init__(self, config: ORBConfig = ORBConfig()) -> None:
+        self.config = config
+        self.budgets = config.level_budgets()
+        self.scales = config.scale_factor ** np.arange(config.n_levels)
+        self._orb = cv2.ORB_create(
+            nfeatures=config.n_features,
+            scaleFactor=config.scale_factor,
+            nlevels=config.n_levels,
+            edgeThreshold=3,
+            patchSize=PATCH_SIZE,
+        )
+
+    def pyramid(self, grey: np.ndarray) -> list[np.ndarray]:
+        """Levels 0..n−1, each resized from the previous one as OpenCV's ORB does."""
+        h, w = grey.shape
+        levels = [grey]
+        for s in self.scales[1:]:
+            size = (round(w / s), round(h / s))
+            levels.append(cv2.resize(levels[-1], size, interpolation=cv2.INTER_LINEAR_EXACT))
+        return levels
+
+    def _level(self, image: np.ndarray, budget: int, ini: int, low: int):
+        h, w = image.shape
+        nx, ny = max(1, round(w / self.config.cell_size)), max(1, round(h / self.config.cell_size))
+        xy = _fast(image, ini, None)
+        cells = (xy[:, 1] * ny // h).astype(np.int64) * nx + xy[:, 0] * nx // w
+        empty = np.bincount(cells, minlength=nx * ny) == 0
+        if empty.any():
+            grid = empty.reshape(ny, nx).astype(np.uint8)
+            mask = cv2.resize(grid, (w, h), interpolation=cv2.INTER_NEAREST)
+            xy = np.vstack([xy, _fast(image, low, mask)])
+        response = corner_scores(image, xy[:, 0].copy(), xy[:, 1].copy())
+        keep = distribute(
+            xy.astype(np.float64),
+            response.astype(np.float64),
+            (0.0, 0.0, float(w), float(h)),
+            budget,
+        )
+        xy, response = xy[keep], response[keep]
+        padded = cv2.copyMakeBorder(image, *(HALF_PATCH,) * 4, cv2.BORDER_REFLECT_101)
+        angle = centroid_angles(padded, HALF_PATCH, xy[:, 0].copy(), xy[:, 1].copy(), UMAX)
+        return xy, response, angle, int(empty.sum())
+
+    def extract(self, image: np.ndarray, contrast_value: float | None = None) -> Features:
+        """Keypoints and descriptors of an ``(H, W)`` or ``(H, W, 3)`` uint8 image.
+
+        ``contrast_value``: λ for the adaptive policy when the caller already has it (the
+        AFE enhancer computes it); otherwise λ of ``image`` itself.
+        """
+        grey = to_grey(check_image(image))
+        lam = contrast(histogram(grey)) if contrast_value is None else contrast_value
+        cfg = self.config
+        ini, low = fast_thresholds(
+            cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega
+        )
+        kps: list[cv2.KeyPoint] = []
+        second = 0
+        levels = self.pyramid(grey)
+        for octave, (level, budget) in enumerate(zip(levels, self.budgets, strict=True)):
+            xy, response, angle, empty = self._level(level, budget, ini, low)
+            second += empty
+            s = float(self.scales[octave])
+            level_kps = cv2.KeyPoint_convert(
+                (xy * s).astype(np.float32), PATCH_SIZE * s, 0.0, octave
+            )
+            for i, (kp, a, r) in enumerate(
+                zip(level_kps, angle.tolist(), response.tolist(), strict=True)
+            ):
+                kp.angle, kp.response, kp.class_id = a, float(r), len(kps) + i
+            kps += level_kps
+        kps_out, desc = self._orb.compute(grey, kps)
+        return _pack(kps_out, desc, (ini, low), second, self.scales)
+
+
+def _pack(
+    kps: list[cv2.KeyPoint],
+    desc: np.ndarray | None,
+    thresholds: tuple[int, int],
+    second: int,
+    scales: np.ndarray,
+) -> Features:
+    n = len(kps)
+    octave = np.fromiter((k.octave for k in kps), np.int32, n)
+    return Features(
+        xy=_positions(kps),
+        octave=octave,
+        scale=scales[octave].astype(np.float32),
+        angle=np.fromiter((k.angle for k in kps), np.float32, n),
+        response=np.fromiter((k.response for k in kps), np.float32, n),
+        descriptors=desc if desc is not None else np.zeros((0, 32), np.uint8),
+        thresholds=thresholds,
+        second_pass_cells=second,
+    )
+
+
+def extract_orb(
+    image: np.ndarray, config: ORBConfig = ORBConfig(), contrast_value: float | None = None
+) -> Features:
+    """One-shot :meth:`ORBExtractor.extract` (build an extractor once for video)."""
+    return ORBExtractor(config).extract(image, contrast_value)
