@@ -13,7 +13,10 @@ def test_version(run) -> None:
     assert result.code == 0 and result.out.strip() == f"aeroinspect {__version__}"
 
 
-@pytest.mark.parametrize("command", [[], ["enhance"], ["demo"]])
+@pytest.mark.parametrize(
+    "command",
+    [[], ["enhance"], ["demo"], ["features"], ["features", "extract"], ["features", "stereo"]],
+)
 def test_help_on_every_command(run, command: list[str]) -> None:
     result = run(*command, "--help")
     assert result.code == 0

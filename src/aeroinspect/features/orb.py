@@ -69,7 +69,9 @@ class Features:
     """Keypoints in level-0 pixel coordinates and their 256-bit descriptors.
 
     xy ``(N, 2) float32``; octave ``(N,) int32``; scale, angle (degrees, image axes),
-    response ``(N,) float32``; descriptors ``(N, 32) uint8``.
+    response ``(N,) float32``; descriptors ``(N, 32) uint8``; second_pass ``(N,) bool``
+    (found at θ_min in a cell θ_ini left empty); thresholds (θ_ini, θ_min);
+    second_pass_cells: how many cells, over all levels, θ_ini left empty.
     """
 
     xy: np.ndarray
@@ -78,6 +80,7 @@ class Features:
     angle: np.ndarray
     response: np.ndarray
     descriptors: np.ndarray
+    second_pass: np.ndarray
     thresholds: tuple[int, int]
     second_pass_cells: int
 
@@ -105,11 +108,18 @@ def _fast(image: np.ndarray, threshold: int, mask: np.ndarray | None) -> np.ndar
 
 def _positions(kps: Sequence[cv2.KeyPoint]) -> np.ndarray:
     """``(N, 2) float32`` positions of keypoints (OpenCV returns a bare tuple for none)."""
-    return (
-        np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2)
-        if kps
-        else (np.zeros((0, 2), np.float32))
-    )
+    if not kps:
+        return np.zeros((0, 2), np.float32)
+    return np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class _Level:
+    xy: np.ndarray
+    response: np.ndarray
+    angle: np.ndarray
+    second: np.ndarray
+    empty_cells: int
 
 
 class ORBExtractor:
@@ -136,27 +146,24 @@ class ORBExtractor:
             levels.append(cv2.resize(levels[-1], size, interpolation=cv2.INTER_LINEAR_EXACT))
         return levels
 
-    def _level(self, image: np.ndarray, budget: int, ini: int, low: int):
+    def _level(self, image: np.ndarray, budget: int, ini: int, low: int) -> _Level:
         h, w = image.shape
         nx, ny = max(1, round(w / self.config.cell_size)), max(1, round(h / self.config.cell_size))
         xy = _fast(image, ini, None)
         cells = (xy[:, 1] * ny // h).astype(np.int64) * nx + xy[:, 0] * nx // w
         empty = np.bincount(cells, minlength=nx * ny) == 0
+        first = len(xy)
         if empty.any():
             grid = empty.reshape(ny, nx).astype(np.uint8)
             mask = cv2.resize(grid, (w, h), interpolation=cv2.INTER_NEAREST)
             xy = np.vstack([xy, _fast(image, low, mask)])
         response = corner_scores(image, xy[:, 0].copy(), xy[:, 1].copy())
-        keep = distribute(
-            xy.astype(np.float64),
-            response.astype(np.float64),
-            (0.0, 0.0, float(w), float(h)),
-            budget,
-        )
-        xy, response = xy[keep], response[keep]
+        region = (0.0, 0.0, float(w), float(h))
+        keep = distribute(xy.astype(np.float64), response.astype(np.float64), region, budget)
+        xy = xy[keep]
         padded = cv2.copyMakeBorder(image, *(HALF_PATCH,) * 4, cv2.BORDER_REFLECT_101)
         angle = centroid_angles(padded, HALF_PATCH, xy[:, 0].copy(), xy[:, 1].copy(), UMAX)
-        return xy, response, angle, int(empty.sum())
+        return _Level(xy, response[keep], angle, keep >= first, int(empty.sum()))
 
     def extract(self, image: np.ndarray, contrast_value: float | None = None) -> Features:
         """Keypoints and descriptors of an ``(H, W)`` or ``(H, W, 3)`` uint8 image.
@@ -170,44 +177,33 @@ class ORBExtractor:
         ini, low = fast_thresholds(
             cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega
         )
-        kps: list[cv2.KeyPoint] = []
-        second = 0
-        levels = self.pyramid(grey)
-        for octave, (level, budget) in enumerate(zip(levels, self.budgets, strict=True)):
-            xy, response, angle, empty = self._level(level, budget, ini, low)
-            second += empty
-            s = float(self.scales[octave])
-            level_kps = cv2.KeyPoint_convert(
-                (xy * s).astype(np.float32), PATCH_SIZE * s, 0.0, octave
-            )
-            for i, (kp, a, r) in enumerate(
-                zip(level_kps, angle.tolist(), response.tolist(), strict=True)
-            ):
-                kp.angle, kp.response, kp.class_id = a, float(r), len(kps) + i
-            kps += level_kps
+        levels = [
+            self._level(level, budget, ini, low)
+            for level, budget in zip(self.pyramid(grey), self.budgets, strict=True)
+        ]
+        octave = np.concatenate([np.full(len(lv.xy), i, np.int32) for i, lv in enumerate(levels)])
+        scale = self.scales[octave].astype(np.float32)
+        xy = np.concatenate([lv.xy for lv in levels]).astype(np.float32) * scale[:, None]
+        angle = np.concatenate([lv.angle for lv in levels])
+        kps = []
+        for i, lv in enumerate(levels):
+            s = float(self.scales[i])
+            kps += cv2.KeyPoint_convert(lv.xy.astype(np.float32) * s, PATCH_SIZE * s, 0.0, i)
+        for i, (kp, a) in enumerate(zip(kps, angle.tolist(), strict=True)):
+            kp.angle, kp.class_id = a, i
         kps_out, desc = self._orb.compute(grey, kps)
-        return _pack(kps_out, desc, (ini, low), second, self.scales)
-
-
-def _pack(
-    kps: list[cv2.KeyPoint],
-    desc: np.ndarray | None,
-    thresholds: tuple[int, int],
-    second: int,
-    scales: np.ndarray,
-) -> Features:
-    n = len(kps)
-    octave = np.fromiter((k.octave for k in kps), np.int32, n)
-    return Features(
-        xy=_positions(kps),
-        octave=octave,
-        scale=scales[octave].astype(np.float32),
-        angle=np.fromiter((k.angle for k in kps), np.float32, n),
-        response=np.fromiter((k.response for k in kps), np.float32, n),
-        descriptors=desc if desc is not None else np.zeros((0, 32), np.uint8),
-        thresholds=thresholds,
-        second_pass_cells=second,
-    )
+        idx = np.fromiter((k.class_id for k in kps_out), np.int64, len(kps_out))
+        return Features(
+            xy=xy[idx],
+            octave=octave[idx],
+            scale=scale[idx],
+            angle=angle[idx],
+            response=np.concatenate([lv.response for lv in levels]).astype(np.float32)[idx],
+            descriptors=desc if desc is not None else np.zeros((0, 32), np.uint8),
+            second_pass=np.concatenate([lv.second for lv in levels])[idx],
+            thresholds=(ini, low),
+            second_pass_cells=sum(lv.empty_cells for lv in levels),
+        )
 
 
 def extract_orb(

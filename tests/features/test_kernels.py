@@ -1,0 +1,41 @@
+"""The numba kernels agree with OpenCV: FAST scores and ORB's orientation."""
+
+import cv2
+import numpy as np
+
+from aeroinspect.features._kernels import centroid_angles, corner_scores, disc_half_widths
+
+
+def test_corner_scores_equal_opencv_responses(real_frames) -> None:
+    for image in real_frames.values():
+        kps = cv2.FastFeatureDetector_create(12, True).detect(image)
+        xy = cv2.KeyPoint_convert(kps).astype(np.int32)
+        ours = corner_scores(image, xy[:, 0].copy(), xy[:, 1].copy())
+        np.testing.assert_array_equal(ours, [int(k.response) for k in kps])
+
+
+def test_disc_is_symmetric() -> None:
+    umax = disc_half_widths(15)
+    assert umax[0] == 15 and umax[15] == 3
+    disc = {(u, v) for v in range(-15, 16) for u in range(-umax[abs(v)], umax[abs(v)] + 1)}
+    assert disc == {(v, u) for u, v in disc}  # unchanged by a 90° rotation
+
+
+def test_angles_equal_opencv_orb(real_frames) -> None:
+    image = real_frames["tum"]
+    kps = [k for k in cv2.ORB_create(500).detect(image) if k.octave == 0]
+    xy = np.rint(cv2.KeyPoint_convert(kps)).astype(np.int32)
+    padded = cv2.copyMakeBorder(image, 15, 15, 15, 15, cv2.BORDER_REFLECT_101)
+    ours = centroid_angles(padded, 15, xy[:, 0].copy(), xy[:, 1].copy(), disc_half_widths(15))
+    diff = np.abs((ours - np.array([k.angle for k in kps]) + 180) % 360 - 180)
+    assert len(kps) > 50 and diff.max() < 0.05
+
+
+def test_angle_of_a_bright_right_half_is_zero() -> None:
+    image = np.zeros((41, 41), np.uint8)
+    image[:, 21:] = 200
+    padded = cv2.copyMakeBorder(image, 15, 15, 15, 15, cv2.BORDER_REFLECT_101)
+    angle = centroid_angles(
+        padded, 15, np.array([20], np.int32), np.array([20], np.int32), disc_half_widths(15)
+    )
+    assert abs(angle[0]) < 1e-3 or abs(angle[0] - 360) < 1e-3

@@ -1,0 +1,98 @@
+"""Hamming matching, the rotation check and stereo matching."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from aeroinspect.datasets.euroc import EurocStereo
+from aeroinspect.datasets.synthetic import inspection_scene
+from aeroinspect.errors import ConfigError
+from aeroinspect.features import (
+    ORBExtractor,
+    hamming_matches,
+    hamming_matrix,
+    rotation_consistent,
+    stereo_match,
+)
+
+
+def test_hamming_matrix_is_exact(rng: np.random.Generator) -> None:
+    a = rng.integers(0, 256, (20, 32), dtype=np.uint8)
+    b = rng.integers(0, 256, (30, 32), dtype=np.uint8)
+    brute = np.array([[np.unpackbits(x ^ y).sum() for y in b] for x in a])
+    np.testing.assert_array_equal(hamming_matrix(a, b), brute)
+
+
+def test_ratio_and_mutual_tests(rng: np.random.Generator) -> None:
+    b = rng.integers(0, 256, (50, 32), dtype=np.uint8)
+    a = b[:10].copy()
+    a[:, 0] ^= 1  # one bit off their originals: unambiguous matches
+    a = np.vstack([a, rng.integers(0, 256, (5, 32), dtype=np.uint8)])  # 5 without a partner
+    pairs, dist = hamming_matches(a, b, ratio=0.8, mutual=True)
+    assert pairs.tolist() == [[i, i] for i in range(10)] and (dist == 1).all()
+
+
+def test_rotation_histogram_keeps_the_dominant_rotation() -> None:
+    a1 = np.array([10.0] * 20 + [0.0] + [50.0] * 3)
+    a2 = np.array([340.0] * 20 + [180.0] + [0.0] * 3)  # 20 at +30°, 1 at 180°, 3 at 50°
+    keep = rotation_consistent(a1, a2)
+    assert keep[:20].all()
+    assert not keep[20]  # a bin under 10 % of the largest is dropped
+    assert keep[21:].all()  # one at 15 % counts as the second mode
+
+
+def test_stereo_recovers_a_known_disparity() -> None:
+    left = inspection_scene(240, 320, seed=4)
+    shift = 9.4
+    right = cv2.warpAffine(
+        left, np.float32([[1, 0, -shift], [0, 1, 0]]), (320, 240), borderMode=cv2.BORDER_REFLECT
+    )
+    extractor = ORBExtractor()
+    fl, fr = extractor.extract(left), extractor.extract(right)
+    matches = stereo_match(fl, fr, left, right, extractor, max_disparity=40)
+    inside = fl.xy[matches.left, 0] > 30
+    assert inside.sum() > 100
+    # SAD + parabola has the usual pull towards whole pixels: a few tenths at worst
+    assert np.median(np.abs(matches.disparity[inside] - shift)) < 0.35
+    assert np.mean(np.abs(matches.disparity[inside] - shift) < 1.0) > 0.9
+
+
+def test_stereo_refuses_mismatched_sizes() -> None:
+    extractor = ORBExtractor()
+    a, b = inspection_scene(100, 120), inspection_scene(100, 130)
+    with pytest.raises(ConfigError, match="differ in size"):
+        stereo_match(extractor.extract(a), extractor.extract(b), a, b, extractor)
+
+
+@pytest.mark.slow
+def test_euroc_disparities_agree_with_sgbm(shared_data: Path) -> None:
+    """Acceptance: ≥ 90 % of our matches within 1 px of StereoSGBM where it is valid."""
+    pairs = EurocStereo.open(shared_data / "euroc_v101_micro")
+    extractor = ORBExtractor()
+    sgbm = cv2.StereoSGBM_create(
+        0,
+        128,
+        5,
+        P1=8 * 25,
+        P2=32 * 25,
+        uniquenessRatio=15,
+        disp12MaxDiff=1,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_HH,
+    )
+    agree = valid = 0
+    for i in range(len(pairs)):
+        left, right = pairs.pair(i)
+        fl, fr = extractor.extract(left), extractor.extract(right)
+        matches = stereo_match(fl, fr, left, right, extractor)
+        reference = sgbm.compute(left, right).astype(np.float32) / 16.0
+        xy = np.rint(fl.xy[matches.left]).astype(int)
+        ref = reference[xy[:, 1], xy[:, 0]]
+        ok = ref > 0
+        agree += int((np.abs(ref[ok] - matches.disparity[ok]) <= 1.0).sum())
+        valid += int(ok.sum())
+    assert valid > 50 * 250
+    assert agree / valid >= 0.90
