@@ -61,7 +61,7 @@ def _pixel_score(
     return s if s >= t else -1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def corner_scores(img: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """FAST scores (OpenCV's ``response``) of known corners (xs, ys) of ``img``."""
     w = img.shape[1]
@@ -92,7 +92,7 @@ def disc_half_widths(radius: int) -> np.ndarray:
     return umax
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def centroid_angles(
     padded: np.ndarray, pad: int, xs: np.ndarray, ys: np.ndarray, umax: np.ndarray
 ) -> np.ndarray:

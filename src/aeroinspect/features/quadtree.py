@@ -1,4 +1,4 @@
-"""ORB-SLAM's quadtree ("octree") keypoint distribution, vectorised.
+"""ORB-SLAM's quadtree ("octree") keypoint distribution, as one linear pass.
 
 ORB-SLAM splits the region into round(W/H) root nodes, then quarters every node holding
 more than one keypoint, round after round, until there are at least as many nodes as
@@ -8,39 +8,96 @@ the count is reached. The strongest keypoint of each final node survives.
 Splitting a node that holds one keypoint leaves one non-empty child, so after d full rounds
 the non-empty nodes are exactly the occupied cells of a uniform 2^d grid over each root.
 With keypoints sorted once by their Morton (Z-order) code, the cell of depth d is a prefix
-of the code, cells are contiguous runs, and every round is a shift and a comparison.
+of the code and cells are contiguous runs, so the whole distribution is a sort and a few
+linear scans (numba).
 """
 
+import numba as nb
 import numpy as np
 
 DEPTH = 15  # deepest level represented in the code: 2^15 cells a side
 
 
-def _spread(v: np.ndarray) -> np.ndarray:
-    """Insert a zero bit between the bits of 16-bit integers (for Morton interleaving)."""
-    v = v.astype(np.uint64)
+@nb.njit(cache=True, inline="always")
+def _spread(v: int) -> int:
     v = (v | (v << 8)) & 0x00FF00FF
     v = (v | (v << 4)) & 0x0F0F0F0F
     v = (v | (v << 2)) & 0x33333333
     return (v | (v << 1)) & 0x55555555
 
 
-def _codes(xy: np.ndarray, region: tuple[float, float, float, float]) -> np.ndarray:
-    x0, y0, x1, y1 = region
+@nb.njit(cache=True, nogil=True)
+def _distribute(
+    x: np.ndarray, y: np.ndarray, response: np.ndarray,
+    x0: float, y0: float, x1: float, y1: float, wanted: int,
+) -> np.ndarray:  # fmt: skip
+    n = x.size
     n_roots = max(1, round((x1 - x0) / (y1 - y0)))
-    side = 2**DEPTH
-    fx = (xy[:, 0] - x0) / ((x1 - x0) / n_roots)
-    root = np.clip(fx.astype(np.int64), 0, n_roots - 1)
-    qx = np.clip(((fx - root) * side).astype(np.int64), 0, side - 1)
-    qy = np.clip(((xy[:, 1] - y0) / (y1 - y0) * side).astype(np.int64), 0, side - 1)
-    morton = _spread(qx) | (_spread(qy) << np.uint64(1))
-    return (root.astype(np.uint64) << np.uint64(2 * DEPTH)) | morton
-
-
-def _run_starts(keys: np.ndarray) -> np.ndarray:
-    starts = np.ones(keys.size, dtype=bool)
-    starts[1:] = keys[1:] != keys[:-1]
-    return starts
+    root_w = (x1 - x0) / n_roots
+    side = 1 << DEPTH
+    codes = np.empty(n, np.int64)
+    for i in range(n):
+        fx = (x[i] - x0) / root_w
+        root = min(max(int(fx), 0), n_roots - 1)
+        qx = min(max(int((fx - root) * side), 0), side - 1)
+        qy = min(max(int((y[i] - y0) / (y1 - y0) * side), 0), side - 1)
+        codes[i] = (root << (2 * DEPTH)) | _spread(qx) | (_spread(qy) << 1)
+    order = np.argsort(codes, kind="mergesort")
+    c = codes[order]
+    # cells at depth d = 1 + number of neighbours that separate at depth ≤ d
+    per_depth = np.zeros(DEPTH + 2, np.int64)
+    for i in range(n - 1):
+        xor = c[i] ^ c[i + 1]
+        if xor == 0:
+            continue
+        msb = 63
+        while (xor >> msb) & 1 == 0:
+            msb -= 1
+        per_depth[max(min(DEPTH - msb // 2, DEPTH), 0)] += 1
+    depth, cells = 0, 1 + per_depth[0]
+    while depth < DEPTH and cells + per_depth[depth + 1] < wanted:
+        depth += 1
+        cells += per_depth[depth]
+    # nodes after the full rounds (depth), and their children (depth + 1)
+    shift_p = 2 * (DEPTH - depth)
+    shift_c = 2 * max(DEPTH - depth - 1, 0)
+    parent = np.empty(n, np.int64)
+    child_start = np.zeros(n, np.bool_)
+    n_parents = 0
+    for i in range(n):
+        if i == 0 or (c[i] >> shift_p) != (c[i - 1] >> shift_p):
+            n_parents += 1
+            child_start[i] = True
+        elif (c[i] >> shift_c) != (c[i - 1] >> shift_c):
+            child_start[i] = True
+        parent[i] = n_parents - 1
+    counts = np.zeros(n_parents, np.int64)
+    children = np.zeros(n_parents, np.int64)
+    for i in range(n):
+        counts[parent[i]] += 1
+        children[parent[i]] += child_start[i]
+    # last round: split the most populated nodes first until `wanted` nodes exist
+    split = np.zeros(n_parents, np.bool_)
+    total = n_parents
+    for p in np.argsort(-counts, kind="mergesort"):
+        if total >= wanted:
+            break
+        split[p] = True
+        total += children[p] - 1
+    # the strongest keypoint of each final node (runs of the sorted order)
+    best = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        new_parent = i == 0 or parent[i] != parent[i - 1]
+        if new_parent or (split[parent[i]] and child_start[i]):
+            best[m] = order[i]
+            m += 1
+        elif response[order[i]] > response[best[m - 1]]:
+            best[m - 1] = order[i]
+    keep = best[:m]
+    if m > wanted:
+        keep = keep[np.argsort(-response[keep], kind="mergesort")[:wanted]]
+    return np.sort(keep)
 
 
 def distribute(
@@ -50,33 +107,8 @@ def distribute(
 
     ``xy``: ``(N, 2)`` positions; ``response``: ``(N,)`` corner scores.
     """
+    response = np.asarray(response, np.float64)
     if len(xy) <= wanted or wanted <= 0:
         return np.sort(np.argsort(-response, kind="stable")[: max(wanted, 0)])
-    all_codes = _codes(xy, region)
-    order = np.argsort(all_codes, kind="stable")
-    codes = all_codes[order]
-    # depth at which consecutive codes fall into different cells: DEPTH − ⌊msb(xor) / 2⌋
-    xor = (codes[1:] ^ codes[:-1]).astype(np.float64)
-    msb = np.frexp(xor)[1] - 1  # −1 where equal (never separate)
-    separate = np.where(xor > 0, np.clip(DEPTH - msb // 2, 0, DEPTH), DEPTH + 1)
-    cells_at = 1 + np.cumsum(np.bincount(separate, minlength=DEPTH + 2))
-    # deepest depth still short of `wanted` cells (its next depth reaches it), at most DEPTH
-    depth = int(min(np.searchsorted(cells_at, wanted) - 1, DEPTH)) if cells_at[0] < wanted else 0
-    depth = max(depth, 0)
-    coarse = codes >> np.uint64(2 * (DEPTH - depth))
-    finer = codes >> np.uint64(2 * max(DEPTH - depth - 1, 0))
-    parent_start, child_start = _run_starts(coarse), _run_starts(finer)
-    parent = np.cumsum(parent_start) - 1
-    counts = np.bincount(parent)
-    children = np.bincount(parent, weights=child_start).astype(np.int64)
-    # last round: split the most populated nodes first until `wanted` nodes exist
-    by_size = np.argsort(-counts, kind="stable")
-    total = counts.size + np.cumsum(children[by_size] - 1)
-    split = np.zeros(counts.size, dtype=bool)
-    split[by_size[: int(np.searchsorted(total, wanted) + 1)]] = True
-    node = np.cumsum(np.where(split[parent], child_start, parent_start)) - 1
-    best = np.lexsort((-response[order], node))
-    keep = order[best[_run_starts(node[best])]]
-    if keep.size > wanted:
-        keep = keep[np.argsort(-response[keep], kind="stable")[:wanted]]
-    return np.sort(keep)
+    xy = np.asarray(xy, np.float64)
+    return _distribute(xy[:, 0].copy(), xy[:, 1].copy(), response, *region, wanted)
