@@ -36,7 +36,7 @@ def frames(data: Path) -> dict[str, np.ndarray]:
         "EuRoC V1_01 #0": ("euroc_v101_micro/mav0/cam0/data", 0),
         "EuRoC V1_01 #40": ("euroc_v101_micro/mav0/cam0/data", 40),
         "TUM fr2/desk": ("tum_rgbd_snippets/fr2_desk_10hz_20f/rgb", 0),
-        "KITTI 00-ish": ("kitti_odom_snippets/KITTI_sequence_1/image_l", 0),
+        "KITTI snippet": ("kitti_odom_snippets/KITTI_sequence_1/image_l", 0),
     }
     for name, (folder, index) in sources.items():
         files = sorted((data / folder).glob("*.png"))

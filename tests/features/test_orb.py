@@ -102,3 +102,11 @@ def test_bad_images(image) -> None:
 def test_bad_config(kwargs: dict) -> None:
     with pytest.raises(ConfigError):
         ORBConfig(**kwargs)
+
+
+def test_threads_give_identical_results(real_frames) -> None:
+    image = real_frames["euroc"]
+    a = ORBExtractor(ORBConfig(threads=2)).extract(image)
+    b = ORBExtractor().extract(image)
+    np.testing.assert_array_equal(a.xy, b.xy)
+    np.testing.assert_array_equal(a.descriptors, b.descriptors)

@@ -16,6 +16,7 @@ each level as ORB-SLAM.
 """
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -27,8 +28,9 @@ from aeroinspect.features._kernels import (
     centroid_angles,
     corner_scores,
     disc_half_widths,
+    empty_cells_mask,
 )
-from aeroinspect.features.quadtree import distribute
+from aeroinspect.features.quadtree import distribute_points
 from aeroinspect.features.thresholds import POLICIES, fast_thresholds
 
 PATCH_SIZE = 31
@@ -37,7 +39,11 @@ HALF_PATCH = 15
 
 @dataclass(frozen=True)
 class ORBConfig:
-    """Extractor settings. ``threshold``: ``fixed`` (ini/min) or ``adaptive`` (Eq. 5.18–5.19)."""
+    """Extractor settings. ``threshold``: ``fixed`` (ini/min) or ``adaptive`` (Eq. 5.18–5.19).
+
+    ``threads`` > 1 processes pyramid levels concurrently (OpenCV and the kernels release
+    the GIL); results are identical to ``threads=1``.
+    """
 
     n_features: int = 1000
     scale_factor: float = 1.2
@@ -47,12 +53,15 @@ class ORBConfig:
     ini_threshold: int = 20
     min_threshold: int = 7
     omega: float = 128.0
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.threshold not in POLICIES:
             raise ConfigError(f"threshold must be one of {POLICIES}, got {self.threshold!r}")
         if self.n_features < 1 or self.n_levels < 1 or self.cell_size < 8:
             raise ConfigError("n_features and n_levels must be >= 1 and cell_size >= 8")
+        if self.threads < 1:
+            raise ConfigError(f"threads must be >= 1, got {self.threads}")
         if self.scale_factor <= 1.0:
             raise ConfigError(f"scale_factor must be > 1, got {self.scale_factor}")
 
@@ -136,6 +145,7 @@ class ORBExtractor:
             edgeThreshold=3,
             patchSize=PATCH_SIZE,
         )
+        self._pool = ThreadPoolExecutor(config.threads) if config.threads > 1 else None
 
     def pyramid(self, grey: np.ndarray) -> list[np.ndarray]:
         """Levels 0..n−1, each resized from the previous one as OpenCV's ORB does."""
@@ -150,20 +160,16 @@ class ORBExtractor:
         h, w = image.shape
         nx, ny = max(1, round(w / self.config.cell_size)), max(1, round(h / self.config.cell_size))
         xy = _fast(image, ini, None)
-        cells = (xy[:, 1] * ny // h).astype(np.int64) * nx + xy[:, 0] * nx // w
-        empty = np.bincount(cells, minlength=nx * ny) == 0
         first = len(xy)
-        if empty.any():
-            grid = empty.reshape(ny, nx).astype(np.uint8)
-            mask = cv2.resize(grid, (w, h), interpolation=cv2.INTER_NEAREST)
+        _, mask, empty = empty_cells_mask(xy[:, 0], xy[:, 1], w, h, nx, ny)
+        if empty:
             xy = np.vstack([xy, _fast(image, low, mask)])
-        response = corner_scores(image, xy[:, 0].copy(), xy[:, 1].copy())
-        region = (0.0, 0.0, float(w), float(h))
-        keep = distribute(xy.astype(np.float64), response.astype(np.float64), region, budget)
-        xy = xy[keep]
+        xs, ys = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+        response = corner_scores(image, xs, ys)
+        keep = distribute_points(xs, ys, response, w, h, budget)
         padded = cv2.copyMakeBorder(image, *(HALF_PATCH,) * 4, cv2.BORDER_REFLECT_101)
-        angle = centroid_angles(padded, HALF_PATCH, xy[:, 0].copy(), xy[:, 1].copy(), UMAX)
-        return _Level(xy, response[keep], angle, keep >= first, int(empty.sum()))
+        angle = centroid_angles(padded, HALF_PATCH, xs[keep], ys[keep], UMAX)
+        return _Level(xy[keep], response[keep], angle, keep >= first, empty)
 
     def extract(self, image: np.ndarray, contrast_value: float | None = None) -> Features:
         """Keypoints and descriptors of an ``(H, W)`` or ``(H, W, 3)`` uint8 image.
@@ -177,10 +183,11 @@ class ORBExtractor:
         ini, low = fast_thresholds(
             cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega
         )
-        levels = [
-            self._level(level, budget, ini, low)
-            for level, budget in zip(self.pyramid(grey), self.budgets, strict=True)
-        ]
+        work = zip(self.pyramid(grey), self.budgets, strict=True)
+        if self._pool is None:
+            levels = [self._level(level, budget, ini, low) for level, budget in work]
+        else:
+            levels = list(self._pool.map(lambda job: self._level(*job, ini, low), work))
         octave = np.concatenate([np.full(len(lv.xy), i, np.int32) for i, lv in enumerate(levels)])
         scale = self.scales[octave].astype(np.float32)
         xy = np.concatenate([lv.xy for lv in levels]).astype(np.float32) * scale[:, None]

@@ -100,6 +100,24 @@ def _distribute(
     return np.sort(keep)
 
 
+def distribute_points(
+    xs: np.ndarray, ys: np.ndarray, response: np.ndarray, w: int, h: int, wanted: int
+) -> np.ndarray:
+    """:func:`distribute` for integer points of a ``w`` × ``h`` level (the extractor's path)."""
+    if xs.size <= wanted:
+        return np.arange(xs.size)
+    return _distribute(
+        xs.astype(np.float64),
+        ys.astype(np.float64),
+        response.astype(np.float64),
+        0.0,
+        0.0,
+        float(w),
+        float(h),
+        wanted,
+    )
+
+
 def distribute(
     xy: np.ndarray, response: np.ndarray, region: tuple[float, float, float, float], wanted: int
 ) -> np.ndarray:
