@@ -9,6 +9,7 @@ import typer
 from aeroinspect import __version__
 from aeroinspect.cli.demo import demo_command
 from aeroinspect.cli.enhance import enhance_command
+from aeroinspect.cli.eval import app as eval_app
 from aeroinspect.cli.features import app as features_app
 from aeroinspect.errors import AeroinspectError
 
@@ -39,6 +40,7 @@ def _root(
 app.command("enhance")(enhance_command)
 app.command("demo")(demo_command)
 app.add_typer(features_app, name="features")
+app.add_typer(eval_app, name="eval")
 
 
 def _fail(message: str) -> int:

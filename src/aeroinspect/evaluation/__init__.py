@@ -1,0 +1,1 @@
+"""Evaluation: trajectory errors (evo), later keypoints and detections."""
