@@ -79,3 +79,132 @@ class StereoRectifier:
             cv2.remap(left, l1, l2, cv2.INTER_LINEAR),
             cv2.remap(right, r1, r2, cv2.INTER_LINEAR),
         )
+
+
+@dataclass(frozen=True)
+class CameraRig:
+    """A mono camera, or a stereo pair (``right`` and ``T_right_left`` set). ``rate`` in Hz."""
+
+    left: PinholeCamera
+    rate: float | None = None
+    right: PinholeCamera | None = None
+    T_right_left: np.ndarray | None = None
+
+    @property
+    def stereo(self) -> bool:
+        return self.right is not None
+
+    def rectifier(self) -> StereoRectifier:
+        if self.right is None or self.T_right_left is None:
+            raise ConfigError("this camera is monocular: no stereo rectification")
+        return StereoRectifier(self.left, self.right, self.T_right_left)
+
+
+CAM_YAML_SCHEMA = """\
+# CAM.yaml: one camera or a stereo pair (pinhole, radial-tangential distortion).
+model: pinhole
+width: 752            # pixels
+height: 480
+fx: 458.654
+fy: 457.296
+cx: 367.215
+cy: 248.375
+distortion: [-0.283, 0.074, 0.0002, 0.00002]   # k1 k2 p1 p2 [k3]
+rate: 20              # Hz (optional)
+right:                # optional: the second camera of a stereo pair
+  fx: 457.587
+  fy: 456.134
+  cx: 379.999
+  cy: 255.238
+  distortion: [-0.284, 0.075, -0.0001, -0.00004]
+  T_right_left: [1, 0, 0, -0.11, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]   # row-major 4x4
+"""
+
+
+def _pinhole(d: dict, size: tuple[int, int], where: str) -> PinholeCamera:
+    try:
+        dist = tuple(float(v) for v in d.get("distortion", (0.0, 0.0, 0.0, 0.0)))
+        if len(dist) not in (4, 5):
+            raise ValueError(f"distortion has {len(dist)} values, expected 4 or 5")
+        return PinholeCamera(
+            float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), size, dist
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: bad camera entry ({exc})") from None
+
+
+def rig_from_mapping(data: dict, where: str, size: tuple[int, int] | None = None) -> CameraRig:
+    """A :class:`CameraRig` from a CAM.yaml mapping, an ORB-SLAM settings mapping
+    (``Camera.fx`` / ``Camera1.fx`` keys) or an EuRoC ``sensor.yaml`` mapping."""
+    if "intrinsics" in data:  # EuRoC sensor.yaml
+        fx, fy, cx, cy = (float(v) for v in data["intrinsics"])
+        width, height = (int(v) for v in data["resolution"])
+        mapping = {
+            "fx": fx,
+            "fy": fy,
+            "cx": cx,
+            "cy": cy,
+            "distortion": data.get("distortion_coefficients", [0, 0, 0, 0]),
+        }
+        return CameraRig(_pinhole(mapping, (width, height), where), data.get("rate_hz"))
+    for prefix in ("Camera.", "Camera1."):
+        if f"{prefix}fx" in data:  # ORB-SLAM settings
+            g = {k[len(prefix) :]: v for k, v in data.items() if k.startswith(prefix)}
+            dist = [g.get(k, 0.0) for k in ("k1", "k2", "p1", "p2")]
+            if "k3" in g:
+                dist.append(g["k3"])
+            w = data.get("Camera.width", g.get("width"))
+            h = data.get("Camera.height", g.get("height"))
+            dims = (int(w), int(h)) if w and h else size
+            if dims is None:
+                raise ConfigError(f"{where}: no Camera.width/height; give the image size")
+            rate = data.get("Camera.fps", g.get("fps"))
+            return CameraRig(
+                _pinhole({**g, "distortion": dist}, dims, where), float(rate) if rate else None
+            )
+    if data.get("model", "pinhole") != "pinhole":
+        raise ConfigError(f"{where}: camera model {data.get('model')!r} is not supported")
+    if "width" in data and "height" in data:
+        dims = (int(data["width"]), int(data["height"]))
+    elif size is not None:
+        dims = size
+    else:
+        raise ConfigError(f"{where}: no width/height; give the image size")
+    left = _pinhole(data, dims, where)
+    rate = float(data["rate"]) if data.get("rate") else None
+    if "right" not in data:
+        return CameraRig(left, rate)
+    right_d = data["right"]
+    try:
+        T = np.asarray(right_d["T_right_left"], dtype=np.float64).reshape(4, 4)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: right.T_right_left must be 16 numbers ({exc})") from None
+    return CameraRig(left, rate, _pinhole(right_d, dims, where + " (right)"), T)
+
+
+def rig_to_mapping(rig: CameraRig) -> dict:
+    """The CAM.yaml mapping of a rig (see :data:`CAM_YAML_SCHEMA`)."""
+
+    def cam(c: PinholeCamera) -> dict:
+        return {
+            "fx": c.fx,
+            "fy": c.fy,
+            "cx": c.cx,
+            "cy": c.cy,
+            "distortion": [float(v) for v in c.distortion],
+        }
+
+    out = {
+        "model": "pinhole",
+        "width": rig.left.size[0],
+        "height": rig.left.size[1],
+        **cam(rig.left),
+    }
+    if rig.rate is not None:
+        out["rate"] = float(rig.rate)
+    if rig.right is not None and rig.T_right_left is not None:
+        out["right"] = {
+            **cam(rig.right),
+            "T_right_left": [float(v) for v in rig.T_right_left.ravel()],
+        }
+    return out

@@ -11,20 +11,57 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import yaml
 
 from aeroinspect.errors import ConfigError, InputError
 
 
+def _node(node: cv2.FileNode) -> Any:
+    if node.isMap():
+        if node.getNode("dt").isString() and node.getNode("data").isSeq():
+            return node.mat().tolist()  # !!opencv-matrix
+        return {key: _node(node.getNode(key)) for key in node.keys()}  # noqa: SIM118
+    if node.isSeq():
+        return [_node(node.at(i)) for i in range(node.size())]
+    if node.isInt():
+        return int(node.real())
+    if node.isReal():
+        return node.real()
+    if node.isString():
+        return node.string()
+    return None
+
+
+def _load_opencv_yaml(path: Path) -> dict[str, Any]:
+    """OpenCV-style YAML (``%YAML:1.0``; ``key:value`` without a space, ``!!opencv-matrix``),
+    read by OpenCV itself, as ORB-SLAM and EuRoC settings files need."""
+    try:
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        raise ConfigError(
+            f"{path}: not valid OpenCV YAML ({' '.join(str(exc).split())[:120]})"
+        ) from None
+    try:
+        if not storage.isOpened():
+            raise ConfigError(f"{path}: OpenCV cannot read this YAML file")
+        root = storage.root()
+        return {key: _node(root.getNode(key)) for key in root.keys()}  # noqa: SIM118
+    finally:
+        storage.release()
+
+
 def load_yaml(path: Path) -> dict[str, Any]:
-    """The top-level mapping of a YAML file; :class:`InputError` / :class:`ConfigError`."""
+    """The top-level mapping of a YAML file; :class:`InputError` / :class:`ConfigError`.
+
+    Files starting with ``%YAML:1.0`` are OpenCV's dialect and are read by OpenCV."""
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    lines = path.read_text().splitlines()
-    if lines and lines[0].startswith("%YAML"):
-        lines = lines[1:]
+    text = path.read_text()
+    if text.startswith("%YAML:1.0") or text.startswith("%YAML 1.0"):
+        return _load_opencv_yaml(path)
     try:
-        data = yaml.safe_load("\n".join(lines))
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
     if data is None:

@@ -15,7 +15,19 @@ def test_version(run) -> None:
 
 @pytest.mark.parametrize(
     "command",
-    [[], ["enhance"], ["demo"], ["features"], ["features", "extract"], ["features", "stereo"]],
+    [
+        [],
+        ["enhance"],
+        ["demo"],
+        ["features"],
+        ["features", "extract"],
+        ["features", "stereo"],
+        ["eval"],
+        ["eval", "ape"],
+        ["eval", "rpe"],
+        ["datasets"],
+        ["datasets", "info"],
+    ],
 )
 def test_help_on_every_command(run, command: list[str]) -> None:
     result = run(*command, "--help")

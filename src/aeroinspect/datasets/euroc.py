@@ -1,14 +1,17 @@
 """EuRoC MAV (ASL folder layout): camera calibration and stereo image pairs."""
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from aeroinspect.camera import PinholeCamera, StereoRectifier
+from aeroinspect.camera import CameraRig, PinholeCamera, StereoRectifier
 from aeroinspect.config import load_yaml
-from aeroinspect.datasets.media import read_image
+from aeroinspect.datasets.base import Frame, Sequence
+from aeroinspect.datasets.media import read_image, write_image
 from aeroinspect.errors import InputError
+from aeroinspect.trajectory import Trajectory, read_trajectory
 
 
 def read_sensor(path: Path) -> tuple[PinholeCamera, np.ndarray]:
@@ -65,3 +68,123 @@ class EurocStereo:
         if left.ndim != 2 or right.ndim != 2:
             raise InputError(f"{self.root}: frame {stamp} is not grey")
         return self.rectifier.rectify(left, right) if rectified else (left, right)
+
+
+def read_cam_csv(cam: Path) -> tuple[np.ndarray, list[Path]]:
+    """``data.csv`` of an EuRoC camera: ns timestamps and image files (checked to exist)."""
+    path = cam / "data.csv"
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    stamps, files = [], []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        parts = [p.strip() for p in text.split(",")]
+        if len(parts) != 2:
+            raise InputError(f"{path}:{number}: {len(parts)} columns, expected 2")
+        try:
+            stamps.append(int(parts[0]))
+        except ValueError:
+            raise InputError(f"{path}:{number}: not a timestamp: {parts[0]!r}") from None
+        image = cam / "data" / parts[1]
+        if not image.is_file():
+            raise InputError(f"{path}:{number}: image {parts[1]} not found")
+        files.append(image)
+    return np.array(stamps, dtype=np.int64), files
+
+
+class EurocSequence(Sequence):
+    """EuRoC ASL ``mav0``: cam0 (mono) or cam0 + cam1 (stereo, unrectified as recorded;
+    ``rig.rectifier()`` rectifies). Ground truth from ``state_groundtruth_estimate0``."""
+
+    kind = "euroc"
+
+    def __init__(self, path: Path, stereo: bool = True, gt: Path | None = None) -> None:
+        root = path / "mav0" if (path / "mav0").is_dir() else path
+        if not (root / "cam0").is_dir():
+            raise InputError(f"{path}: no cam0 folder (expected EuRoC's mav0 layout)")
+        left, T_B0 = read_sensor(root / "cam0" / "sensor.yaml")
+        stamps, self.left = read_cam_csv(root / "cam0")
+        self.right: list[Path] | None = None
+        rig = CameraRig(left, None)
+        if stereo and (root / "cam1").is_dir():
+            right, T_B1 = read_sensor(root / "cam1" / "sensor.yaml")
+            stamps1, self.right = read_cam_csv(root / "cam1")
+            if not np.array_equal(stamps, stamps1):
+                raise InputError(f"{root}: cam0 and cam1 timestamps differ")
+            rig = CameraRig(left, None, right, np.linalg.inv(T_B1) @ T_B0)
+        gt_path = gt if gt is not None else root / "state_groundtruth_estimate0" / "data.csv"
+        groundtruth = None
+        if gt is not None or gt_path.is_file():
+            groundtruth = read_trajectory(gt_path, "euroc", allow_duplicates=True)
+        super().__init__(path, rig, stamps / 1e9, groundtruth)
+
+    def _load(self, index: int) -> Frame:
+        right = read_image(self.right[index]) if self.right is not None else None
+        return Frame(index, float(self.timestamps[index]), read_image(self.left[index]), right)
+
+
+def _sensor_yaml(cam: PinholeCamera, T_BS: np.ndarray, rate: float | None, name: str) -> str:
+    def flow(values: object) -> str:
+        return "[" + ", ".join(repr(float(v)) for v in np.ravel(values)) + "]"
+
+    return (
+        "%YAML:1.0\n"
+        "sensor_type: camera\n"
+        f"comment: {name} (written by aeroinspect)\n"
+        "T_BS:\n  cols: 4\n  rows: 4\n"
+        f"  data: {flow(T_BS)}\n"
+        f"rate_hz: {float(rate) if rate else 20.0!r}\n"
+        f"resolution: [{cam.size[0]}, {cam.size[1]}]\n"
+        "camera_model: pinhole\n"
+        f"intrinsics: {flow([cam.fx, cam.fy, cam.cx, cam.cy])}\n"
+        "distortion_model: radial-tangential\n"
+        f"distortion_coefficients: {flow(cam.distortion)}\n"
+    )
+
+
+def write_euroc(
+    root: Path,
+    frames: Iterable[Frame],
+    rig: CameraRig,
+    groundtruth: Trajectory | None = None,
+    T_BS_left: np.ndarray | None = None,
+) -> int:
+    """Write an EuRoC ASL dataset under ``root/mav0`` (lossless PNG, ns timestamps,
+    ``sensor.yaml`` per camera, ground truth csv); returns the frame count. For a stereo
+    rig the right camera's ``T_BS`` is ``T_BS_left · T_right_left⁻¹``."""
+    mav = root / "mav0"
+    T0 = np.eye(4) if T_BS_left is None else T_BS_left
+    cams = [("cam0", rig.left, T0)]
+    if rig.right is not None and rig.T_right_left is not None:
+        cams.append(("cam1", rig.right, T0 @ np.linalg.inv(rig.T_right_left)))
+    rows: list[str] = []
+    count = 0
+    for frame in frames:
+        stamp = round(frame.timestamp * 1e9)
+        images = [frame.image] if len(cams) == 1 else [frame.image, frame.right]
+        for (name, _, _), image in zip(cams, images, strict=True):
+            if image is None:
+                raise InputError(f"frame {frame.index} has no right image for a stereo rig")
+            write_image(mav / name / "data" / f"{stamp}.png", image)
+        rows.append(f"{stamp},{stamp}.png")
+        count += 1
+    for name, cam, T_BS in cams:
+        (mav / name).mkdir(parents=True, exist_ok=True)
+        (mav / name / "data.csv").write_text("#timestamp [ns],filename\n" + "\n".join(rows) + "\n")
+        (mav / name / "sensor.yaml").write_text(_sensor_yaml(cam, T_BS, rig.rate, name))
+    if groundtruth is not None:
+        gt_dir = mav / "state_groundtruth_estimate0"
+        gt_dir.mkdir(parents=True, exist_ok=True)
+        lines = [
+            "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
+            "q_RS_y [], q_RS_z []"
+        ]
+        for t, p, q in zip(
+            groundtruth.timestamps, groundtruth.positions, groundtruth.quaternions, strict=True
+        ):
+            values = (*p, q[3], q[0], q[1], q[2])
+            lines.append(f"{round(t * 1e9)}," + ",".join(repr(float(v)) for v in values))
+        (gt_dir / "data.csv").write_text("\n".join(lines) + "\n")
+    return count

@@ -1,0 +1,74 @@
+"""``aeroinspect datasets``: what a dataset folder holds."""
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from aeroinspect.cli._common import console, write_json
+from aeroinspect.datasets.detect import FORMATS, open_dataset
+
+app = typer.Typer(
+    help="Datasets: EuRoC, TUM RGB-D, KITTI, image folders, videos.", no_args_is_help=True
+)
+
+
+@app.command("info")
+def info_command(
+    path: Annotated[Path, typer.Argument(help="Dataset folder or video file.")],
+    fmt: Annotated[
+        str | None, typer.Option("--format", "-f", help=f"One of {', '.join(FORMATS)} (detected).")
+    ] = None,
+    camera: Annotated[
+        Path | None, typer.Option(help="Camera file (CAM.yaml, ORB-SLAM, EuRoC).")
+    ] = None,
+    gt: Annotated[
+        Path | None, typer.Option("--gt", help="Ground truth elsewhere (TUM/EuRoC csv).")
+    ] = None,
+    fps: Annotated[float | None, typer.Option(help="Rate to assume without timestamps.")] = None,
+    mono: Annotated[bool, typer.Option("--mono", help="Use only the left camera.")] = False,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the description.")] = None,
+) -> None:
+    """Detect the format; print frames, rate, duration, resolution, camera, ground truth."""
+    info = open_dataset(path, fmt, camera, gt, fps, mono).info()
+    table = Table(title=f"{path}", show_header=False)
+    table.add_column("what")
+    table.add_column("value")
+    cam = info["camera"]
+    rows = [
+        ("format", info["format"] + (" (stereo)" if info["stereo"] else " (mono)")),
+        ("frames", str(info["frames"])),
+        ("rate", f"{info['rate_hz']:.3f} Hz" if info["rate_hz"] else "-"),
+        ("duration", f"{info['duration_s']:.3f} s"),
+        ("timestamps", info["timestamps"]),
+        (
+            "resolution",
+            f"{info['resolution'][0]}×{info['resolution'][1]}, {info['channels']} channel(s)",
+        ),
+        ("camera", f"fx {cam['fx']:.3f} fy {cam['fy']:.3f} cx {cam['cx']:.3f} cy {cam['cy']:.3f}"),
+        ("distortion", " ".join(f"{v:.6g}" for v in cam["distortion"])),
+    ]
+    if info["stereo"]:
+        rows.append(("baseline", f"{info['baseline_m']:.4f} m"))
+    gt_info = info["groundtruth"]
+    rows.append(
+        (
+            "ground truth",
+            "none"
+            if gt_info is None
+            else f"{gt_info['poses']} poses; {gt_info['frames_covered']}/{info['frames']} frames "
+            f"within {gt_info['within_s']} s"
+            + (
+                f"; {gt_info['repeated_stamps']} repeated timestamp(s)"
+                if gt_info["repeated_stamps"]
+                else ""
+            ),
+        )
+    )
+    rows += [("note", n) for n in info["notes"]]
+    for row in rows:
+        table.add_row(*row)
+    console.print(table)
+    if json_path is not None:
+        write_json(json_path, info)

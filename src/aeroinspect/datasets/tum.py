@@ -1,0 +1,49 @@
+"""TUM RGB-D: ``rgb.txt`` (timestamp filename), ``groundtruth.txt``, intrinsics from a file."""
+
+from pathlib import Path
+
+import numpy as np
+
+from aeroinspect.camera import CameraRig
+from aeroinspect.datasets.base import Frame, Sequence
+from aeroinspect.datasets.media import read_image
+from aeroinspect.errors import InputError
+from aeroinspect.trajectory import Trajectory, read_tum
+
+
+def read_index(path: Path) -> tuple[np.ndarray, list[Path]]:
+    """``timestamp filename`` lines (``#`` comments) of a TUM ``rgb.txt``."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    stamps, files = [], []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        parts = text.split()
+        if len(parts) != 2:
+            raise InputError(f"{path}:{number}: {len(parts)} columns, expected 2 (timestamp file)")
+        try:
+            stamps.append(float(parts[0]))
+        except ValueError:
+            raise InputError(f"{path}:{number}: not a timestamp: {parts[0]!r}") from None
+        image = path.parent / parts[1]
+        if not image.is_file():
+            raise InputError(f"{path}:{number}: image {parts[1]} not found")
+        files.append(image)
+    return np.array(stamps), files
+
+
+class TumSequence(Sequence):
+    kind = "tum"
+
+    def __init__(self, path: Path, rig: CameraRig, gt: Path | None = None) -> None:
+        stamps, self.files = read_index(path / "rgb.txt")
+        gt_path = gt if gt is not None else path / "groundtruth.txt"
+        groundtruth: Trajectory | None = None
+        if gt is not None or gt_path.is_file():
+            groundtruth = read_tum(gt_path, allow_duplicates=True)
+        super().__init__(path, rig, stamps, groundtruth)
+
+    def _load(self, index: int) -> Frame:
+        return Frame(index, float(self.timestamps[index]), read_image(self.files[index]))
