@@ -28,10 +28,11 @@ def info_command(
     ] = None,
     fps: Annotated[float | None, typer.Option(help="Rate to assume without timestamps.")] = None,
     mono: Annotated[bool, typer.Option("--mono", help="Use only the left camera.")] = False,
+    topic: Annotated[str | None, typer.Option(help="Bags: the image topic.")] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the description.")] = None,
 ) -> None:
     """Detect the format; print frames, rate, duration, resolution, camera, ground truth."""
-    info = open_dataset(path, fmt, camera, gt, fps, mono).info()
+    info = open_dataset(path, fmt, camera, gt, fps, mono, topic).info()
     table = Table(title=f"{path}", show_header=False)
     table.add_column("what")
     table.add_column("value")

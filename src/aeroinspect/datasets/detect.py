@@ -9,16 +9,19 @@ from aeroinspect.datasets.euroc import EurocSequence
 from aeroinspect.datasets.folder import FolderSequence, VideoSequence
 from aeroinspect.datasets.kitti import KittiSequence
 from aeroinspect.datasets.media import folder_images, is_video_path, read_image
+from aeroinspect.datasets.rosbag import BagSequence, is_bag
 from aeroinspect.datasets.tum import TumSequence, read_index
 from aeroinspect.errors import InputError
 
-FORMATS = ("euroc", "tum", "kitti", "folder", "video")
+FORMATS = ("euroc", "tum", "kitti", "folder", "video", "bag")
 
 
 def detect_format(path: Path) -> str:
-    """``euroc``, ``tum``, ``kitti``, ``folder`` or ``video`` from the files at ``path``."""
+    """``euroc``, ``tum``, ``kitti``, ``bag``, ``folder`` or ``video`` from what ``path`` holds."""
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
+    if is_bag(path):
+        return "bag"
     if path.is_file():
         if is_video_path(path):
             return "video"
@@ -52,6 +55,7 @@ def open_dataset(
     gt: Path | None = None,
     fps: float | None = None,
     mono: bool = False,
+    topic: str | None = None,
 ) -> Sequence:
     """Open ``path`` as ``fmt`` (detected when None). ``camera`` is required for folders and
     videos, and for TUM unless the folder holds CAM.yaml or a single calib/*.yaml."""
@@ -62,6 +66,8 @@ def open_dataset(
         return EurocSequence(path, stereo=not mono, gt=gt)
     if fmt == "kitti":
         return KittiSequence(path, fps or 10.0, gt)
+    if fmt == "bag":
+        return BagSequence(path, topic, load_rig(camera) if camera else None)
     if fmt == "video":
         if camera is None:
             raise InputError(f"{path}: a video needs --camera CAM.yaml")
