@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from aeroinspect import __version__
+from aeroinspect.cli.calibrate import calibrate_command
 from aeroinspect.cli.datasets import app as datasets_app
 from aeroinspect.cli.demo import demo_command
 from aeroinspect.cli.enhance import enhance_command
@@ -40,6 +41,7 @@ def _root(
 
 app.command("enhance")(enhance_command)
 app.command("demo")(demo_command)
+app.command("calibrate")(calibrate_command)
 app.add_typer(features_app, name="features")
 app.add_typer(eval_app, name="eval")
 app.add_typer(datasets_app, name="datasets")

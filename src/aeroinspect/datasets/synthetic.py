@@ -72,3 +72,39 @@ def darkening_sequence(
     for target in np.linspace(start_mean, end_mean, frames):
         noise = rng.normal(0.0, noise_sigma, base.shape).astype(np.float32)
         yield np.clip(np.rint(base_f * (target * scale) + noise), 0, 255).astype(np.uint8)
+
+
+def checkerboard_view(
+    K: np.ndarray,
+    distortion: np.ndarray,
+    size: tuple[int, int],
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    inner: tuple[int, int] = (9, 6),
+    square: float = 0.03,
+    supersample: int = 2,
+) -> np.ndarray:
+    """A grey ``(H, W)`` image of a checkerboard with ``inner`` = (cols, rows) inner corners
+    and ``square`` m squares, seen by a camera with intrinsics ``K`` and OpenCV
+    ``distortion``, board pose (``rvec``, ``tvec``) in the camera frame. Rendered by casting
+    each (super-sampled) pixel's undistorted ray onto the board plane."""
+    w, h = size
+    s = supersample
+    u, v = np.meshgrid((np.arange(w * s) + 0.5) / s - 0.5, (np.arange(h * s) + 0.5) / s - 0.5)
+    pixels = np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64).reshape(-1, 1, 2)
+    rays = cv2.undistortPoints(pixels, K, distortion).reshape(-1, 2)
+    R, _ = cv2.Rodrigues(np.asarray(rvec, np.float64))
+    t = np.asarray(tvec, np.float64).reshape(3)
+    d = np.column_stack([rays, np.ones(len(rays))])  # ray directions in the camera frame
+    normal, origin = R[:, 2], t  # board plane z = 0 in board coordinates
+    depth = (normal @ origin) / (d @ normal)
+    points = d * depth[:, None] - origin
+    local = points @ R  # into board coordinates (R orthonormal)
+    cols, rows = inner
+    bx, by = local[:, 0] / square + 1.0, local[:, 1] / square + 1.0
+    inside = (depth > 0) & (bx >= 0) & (bx < cols + 1) & (by >= 0) & (by < rows + 1)
+    checker = (np.floor(bx).astype(np.int64) + np.floor(by).astype(np.int64)) % 2 == 0
+    value = np.where(inside, np.where(checker, 30.0, 225.0), 140.0)
+    image = value.reshape(h * s, w * s)
+    image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
