@@ -29,10 +29,13 @@ def info_command(
     fps: Annotated[float | None, typer.Option(help="Rate to assume without timestamps.")] = None,
     mono: Annotated[bool, typer.Option("--mono", help="Use only the left camera.")] = False,
     topic: Annotated[str | None, typer.Option(help="Bags: the image topic.")] = None,
+    intrinsics: Annotated[
+        str | None, typer.Option(help="fx,fy,cx,cy[,k1,k2,p1,p2[,k3]] instead of a camera file.")
+    ] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the description.")] = None,
 ) -> None:
     """Detect the format; print frames, rate, duration, resolution, camera, ground truth."""
-    info = open_dataset(path, fmt, camera, gt, fps, mono, topic).info()
+    info = open_dataset(path, fmt, camera, gt, fps, mono, topic, intrinsics).info()
     table = Table(title=f"{path}", show_header=False)
     table.add_column("what")
     table.add_column("value")

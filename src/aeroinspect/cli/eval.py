@@ -8,6 +8,7 @@ from rich.table import Table
 
 from aeroinspect.cli._common import console, staged_output, write_json
 from aeroinspect.errors import InputError
+from aeroinspect.evaluation.table import load_records, markdown
 from aeroinspect.evaluation.trajectory import RELATIONS, Alignment, ErrorStats, ape, rpe
 from aeroinspect.report.trajectory import error_figure
 from aeroinspect.trajectory import FORMATS, read_trajectory
@@ -71,6 +72,21 @@ def _check_relation(relation: str) -> None:
         raise InputError(f"unknown relation {relation!r}; choose one of {', '.join(RELATIONS)}")
 
 
+@app.command("table")
+def table_command(
+    results: Annotated[
+        list[Path],
+        typer.Argument(metavar="RESULT_JSON...", help="Records: sequence, method, rmse."),
+    ],
+    digits: Annotated[int, typer.Option(help="Decimals.")] = 3,
+) -> None:
+    """Markdown table of the median RMS ATE per sequence and method (thesis Tables 5.1–5.3).
+
+    '-' marks a cell where most runs failed; '*' one where some did.
+    """
+    typer.echo(markdown(load_records(results), digits))
+
+
 @app.command("ape")
 def ape_command(
     gt: Gt,
@@ -85,6 +101,8 @@ def ape_command(
     fps: Fps = 10.0,
     plot: Plot = None,
     json_path: Json = None,
+    sequence: Annotated[str | None, typer.Option(help="Sequence label (eval table).")] = None,
+    method: Annotated[str | None, typer.Option(help="Method label (eval table).")] = None,
 ) -> None:
     """Absolute pose error (evo_ape). Example: aeroinspect eval ape gt.txt est.txt -as"""
     _check_relation(relation)
@@ -101,12 +119,13 @@ def ape_command(
                 staging.path_for(plot),
                 f"APE {relation}: {est.name} vs {gt.name}, rmse {stats.rmse:.4f}",
             )
+    labels = {"sequence": sequence or gt.parent.name, "method": method or est.stem}
     _report(
         "APE",
         stats,
         "deg" if relation == "rot" else "m",
         json_path,
-        {"reference": str(gt), "estimate": str(est), "relation": relation},
+        {"reference": str(gt), "estimate": str(est), "relation": relation, **labels},
     )
 
 

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from aeroinspect.camera import CameraRig, rig_from_mapping
+from aeroinspect.camera import CameraRig, PinholeCamera, rig_from_mapping
 from aeroinspect.config import load_yaml
 from aeroinspect.datasets.base import Sequence
 from aeroinspect.datasets.euroc import EurocSequence
@@ -56,6 +56,7 @@ def open_dataset(
     fps: float | None = None,
     mono: bool = False,
     topic: str | None = None,
+    intrinsics: str | None = None,
 ) -> Sequence:
     """Open ``path`` as ``fmt`` (detected when None). ``camera`` is required for folders and
     videos, and for TUM unless the folder holds CAM.yaml or a single calib/*.yaml."""
@@ -72,16 +73,31 @@ def open_dataset(
         if camera is None:
             raise InputError(f"{path}: a video needs --camera CAM.yaml")
         return VideoSequence(path, load_rig(camera))
-    found = camera or _find_camera(path)
-    if found is None:
-        raise InputError(f"{path}: no camera file; give --camera CAM.yaml")
-    if fmt == "tum":
-        _, files = read_index(path / "rgb.txt")
-        size = read_image(files[0]).shape[1::-1]
-        seq: Sequence = TumSequence(path, load_rig(found, (int(size[0]), int(size[1]))), gt)
+    first = read_index(path / "rgb.txt")[1][0] if fmt == "tum" else folder_images(path)[0]
+    h, w = read_image(first).shape[:2]
+    found = None if intrinsics else camera or _find_camera(path)
+    if intrinsics:
+        rig = rig_from_intrinsics(intrinsics, (w, h))
+    elif found is not None:
+        rig = load_rig(found, (w, h))
     else:
-        size = read_image(folder_images(path)[0]).shape[1::-1]
-        seq = FolderSequence(path, load_rig(found, (int(size[0]), int(size[1]))), fps or 20.0)
-    if camera is None:
+        raise InputError(f"{path}: no camera file; give --camera CAM.yaml or --intrinsics")
+    if fmt == "tum":
+        seq: Sequence = TumSequence(path, rig, gt)
+    else:
+        seq = FolderSequence(path, rig, fps or 20.0)
+    if found is not None and camera is None:
         seq.notes = (*seq.notes, f"camera from {found}")
     return seq
+
+
+def rig_from_intrinsics(text: str, size: tuple[int, int]) -> CameraRig:
+    """``fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]`` from the command line."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(f"--intrinsics {text!r}: expected comma-separated numbers") from None
+    if len(values) not in (4, 8, 9):
+        raise InputError(f"--intrinsics {text!r}: give fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]")
+    dist = tuple(values[4:]) if len(values) > 4 else (0.0, 0.0, 0.0, 0.0)
+    return CameraRig(PinholeCamera(*values[:4], size, dist))
