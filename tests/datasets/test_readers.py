@@ -144,3 +144,17 @@ def test_bad_datasets(tmp_path: Path) -> None:
         open_dataset(tmp_path / "imgs")
     folder = open_dataset(tmp_path / "imgs", camera=tmp_path / "cam.yaml", fps=5)
     assert folder.info()["timestamps"] == "assumed from 5 Hz"
+
+
+def test_video_sequence(tmp_path: Path) -> None:
+    from aeroinspect.datasets.media import VideoSink
+
+    with VideoSink(tmp_path / "v.avi", 10.0, 64, 48) as sink:
+        for i in range(6):
+            sink.write(inspection_scene(48, 64, seed=i))
+    (tmp_path / "cam.yaml").write_text("fx: 50\nfy: 50\ncx: 32\ncy: 24\n")
+    seq = open_dataset(tmp_path / "v.avi", camera=tmp_path / "cam.yaml")
+    assert len(seq) == 6 and seq.info()["rate_hz"] == pytest.approx(10.0)
+    assert [f.index for f in seq] == list(range(6)) and seq.frame(4).image.shape == (48, 64, 3)
+    with pytest.raises(InputError, match="needs --camera"):
+        open_dataset(tmp_path / "v.avi")

@@ -8,7 +8,7 @@ from aeroinspect.datasets.base import Sequence
 from aeroinspect.datasets.euroc import EurocSequence
 from aeroinspect.datasets.folder import FolderSequence, VideoSequence
 from aeroinspect.datasets.kitti import KittiSequence
-from aeroinspect.datasets.media import folder_images, is_video_path, read_image
+from aeroinspect.datasets.media import folder_images, is_video_path, open_video, read_image
 from aeroinspect.datasets.rosbag import BagSequence, is_bag
 from aeroinspect.datasets.tum import TumSequence, read_index
 from aeroinspect.errors import InputError
@@ -70,9 +70,13 @@ def open_dataset(
     if fmt == "bag":
         return BagSequence(path, topic, load_rig(camera) if camera else None)
     if fmt == "video":
-        if camera is None:
-            raise InputError(f"{path}: a video needs --camera CAM.yaml")
-        return VideoSequence(path, load_rig(camera))
+        capture, video = open_video(path)
+        capture.release()
+        if camera is None and intrinsics is None:
+            raise InputError(f"{path}: a video needs --camera CAM.yaml or --intrinsics")
+        size = (video.width, video.height)
+        rig = rig_from_intrinsics(intrinsics, size) if intrinsics else load_rig(camera, size)
+        return VideoSequence(path, rig)
     first = read_index(path / "rgb.txt")[1][0] if fmt == "tum" else folder_images(path)[0]
     h, w = read_image(first).shape[:2]
     found = None if intrinsics else camera or _find_camera(path)

@@ -7,6 +7,7 @@ it (ns when it has 16 or more digits, else seconds); otherwise frames are spaced
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from aeroinspect.camera import CameraRig
@@ -50,7 +51,8 @@ class VideoSequence(Sequence):
 
     def __init__(self, path: Path, rig: CameraRig) -> None:
         capture, info = open_video(path)
-        count = int(capture.get(7)) if capture.get(7) > 0 else sum(1 for _ in iter_video(path))
+        reported = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        count = reported if reported > 0 else sum(1 for _ in iter_video(path))
         capture.release()
         if count <= 0:
             raise InputError(f"{path}: no frames")
