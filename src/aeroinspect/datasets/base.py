@@ -1,6 +1,6 @@
 """The shared types of every reader: :class:`Frame` and :class:`Sequence`."""
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,6 +9,32 @@ import numpy as np
 from aeroinspect.camera import CameraRig
 from aeroinspect.errors import InputError
 from aeroinspect.trajectory import Trajectory
+
+
+def read_image_list(
+    path: Path, images: Path, delimiter: str | None, stamp: Callable[[str], float]
+) -> tuple[list[float], list[Path]]:
+    """``timestamp, filename`` lines (``#`` comments; e.g. TUM's ``rgb.txt``, EuRoC's
+    ``data.csv``) with every image checked to exist under ``images``."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    stamps, files = [], []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        parts = [p.strip() for p in text.split(delimiter)]
+        if len(parts) != 2:
+            raise InputError(f"{path}:{number}: {len(parts)} columns, expected 2 (timestamp file)")
+        try:
+            stamps.append(stamp(parts[0]))
+        except ValueError:
+            raise InputError(f"{path}:{number}: not a timestamp: {parts[0]!r}") from None
+        image = images / parts[1]
+        if not image.is_file():
+            raise InputError(f"{path}:{number}: image {parts[1]} not found")
+        files.append(image)
+    return stamps, files
 
 
 @dataclass(frozen=True)

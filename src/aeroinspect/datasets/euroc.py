@@ -8,7 +8,7 @@ import numpy as np
 
 from aeroinspect.camera import CameraRig, PinholeCamera, StereoRectifier
 from aeroinspect.config import load_yaml
-from aeroinspect.datasets.base import Frame, Sequence
+from aeroinspect.datasets.base import Frame, Sequence, read_image_list
 from aeroinspect.datasets.media import read_image, write_image
 from aeroinspect.errors import InputError
 from aeroinspect.trajectory import Trajectory, read_trajectory
@@ -72,25 +72,7 @@ class EurocStereo:
 
 def read_cam_csv(cam: Path) -> tuple[np.ndarray, list[Path]]:
     """``data.csv`` of an EuRoC camera: ns timestamps and image files (checked to exist)."""
-    path = cam / "data.csv"
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    stamps, files = [], []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
-        text = line.strip()
-        if not text or text.startswith("#"):
-            continue
-        parts = [p.strip() for p in text.split(",")]
-        if len(parts) != 2:
-            raise InputError(f"{path}:{number}: {len(parts)} columns, expected 2")
-        try:
-            stamps.append(int(parts[0]))
-        except ValueError:
-            raise InputError(f"{path}:{number}: not a timestamp: {parts[0]!r}") from None
-        image = cam / "data" / parts[1]
-        if not image.is_file():
-            raise InputError(f"{path}:{number}: image {parts[1]} not found")
-        files.append(image)
+    stamps, files = read_image_list(cam / "data.csv", cam / "data", ",", int)
     return np.array(stamps, dtype=np.int64), files
 
 

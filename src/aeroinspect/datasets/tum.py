@@ -5,32 +5,14 @@ from pathlib import Path
 import numpy as np
 
 from aeroinspect.camera import CameraRig
-from aeroinspect.datasets.base import Frame, Sequence
+from aeroinspect.datasets.base import Frame, Sequence, read_image_list
 from aeroinspect.datasets.media import read_image
-from aeroinspect.errors import InputError
 from aeroinspect.trajectory import Trajectory, read_tum
 
 
 def read_index(path: Path) -> tuple[np.ndarray, list[Path]]:
     """``timestamp filename`` lines (``#`` comments) of a TUM ``rgb.txt``."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    stamps, files = [], []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
-        text = line.strip()
-        if not text or text.startswith("#"):
-            continue
-        parts = text.split()
-        if len(parts) != 2:
-            raise InputError(f"{path}:{number}: {len(parts)} columns, expected 2 (timestamp file)")
-        try:
-            stamps.append(float(parts[0]))
-        except ValueError:
-            raise InputError(f"{path}:{number}: not a timestamp: {parts[0]!r}") from None
-        image = path.parent / parts[1]
-        if not image.is_file():
-            raise InputError(f"{path}:{number}: image {parts[1]} not found")
-        files.append(image)
+    stamps, files = read_image_list(path, path.parent, None, float)
     return np.array(stamps), files
 
 
