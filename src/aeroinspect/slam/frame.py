@@ -1,0 +1,64 @@
+"""A stereo frame for tracking: left features with stereo depth where the pair matched."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aeroinspect.features import Features, FrontEndRunner, stereo_match
+
+
+@dataclass(frozen=True)
+class StereoCamera:
+    """Rectified pinhole pair: left intrinsics and baseline (metres)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    baseline: float
+    width: int
+    height: int
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+
+@dataclass(frozen=True)
+class StereoFrame:
+    """``points_c (N, 3)``: camera-frame positions of keypoints with a stereo match within
+    ``max_depth`` (NaN rows otherwise)."""
+
+    index: int
+    timestamp: float
+    features: Features
+    points_c: np.ndarray
+
+    @property
+    def has_depth(self) -> np.ndarray:
+        return np.isfinite(self.points_c[:, 2])
+
+
+def make_stereo_frame(
+    runner: FrontEndRunner,
+    camera: StereoCamera,
+    left: np.ndarray,
+    right: np.ndarray,
+    index: int,
+    timestamp: float,
+    max_depth_baselines: float = 40.0,
+) -> StereoFrame:
+    """Extract both images with the front end and triangulate the stereo matches."""
+    (el, fl), (er, fr) = runner(left), runner(right)
+    matches = stereo_match(
+        fl, fr, el, er, runner.extractor, max_disparity=camera.fx * camera.baseline / 0.1
+    )
+    points = np.full((len(fl), 3), np.nan)
+    z = camera.fx * camera.baseline / matches.disparity
+    near = z < max_depth_baselines * camera.baseline
+    idx, z = matches.left[near], z[near]
+    uv = fl.xy[idx]
+    points[idx, 0] = (uv[:, 0] - camera.cx) * z / camera.fx
+    points[idx, 1] = (uv[:, 1] - camera.cy) * z / camera.fy
+    points[idx, 2] = z
+    return StereoFrame(index, timestamp, fl, points)

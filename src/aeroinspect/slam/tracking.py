@@ -1,0 +1,192 @@
+"""Stereo tracking: motion model → projection search → robust pose; keyframes and points.
+
+Per frame (ORB-SLAM's Tracking, stereo case):
+
+1. Predict the pose with a constant-velocity model and project the local map (points of
+   the last ``local_window`` keyframes) into the frame.
+2. Match each projected point to the keypoint of least Hamming distance within
+   ``search_radius``·scale px (≤ ``max_hamming``, unique per keypoint); widen the radius
+   once, then fall back to descriptor matching against the reference keyframe with
+   PnP-RANSAC when the prediction finds too few.
+3. Pose-only optimisation: Levenberg–Marquardt with χ²-gated inliers (4 rounds).
+4. Lost when fewer than ``min_inliers`` remain — reported, never hidden.
+5. A keyframe when the inliers fall under ``keyframe_ratio`` of the reference keyframe's,
+   or every ``max_keyframe_gap`` frames; it adds the unmatched stereo points to the map.
+"""
+
+from dataclasses import dataclass
+from enum import Enum
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from aeroinspect.features import hamming_matches
+from aeroinspect.slam.frame import StereoCamera, StereoFrame
+from aeroinspect.slam.geometry import from_rvec, invert, project, refine_pose
+from aeroinspect.slam.map import KeyFrame, Map
+
+
+class State(Enum):
+    INITIALISING = "initialising"
+    TRACKING = "tracking"
+    LOST = "lost"
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracking settings. ``max_depth_baselines``: stereo points farther than this many
+    baselines are not used (ORB-SLAM's 40 leaves too few points for a 5 cm baseline in a
+    room a few metres wide; at 80 the depth of a 0.2 px-accurate match is still within
+    ~5 % at the limit)."""
+
+    min_init_points: int = 100
+    min_inliers: int = 15
+    search_radius: float = 7.0
+    max_hamming: int = 100
+    local_window: int = 5
+    max_depth_baselines: float = 80.0
+    keyframe_ratio: float = 0.75
+    max_keyframe_gap: int = 20
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    state: State
+    T_wc: np.ndarray | None
+    matches: int
+    inliers: int
+    keyframe: bool
+
+
+def _popcount_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.unpackbits(a ^ b, axis=1).sum(axis=1)
+
+
+class StereoTracker:
+    def __init__(self, camera: StereoCamera, config: TrackerConfig = TrackerConfig()) -> None:
+        self.camera, self.config = camera, config
+        self.K = camera.K
+        self.map = Map()
+        self.state = State.INITIALISING
+        self._T_cw: np.ndarray | None = None
+        self._velocity = np.eye(4)
+        self._ref_inliers = 0
+
+    def track(self, frame: StereoFrame) -> TrackResult:
+        if self.state is State.LOST:
+            return TrackResult(State.LOST, None, 0, 0, False)
+        if self.state is State.INITIALISING:
+            return self._initialise(frame)
+        predicted = self._velocity @ self._T_cw
+        ids, kp = self._search(frame, predicted, self.config.search_radius)
+        if len(ids) < 2 * self.config.min_inliers:
+            ids, kp = self._search(frame, predicted, 2 * self.config.search_radius)
+        T_cw, inlier = self._pose(frame, predicted, ids, kp)
+        if inlier.sum() < self.config.min_inliers:
+            ids, kp, T_cw, inlier = self._relocalise_on_reference(frame)
+        n_in = int(inlier.sum())
+        if n_in < self.config.min_inliers:
+            self.state = State.LOST
+            return TrackResult(State.LOST, None, len(ids), n_in, False)
+        self.map.found[ids[inlier]] += 1
+        self._velocity = T_cw @ invert(self._T_cw)
+        self._T_cw = T_cw
+        keyframe = (
+            n_in < self.config.keyframe_ratio * self._ref_inliers
+            or frame.index - self.map.keyframes[-1].frame >= self.config.max_keyframe_gap
+        )
+        if keyframe:
+            self._insert_keyframe(frame, ids[inlier], kp[inlier])
+        return TrackResult(State.TRACKING, invert(T_cw), len(ids), n_in, keyframe)
+
+    def _initialise(self, frame: StereoFrame) -> TrackResult:
+        if frame.has_depth.sum() < self.config.min_init_points:
+            return TrackResult(State.INITIALISING, None, 0, 0, False)
+        self._T_cw = np.eye(4)
+        self._insert_keyframe(frame, np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self.state = State.TRACKING
+        n = int(frame.has_depth.sum())
+        return TrackResult(State.TRACKING, np.eye(4), n, n, True)
+
+    def _insert_keyframe(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> None:
+        point_ids = np.full(len(frame.features), -1, np.int64)
+        point_ids[kp] = ids
+        new = frame.has_depth & (point_ids < 0)
+        T_wc = invert(self._T_cw)
+        world = frame.points_c[new] @ T_wc[:3, :3].T + T_wc[:3, 3]
+        kf_id = len(self.map.keyframes)
+        point_ids[new] = self.map.add_points(world, frame.features.descriptors[new], kf_id)
+        self.map.keyframes.append(KeyFrame(kf_id, frame.index, frame.timestamp, T_wc, point_ids))
+        self._ref_inliers = int((point_ids >= 0).sum())
+
+    def _search(self, frame: StereoFrame, T_cw: np.ndarray, radius: float):
+        """Map point ids and the keypoint index each matched, by projection."""
+        ids = self.map.local_points(self.config.local_window)
+        uv, z = project(T_cw, self.map.positions[ids], self.K)
+        cam = self.camera
+        ok = (
+            (z > 0)
+            & (uv[:, 0] >= 0)
+            & (uv[:, 0] < cam.width)
+            & (uv[:, 1] >= 0)
+            & (uv[:, 1] < cam.height)
+        )
+        ids, uv = ids[ok], uv[ok]
+        self.map.visible[ids] += 1
+        feats = frame.features
+        if len(ids) == 0 or len(feats) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        tree = cKDTree(feats.xy)
+        neighbours = tree.query_ball_point(uv, r=radius * float(feats.scale.max()))
+        pi = np.repeat(np.arange(len(ids)), [len(n) for n in neighbours])
+        ki = np.fromiter((k for n in neighbours for k in n), np.int64, len(pi))
+        if len(pi) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        near = np.linalg.norm(feats.xy[ki] - uv[pi], axis=1) <= radius * feats.scale[ki]
+        pi, ki = pi[near], ki[near]
+        dist = _popcount_rows(self.map.descriptors[ids[pi]], feats.descriptors[ki])
+        good = dist <= self.config.max_hamming
+        pi, ki, dist = pi[good], ki[good], dist[good]
+        order = np.lexsort((dist, pi))  # best candidate per point first
+        first = np.ones(len(order), bool)
+        first[1:] = pi[order][1:] != pi[order][:-1]
+        pi, ki, dist = pi[order][first], ki[order][first], dist[order][first]
+        order = np.lexsort((dist, ki))  # then one point per keypoint
+        first = np.ones(len(order), bool)
+        first[1:] = ki[order][1:] != ki[order][:-1]
+        return ids[pi[order][first]], ki[order][first]
+
+    def _pose(self, frame: StereoFrame, T_cw: np.ndarray, ids: np.ndarray, kp: np.ndarray):
+        if len(ids) < self.config.min_inliers:
+            return T_cw, np.zeros(len(ids), bool)
+        sigma = frame.features.scale[kp].astype(np.float64)
+        return refine_pose(T_cw, self.map.positions[ids], frame.features.xy[kp], sigma, self.K)
+
+    def _relocalise_on_reference(self, frame: StereoFrame):
+        ref = self.map.keyframes[-1]
+        have = np.flatnonzero(ref.point_ids >= 0)
+        ids_ref = ref.point_ids[have]
+        pairs, _ = hamming_matches(
+            self.map.descriptors[ids_ref],
+            frame.features.descriptors,
+            ratio=0.8,
+            max_distance=self.config.max_hamming,
+        )
+        empty = (np.zeros(0, np.int64),) * 2
+        if len(pairs) < self.config.min_inliers:
+            return *empty, self._T_cw, np.zeros(0, bool)
+        ids, kp = ids_ref[pairs[:, 0]], pairs[:, 1]
+        ok, rvec, tvec, _ = cv2.solvePnPRansac(
+            self.map.positions[ids],
+            frame.features.xy[kp].astype(np.float64),
+            self.K,
+            None,
+            reprojectionError=3.0,
+            iterationsCount=200,
+            flags=cv2.SOLVEPNP_EPNP,
+        )
+        if not ok:
+            return ids, kp, self._T_cw, np.zeros(len(ids), bool)
+        T_cw, inlier = self._pose(frame, from_rvec(rvec, tvec), ids, kp)
+        return ids, kp, T_cw, inlier

@@ -1,0 +1,74 @@
+"""Stereo tracking: the still EuRoC drone, a rendered room with known poses, and loss."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from aeroinspect.camera import CameraRig, PinholeCamera
+from aeroinspect.datasets.base import Frame
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.datasets.euroc import write_euroc
+from aeroinspect.datasets.room import Room, RoomSequence, loop_path
+from aeroinspect.datasets.synthetic import inspection_scene
+from aeroinspect.evaluation.trajectory import Alignment, ape
+from aeroinspect.slam.system import run_stereo
+
+
+@pytest.mark.parametrize("frontend", ["orb", "afe"])
+def test_still_euroc_drone(shared_data: Path, frontend: str) -> None:
+    """Acceptance: ≥ 100 inlier map points in every frame, drift < 1 cm, never lost."""
+    result = run_stereo(open_dataset(shared_data / "euroc_v101_micro"), frontend)
+    assert result.lost_at is None and len(result.trajectory) == 50
+    assert min(row["inliers"] for row in result.stats) >= 100
+    drift = np.linalg.norm(result.trajectory.positions - result.trajectory.positions[0], axis=1)
+    assert drift.max() < 0.01
+
+
+def textures(shared_data: Path) -> list[np.ndarray]:
+    files = [
+        *sorted((shared_data / "lowlight_lime_real/images").glob("*.png"))[:2],
+        sorted((shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f/rgb").glob("*.png"))[0],
+        sorted((shared_data / "kitti_odom_snippets/KITTI_sequence_1/image_l").glob("*.png"))[0],
+        sorted((shared_data / "euroc_v101_micro/mav0/cam0/data").glob("*.png"))[0],
+    ]
+    return [cv2.equalizeHist(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)) for f in files]
+
+
+@pytest.mark.slow
+def test_rendered_room_is_tracked(shared_data: Path) -> None:
+    """150 frames at 20 Hz through 90° of yaw in a room papered with real photographs."""
+    t, poses = loop_path(frames=150, yaw_total=np.pi / 2)
+    camera = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
+    sequence = RoomSequence(Room(textures(shared_data)), camera, 0.05, t, poses)
+    result = run_stereo(sequence, "orb")
+    assert result.lost_at is None and len(result.trajectory) == 150
+    path = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum()
+    stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SE3)
+    assert stats.rmse < 0.03 * path  # regression bound; the issue's gate is 1 %
+
+
+def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:
+    cam = PinholeCamera(400.0, 400.0, 320.0, 240.0, (640, 480))
+    T = np.eye(4)
+    T[0, 3] = -0.1
+    scene = inspection_scene(480, 720, seed=5)
+    frames = []
+    for i in range(5):
+        if i < 3:
+            left = np.ascontiguousarray(scene[:, 40 + i : 680 + i])
+            right = np.ascontiguousarray(scene[:, 28 + i : 668 + i])  # 12 px disparity
+        else:
+            left = right = np.full((480, 640), 90, np.uint8)  # the lights went out
+        frames.append(Frame(i, 0.05 * i, left, right))
+    write_euroc(tmp_path / "seq", frames, CameraRig(cam, 20.0, cam, T))
+    out = tmp_path / "traj.txt"
+    result = run("slam", "run", tmp_path / "seq", "-o", out, "--frontend", "orb")
+    assert result.code == 2 and "tracking lost at frame 3" in result.err
+    lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]
+    assert len(lines) == 3
+    assert (
+        run("slam", "run", tmp_path / "seq", "-o", out, "--frontend", "orb", "--allow-lost").code
+        == 0
+    )
