@@ -36,17 +36,40 @@ def textures(shared_data: Path) -> list[np.ndarray]:
     return [cv2.equalizeHist(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)) for f in files]
 
 
-@pytest.mark.slow
-def test_rendered_room_is_tracked(shared_data: Path) -> None:
-    """150 frames at 20 Hz through 90° of yaw in a room papered with real photographs."""
-    t, poses = loop_path(frames=150, yaw_total=np.pi / 2)
+@pytest.fixture(scope="module")
+def room_path() -> tuple[np.ndarray, np.ndarray, float]:
+    """300 frames at 20 Hz, 180° of yaw, 5.3 m."""
+    t, poses = loop_path(frames=300, rate=20.0, yaw_total=np.pi)
+    length = float(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum())
+    assert length >= 5.0
+    return t, poses, length
+
+
+def room(shared_data: Path, room_path, gain: float = 1.0, noise: float = 0.0) -> RoomSequence:
+    t, poses, _ = room_path
     camera = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
-    sequence = RoomSequence(Room(textures(shared_data)), camera, 0.05, t, poses)
+    return RoomSequence(Room(textures(shared_data)), camera, 0.05, t, poses, gain, noise)
+
+
+@pytest.mark.slow
+def test_rendered_room_ate_under_one_percent(shared_data: Path, room_path) -> None:
+    """Acceptance: stereo RMS ATE under 1 % of the path in a room papered with photographs."""
+    sequence = room(shared_data, room_path)
     result = run_stereo(sequence, "orb")
-    assert result.lost_at is None and len(result.trajectory) == 150
-    path = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum()
+    assert result.lost_at is None and len(result.trajectory) == 300
     stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SE3)
-    assert stats.rmse < 0.03 * path  # regression bound; the issue's gate is 1 %
+    assert stats.rmse < 0.01 * room_path[2]
+
+
+@pytest.mark.slow
+def test_dark_room_orb_fails_afe_tracks(shared_data: Path, room_path) -> None:
+    """Acceptance: at intensity × 0.05 + noise σ = 2, ``orb`` loses track or never starts,
+    ``afe`` tracks ≥ 95 % of the frames."""
+    sequence = room(shared_data, room_path, gain=0.05, noise=2.0)
+    plain = run_stereo(sequence, "orb")
+    assert plain.lost_at is not None or len(plain.trajectory) == 0
+    ours = run_stereo(sequence, "afe")
+    assert len(ours.trajectory) >= 0.95 * len(sequence)
 
 
 def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:

@@ -75,7 +75,7 @@ def loop_path(
     frames: int = 300,
     rate: float = 20.0,
     centre=(4.0, 3.0, 1.5),
-    radii=(1.6, 1.0),
+    radii=(2.0, 1.3),
     yaw_total: float = np.pi,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Timestamps and camera-to-world poses along part of an ellipse, the camera looking

@@ -7,14 +7,18 @@ import numpy as np
 
 @dataclass
 class KeyFrame:
-    """A frame kept for the map: pose (camera to world) and which map point each of its
-    keypoints observes (−1: none)."""
+    """A frame kept for the map: pose (camera to world), its keypoints (``xy``, ``scale``,
+    right-image column ``u_right``, NaN without stereo) and which map point each keypoint
+    observes (−1: none)."""
 
     id: int
     frame: int
     timestamp: float
     T_wc: np.ndarray
     point_ids: np.ndarray
+    xy: np.ndarray
+    scale: np.ndarray
+    u_right: np.ndarray
 
 
 @dataclass

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from aeroinspect.features import hamming_matches
+from aeroinspect.slam.ba import local_bundle_adjustment
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import from_rvec, invert, project, refine_pose
 from aeroinspect.slam.map import KeyFrame, Map
@@ -46,6 +47,8 @@ class TrackerConfig:
     max_hamming: int = 100
     local_window: int = 5
     max_depth_baselines: float = 80.0
+    local_ba: bool = True
+    ba_iterations: int = 10
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
 
@@ -117,8 +120,27 @@ class StereoTracker:
         world = frame.points_c[new] @ T_wc[:3, :3].T + T_wc[:3, 3]
         kf_id = len(self.map.keyframes)
         point_ids[new] = self.map.add_points(world, frame.features.descriptors[new], kf_id)
-        self.map.keyframes.append(KeyFrame(kf_id, frame.index, frame.timestamp, T_wc, point_ids))
+        feats = frame.features
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u_right = feats.xy[:, 0] - self.camera.fx * self.camera.baseline / frame.points_c[:, 2]
+        self.map.keyframes.append(
+            KeyFrame(
+                kf_id,
+                frame.index,
+                frame.timestamp,
+                T_wc,
+                point_ids,
+                feats.xy.astype(np.float64),
+                feats.scale.astype(np.float64),
+                u_right,
+            )
+        )
         self._ref_inliers = int((point_ids >= 0).sum())
+        if self.config.local_ba and len(self.map.keyframes) > 1:
+            local_bundle_adjustment(
+                self.map, self.camera, self.config.local_window, self.config.ba_iterations
+            )
+            self._T_cw = invert(self.map.keyframes[-1].T_wc)
 
     def _search(self, frame: StereoFrame, T_cw: np.ndarray, radius: float):
         """Map point ids and the keypoint index each matched, by projection."""
