@@ -28,6 +28,9 @@ test: $(STAMP)
 bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/enhance.py --check
 	MPLBACKEND=Agg $(PY) benchmarks/enhance_repeatability.py
+	MPLBACKEND=Agg $(PY) benchmarks/features.py
+	MPLBACKEND=Agg $(PY) benchmarks/features_dark.py
+	MPLBACKEND=Agg $(PY) benchmarks/slam.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
