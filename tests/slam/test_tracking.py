@@ -13,7 +13,7 @@ from aeroinspect.datasets.euroc import write_euroc
 from aeroinspect.datasets.room import Room, RoomSequence, loop_path
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.evaluation.trajectory import Alignment, ape
-from aeroinspect.slam.system import run_stereo
+from aeroinspect.slam.system import run_mono, run_stereo
 
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
@@ -95,3 +95,53 @@ def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:
         run("slam", "run", tmp_path / "seq", "-o", out, "--frontend", "orb", "--allow-lost").code
         == 0
     )
+
+
+@pytest.mark.parametrize("frontend", ["orb", "afe"])
+def test_monocular_kitti(shared_data: Path, frontend: str) -> None:
+    """Acceptance: all 51 frames tracked; Sim(3) RMS ATE under 1 % of the 60 m path."""
+    sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
+    result = run_mono(sequence, frontend)
+    assert result.lost_at is None and len(result.trajectory) == 51
+    path = np.linalg.norm(np.diff(sequence.groundtruth.positions, axis=0), axis=1).sum()
+    stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SIM3)
+    assert path > 55 and stats.rmse < 0.01 * path
+
+
+@pytest.mark.parametrize("frontend", ["orb", "afe"])
+def test_monocular_tum(shared_data: Path, frontend: str) -> None:
+    """Acceptance: ≥ 18 of 20 frames tracked (keypoints undistorted), Sim(3) ATE ≤ 3 cm."""
+    sequence = open_dataset(shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f")
+    result = run_mono(sequence, frontend)
+    assert len(result.trajectory) >= 18
+    stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SIM3, max_diff=0.02)
+    assert stats.rmse <= 0.03
+
+
+def test_slam_run_mono_cli(run, shared_data: Path, tmp_path: Path) -> None:
+    import json
+
+    result = run(
+        "slam",
+        "run",
+        shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f",
+        "-o",
+        tmp_path / "t.txt",
+        "--json",
+        tmp_path / "s.json",
+        "--frontend",
+        "orb",
+    )
+    assert result.code == 0, result.err
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["mode"] == "mono" and summary["ate_alignment"] == "sim3"
+    assert summary["tracked"] >= 18 and summary["ate_rmse"] <= 0.03
+    stereo = run(
+        "slam",
+        "run",
+        shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f",
+        "-o",
+        tmp_path / "t2.txt",
+        "--stereo",
+    )
+    assert stereo.code == 2 and "no right camera" in stereo.err

@@ -11,7 +11,7 @@ from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.errors import InputError
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS
-from aeroinspect.slam.system import run_stereo
+from aeroinspect.slam.system import run_mono, run_stereo
 from aeroinspect.trajectory import write_tum
 
 app = typer.Typer(help="Visual odometry (stereo so far).", no_args_is_help=True)
@@ -26,13 +26,23 @@ def run_command(
     gt: Annotated[Path | None, typer.Option("--gt", help="Ground truth elsewhere.")] = None,
     camera: Annotated[Path | None, typer.Option(help="Camera file, where needed.")] = None,
     allow_lost: Annotated[bool, typer.Option(help="Exit 0 even when tracking is lost.")] = False,
+    mono: Annotated[
+        bool | None,
+        typer.Option(
+            "--mono/--stereo", help="Monocular or stereo (default: stereo when the data has it)."
+        ),
+    ] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
-    """Track a stereo dataset; write the trajectory up to where tracking stopped.
+    """Track a dataset (stereo, or monocular up to scale); write the trajectory up to where
+    tracking stopped.
 
     Example: aeroinspect slam run ../shared/data/euroc_v101_micro -o traj.txt --frontend afe
     """
     sequence = open_dataset(dataset, camera=camera, gt=gt)
+    monocular = (not sequence.rig.stereo) if mono is None else mono
+    if not monocular and not sequence.rig.stereo:
+        raise InputError(f"{dataset}: no right camera; use --mono")
     with progress_bar() as bar:
         task = bar.add_task(f"slam ({frontend})", total=len(sequence))
 
@@ -43,19 +53,22 @@ def run_command(
                 description=f"slam ({frontend}) {row['state']} {row['inliers']} inliers",
             )
 
-        result = run_stereo(sequence, frontend, progress=show)
+        result = (run_mono if monocular else run_stereo)(sequence, frontend, progress=show)
     summary: dict[str, object] = {
         "dataset": str(dataset),
         "frontend": frontend,
         "frames": len(sequence),
+        "mode": "mono" if monocular else "stereo",
         "processed": result.frames,
         "tracked": len(result.trajectory),
         "lost_at": result.lost_at,
         "keyframes": sum(r["keyframe"] for r in result.stats),
     }
     if sequence.groundtruth is not None and len(result.trajectory) >= 3:
-        err, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SE3, max_diff=0.02)
-        summary["ate_rmse_se3"] = err.rmse
+        alignment = Alignment.SIM3 if monocular else Alignment.SE3
+        err, *_ = ape(sequence.groundtruth, result.trajectory, alignment, max_diff=0.02)
+        summary["ate_rmse"] = err.rmse
+        summary["ate_alignment"] = alignment.value
         summary["ate_matched"] = err.matched
     with staged_output(output) as staging:
         write_tum(staging.path_for(output), result.trajectory)
@@ -67,8 +80,8 @@ def run_command(
     line = (
         f"tracked {summary['tracked']}/{summary['frames']} frames, {summary['keyframes']} keyframes"
     )
-    if "ate_rmse_se3" in summary:
-        line += f", ATE (SE3) {summary['ate_rmse_se3']:.4f} m"
+    if "ate_rmse" in summary:
+        line += f", ATE ({summary['ate_alignment']}) {summary['ate_rmse']:.4f} m"
     console.print(line + f"; wrote {output}")
     if json_path is not None:
         write_json(json_path, summary)

@@ -22,12 +22,13 @@ def _robust(sigma: float, dims: int, k: float) -> gtsam.noiseModel.Base:
 
 
 def local_bundle_adjustment(
-    world: Map, camera: StereoCamera, window: int, iterations: int = 10
+    world: Map, camera: StereoCamera, window: int, iterations: int = 10, fixed: int = 1
 ) -> float:
-    """Optimise the last ``window`` keyframes and their points in place; returns the final
-    graph error (for logging)."""
+    """Optimise the last ``window`` keyframes and their points in place, the oldest
+    ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too);
+    returns the final graph error (for logging)."""
     keyframes = world.keyframes[-window:]
-    if len(keyframes) < 2:
+    if len(keyframes) <= fixed:
         return 0.0
     K = gtsam.Cal3_S2(camera.fx, camera.fy, 0.0, camera.cx, camera.cy)
     Ks = gtsam.Cal3_S2Stereo(camera.fx, camera.fy, 0.0, camera.cx, camera.cy, camera.baseline)
@@ -35,13 +36,9 @@ def local_bundle_adjustment(
     X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
     for kf in keyframes:
         values.insert(X(kf.id), gtsam.Pose3(kf.T_wc))
-    graph.add(
-        gtsam.PriorFactorPose3(
-            X(keyframes[0].id),
-            gtsam.Pose3(keyframes[0].T_wc),
-            gtsam.noiseModel.Isotropic.Sigma(6, 1e-6),
-        )
-    )
+    for kf in keyframes[:fixed]:
+        prior = gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)
+        graph.add(gtsam.PriorFactorPose3(X(kf.id), gtsam.Pose3(kf.T_wc), prior))
     seen: set[int] = set()
     for kf in keyframes:
         observed = np.flatnonzero(kf.point_ids >= 0)
@@ -71,7 +68,7 @@ def local_bundle_adjustment(
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(iterations)
     result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
-    for kf in keyframes[1:]:
+    for kf in keyframes[fixed:]:
         kf.T_wc = result.atPose3(X(kf.id)).matrix()
     for pid in seen:
         world.positions[pid] = result.atPoint3(L(pid))

@@ -8,8 +8,8 @@ import numpy as np
 @dataclass
 class KeyFrame:
     """A frame kept for the map: pose (camera to world), its keypoints (``xy``, ``scale``,
-    right-image column ``u_right``, NaN without stereo) and which map point each keypoint
-    observes (−1: none)."""
+    right-image column ``u_right``, NaN without stereo, ``descriptors``) and which map point
+    each keypoint observes (−1: none)."""
 
     id: int
     frame: int
@@ -19,6 +19,7 @@ class KeyFrame:
     xy: np.ndarray
     scale: np.ndarray
     u_right: np.ndarray
+    descriptors: np.ndarray
 
 
 @dataclass

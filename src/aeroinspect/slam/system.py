@@ -11,6 +11,7 @@ from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
 from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig
 from aeroinspect.slam.frame import StereoCamera, make_stereo_frame
+from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
 from aeroinspect.trajectory import Trajectory
 
@@ -96,4 +97,69 @@ def run_stereo(
         traj = Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
     else:
         traj = Trajectory.from_matrices(np.array(stamps), np.array(poses))
+    return RunResult(traj, stats, lost_at, len(stats))
+
+
+def run_mono(
+    sequence: Sequence,
+    frontend: str = "orb",
+    config: TrackerConfig = TrackerConfig(),
+    orb: ORBConfig = ORBConfig(),
+    progress: Callable[[dict], None] | None = None,
+) -> RunResult:
+    """Track the left camera of a sequence monocularly (poses up to one global scale)."""
+    if frontend not in FRONTENDS:
+        raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
+    cam = sequence.rig.left
+    w, h = cam.size
+    camera = StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, w, h)
+    runner = FrontEndRunner(FRONTENDS[frontend], orb)
+    tracker = MonoTracker(camera, config)
+    posed: dict[int, tuple[float, np.ndarray]] = {}
+    stamps = {}
+    stats = []
+    lost_at = None
+    for frame in sequence:
+        if frame.image.shape[:2] != (h, w):
+            raise InputError(
+                f"{sequence.path}: frame {frame.index} is {frame.image.shape[1::-1]}"
+                f", the camera is {w}×{h}"
+            )
+        stamps[frame.index] = frame.timestamp
+        t1 = time.perf_counter()
+        mf = make_mono_frame(
+            runner, cam.K, cam.D, to_grey(frame.image), frame.index, frame.timestamp
+        )
+        t2 = time.perf_counter()
+        result = tracker.track(mf)
+        t3 = time.perf_counter()
+        for index, T_wc in getattr(result, "backfill", ()):
+            posed[index] = (stamps[index], T_wc)
+        row = {
+            "frame": frame.index,
+            "timestamp": frame.timestamp,
+            "state": result.state.value,
+            "features": len(mf.features),
+            "matches": result.matches,
+            "inliers": result.inliers,
+            "keyframe": result.keyframe,
+            "map_points": len(tracker.map),
+            "ms_features": 1e3 * (t2 - t1),
+            "ms_tracking": 1e3 * (t3 - t2),
+        }
+        stats.append(row)
+        if progress is not None:
+            progress(row)
+        if result.state is State.LOST:
+            lost_at = frame.index
+            break
+        if result.T_wc is not None:
+            posed[frame.index] = (frame.timestamp, result.T_wc)
+    order = sorted(posed)
+    if not order:
+        traj = Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
+    else:
+        traj = Trajectory.from_matrices(
+            np.array([posed[i][0] for i in order]), np.array([posed[i][1] for i in order])
+        )
     return RunResult(traj, stats, lost_at, len(stats))

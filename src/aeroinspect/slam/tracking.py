@@ -112,35 +112,43 @@ class StereoTracker:
         n = int(frame.has_depth.sum())
         return TrackResult(State.TRACKING, np.eye(4), n, n, True)
 
+    fixed_keyframes = 1  # stereo: the oldest keyframe of the window fixes the gauge
+
     def _insert_keyframe(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> None:
         point_ids = np.full(len(frame.features), -1, np.int64)
         point_ids[kp] = ids
-        new = frame.has_depth & (point_ids < 0)
-        T_wc = invert(self._T_cw)
-        world = frame.points_c[new] @ T_wc[:3, :3].T + T_wc[:3, 3]
-        kf_id = len(self.map.keyframes)
-        point_ids[new] = self.map.add_points(world, frame.features.descriptors[new], kf_id)
         feats = frame.features
         with np.errstate(divide="ignore", invalid="ignore"):
             u_right = feats.xy[:, 0] - self.camera.fx * self.camera.baseline / frame.points_c[:, 2]
-        self.map.keyframes.append(
-            KeyFrame(
-                kf_id,
-                frame.index,
-                frame.timestamp,
-                T_wc,
-                point_ids,
-                feats.xy.astype(np.float64),
-                feats.scale.astype(np.float64),
-                u_right,
-            )
+        kf = KeyFrame(
+            len(self.map.keyframes),
+            frame.index,
+            frame.timestamp,
+            invert(self._T_cw),
+            point_ids,
+            feats.xy.astype(np.float64),
+            feats.scale.astype(np.float64),
+            u_right,
+            feats.descriptors,
         )
-        self._ref_inliers = int((point_ids >= 0).sum())
-        if self.config.local_ba and len(self.map.keyframes) > 1:
+        self._new_points(frame, kf)
+        self.map.keyframes.append(kf)
+        self._ref_inliers = int((kf.point_ids >= 0).sum())
+        if self.config.local_ba and len(self.map.keyframes) > self.fixed_keyframes:
             local_bundle_adjustment(
-                self.map, self.camera, self.config.local_window, self.config.ba_iterations
+                self.map,
+                self.camera,
+                self.config.local_window,
+                self.config.ba_iterations,
+                self.fixed_keyframes,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
+
+    def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
+        """Stereo: every keypoint with depth that no map point claims becomes a point."""
+        new = frame.has_depth & (kf.point_ids < 0)
+        world = frame.points_c[new] @ kf.T_wc[:3, :3].T + kf.T_wc[:3, 3]
+        kf.point_ids[new] = self.map.add_points(world, frame.features.descriptors[new], kf.id)
 
     def _search(self, frame: StereoFrame, T_cw: np.ndarray, radius: float):
         """Map point ids and the keypoint index each matched, by projection."""

@@ -1,0 +1,188 @@
+"""Monocular tracking: two-view initialisation, then the stereo tracker's machinery with
+new points triangulated between consecutive keyframes (ORB-SLAM's CreateNewMapPoints).
+
+Poses are known up to one global scale (the initial median depth is 1). Frames seen while
+the initialiser waited for enough parallax are given poses afterwards by PnP against the
+new map (``TrackResult.backfill``).
+"""
+
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from aeroinspect.features import FrontEndRunner, hamming_matches, rotation_consistent
+from aeroinspect.slam.frame import StereoCamera, StereoFrame
+from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project, refine_pose
+from aeroinspect.slam.initializer import initialise
+from aeroinspect.slam.map import KeyFrame
+from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig, TrackResult
+
+
+def make_mono_frame(
+    runner: FrontEndRunner,
+    K: np.ndarray,
+    D: np.ndarray,
+    image: np.ndarray,
+    index: int,
+    timestamp: float,
+) -> StereoFrame:
+    """Features with undistorted keypoint positions; no depth."""
+    _, feats = runner(image)
+    if len(feats) and np.any(D):
+        xy = cv2.undistortPoints(feats.xy.reshape(-1, 1, 2).astype(np.float64), K, D, P=K)
+        feats = replace(feats, xy=xy.reshape(-1, 2).astype(np.float32))
+    return StereoFrame(index, timestamp, feats, np.full((len(feats), 3), np.nan))
+
+
+@dataclass(frozen=True)
+class MonoResult(TrackResult):
+    backfill: tuple[tuple[int, np.ndarray], ...] = ()
+
+
+def _matches(a: StereoFrame, b: StereoFrame, ratio: float = 0.9) -> np.ndarray:
+    pairs, _ = hamming_matches(a.features.descriptors, b.features.descriptors, ratio=ratio)
+    if len(pairs) == 0:
+        return pairs
+    return pairs[rotation_consistent(a.features.angle[pairs[:, 0]], b.features.angle[pairs[:, 1]])]
+
+
+class MonoTracker(StereoTracker):
+    """``min_parallax_deg`` of the initial pair: 2° (ORB-SLAM uses 1°; on TUM fr2/desk at
+    10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE)."""
+
+    fixed_keyframes = 2  # monocular: two held keyframes fix the gauge and the scale
+
+    def __init__(
+        self,
+        camera: StereoCamera,
+        config: TrackerConfig = TrackerConfig(),
+        min_matches: int = 100,
+        max_wait: int = 30,
+        min_parallax_deg: float = 2.0,
+    ) -> None:
+        super().__init__(camera, config)
+        self.min_matches, self.max_wait = min_matches, max_wait
+        self.min_parallax_deg = min_parallax_deg
+        self._reference: StereoFrame | None = None
+        self._waiting: list[StereoFrame] = []
+
+    def _initialise(self, frame: StereoFrame) -> TrackResult:
+        ref = self._reference
+        if ref is None or frame.index - ref.index > self.max_wait:
+            self._reference, self._waiting = frame, []
+            return MonoResult(State.INITIALISING, None, 0, 0, False)
+        pairs = _matches(ref, frame)
+        if len(pairs) < self.min_matches:
+            self._reference, self._waiting = frame, []
+            return MonoResult(State.INITIALISING, None, len(pairs), 0, False)
+        p1 = ref.features.xy[pairs[:, 0]].astype(np.float64)
+        p2 = frame.features.xy[pairs[:, 1]].astype(np.float64)
+        init = initialise(
+            p1,
+            p2,
+            self.K,
+            min_points=self.config.min_init_points // 2,
+            min_parallax_deg=self.min_parallax_deg,
+        )
+        if init is None:
+            self._waiting.append(frame)
+            return MonoResult(State.INITIALISING, None, len(pairs), 0, False)
+        kept = pairs[init.matches]
+        ids = self.map.add_points(init.points, frame.features.descriptors[kept[:, 1]], 0)
+        self._T_cw = np.eye(4)
+        self._insert_plain(ref, kept[:, 0], ids)
+        T21 = np.eye(4)
+        T21[:3, :3], T21[:3, 3] = init.R, init.t
+        self._T_cw = T21
+        self._insert_plain(frame, kept[:, 1], ids)
+        self._velocity = np.eye(4)
+        self._ref_inliers = len(ids)
+        self.state = State.TRACKING
+        backfill = [(ref.index, np.eye(4))]
+        for waiting in self._waiting:
+            pose = self._locate(waiting)
+            if pose is not None:
+                backfill.append((waiting.index, pose))
+        self._reference, self._waiting = None, []
+        return MonoResult(State.TRACKING, invert(T21), len(pairs), len(ids), True, tuple(backfill))
+
+    def _insert_plain(self, frame: StereoFrame, kp: np.ndarray, ids: np.ndarray) -> None:
+        point_ids = np.full(len(frame.features), -1, np.int64)
+        point_ids[kp] = ids
+        feats = frame.features
+        self.map.keyframes.append(
+            KeyFrame(
+                len(self.map.keyframes),
+                frame.index,
+                frame.timestamp,
+                invert(self._T_cw),
+                point_ids,
+                feats.xy.astype(np.float64),
+                feats.scale.astype(np.float64),
+                np.full(len(feats), np.nan),
+                feats.descriptors,
+            )
+        )
+
+    def _locate(self, frame: StereoFrame) -> np.ndarray | None:
+        """Pose of a frame by descriptor matching to all map points and PnP-RANSAC."""
+        pairs, _ = hamming_matches(
+            self.map.descriptors,
+            frame.features.descriptors,
+            ratio=0.8,
+            max_distance=self.config.max_hamming,
+        )
+        if len(pairs) < self.config.min_inliers:
+            return None
+        X, uv = self.map.positions[pairs[:, 0]], frame.features.xy[pairs[:, 1]].astype(np.float64)
+        ok, rvec, tvec, _ = cv2.solvePnPRansac(
+            X, uv, self.K, None, reprojectionError=3.0, iterationsCount=200, flags=cv2.SOLVEPNP_EPNP
+        )
+        if not ok:
+            return None
+        sigma = frame.features.scale[pairs[:, 1]].astype(np.float64)
+        T_cw, inlier = refine_pose(from_rvec(rvec, tvec), X, uv, sigma, self.K)
+        return invert(T_cw) if inlier.sum() >= self.config.min_inliers else None
+
+    def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
+        """Triangulate unclaimed keypoints matched with the previous keyframe."""
+        prev = self.map.keyframes[-1]
+        free_new = np.flatnonzero(kf.point_ids < 0)
+        free_old = np.flatnonzero(prev.point_ids < 0)
+        if len(free_new) < 8 or len(free_old) < 8:
+            return
+        pairs, _ = hamming_matches(
+            prev.descriptors[free_old],
+            kf.descriptors[free_new],
+            ratio=0.8,
+            max_distance=self.config.max_hamming,
+            mutual=True,
+        )
+        if len(pairs) == 0:
+            return
+        i_old, i_new = free_old[pairs[:, 0]], free_new[pairs[:, 1]]
+        T1, T2 = invert(prev.T_wc), invert(kf.T_wc)
+        X = cv2.triangulatePoints(
+            self.K @ T1[:3],
+            self.K @ T2[:3],
+            prev.xy[i_old].T.astype(np.float64),
+            kf.xy[i_new].T.astype(np.float64),
+        )
+        X = (X[:3] / X[3]).T
+        good = np.ones(len(X), bool)
+        for T, xy, scale in (
+            (T1, prev.xy[i_old], prev.scale[i_old]),
+            (T2, kf.xy[i_new], kf.scale[i_new]),
+        ):
+            uv, z = project(T, X, self.K)
+            good &= (z > 0) & (np.sum((uv - xy) ** 2, axis=1) / scale**2 < CHI2_2DOF)
+        c1, c2 = prev.T_wc[:3, 3], kf.T_wc[:3, 3]
+        r1, r2 = X - c1, X - c2
+        cos = np.sum(r1 * r2, axis=1) / (np.linalg.norm(r1, axis=1) * np.linalg.norm(r2, axis=1))
+        good &= cos < np.cos(np.radians(1.0))
+        if not good.any():
+            return
+        ids = self.map.add_points(X[good], frame.features.descriptors[i_new[good]], kf.id)
+        prev.point_ids[i_old[good]] = ids
+        kf.point_ids[i_new[good]] = ids
