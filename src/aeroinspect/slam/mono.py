@@ -11,7 +11,12 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from aeroinspect.features import FrontEndRunner, hamming_matches, rotation_consistent
+from aeroinspect.features import (
+    FrontEndRunner,
+    hamming_matches,
+    hamming_matrix,
+    rotation_consistent,
+)
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project, refine_pose
 from aeroinspect.slam.initializer import initialise
@@ -145,6 +150,34 @@ class MonoTracker(StereoTracker):
         T_cw, inlier = refine_pose(from_rvec(rvec, tvec), X, uv, sigma, self.K)
         return invert(T_cw) if inlier.sum() >= self.config.min_inliers else None
 
+    def _epipolar_pairs(
+        self, prev: KeyFrame, kf: KeyFrame, free_old: np.ndarray, free_new: np.ndarray
+    ) -> np.ndarray:
+        """Matches of unclaimed keypoints between two keyframes, searched along epipolar
+        lines: within 2·scale px of the line, Hamming ≤ 50, best under 0.7 × second best."""
+        T = invert(kf.T_wc) @ prev.T_wc  # previous camera frame into the new one
+        tx = np.array([[0, -T[2, 3], T[1, 3]], [T[2, 3], 0, -T[0, 3]], [-T[1, 3], T[0, 3], 0]])
+        Kinv = np.linalg.inv(self.K)
+        F = Kinv.T @ tx @ T[:3, :3] @ Kinv
+        h_old = np.column_stack([prev.xy[free_old], np.ones(len(free_old))])
+        h_new = np.column_stack([kf.xy[free_new], np.ones(len(free_new))])
+        lines = h_old @ F.T  # epipolar lines in the new keyframe, one per old keypoint
+        dist = np.abs(lines @ h_new.T) / np.linalg.norm(lines[:, :2], axis=1)[:, None]
+        ham = hamming_matrix(prev.descriptors[free_old], kf.descriptors[free_new]).astype(float)
+        ham[dist > 2.0 * kf.scale[free_new][None, :]] = np.inf
+        best = np.argmin(ham, axis=1)
+        rows = np.arange(len(free_old))
+        first = ham[rows, best].copy()
+        ham[rows, best] = np.inf
+        second = ham.min(axis=1)
+        ok = (first <= 50) & (first < 0.7 * second)
+        cand = np.flatnonzero(ok)
+        cand = cand[np.lexsort((first[cand], best[cand]))]  # one old keypoint per new one
+        unique = np.ones(len(cand), bool)
+        unique[1:] = best[cand][1:] != best[cand][:-1]
+        cand = cand[unique]
+        return np.stack([cand, best[cand]], axis=1)
+
     def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
         """Triangulate unclaimed keypoints matched with the previous keyframe."""
         prev = self.map.keyframes[-1]
@@ -152,13 +185,7 @@ class MonoTracker(StereoTracker):
         free_old = np.flatnonzero(prev.point_ids < 0)
         if len(free_new) < 8 or len(free_old) < 8:
             return
-        pairs, _ = hamming_matches(
-            prev.descriptors[free_old],
-            kf.descriptors[free_new],
-            ratio=0.8,
-            max_distance=self.config.max_hamming,
-            mutual=True,
-        )
+        pairs = self._epipolar_pairs(prev, kf, free_old, free_new)
         if len(pairs) == 0:
             return
         i_old, i_new = free_old[pairs[:, 0]], free_new[pairs[:, 1]]
