@@ -145,3 +145,26 @@ def test_slam_run_mono_cli(run, shared_data: Path, tmp_path: Path) -> None:
         "--stereo",
     )
     assert stereo.code == 2 and "no right camera" in stereo.err
+
+
+def test_ablation_table(run, shared_data: Path, tmp_path: Path) -> None:
+    import json
+
+    result = run(
+        "slam",
+        "ablation",
+        shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f",
+        "--frontends",
+        "orb,th",
+        "--runs",
+        "2",
+        "--json",
+        tmp_path / "a.json",
+    )
+    assert result.code == 0, result.err
+    assert result.out.splitlines()[0] == "| sequence | orb | th |"
+    records = json.loads((tmp_path / "a.json").read_text())["runs"]
+    assert len(records) == 4 and {r["method"] for r in records} == {"orb", "th"}
+    assert all(r["rmse"] is not None and r["rmse"] < 0.1 for r in records)
+    bad = run("slam", "ablation", shared_data / "euroc_v101_micro", "--frontends", "sift")
+    assert bad.code == 2 and "unknown front end" in bad.err

@@ -9,6 +9,7 @@ import typer
 from aeroinspect.cli._common import console, progress_bar, staged_output, write_json
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.errors import InputError
+from aeroinspect.evaluation.table import markdown
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS
 from aeroinspect.slam.system import run_mono, run_stereo
@@ -94,3 +95,67 @@ def run_command(
         if not allow_lost:
             raise InputError(message + " (pass --allow-lost to exit 0)")
         console.print(f"[yellow]{message}")
+
+
+@app.command("ablation")
+def ablation_command(
+    datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Datasets to run.")],
+    frontends: Annotated[str, typer.Option(help="Comma-separated front ends.")] = ",".join(
+        FRONTENDS
+    ),
+    runs: Annotated[int, typer.Option(help="Runs per dataset and front end (seed + i).")] = 3,
+    seed: Annotated[int, typer.Option(help="Seed of run 0.")] = 0,
+    mono: Annotated[
+        bool | None,
+        typer.Option(
+            "--mono/--stereo", help="Force a mode (default: stereo when the data has it)."
+        ),
+    ] = None,
+    json_path: Annotated[
+        Path | None, typer.Option("--json", help="Write every run's record.")
+    ] = None,
+) -> None:
+    """The thesis-style table: median RMS ATE per dataset and front end over N runs,
+    '-' where most runs lost track (SE3 alignment for stereo, Sim3 for monocular)."""
+    names = [f.strip() for f in frontends.split(",") if f.strip()]
+    unknown = [n for n in names if n not in FRONTENDS]
+    if unknown:
+        raise InputError(
+            f"unknown front end(s) {', '.join(unknown)}; choose from {', '.join(FRONTENDS)}"
+        )
+    if runs < 1:
+        raise InputError("--runs must be at least 1")
+    sequences = [open_dataset(d) for d in datasets]  # check every dataset before running any
+    records = []
+    with progress_bar() as bar:
+        task = bar.add_task("ablation", total=len(sequences) * len(names) * runs)
+        for path, sequence in zip(datasets, sequences, strict=True):
+            monocular = (not sequence.rig.stereo) if mono is None else mono
+            if sequence.groundtruth is None:
+                raise InputError(f"{path}: no ground truth; the table needs it")
+            run = run_mono if monocular else run_stereo
+            alignment = Alignment.SIM3 if monocular else Alignment.SE3
+            for name in names:
+                for i in range(runs):
+                    result = run(sequence, name, seed=seed + i)
+                    rmse = None
+                    if result.lost_at is None and len(result.trajectory) >= 3:
+                        err, *_ = ape(
+                            sequence.groundtruth, result.trajectory, alignment, max_diff=0.02
+                        )
+                        rmse = err.rmse
+                    records.append(
+                        {
+                            "sequence": path.name,
+                            "method": name,
+                            "run": i,
+                            "rmse": rmse,
+                            "tracked": len(result.trajectory),
+                            "frames": len(sequence),
+                            "lost_at": result.lost_at,
+                        }
+                    )
+                    bar.advance(task)
+    typer.echo(markdown(records))
+    if json_path is not None:
+        write_json(json_path, {"runs": records})

@@ -4,6 +4,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from aeroinspect.datasets.base import Sequence
@@ -44,8 +45,11 @@ def run_stereo(
     config: TrackerConfig = TrackerConfig(),
     orb: ORBConfig = ORBConfig(),
     progress: Callable[[dict], None] | None = None,
+    seed: int = 0,
 ) -> RunResult:
-    """Track a stereo sequence with the named front end; stops at the first loss."""
+    """Track a stereo sequence with the named front end; stops at the first loss.
+    ``seed`` seeds OpenCV's RANSAC."""
+    cv2.setRNGSeed(seed)
     if frontend not in FRONTENDS:
         raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
     camera, rectify = stereo_camera(sequence)
@@ -106,8 +110,11 @@ def run_mono(
     config: TrackerConfig = TrackerConfig(),
     orb: ORBConfig = ORBConfig(),
     progress: Callable[[dict], None] | None = None,
+    seed: int = 0,
 ) -> RunResult:
-    """Track the left camera of a sequence monocularly (poses up to one global scale)."""
+    """Track the left camera of a sequence monocularly (poses up to one global scale).
+    ``seed`` seeds OpenCV's RANSAC."""
+    cv2.setRNGSeed(seed)
     if frontend not in FRONTENDS:
         raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
     cam = sequence.rig.left
