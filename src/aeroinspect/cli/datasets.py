@@ -3,11 +3,16 @@
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 from rich.table import Table
 
-from aeroinspect.cli._common import console, write_json
+from aeroinspect.camera import PinholeCamera
+from aeroinspect.cli._common import console, progress_bar, staged_output, write_json
 from aeroinspect.datasets.detect import FORMATS, open_dataset
+from aeroinspect.datasets.euroc import write_euroc
+from aeroinspect.datasets.room import Room, RoomSequence, default_textures, loop_path
+from aeroinspect.errors import InputError
 
 app = typer.Typer(
     help="Datasets: EuRoC, TUM RGB-D, KITTI, image folders, videos.", no_args_is_help=True
@@ -76,3 +81,40 @@ def info_command(
     console.print(table)
     if json_path is not None:
         write_json(json_path, info)
+
+
+@app.command("render-room")
+def render_room_command(
+    output: Annotated[Path, typer.Argument(help="Folder for the EuRoC-format dataset.")],
+    textures: Annotated[Path, typer.Option(help="Data folder with the wall photographs.")] = Path(
+        __file__
+    )
+    .resolve()
+    .parents[4]
+    / "shared"
+    / "data",
+    frames: Annotated[int, typer.Option(help="Frames at 20 Hz.")] = 300,
+    yaw: Annotated[float, typer.Option(help="Total yaw along the path (degrees).")] = 180.0,
+    gain: Annotated[float, typer.Option(help="Intensity scale (0.05: dark).")] = 1.0,
+    noise: Annotated[float, typer.Option(help="Gaussian noise σ (grey levels).")] = 0.0,
+    seed: Annotated[int, typer.Option(help="Noise seed.")] = 0,
+) -> None:
+    """Render a stereo sequence in a room papered with photographs, with ground truth."""
+    if frames < 2:
+        raise InputError("--frames must be at least 2")
+    t, poses = loop_path(frames=frames, yaw_total=np.radians(yaw))
+    camera = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
+    sequence = RoomSequence(
+        Room(default_textures(textures)), camera, 0.05, t, poses, gain, noise, seed
+    )
+    with staged_output(output) as staging, progress_bar() as bar:
+        task = bar.add_task("render", total=frames)
+
+        def frames_with_progress():
+            for frame in sequence:
+                bar.advance(task)
+                yield frame
+
+        root = staging.path_for(output)
+        write_euroc(root, frames_with_progress(), sequence.rig, sequence.groundtruth)
+    console.print(f"wrote {frames} stereo frames with ground truth to {output}")

@@ -13,6 +13,7 @@ import numpy as np
 
 from aeroinspect.camera import CameraRig, PinholeCamera
 from aeroinspect.datasets.base import Frame, Sequence
+from aeroinspect.errors import InputError
 from aeroinspect.trajectory import Trajectory
 
 TILE = 512  # texture side in the atlas (px)
@@ -139,3 +140,18 @@ class RoomSequence(Sequence):
         left = self._shade(self.room.render(cam.K, cam.size, T_left), rng)
         right = self._shade(self.room.render(cam.K, cam.size, T_left @ offset), rng)
         return Frame(index, float(self.timestamps[index]), left, right)
+
+
+def default_textures(data: Path) -> list[np.ndarray]:
+    """Five real photographs from ../shared/data to paper the room (histogram-equalised)."""
+    folders = (
+        "lowlight_lime_real/images",
+        "tum_rgbd_snippets/fr2_desk_10hz_20f/rgb",
+        "kitti_odom_snippets/KITTI_sequence_1/image_l",
+        "euroc_v101_micro/mav0/cam0/data",
+    )
+    files = sorted((data / folders[0]).glob("*.png"))[:2]
+    files += [sorted((data / f).glob("*.png"))[0] for f in folders[1:] if (data / f).is_dir()]
+    if not files:
+        raise InputError(f"{data}: none of the photographs used as wall textures were found")
+    return [cv2.equalizeHist(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)) for f in files]
