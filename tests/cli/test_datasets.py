@@ -52,3 +52,27 @@ def test_empty_bag_is_one_line(run, tmp_path: Path) -> None:
         writer.add_connection("/img", "sensor_msgs/msg/Image", typestore=store)
     result = run("datasets", "info", tmp_path / "e.bag")
     assert result.code == 2 and result.err.count("\n") == 1 and "no messages" in result.err
+
+
+def test_render_room_writes_a_readable_dataset(run, shared_data: Path, tmp_path: Path) -> None:
+    result = run(
+        "datasets",
+        "render-room",
+        tmp_path / "room",
+        "--frames",
+        "4",
+        "--textures",
+        shared_data,
+        "--gain",
+        "0.5",
+        "--noise",
+        "1",
+    )
+    assert result.code == 0, result.err
+    info = run("datasets", "info", tmp_path / "room", "--json", tmp_path / "i.json")
+    assert info.code == 0
+    data = json.loads((tmp_path / "i.json").read_text())
+    assert data["frames"] == 4 and data["stereo"] and abs(data["baseline_m"] - 0.05) < 1e-6
+    assert data["groundtruth"]["frames_covered"] == 4
+    bad = run("datasets", "render-room", tmp_path / "x", "--frames", "1")
+    assert bad.code == 2 and not (tmp_path / "x").exists()
