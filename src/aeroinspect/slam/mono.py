@@ -113,22 +113,8 @@ class MonoTracker(StereoTracker):
         return MonoResult(State.TRACKING, invert(T21), len(pairs), len(ids), True, tuple(backfill))
 
     def _insert_plain(self, frame: StereoFrame, kp: np.ndarray, ids: np.ndarray) -> None:
-        point_ids = np.full(len(frame.features), -1, np.int64)
-        point_ids[kp] = ids
-        feats = frame.features
-        self.map.keyframes.append(
-            KeyFrame(
-                len(self.map.keyframes),
-                frame.index,
-                frame.timestamp,
-                invert(self._T_cw),
-                point_ids,
-                feats.xy.astype(np.float64),
-                feats.scale.astype(np.float64),
-                np.full(len(feats), np.nan),
-                feats.descriptors,
-            )
-        )
+        """A keyframe without new points or bundle adjustment (the initial pair)."""
+        self.map.keyframes.append(self._keyframe(frame, kp, ids))
 
     def _locate(self, frame: StereoFrame) -> np.ndarray | None:
         """Pose of a frame by descriptor matching to all map points and PnP-RANSAC."""

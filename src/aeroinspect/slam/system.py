@@ -7,11 +7,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from aeroinspect.datasets.base import Sequence
+from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
 from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig
-from aeroinspect.slam.frame import StereoCamera, make_stereo_frame
+from aeroinspect.slam.frame import StereoCamera, StereoFrame, make_stereo_frame
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
 from aeroinspect.trajectory import Trajectory
@@ -39,92 +39,20 @@ def stereo_camera(sequence: Sequence) -> tuple[StereoCamera, Callable]:
     return camera, rect.rectify
 
 
-def run_stereo(
+def _track(
     sequence: Sequence,
-    frontend: str = "orb",
-    config: TrackerConfig = TrackerConfig(),
-    orb: ORBConfig = ORBConfig(),
-    progress: Callable[[dict], None] | None = None,
-    seed: int = 0,
+    tracker: StereoTracker,
+    size: tuple[int, int],
+    prepare: Callable[[Frame], tuple[StereoFrame, dict, dict]],
+    progress: Callable[[dict], None] | None,
 ) -> RunResult:
-    """Track a stereo sequence with the named front end; stops at the first loss.
-    ``seed`` seeds OpenCV's RANSAC."""
-    cv2.setRNGSeed(seed)
-    if frontend not in FRONTENDS:
-        raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
-    camera, rectify = stereo_camera(sequence)
-    runner = FrontEndRunner(FRONTENDS[frontend], orb)
-    tracker = StereoTracker(camera, config)
-    stamps, poses, stats = [], [], []
-    lost_at = None
-    for frame in sequence:
-        if frame.right is None:
-            raise InputError(f"{sequence.path}: frame {frame.index} has no right image")
-        if frame.image.shape[:2] != (camera.height, camera.width):
-            raise InputError(
-                f"{sequence.path}: frame {frame.index} is {frame.image.shape[1::-1]}"
-                f", the camera is {camera.width}×{camera.height}"
-            )
-        t0 = time.perf_counter()
-        left, right = rectify(to_grey(frame.image), to_grey(frame.right))
-        t1 = time.perf_counter()
-        sf = make_stereo_frame(
-            runner, camera, left, right, frame.index, frame.timestamp, config.max_depth_baselines
-        )
-        t2 = time.perf_counter()
-        result = tracker.track(sf)
-        t3 = time.perf_counter()
-        row = {
-            "frame": frame.index,
-            "timestamp": frame.timestamp,
-            "state": result.state.value,
-            "features": len(sf.features),
-            "stereo": int(sf.has_depth.sum()),
-            "matches": result.matches,
-            "inliers": result.inliers,
-            "keyframe": result.keyframe,
-            "map_points": len(tracker.map),
-            "ms_rectify": 1e3 * (t1 - t0),
-            "ms_features": 1e3 * (t2 - t1),
-            "ms_tracking": 1e3 * (t3 - t2),
-        }
-        stats.append(row)
-        if progress is not None:
-            progress(row)
-        if result.state is State.LOST:
-            lost_at = frame.index
-            break
-        if result.T_wc is not None:
-            stamps.append(frame.timestamp)
-            poses.append(result.T_wc)
-    if not poses:
-        traj = Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
-    else:
-        traj = Trajectory.from_matrices(np.array(stamps), np.array(poses))
-    return RunResult(traj, stats, lost_at, len(stats))
-
-
-def run_mono(
-    sequence: Sequence,
-    frontend: str = "orb",
-    config: TrackerConfig = TrackerConfig(),
-    orb: ORBConfig = ORBConfig(),
-    progress: Callable[[dict], None] | None = None,
-    seed: int = 0,
-) -> RunResult:
-    """Track the left camera of a sequence monocularly (poses up to one global scale).
-    ``seed`` seeds OpenCV's RANSAC."""
-    cv2.setRNGSeed(seed)
-    if frontend not in FRONTENDS:
-        raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
-    cam = sequence.rig.left
-    w, h = cam.size
-    camera = StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, w, h)
-    runner = FrontEndRunner(FRONTENDS[frontend], orb)
-    tracker = MonoTracker(camera, config)
+    """The loop both modes share: check each frame's size, prepare it (``prepare`` returns
+    the tracking frame, extra counts and its stage timings), track, record a stats row,
+    stop at a loss; poses (including back-filled ones) sorted into a trajectory."""
+    w, h = size
     posed: dict[int, tuple[float, np.ndarray]] = {}
-    stamps = {}
-    stats = []
+    stamps: dict[int, float] = {}
+    stats: list[dict] = []
     lost_at = None
     for frame in sequence:
         if frame.image.shape[:2] != (h, w):
@@ -133,26 +61,23 @@ def run_mono(
                 f", the camera is {w}×{h}"
             )
         stamps[frame.index] = frame.timestamp
-        t1 = time.perf_counter()
-        mf = make_mono_frame(
-            runner, cam.K, cam.D, to_grey(frame.image), frame.index, frame.timestamp
-        )
-        t2 = time.perf_counter()
-        result = tracker.track(mf)
-        t3 = time.perf_counter()
+        tf, counts, timings = prepare(frame)
+        start = time.perf_counter()
+        result = tracker.track(tf)
+        timings["ms_tracking"] = 1e3 * (time.perf_counter() - start)
         for index, T_wc in getattr(result, "backfill", ()):
             posed[index] = (stamps[index], T_wc)
         row = {
             "frame": frame.index,
             "timestamp": frame.timestamp,
             "state": result.state.value,
-            "features": len(mf.features),
+            "features": len(tf.features),
+            **counts,
             "matches": result.matches,
             "inliers": result.inliers,
             "keyframe": result.keyframe,
             "map_points": len(tracker.map),
-            "ms_features": 1e3 * (t2 - t1),
-            "ms_tracking": 1e3 * (t3 - t2),
+            **timings,
         }
         stats.append(row)
         if progress is not None:
@@ -170,3 +95,65 @@ def run_mono(
             np.array([posed[i][0] for i in order]), np.array([posed[i][1] for i in order])
         )
     return RunResult(traj, stats, lost_at, len(stats))
+
+
+def _runner(frontend: str, orb: ORBConfig, seed: int) -> FrontEndRunner:
+    cv2.setRNGSeed(seed)
+    if frontend not in FRONTENDS:
+        raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
+    return FrontEndRunner(FRONTENDS[frontend], orb)
+
+
+def run_stereo(
+    sequence: Sequence,
+    frontend: str = "orb",
+    config: TrackerConfig = TrackerConfig(),
+    orb: ORBConfig = ORBConfig(),
+    progress: Callable[[dict], None] | None = None,
+    seed: int = 0,
+) -> RunResult:
+    """Track a stereo sequence with the named front end; stops at the first loss.
+    ``seed`` seeds OpenCV's RANSAC."""
+    runner = _runner(frontend, orb, seed)
+    camera, rectify = stereo_camera(sequence)
+
+    def prepare(frame: Frame) -> tuple[StereoFrame, dict, dict]:
+        if frame.right is None:
+            raise InputError(f"{sequence.path}: frame {frame.index} has no right image")
+        t0 = time.perf_counter()
+        left, right = rectify(to_grey(frame.image), to_grey(frame.right))
+        t1 = time.perf_counter()
+        sf = make_stereo_frame(
+            runner, camera, left, right, frame.index, frame.timestamp, config.max_depth_baselines
+        )
+        t2 = time.perf_counter()
+        timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (t2 - t1)}
+        return sf, {"stereo": int(sf.has_depth.sum())}, timings
+
+    tracker = StereoTracker(camera, config)
+    return _track(sequence, tracker, (camera.width, camera.height), prepare, progress)
+
+
+def run_mono(
+    sequence: Sequence,
+    frontend: str = "orb",
+    config: TrackerConfig = TrackerConfig(),
+    orb: ORBConfig = ORBConfig(),
+    progress: Callable[[dict], None] | None = None,
+    seed: int = 0,
+) -> RunResult:
+    """Track the left camera of a sequence monocularly (poses up to one global scale).
+    ``seed`` seeds OpenCV's RANSAC."""
+    runner = _runner(frontend, orb, seed)
+    cam = sequence.rig.left
+    w, h = cam.size
+
+    def prepare(frame: Frame) -> tuple[StereoFrame, dict, dict]:
+        t0 = time.perf_counter()
+        mf = make_mono_frame(
+            runner, cam.K, cam.D, to_grey(frame.image), frame.index, frame.timestamp
+        )
+        return mf, {}, {"ms_features": 1e3 * (time.perf_counter() - t0)}
+
+    tracker = MonoTracker(StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, w, h), config)
+    return _track(sequence, tracker, (w, h), prepare, progress)

@@ -114,13 +114,15 @@ class StereoTracker:
 
     fixed_keyframes = 1  # stereo: the oldest keyframe of the window fixes the gauge
 
-    def _insert_keyframe(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> None:
+    def _keyframe(self, frame: StereoFrame, kp: np.ndarray, ids: np.ndarray) -> KeyFrame:
+        """A keyframe at the current pose whose keypoints ``kp`` observe map points ``ids``
+        (``u_right`` is NaN for keypoints without stereo depth)."""
         point_ids = np.full(len(frame.features), -1, np.int64)
         point_ids[kp] = ids
         feats = frame.features
         with np.errstate(divide="ignore", invalid="ignore"):
             u_right = feats.xy[:, 0] - self.camera.fx * self.camera.baseline / frame.points_c[:, 2]
-        kf = KeyFrame(
+        return KeyFrame(
             len(self.map.keyframes),
             frame.index,
             frame.timestamp,
@@ -131,6 +133,9 @@ class StereoTracker:
             u_right,
             feats.descriptors,
         )
+
+    def _insert_keyframe(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> None:
+        kf = self._keyframe(frame, kp, ids)
         self._new_points(frame, kf)
         self.map.keyframes.append(kf)
         self._ref_inliers = int((kf.point_ids >= 0).sum())
