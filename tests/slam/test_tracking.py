@@ -14,6 +14,7 @@ from aeroinspect.datasets.room import Room, RoomSequence, loop_path
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.slam.system import run_mono, run_stereo
+from aeroinspect.slam.tracking import TrackerConfig
 
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
@@ -24,6 +25,16 @@ def test_still_euroc_drone(shared_data: Path, frontend: str) -> None:
     assert min(row["inliers"] for row in result.stats) >= 100
     drift = np.linalg.norm(result.trajectory.positions - result.trajectory.positions[0], axis=1)
     assert drift.max() < 0.01
+
+
+def test_culling_keeps_tracking_with_a_smaller_map(shared_data: Path) -> None:
+    sequence = open_dataset(shared_data / "euroc_v101_micro")
+    plain = run_stereo(sequence, "orb")
+    culled = run_stereo(sequence, "orb", TrackerConfig(culling=True))
+    assert culled.lost_at is None and min(row["inliers"] for row in culled.stats) >= 100
+    drift = np.linalg.norm(culled.trajectory.positions - culled.trajectory.positions[0], axis=1)
+    assert drift.max() < 0.01
+    assert culled.stats[-1]["map_points"] < plain.stats[-1]["map_points"]
 
 
 def textures(shared_data: Path) -> list[np.ndarray]:
@@ -72,29 +83,71 @@ def test_dark_room_orb_fails_afe_tracks(shared_data: Path, room_path) -> None:
     assert len(ours.trajectory) >= 0.95 * len(sequence)
 
 
-def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:
+def lights_out(path: Path, dark: range, frames: int = 5) -> Path:
+    """A stereo EuRoC sequence of a textured wall (12 px disparity) moving 1 px per frame,
+    whose frames in ``dark`` are flat grey (the lights went out)."""
     cam = PinholeCamera(400.0, 400.0, 320.0, 240.0, (640, 480))
     T = np.eye(4)
     T[0, 3] = -0.1
     scene = inspection_scene(480, 720, seed=5)
-    frames = []
-    for i in range(5):
-        if i < 3:
-            left = np.ascontiguousarray(scene[:, 40 + i : 680 + i])
-            right = np.ascontiguousarray(scene[:, 28 + i : 668 + i])  # 12 px disparity
+    out = []
+    for i in range(frames):
+        if i in dark:
+            left = right = np.full((480, 640), 90, np.uint8)
         else:
-            left = right = np.full((480, 640), 90, np.uint8)  # the lights went out
-        frames.append(Frame(i, 0.05 * i, left, right))
-    write_euroc(tmp_path / "seq", frames, CameraRig(cam, 20.0, cam, T))
+            left = np.ascontiguousarray(scene[:, 40 + i : 680 + i])
+            right = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
+        out.append(Frame(i, 0.05 * i, left, right))
+    write_euroc(path, out, CameraRig(cam, 20.0, cam, T))
+    return path
+
+
+def rows(path: Path) -> list[str]:
+    return [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+
+
+def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:
+    seq = lights_out(tmp_path / "seq", dark=range(3, 5))
     out = tmp_path / "traj.txt"
-    result = run("slam", "run", tmp_path / "seq", "-o", out, "--frontend", "orb")
+    result = run("slam", "run", seq, "-o", out, "--frontend", "orb")
     assert result.code == 2 and "tracking lost at frame 3" in result.err
-    lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]
-    assert len(lines) == 3
-    assert (
-        run("slam", "run", tmp_path / "seq", "-o", out, "--frontend", "orb", "--allow-lost").code
-        == 0
-    )
+    assert len(rows(out)) == 3
+    assert run("slam", "run", seq, "-o", out, "--frontend", "orb", "--allow-lost").code == 0
+
+
+def test_reinit_starts_a_new_map_and_counts_the_reset(run, tmp_path: Path) -> None:
+    import json
+
+    seq = lights_out(tmp_path / "seq", dark=range(3, 5), frames=9)
+    out, summary = tmp_path / "traj.txt", tmp_path / "run.json"
+    args = ("slam", "run", seq, "-o", out, "--frontend", "orb", "--reinit", "--json", summary)
+    result = run(*args, "--stats", tmp_path / "stats.csv")
+    assert result.code == 2 and "lost 1 time(s) (frames 3)" in result.err  # still a failure
+    record = json.loads(summary.read_text())
+    assert record["resets"] == 1 and record["losses"] == [3] and record["tracked"] == 7
+    stamps = [float(r.split()[0]) for r in rows(out)]
+    assert np.allclose(stamps, 0.05 * np.array([0, 1, 2, 5, 6, 7, 8]))
+    positions = np.array([[float(v) for v in r.split()[1:4]] for r in rows(out)])
+    # the new map starts at the last tracked pose: the path goes on from frame 2's position
+    assert np.linalg.norm(positions[3] - positions[2]) < 0.05
+    maps = [line.split(",")[3] for line in (tmp_path / "stats.csv").read_text().splitlines()[1:]]
+    assert maps == ["0", "0", "0", "0", "1", "1", "1", "1", "1"]
+    assert run(*args, "--allow-lost").code == 0
+
+
+def test_several_runs_write_numbered_files(run, tmp_path: Path) -> None:
+    import json
+
+    seq = lights_out(tmp_path / "seq", dark=range(0), frames=4)
+    out = tmp_path / "traj.txt"
+    args = ("slam", "run", seq, "-o", out, "--frontend", "orb")
+    result = run(*args, "--runs", "2", "--json", tmp_path / "r.json")
+    assert result.code == 0, result.err
+    assert not out.exists() and len(rows(tmp_path / "traj_0.txt")) == 4
+    assert len(rows(tmp_path / "traj_1.txt")) == 4
+    record = json.loads((tmp_path / "r.json").read_text())
+    assert [r["seed"] for r in record["runs"]] == [0, 1]
+    assert run(*args, "--runs", "0").code == 2
 
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])

@@ -1,10 +1,15 @@
 """``aeroinspect slam``: visual odometry over a dataset."""
 
 import csv
+import itertools
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
+from rich.progress import Progress
 
 from aeroinspect.cli._common import console, progress_bar, staged_output, write_json
 from aeroinspect.datasets.detect import open_dataset
@@ -12,10 +17,62 @@ from aeroinspect.errors import InputError
 from aeroinspect.evaluation.table import markdown
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS
-from aeroinspect.slam.system import run_mono, run_stereo
+from aeroinspect.slam.system import RunResult, run_mono, run_stereo
+from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import write_tum
 
-app = typer.Typer(help="Visual odometry (stereo so far).", no_args_is_help=True)
+app = typer.Typer(help="Visual odometry: monocular and stereo.", no_args_is_help=True)
+
+
+def _numbered(path: Path, run: int, runs: int) -> Path:
+    """``path`` itself for a single run, ``stem_<run>.suffix`` for each of several."""
+    return path if runs == 1 else path.with_name(f"{path.stem}_{run}{path.suffix}")
+
+
+def _live(bar: Progress, label: str, total: int) -> Callable[[dict], None]:
+    """A progress callback showing state, map, inliers and frame rate."""
+    task = bar.add_task(label, total=total)
+    start = time.perf_counter()
+    done = itertools.count(1)
+
+    def show(row: dict) -> None:
+        fps = next(done) / max(time.perf_counter() - start, 1e-9)
+        text = f"{label}: {row['state']}, map {row['map']}, {row['inliers']} inliers, {fps:.1f} fps"
+        bar.update(task, advance=1, description=text)
+
+    return show
+
+
+def _summary(result: RunResult, sequence, monocular: bool, seed: int) -> dict[str, object]:
+    summary: dict[str, object] = {
+        "seed": seed,
+        "processed": result.frames,
+        "tracked": len(result.trajectory),
+        "lost_at": result.lost_at,
+        "losses": result.losses,
+        "resets": result.resets,
+        "keyframes": sum(r["keyframe"] for r in result.stats),
+        "fps": len(result.stats) / max(result.seconds, 1e-9),
+    }
+    if sequence.groundtruth is not None and len(result.trajectory) >= 3:
+        alignment = Alignment.SIM3 if monocular else Alignment.SE3
+        err, *_ = ape(sequence.groundtruth, result.trajectory, alignment, max_diff=0.02)
+        summary["ate_rmse"] = err.rmse
+        summary["ate_alignment"] = alignment.value
+        summary["ate_matched"] = err.matched
+    return summary
+
+
+def _failure(result: RunResult, reinit: bool) -> str | None:
+    """What went wrong in a run, in one phrase (None: nothing)."""
+    if len(result.trajectory) == 0:
+        return f"tracking never initialised in {result.frames} frames"
+    if result.lost_at is None:
+        return None
+    if reinit:
+        where = ", ".join(str(f) for f in result.losses)
+        return f"tracking lost {len(result.losses)} time(s) (frames {where}); a new map each time"
+    return f"tracking lost at frame {result.lost_at}; the trajectory ends there"
 
 
 @app.command("run")
@@ -27,6 +84,14 @@ def run_command(
     gt: Annotated[Path | None, typer.Option("--gt", help="Ground truth elsewhere.")] = None,
     camera: Annotated[Path | None, typer.Option(help="Camera file, where needed.")] = None,
     allow_lost: Annotated[bool, typer.Option(help="Exit 0 even when tracking is lost.")] = False,
+    reinit: Annotated[
+        bool, typer.Option(help="After a loss start a new map and go on (resets are counted).")
+    ] = False,
+    runs: Annotated[int, typer.Option(help="Runs; run i uses seed + i, files get _i.")] = 1,
+    culling: Annotated[
+        bool, typer.Option(help="ORB-SLAM's map-point and keyframe culling.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Seed of run 0 (OpenCV's RANSAC).")] = 0,
     mono: Annotated[
         bool | None,
         typer.Option(
@@ -36,62 +101,72 @@ def run_command(
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
     """Track a dataset (stereo, or monocular up to scale); write the trajectory up to where
-    tracking stopped.
+    tracking stopped (with --reinit: every tracked frame, each new map placed at the last
+    tracked pose).
 
     Example: aeroinspect slam run ../shared/data/euroc_v101_micro -o traj.txt --frontend afe
     """
+    if runs < 1:
+        raise InputError("--runs must be at least 1")
     sequence = open_dataset(dataset, camera=camera, gt=gt)
     monocular = (not sequence.rig.stereo) if mono is None else mono
     if not monocular and not sequence.rig.stereo:
         raise InputError(f"{dataset}: no right camera; use --mono")
+    track = run_mono if monocular else run_stereo
+    results: list[RunResult] = []
     with progress_bar() as bar:
-        task = bar.add_task(f"slam ({frontend})", total=len(sequence))
-
-        def show(row: dict) -> None:
-            bar.update(
-                task,
-                advance=1,
-                description=f"slam ({frontend}) {row['state']} {row['inliers']} inliers",
+        for i in range(runs):
+            show = _live(bar, f"slam ({frontend}) run {i}", len(sequence))
+            config = TrackerConfig(culling=culling)
+            results.append(
+                track(sequence, frontend, config, progress=show, seed=seed + i, reinit=reinit)
             )
-
-        result = (run_mono if monocular else run_stereo)(sequence, frontend, progress=show)
-    summary: dict[str, object] = {
+    summaries = [_summary(r, sequence, monocular, seed + i) for i, r in enumerate(results)]
+    with staged_output(output) as staging:
+        for i, result in enumerate(results):
+            write_tum(staging.path_for(_numbered(output, i, runs)), result.trajectory)
+            if stats is not None:
+                path = staging.path_for(_numbered(stats, i, runs))
+                with path.open("w", newline="") as handle:
+                    writer = csv.DictWriter(handle, fieldnames=list(result.stats[0]))
+                    writer.writeheader()
+                    writer.writerows(result.stats)
+    failures = [_failure(r, reinit) for r in results]
+    for i, (summary, failure) in enumerate(zip(summaries, failures, strict=True)):
+        line = f"run {i}: " if runs > 1 else ""
+        line += f"tracked {summary['tracked']}/{len(sequence)} frames, "
+        line += f"{summary['keyframes']} keyframes, {summary['fps']:.1f} fps"
+        if reinit:
+            line += f", {summary['resets']} reset(s)"
+        if "ate_rmse" in summary:
+            line += f", ATE ({summary['ate_alignment']}) {summary['ate_rmse']:.4f} m"
+        console.print(line + (f" [yellow]({failure})" if failure else ""))
+    ates = [
+        s["ate_rmse"]
+        for s, f in zip(summaries, failures, strict=True)
+        if "ate_rmse" in s and f is None
+    ]
+    report: dict[str, object] = {
         "dataset": str(dataset),
         "frontend": frontend,
         "frames": len(sequence),
         "mode": "mono" if monocular else "stereo",
-        "processed": result.frames,
-        "tracked": len(result.trajectory),
-        "lost_at": result.lost_at,
-        "keyframes": sum(r["keyframe"] for r in result.stats),
+        "reinit": reinit,
+        "runs": summaries,
+        "median_ate_rmse": float(np.median(ates)) if ates else None,
     }
-    if sequence.groundtruth is not None and len(result.trajectory) >= 3:
-        alignment = Alignment.SIM3 if monocular else Alignment.SE3
-        err, *_ = ape(sequence.groundtruth, result.trajectory, alignment, max_diff=0.02)
-        summary["ate_rmse"] = err.rmse
-        summary["ate_alignment"] = alignment.value
-        summary["ate_matched"] = err.matched
-    with staged_output(output) as staging:
-        write_tum(staging.path_for(output), result.trajectory)
-        if stats is not None:
-            with staging.path_for(stats).open("w", newline="") as handle:
-                writer = csv.DictWriter(handle, fieldnames=list(result.stats[0]))
-                writer.writeheader()
-                writer.writerows(result.stats)
-    line = (
-        f"tracked {summary['tracked']}/{summary['frames']} frames, {summary['keyframes']} keyframes"
+    if runs > 1 and ates:
+        console.print(
+            f"median ATE over {len(ates)} tracked run(s): {report['median_ate_rmse']:.4f} m"
+        )
+    console.print(
+        f"wrote {output}" + (f" (runs as {_numbered(output, 0, runs).name} …)" if runs > 1 else "")
     )
-    if "ate_rmse" in summary:
-        line += f", ATE ({summary['ate_alignment']}) {summary['ate_rmse']:.4f} m"
-    console.print(line + f"; wrote {output}")
     if json_path is not None:
-        write_json(json_path, summary)
-    message = None
-    if len(result.trajectory) == 0:
-        message = f"tracking never initialised in {result.frames} frames (too few stereo points)"
-    elif result.lost_at is not None:
-        message = f"tracking lost at frame {result.lost_at}; the trajectory ends there"
-    if message is not None:
+        write_json(json_path, report | (summaries[0] if runs == 1 else {}))
+    failed = [f"run {i}: {f}" if runs > 1 else f for i, f in enumerate(failures) if f]
+    if failed:
+        message = "; ".join(failed)
         if not allow_lost:
             raise InputError(message + " (pass --allow-lost to exit 0)")
         console.print(f"[yellow]{message}")

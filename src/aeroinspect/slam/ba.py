@@ -1,10 +1,17 @@
 """Local bundle adjustment in GTSAM over a window of keyframes (ORB-SLAM's LocalMapping).
 
 Keyframes of the window and the points they observe are optimised together; the oldest
-keyframe of the window is held fixed (a strong prior), which fixes the gauge. Stereo
+keyframe(s) of the window are held fixed (a strong prior), which fixes the gauge. Stereo
 observations become stereo factors (left and right column, row), the others monocular
 projection factors; both use a Huber loss whose scale grows with the keypoint's octave.
+
+The work is three steps: :func:`window_problem` copies what the optimiser needs out of
+the map (plain arrays), :func:`solve` optimises it, :func:`apply` writes the result back.
+It runs inline, at each keyframe: solving it in a worker process while tracking went on
+was measured slower and less accurate on 2 cores (see the README).
 """
+
+from dataclasses import dataclass
 
 import gtsam
 import numpy as np
@@ -16,9 +23,118 @@ HUBER_MONO = np.sqrt(5.991)
 HUBER_STEREO = np.sqrt(7.815)
 
 
+@dataclass(frozen=True)
+class WindowProblem:
+    """A local BA problem as arrays: keyframe ids and poses (the first ``fixed`` held),
+    point ids and positions, and one row per observation (keyframe index into
+    ``keyframe_ids``, point index into ``point_ids``, u, v, u_right (NaN: monocular),
+    sigma)."""
+
+    keyframe_ids: np.ndarray
+    poses: np.ndarray
+    fixed: int
+    point_ids: np.ndarray
+    points: np.ndarray
+    observations: np.ndarray
+    camera: StereoCamera
+    iterations: int
+
+
+@dataclass(frozen=True)
+class WindowSolution:
+    keyframe_ids: np.ndarray
+    poses: np.ndarray
+    point_ids: np.ndarray
+    points: np.ndarray
+    error: float
+
+
+def window_problem(
+    world: Map, camera: StereoCamera, window: int, iterations: int = 10, fixed: int = 1
+) -> WindowProblem | None:
+    """The last ``window`` keyframes and the points they observe; None when the window
+    has no free keyframe."""
+    keyframes = world.keyframes[-window:]
+    if len(keyframes) <= fixed:
+        return None
+    rows, pids = [], []
+    for k, kf in enumerate(keyframes):
+        i = np.flatnonzero(kf.point_ids >= 0)
+        pids.append(kf.point_ids[i])
+        rows.append(
+            np.column_stack(
+                [np.full(len(i), k), np.zeros(len(i)), kf.xy[i], kf.u_right[i], kf.scale[i]]
+            )
+        )
+    point_ids, inverse = np.unique(np.concatenate(pids), return_inverse=True)
+    observations = np.vstack(rows)
+    observations[:, 1] = inverse
+    return WindowProblem(
+        np.array([kf.id for kf in keyframes]),
+        np.array([kf.T_wc for kf in keyframes]),
+        fixed,
+        point_ids,
+        world.positions[point_ids].copy(),
+        observations,
+        camera,
+        iterations,
+    )
+
+
 def _robust(sigma: float, dims: int, k: float) -> gtsam.noiseModel.Base:
     base = gtsam.noiseModel.Isotropic.Sigma(dims, sigma)
     return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
+
+
+def solve(problem: WindowProblem) -> WindowSolution:
+    """Levenberg–Marquardt on the problem's factor graph."""
+    cam = problem.camera
+    K = gtsam.Cal3_S2(cam.fx, cam.fy, 0.0, cam.cx, cam.cy)
+    Ks = gtsam.Cal3_S2Stereo(cam.fx, cam.fy, 0.0, cam.cx, cam.cy, cam.baseline)
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
+    for k, T in enumerate(problem.poses):
+        values.insert(X(k), gtsam.Pose3(T))
+    prior = gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)
+    for k in range(problem.fixed):
+        graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(problem.poses[k]), prior))
+    for p, X_w in enumerate(problem.points):
+        values.insert(L(p), gtsam.Point3(X_w))
+    for k, p, u, v, ur, sigma in problem.observations:
+        k, p = int(k), int(p)
+        if np.isfinite(ur):
+            noise = _robust(float(sigma), 3, HUBER_STEREO)
+            measured = gtsam.StereoPoint2(u, ur, v)
+            graph.add(gtsam.GenericStereoFactor3D(measured, noise, X(k), L(p), Ks))
+        else:
+            noise = _robust(float(sigma), 2, HUBER_MONO)
+            measured = gtsam.Point2(u, v)
+            graph.add(gtsam.GenericProjectionFactorCal3_S2(measured, noise, X(k), L(p), K))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(problem.iterations)
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    poses = np.array([result.atPose3(X(k)).matrix() for k in range(len(problem.poses))])
+    points = np.array([result.atPoint3(L(p)) for p in range(len(problem.points))])
+    return WindowSolution(
+        problem.keyframe_ids, poses, problem.point_ids, points, float(graph.error(result))
+    )
+
+
+def apply(world: Map, solution: WindowSolution, fixed: int) -> np.ndarray | None:
+    """Write the optimised poses (not the fixed ones) and points back into the map;
+    returns the correction T_new · T_old⁻¹ of the newest keyframe of the window (None
+    when that keyframe has been culled meanwhile)."""
+    by_id = {kf.id: kf for kf in world.keyframes}
+    correction = None
+    for kid, T in zip(solution.keyframe_ids[fixed:], solution.poses[fixed:], strict=True):
+        kf = by_id.get(int(kid))
+        if kf is None:
+            continue
+        if kid == solution.keyframe_ids[-1]:
+            correction = T @ np.linalg.inv(kf.T_wc)
+        kf.T_wc = T
+    world.positions[solution.point_ids] = solution.points
+    return correction
 
 
 def local_bundle_adjustment(
@@ -27,49 +143,9 @@ def local_bundle_adjustment(
     """Optimise the last ``window`` keyframes and their points in place, the oldest
     ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too);
     returns the final graph error (for logging)."""
-    keyframes = world.keyframes[-window:]
-    if len(keyframes) <= fixed:
+    problem = window_problem(world, camera, window, iterations, fixed)
+    if problem is None:
         return 0.0
-    K = gtsam.Cal3_S2(camera.fx, camera.fy, 0.0, camera.cx, camera.cy)
-    Ks = gtsam.Cal3_S2Stereo(camera.fx, camera.fy, 0.0, camera.cx, camera.cy, camera.baseline)
-    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
-    for kf in keyframes:
-        values.insert(X(kf.id), gtsam.Pose3(kf.T_wc))
-    for kf in keyframes[:fixed]:
-        prior = gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)
-        graph.add(gtsam.PriorFactorPose3(X(kf.id), gtsam.Pose3(kf.T_wc), prior))
-    seen: set[int] = set()
-    for kf in keyframes:
-        observed = np.flatnonzero(kf.point_ids >= 0)
-        for i in observed:
-            pid = int(kf.point_ids[i])
-            u, v = kf.xy[i]
-            sigma = float(kf.scale[i])
-            if np.isfinite(kf.u_right[i]):
-                graph.add(
-                    gtsam.GenericStereoFactor3D(
-                        gtsam.StereoPoint2(u, kf.u_right[i], v),
-                        _robust(sigma, 3, HUBER_STEREO),
-                        X(kf.id),
-                        L(pid),
-                        Ks,
-                    )
-                )
-            else:
-                graph.add(
-                    gtsam.GenericProjectionFactorCal3_S2(
-                        gtsam.Point2(u, v), _robust(sigma, 2, HUBER_MONO), X(kf.id), L(pid), K
-                    )
-                )
-            if pid not in seen:
-                seen.add(pid)
-                values.insert(L(pid), gtsam.Point3(world.positions[pid]))
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(iterations)
-    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
-    for kf in keyframes[fixed:]:
-        kf.T_wc = result.atPose3(X(kf.id)).matrix()
-    for pid in seen:
-        world.positions[pid] = result.atPoint3(L(pid))
-    return float(graph.error(result))
+    solution = solve(problem)
+    apply(world, solution, fixed)
+    return solution.error

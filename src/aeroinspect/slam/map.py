@@ -1,4 +1,5 @@
-"""Map points and keyframes, in arrays (ORB-SLAM's MapPoint / KeyFrame / Map)."""
+"""Map points and keyframes, in arrays (ORB-SLAM's MapPoint / KeyFrame / Map), and the
+culling rules of ORB-SLAM's LocalMapping."""
 
 from dataclasses import dataclass, field
 
@@ -25,17 +26,24 @@ class KeyFrame:
 @dataclass
 class Map:
     """Map points as growing arrays: world position, a representative descriptor, the
-    keyframe that created it, and how often tracking found it when it was predicted."""
+    keyframe that created it, how often tracking predicted it in view (``visible``) and
+    found it (``found``), and whether culling removed it (``bad``). Keyframe ids are never
+    reused, so they stay valid after keyframes are culled."""
 
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 32), np.uint8))
     origin: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     visible: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     found: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    bad: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     keyframes: list[KeyFrame] = field(default_factory=list)
+    next_keyframe_id: int = 0
+    culled_points: int = 0
+    culled_keyframes: int = 0
 
     def __len__(self) -> int:
-        return len(self.positions)
+        """Map points in use (culled ones not counted)."""
+        return int(len(self.positions) - self.bad.sum())
 
     def add_points(
         self, positions: np.ndarray, descriptors: np.ndarray, keyframe: int
@@ -48,9 +56,60 @@ class Map:
         self.origin = np.concatenate([self.origin, np.full(n, keyframe, np.int64)])
         self.visible = np.concatenate([self.visible, np.ones(n, np.int64)])
         self.found = np.concatenate([self.found, np.ones(n, np.int64)])
+        self.bad = np.concatenate([self.bad, np.zeros(n, bool)])
         return np.arange(start, start + n)
 
     def local_points(self, window: int) -> np.ndarray:
-        """Ids of the points observed by the last ``window`` keyframes."""
+        """Ids of the good points observed by the last ``window`` keyframes."""
         ids = [kf.point_ids[kf.point_ids >= 0] for kf in self.keyframes[-window:]]
-        return np.unique(np.concatenate(ids)) if ids else np.zeros(0, np.int64)
+        if not ids:
+            return np.zeros(0, np.int64)
+        ids = np.unique(np.concatenate(ids))
+        return ids[~self.bad[ids]]
+
+    def observations(self) -> np.ndarray:
+        """For every point, the number of keyframes observing it."""
+        ids = [kf.point_ids[kf.point_ids >= 0] for kf in self.keyframes]
+        return np.bincount(np.concatenate(ids), minlength=len(self.positions))
+
+    def cull_points(self, newest: int, min_observers: int, min_found_ratio: float = 0.25) -> int:
+        """ORB-SLAM's MapPointCulling over the points created by the last three keyframes:
+        a point tracking found in fewer than ``min_found_ratio`` of the frames that should
+        have seen it, or one that two keyframes later is observed by fewer than
+        ``min_observers`` keyframes, is removed (and its observations erased). Returns how
+        many were removed."""
+        age = newest - self.origin
+        recent = (age <= 3) & ~self.bad
+        ratio = self.found / np.maximum(self.visible, 1)
+        observers = self.observations()
+        cull = recent & ((ratio < min_found_ratio) | ((age >= 2) & (observers < min_observers)))
+        if cull.any():
+            self.bad |= cull
+            for kf in self.keyframes:
+                claimed = kf.point_ids >= 0
+                kf.point_ids[claimed & cull[np.maximum(kf.point_ids, 0)]] = -1
+        n = int(cull.sum())
+        self.culled_points += n
+        return n
+
+    def cull_keyframes(self, window: int, protect: int, redundancy: float = 0.9) -> int:
+        """ORB-SLAM's KeyFrameCulling inside the local window: a keyframe (not the map's
+        first, not among the window's ``protect`` oldest, not the newest) whose points are
+        observed by at least three other keyframes for ≥ ``redundancy`` of them adds
+        nothing and is removed. Returns how many were removed."""
+        removed = 0
+        first_id = self.keyframes[0].id if self.keyframes else -1
+        candidates = self.keyframes[-window:][protect:-1]
+        for kf in candidates:
+            if kf.id == first_id:
+                continue
+            pids = kf.point_ids[kf.point_ids >= 0]
+            pids = pids[~self.bad[pids]]
+            if len(pids) == 0:
+                continue
+            others = self.observations()[pids] - 1
+            if np.mean(others >= 3) >= redundancy:
+                self.keyframes.remove(kf)
+                removed += 1
+        self.culled_keyframes += removed
+        return removed

@@ -57,6 +57,7 @@ class MonoTracker(StereoTracker):
     10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE)."""
 
     fixed_keyframes = 2  # monocular: two held keyframes fix the gauge and the scale
+    min_observers = 3  # keyframes, as ORB-SLAM asks of monocular points
 
     def __init__(
         self,

@@ -20,12 +20,16 @@ from aeroinspect.trajectory import Trajectory
 @dataclass
 class RunResult:
     """Poses of the tracked frames (in order, up to where tracking stopped), one stats row
-    per processed frame, and where tracking was lost (None if never)."""
+    per processed frame, where tracking was first lost (None if never) and, with
+    ``reinit``, every frame where it was lost and a new map was started."""
 
     trajectory: Trajectory
     stats: list[dict] = field(default_factory=list)
     lost_at: int | None = None
     frames: int = 0
+    losses: list[int] = field(default_factory=list)
+    resets: int = 0
+    seconds: float = 0.0
 
 
 def stereo_camera(sequence: Sequence) -> tuple[StereoCamera, Callable]:
@@ -41,19 +45,24 @@ def stereo_camera(sequence: Sequence) -> tuple[StereoCamera, Callable]:
 
 def _track(
     sequence: Sequence,
-    tracker: StereoTracker,
+    make_tracker: Callable[[], StereoTracker],
     size: tuple[int, int],
     prepare: Callable[[Frame], tuple[StereoFrame, dict, dict]],
     progress: Callable[[dict], None] | None,
+    reinit: bool = False,
 ) -> RunResult:
     """The loop both modes share: check each frame's size, prepare it (``prepare`` returns
-    the tracking frame, extra counts and its stage timings), track, record a stats row,
-    stop at a loss; poses (including back-filled ones) sorted into a trajectory."""
+    the tracking frame, extra counts and its stage timings), track, record a stats row;
+    at a loss stop, or with ``reinit`` start a new map (its world frame placed at the last
+    tracked pose, so that a stereo trajectory stays roughly continuous) and go on. Poses
+    (including back-filled ones) are sorted into a trajectory."""
     w, h = size
     posed: dict[int, tuple[float, np.ndarray]] = {}
     stamps: dict[int, float] = {}
     stats: list[dict] = []
-    lost_at = None
+    losses: list[int] = []
+    tracker, anchor, last_pose = make_tracker(), np.eye(4), np.eye(4)
+    began = time.perf_counter()
     for frame in sequence:
         if frame.image.shape[:2] != (h, w):
             raise InputError(
@@ -66,11 +75,12 @@ def _track(
         result = tracker.track(tf)
         timings["ms_tracking"] = 1e3 * (time.perf_counter() - start)
         for index, T_wc in getattr(result, "backfill", ()):
-            posed[index] = (stamps[index], T_wc)
+            posed[index] = (stamps[index], anchor @ T_wc)
         row = {
             "frame": frame.index,
             "timestamp": frame.timestamp,
             "state": result.state.value,
+            "map": len(losses),
             "features": len(tf.features),
             **counts,
             "matches": result.matches,
@@ -83,10 +93,14 @@ def _track(
         if progress is not None:
             progress(row)
         if result.state is State.LOST:
-            lost_at = frame.index
-            break
+            losses.append(frame.index)
+            if not reinit:
+                break
+            tracker, anchor = make_tracker(), last_pose
+            continue
         if result.T_wc is not None:
-            posed[frame.index] = (frame.timestamp, result.T_wc)
+            last_pose = anchor @ result.T_wc
+            posed[frame.index] = (frame.timestamp, last_pose)
     order = sorted(posed)
     if not order:
         traj = Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
@@ -94,7 +108,10 @@ def _track(
         traj = Trajectory.from_matrices(
             np.array([posed[i][0] for i in order]), np.array([posed[i][1] for i in order])
         )
-    return RunResult(traj, stats, lost_at, len(stats))
+    first = losses[0] if losses else None
+    resets = len(losses) if reinit else 0
+    seconds = time.perf_counter() - began
+    return RunResult(traj, stats, first, len(stats), losses, resets, seconds)
 
 
 def _runner(frontend: str, orb: ORBConfig, seed: int) -> FrontEndRunner:
@@ -111,9 +128,10 @@ def run_stereo(
     orb: ORBConfig = ORBConfig(),
     progress: Callable[[dict], None] | None = None,
     seed: int = 0,
+    reinit: bool = False,
 ) -> RunResult:
-    """Track a stereo sequence with the named front end; stops at the first loss.
-    ``seed`` seeds OpenCV's RANSAC."""
+    """Track a stereo sequence with the named front end; stops at the first loss, or
+    with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC."""
     runner = _runner(frontend, orb, seed)
     camera, rectify = stereo_camera(sequence)
 
@@ -130,8 +148,14 @@ def run_stereo(
         timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (t2 - t1)}
         return sf, {"stereo": int(sf.has_depth.sum())}, timings
 
-    tracker = StereoTracker(camera, config)
-    return _track(sequence, tracker, (camera.width, camera.height), prepare, progress)
+    return _track(
+        sequence,
+        lambda: StereoTracker(camera, config),
+        (camera.width, camera.height),
+        prepare,
+        progress,
+        reinit,
+    )
 
 
 def run_mono(
@@ -141,9 +165,11 @@ def run_mono(
     orb: ORBConfig = ORBConfig(),
     progress: Callable[[dict], None] | None = None,
     seed: int = 0,
+    reinit: bool = False,
 ) -> RunResult:
-    """Track the left camera of a sequence monocularly (poses up to one global scale).
-    ``seed`` seeds OpenCV's RANSAC."""
+    """Track the left camera of a sequence monocularly (poses up to one global scale;
+    each new map after a loss with ``reinit`` has a scale of its own). ``seed`` seeds
+    OpenCV's RANSAC."""
     runner = _runner(frontend, orb, seed)
     cam = sequence.rig.left
     w, h = cam.size
@@ -155,5 +181,5 @@ def run_mono(
         )
         return mf, {}, {"ms_features": 1e3 * (time.perf_counter() - t0)}
 
-    tracker = MonoTracker(StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, w, h), config)
-    return _track(sequence, tracker, (w, h), prepare, progress)
+    camera = StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, w, h)
+    return _track(sequence, lambda: MonoTracker(camera, config), (w, h), prepare, progress, reinit)

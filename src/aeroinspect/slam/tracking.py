@@ -39,7 +39,9 @@ class TrackerConfig:
     """Tracking settings. ``max_depth_baselines``: stereo points farther than this many
     baselines are not used (ORB-SLAM's 40 leaves too few points for a 5 cm baseline in a
     room a few metres wide; at 80 the depth of a 0.2 px-accurate match is still within
-    ~5 % at the limit)."""
+    ~5 % at the limit). ``culling``: ORB-SLAM's map-point and keyframe culling
+    (:meth:`Map.cull_points`, :meth:`Map.cull_keyframes`); off by default because on our
+    test sequences it cost accuracy and time (see the README's results)."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -51,6 +53,9 @@ class TrackerConfig:
     ba_iterations: int = 10
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
+    culling: bool = False
+    min_found_ratio: float = 0.25
+    keyframe_redundancy: float = 0.9
 
 
 @dataclass(frozen=True)
@@ -82,9 +87,10 @@ class StereoTracker:
         if self.state is State.INITIALISING:
             return self._initialise(frame)
         predicted = self._velocity @ self._T_cw
-        ids, kp = self._search(frame, predicted, self.config.search_radius)
+        ids, kp, in_view = self._search(frame, predicted, self.config.search_radius)
         if len(ids) < 2 * self.config.min_inliers:
-            ids, kp = self._search(frame, predicted, 2 * self.config.search_radius)
+            ids, kp, in_view = self._search(frame, predicted, 2 * self.config.search_radius)
+        self.map.visible[in_view] += 1
         T_cw, inlier = self._pose(frame, predicted, ids, kp)
         if inlier.sum() < self.config.min_inliers:
             ids, kp, T_cw, inlier = self._relocalise_on_reference(frame)
@@ -113,6 +119,7 @@ class StereoTracker:
         return TrackResult(State.TRACKING, np.eye(4), n, n, True)
 
     fixed_keyframes = 1  # stereo: the oldest keyframe of the window fixes the gauge
+    min_observers = 2  # keyframes; ORB-SLAM counts a stereo observation twice and asks > 3
 
     def _keyframe(self, frame: StereoFrame, kp: np.ndarray, ids: np.ndarray) -> KeyFrame:
         """A keyframe at the current pose whose keypoints ``kp`` observe map points ``ids``
@@ -122,8 +129,9 @@ class StereoTracker:
         feats = frame.features
         with np.errstate(divide="ignore", invalid="ignore"):
             u_right = feats.xy[:, 0] - self.camera.fx * self.camera.baseline / frame.points_c[:, 2]
+        self.map.next_keyframe_id += 1
         return KeyFrame(
-            len(self.map.keyframes),
+            self.map.next_keyframe_id - 1,
             frame.index,
             frame.timestamp,
             invert(self._T_cw),
@@ -139,7 +147,12 @@ class StereoTracker:
         self._new_points(frame, kf)
         self.map.keyframes.append(kf)
         self._ref_inliers = int((kf.point_ids >= 0).sum())
-        if self.config.local_ba and len(self.map.keyframes) > self.fixed_keyframes:
+        if self.config.culling:
+            self.map.cull_points(kf.id, self.min_observers, self.config.min_found_ratio)
+            self.map.cull_keyframes(
+                self.config.local_window, self.fixed_keyframes, self.config.keyframe_redundancy
+            )
+        if self.config.local_ba:
             local_bundle_adjustment(
                 self.map,
                 self.camera,
@@ -156,7 +169,8 @@ class StereoTracker:
         kf.point_ids[new] = self.map.add_points(world, frame.features.descriptors[new], kf.id)
 
     def _search(self, frame: StereoFrame, T_cw: np.ndarray, radius: float):
-        """Map point ids and the keypoint index each matched, by projection."""
+        """Map point ids and the keypoint index each matched, by projection; and the ids
+        of every local point predicted in view."""
         ids = self.map.local_points(self.config.local_window)
         uv, z = project(T_cw, self.map.positions[ids], self.K)
         cam = self.camera
@@ -168,16 +182,16 @@ class StereoTracker:
             & (uv[:, 1] < cam.height)
         )
         ids, uv = ids[ok], uv[ok]
-        self.map.visible[ids] += 1
         feats = frame.features
+        none = np.zeros(0, np.int64)
         if len(ids) == 0 or len(feats) == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+            return none, none, ids
         tree = cKDTree(feats.xy)
         neighbours = tree.query_ball_point(uv, r=radius * float(feats.scale.max()))
         pi = np.repeat(np.arange(len(ids)), [len(n) for n in neighbours])
         ki = np.fromiter((k for n in neighbours for k in n), np.int64, len(pi))
         if len(pi) == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+            return none, none, ids
         near = np.linalg.norm(feats.xy[ki] - uv[pi], axis=1) <= radius * feats.scale[ki]
         pi, ki = pi[near], ki[near]
         dist = _popcount_rows(self.map.descriptors[ids[pi]], feats.descriptors[ki])
@@ -190,7 +204,7 @@ class StereoTracker:
         order = np.lexsort((dist, ki))  # then one point per keypoint
         first = np.ones(len(order), bool)
         first[1:] = ki[order][1:] != ki[order][:-1]
-        return ids[pi[order][first]], ki[order][first]
+        return ids[pi[order][first]], ki[order][first], ids
 
     def _pose(self, frame: StereoFrame, T_cw: np.ndarray, ids: np.ndarray, kp: np.ndarray):
         if len(ids) < self.config.min_inliers:

@@ -1,0 +1,68 @@
+"""Map-point and keyframe culling (ORB-SLAM's LocalMapping rules)."""
+
+import numpy as np
+
+from aeroinspect.slam.map import KeyFrame, Map
+
+
+def keyframe(kid: int, point_ids: list[int]) -> KeyFrame:
+    n = len(point_ids)
+    return KeyFrame(
+        kid,
+        kid,
+        0.1 * kid,
+        np.eye(4),
+        np.array(point_ids, np.int64),
+        np.zeros((n, 2)),
+        np.ones(n),
+        np.full(n, np.nan),
+        np.zeros((n, 32), np.uint8),
+    )
+
+
+def test_points_found_too_rarely_or_seen_too_little_are_culled() -> None:
+    world = Map()
+    world.add_points(np.zeros((4, 3)), np.zeros((4, 32), np.uint8), 0)
+    world.origin[:] = [0, 0, 1, 1]  # points 0, 1 from keyframe 0; 2, 3 from keyframe 1
+    world.visible[:] = [10, 10, 10, 10]
+    world.found[:] = [9, 9, 2, 9]  # point 2 found in 20 % of the frames that predicted it
+    world.keyframes = [keyframe(0, [0, 1]), keyframe(1, [0, 2, 3]), keyframe(2, [0, 3])]
+    # newest keyframe 2: point 1 is two keyframes old and seen by one keyframe → culled;
+    # point 0 is seen by three; point 3 is one keyframe old (not judged on observers yet)
+    assert world.cull_points(newest=2, min_observers=2) == 2
+    assert world.bad.tolist() == [False, True, True, False]
+    assert world.keyframes[0].point_ids.tolist() == [0, -1]  # observations erased
+    assert world.keyframes[1].point_ids.tolist() == [0, -1, 3]
+    assert len(world) == 2 and world.culled_points == 2
+    assert world.local_points(5).tolist() == [0, 3]
+
+
+def test_old_points_are_no_longer_judged() -> None:
+    world = Map()
+    world.add_points(np.zeros((1, 3)), np.zeros((1, 32), np.uint8), 0)
+    world.visible[:], world.found[:] = 10, 1
+    world.keyframes = [keyframe(0, [0])]
+    assert world.cull_points(newest=4, min_observers=2) == 0  # created four keyframes ago
+
+
+def test_a_redundant_keyframe_is_culled_and_the_protected_ones_kept() -> None:
+    world = Map()
+    world.add_points(np.zeros((10, 3)), np.zeros((10, 32), np.uint8), 0)
+    every = list(range(10))
+    world.keyframes = [keyframe(k, every) for k in range(5)]
+    # window of 5, the oldest protected, the newest never culled: 1, 2, 3 are candidates;
+    # each point is seen by four other keyframes, so 1 goes, then 2 (seen by three others)
+    assert world.cull_keyframes(window=5, protect=1) == 2
+    assert [kf.id for kf in world.keyframes] == [0, 3, 4]
+    assert world.culled_keyframes == 2
+
+
+def test_a_keyframe_with_its_own_points_is_kept() -> None:
+    world = Map()
+    world.add_points(np.zeros((12, 3)), np.zeros((12, 32), np.uint8), 0)
+    shared = list(range(10))
+    world.keyframes = [keyframe(0, shared), keyframe(1, [*shared[:8], 10, 11])]
+    world.keyframes += [keyframe(k, shared) for k in (2, 3, 4)]
+    # keyframe 1: 8 of its 10 points are seen by ≥ 3 others (80 % < 90 %) → kept
+    world.cull_keyframes(window=5, protect=1)
+    assert 1 in [kf.id for kf in world.keyframes]
