@@ -14,6 +14,7 @@ from aeroinspect.features import (
     hamming_matches,
     rotation_consistent,
 )
+from aeroinspect.features.orb import two_pass_corners
 
 
 def test_level_budgets_are_geometric_and_sum_to_n() -> None:
@@ -45,6 +46,35 @@ def test_second_pass_only_in_cells_the_first_left_empty(real_frames) -> None:
         sel = (feats.octave == octave) & feats.second_pass
         for x, y in feats.xy[sel] / extractor.scales[octave]:
             assert (round(y) * ny // h, round(x) * nx // w) not in occupied
+
+
+def positions(kps) -> np.ndarray:
+    return np.asarray(cv2.KeyPoint_convert(kps) if kps else np.zeros((0, 2))).astype(int)
+
+
+@pytest.mark.parametrize("gain", [1.0, 0.3, 0.05])
+def test_one_fast_run_equals_the_two_passes(real_frames, gain: float) -> None:
+    """The single θ_min run gives exactly ORB-SLAM's two passes: FAST at θ_ini, then FAST
+    at θ_min masked to the cells the first left empty (both with suppression)."""
+    rng = np.random.default_rng(0)
+    for image in real_frames.values():
+        noisy = image * gain + rng.normal(0, 2.0 if gain < 1 else 0.0, image.shape)
+        level = np.clip(noisy, 0, 255).astype(np.uint8)
+        h, w = level.shape
+        nx, ny = round(w / 30), round(h / 30)
+        fast = cv2.FastFeatureDetector_create
+        first = positions(fast(20, True).detect(level))
+        occupied = np.zeros((ny, nx), bool)
+        occupied[first[:, 1] * ny // h, first[:, 0] * nx // w] = True
+        rows = (np.arange(h) * ny // h)[:, None]
+        cols = (np.arange(w) * nx // w)[None, :]
+        mask = np.where(occupied[rows, cols], 0, 255).astype(np.uint8)
+        second = positions(fast(7, True).detect(level, mask))
+        xs, ys, _, is_second, empty = two_pass_corners(level, 20, 7, nx, ny)
+        got = set(zip(xs.tolist(), ys.tolist(), is_second.tolist(), strict=True))
+        want = {(x, y, False) for x, y in first.tolist()}
+        want |= {(x, y, True) for x, y in second.tolist()}
+        assert got == want and empty == int((~occupied).sum())
 
 
 def test_coverage_at_least_opencv_orbs(real_frames) -> None:

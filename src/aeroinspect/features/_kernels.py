@@ -174,26 +174,3 @@ def sad_refine(
         best_sad[i] = costs[k]
         valid[i] = True
     return out, best_sad, valid
-
-
-@nb.njit(cache=True, nogil=True)
-def empty_cells_mask(
-    xs: np.ndarray, ys: np.ndarray, w: int, h: int, nx: int, ny: int
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """Which of the nx × ny cells (cell of pixel (x, y): ⌊y·ny/h⌋, ⌊x·nx/w⌋) hold none of
-    the points, as a per-cell flag ``(ny, nx)``, a pixel mask ``(h, w) uint8`` (255 in
-    empty cells) and the number of empty cells."""
-    occupied = np.zeros((ny, nx), np.bool_)
-    for i in range(xs.size):
-        occupied[ys[i] * ny // h, xs[i] * nx // w] = True
-    mask = np.zeros((h, w), np.uint8)
-    count = 0
-    for cy in range(ny):
-        for cx in range(nx):
-            if occupied[cy, cx]:
-                continue
-            count += 1
-            for y in range(-(-cy * h // ny), -(-(cy + 1) * h // ny)):
-                for x in range(-(-cx * w // nx), -(-(cx + 1) * w // nx)):
-                    mask[y, x] = 255
-    return ~occupied, mask, count

@@ -5,7 +5,13 @@ Per pyramid level (8 levels, scale 1.2, a geometric per-level budget):
 1. FAST at θ_ini over the whole level, with non-maximum suppression. The level is divided
    into cells of about ``cell_size`` px; running FAST over the whole level evaluates every
    pixel of every cell, which is what ORB-SLAM's 3 px cell overlap exists for.
-2. FAST at θ_min, masked to the cells where step 1 found nothing.
+2. FAST at θ_min, kept only in the cells where step 1 found nothing.
+
+Both passes come from one FAST run at θ_min: a corner's score does not depend on the
+threshold, and a corner scoring ≥ θ_ini beats every neighbour that scores below θ_ini, so
+the corners that survive suppression at θ_ini are exactly those of the θ_min run that
+score ≥ θ_ini. (OpenCV's masked FAST scores the whole image anyway, so a separate
+second pass would cost a full run at θ_min on top of the first.)
 3. Quadtree distribution down to the level's budget, strongest corner per node
    (:mod:`aeroinspect.features.quadtree`).
 4. Orientation by intensity centroid over a radius-15 disc.
@@ -28,7 +34,6 @@ from aeroinspect.features._kernels import (
     centroid_angles,
     corner_scores,
     disc_half_widths,
-    empty_cells_mask,
 )
 from aeroinspect.features.quadtree import distribute_points
 from aeroinspect.features.thresholds import POLICIES, fast_thresholds
@@ -122,6 +127,28 @@ def _positions(kps: Sequence[cv2.KeyPoint]) -> np.ndarray:
     return np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2)
 
 
+def two_pass_corners(
+    image: np.ndarray, ini: int, low: int, nx: int, ny: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """FAST corners (after suppression) at ``ini`` over the image plus those at ``low`` in
+    the cells of an nx × ny grid (cell of (x, y): ⌊y·ny/h⌋, ⌊x·nx/w⌋) that held none,
+    from one FAST run (see the module notes). Returns xs, ys ``(N,) int32`` (the first
+    pass's corners, then the second's, each in row order, as two runs would give them),
+    their scores, which came from the second pass, and the number of empty cells."""
+    h, w = image.shape
+    xy = _fast(image, min(ini, low), None)
+    xs, ys = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+    response = corner_scores(image, xs, ys)
+    cell = (ys * ny // h) * nx + xs * nx // w
+    first = response >= ini
+    empty = np.ones(nx * ny, bool)
+    empty[cell[first]] = False
+    second = ~first & empty[cell] & (response >= low)
+    cand = np.flatnonzero(first | second)
+    cand = cand[np.argsort(second[cand], kind="stable")]  # first-pass corners first
+    return xs[cand], ys[cand], response[cand], second[cand], int(empty.sum())
+
+
 @dataclass(frozen=True)
 class _Level:
     xy: np.ndarray
@@ -159,17 +186,12 @@ class ORBExtractor:
     def _level(self, image: np.ndarray, budget: int, ini: int, low: int) -> _Level:
         h, w = image.shape
         nx, ny = max(1, round(w / self.config.cell_size)), max(1, round(h / self.config.cell_size))
-        xy = _fast(image, ini, None)
-        first = len(xy)
-        _, mask, empty = empty_cells_mask(xy[:, 0], xy[:, 1], w, h, nx, ny)
-        if empty:
-            xy = np.vstack([xy, _fast(image, low, mask)])
-        xs, ys = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-        response = corner_scores(image, xs, ys)
+        xs, ys, response, second, empty = two_pass_corners(image, ini, low, nx, ny)
         keep = distribute_points(xs, ys, response, w, h, budget)
         padded = cv2.copyMakeBorder(image, *(HALF_PATCH,) * 4, cv2.BORDER_REFLECT_101)
         angle = centroid_angles(padded, HALF_PATCH, xs[keep], ys[keep], UMAX)
-        return _Level(xy[keep], response[keep], angle, keep >= first, empty)
+        kept = np.column_stack([xs[keep], ys[keep]])
+        return _Level(kept, response[keep], angle, second[keep], empty)
 
     def extract(self, image: np.ndarray, contrast_value: float | None = None) -> Features:
         """Keypoints and descriptors of an ``(H, W)`` or ``(H, W, 3)`` uint8 image.
@@ -178,7 +200,9 @@ class ORBExtractor:
         AFE enhancer computes it); otherwise λ of ``image`` itself.
         """
         grey = to_grey(check_image(image))
-        lam = contrast(histogram(grey)) if contrast_value is None else contrast_value
+        lam = contrast_value
+        if lam is None:  # only the adaptive policy reads it
+            lam = contrast(histogram(grey)) if self.config.threshold == "adaptive" else 0.0
         cfg = self.config
         ini, low = fast_thresholds(
             cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega
