@@ -11,19 +11,20 @@ install: $(STAMP)
 
 $(STAMP): pyproject.toml apt-packages.txt
 	@pkgs="$$(sed -e 's/#.*//' apt-packages.txt | tr -s ' \n' ' ')"; \
-	if [ -n "$${pkgs// /}" ]; then \
-	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$pkgs; \
-	  else echo "not root: make sure these Debian packages are installed: $$pkgs"; fi; \
+	missing="$$(for p in $$pkgs; do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done | tr '\n' ' ')"; \
+	if [ -n "$${missing// /}" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  else echo "not root: make sure these Debian packages are installed: $$missing"; fi; \
 	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)
-	MPLBACKEND=Agg $(VENV)/bin/aeroinspect demo -o out/demo
+	MPLBACKEND=Agg MUJOCO_GL=egl $(VENV)/bin/aeroinspect demo -o out/demo
 
 test: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m pytest
+	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) -m pytest
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/enhance.py --check

@@ -1,0 +1,89 @@
+"""Procedural textures for the vessel: steel plates with weld seams, rivets and stains;
+painted pipes and bars; and the four corrosion classes of the thesis (SPEC.md §5)."""
+
+import cv2
+import numpy as np
+
+from aeroinspect.datasets.synthetic import inspection_scene
+
+CORROSION_CLASSES = ("nubby", "bar", "fastener", "exfoliation")
+
+
+def _noise(rng: np.random.Generator, size: int, cell: int) -> np.ndarray:
+    coarse = rng.standard_normal((size // cell + 2, size // cell + 2)).astype(np.float32)
+    return cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC)
+
+
+def _tint(grey: np.ndarray, rgb: tuple[float, float, float]) -> np.ndarray:
+    g = grey.astype(np.float32)[..., None] / 255.0
+    return np.clip(g * np.asarray(rgb, np.float32) * 255.0, 0, 255).astype(np.uint8)
+
+
+def plate_texture(seed: int, size: int = 1024) -> np.ndarray:
+    """``(size, size, 3) uint8`` RGB: riveted, welded, stained steel plate."""
+    grey = inspection_scene(size, size, seed)
+    return _tint(grey, (0.92, 0.95, 1.0))
+
+
+def paint_texture(seed: int, size: int = 512, rgb=(0.55, 0.6, 0.5)) -> np.ndarray:
+    """``(size, size, 3) uint8``: worn paint with scratches and drips, for pipes and bars."""
+    rng = np.random.default_rng(seed)
+    grey = 150 + 25 * _noise(rng, size, 64) + 12 * _noise(rng, size, 8)
+    for _ in range(60):
+        x, y = rng.integers(0, size, 2)
+        length = int(rng.integers(10, 80))
+        angle = rng.uniform(0, np.pi)
+        end = (int(x + length * np.cos(angle)), int(y + length * np.sin(angle)))
+        cv2.line(grey, (int(x), int(y)), end, float(rng.uniform(60, 220)), int(rng.integers(1, 4)))
+    for _ in range(25):
+        x = int(rng.integers(0, size))
+        y = int(rng.integers(0, size))
+        cv2.ellipse(grey, (x, y), (int(rng.integers(3, 10)), int(rng.integers(15, 60))), 0, 0, 360,
+                    float(rng.uniform(50, 110)), -1)  # fmt: skip
+    return _tint(np.clip(grey, 0, 255), rgb)
+
+
+def corrosion_texture(kind: str, seed: int, size: int = 256) -> np.ndarray:
+    """``(size, size, 3) uint8`` RGB of one corrosion class on its patch (the patch is the
+    box it is mapped onto; ``bar`` patches are elongated, the others roughly square)."""
+    if kind not in CORROSION_CLASSES:
+        raise ValueError(f"unknown corrosion class {kind!r}")
+    rng = np.random.default_rng(seed)
+    rust = np.zeros((size, size, 3), np.float32)
+    base = 0.5 + 0.25 * _noise(rng, size, 16) + 0.15 * _noise(rng, size, 3)
+    colour = np.array([0.62, 0.3, 0.12], np.float32)  # RGB rust
+    rust[:] = np.clip(base, 0.05, 1.0)[..., None] * colour * 255
+    if kind == "nubby":
+        for _ in range(40):
+            c = rng.integers(0, size, 2)
+            r = int(rng.integers(4, 14))
+            shade = float(rng.uniform(0.3, 1.2))
+            cv2.circle(rust, (int(c[0]), int(c[1])), r, (colour * 255 * shade).tolist(), -1)
+            cv2.circle(rust, (int(c[0] - r // 3), int(c[1] - r // 3)), max(1, r // 3),
+                       (colour * 255 * 1.4).tolist(), -1)  # fmt: skip
+    elif kind == "bar":
+        for y in range(0, size, 12):
+            y0, y1 = y + int(rng.integers(-3, 4)), y + int(rng.integers(-3, 4))
+            shade = (colour * 255 * float(rng.uniform(0.3, 1.3))).tolist()
+            cv2.line(rust, (0, y0), (size, y1), shade, int(rng.integers(2, 6)))
+    elif kind == "fastener":
+        for y in range(size // 6, size, size // 3):
+            for x in range(size // 6, size, size // 3):
+                cv2.circle(rust, (x, y), size // 10, (90, 80, 70), -1)
+                cv2.circle(rust, (x, y), size // 10, (colour * 255 * 0.5).tolist(), 3)
+                cv2.circle(rust, (x, y), size // 20, (colour * 255 * 1.3).tolist(), -1)
+    else:  # exfoliation: flaking layers with bright cracked edges
+        for _ in range(30):
+            pts = rng.integers(0, size, (5, 2)).astype(np.int32)
+            hull = cv2.convexHull(pts)
+            cv2.fillPoly(rust, [hull], (colour * 255 * float(rng.uniform(0.4, 1.1))).tolist())
+            cv2.polylines(rust, [hull], True, (200, 170, 140), 1)
+    return np.clip(rust, 0, 255).astype(np.uint8)
+
+
+def png(image: np.ndarray) -> bytes:
+    """PNG bytes of an RGB image (MuJoCo assets)."""
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()

@@ -1,0 +1,252 @@
+"""The vessel world as MJCF: a horizontal cylindrical pressure vessel (axis along x, from
+x = 0 to ``length``, centred on y = z = 0) built from thin textured boxes, with end caps,
+horizontal bars, vertical pipes and corrosion patches whose 3-D extents are known; and the
+quadrotor with its stereo camera, IMU and the spotlight under it. No ambient light and no
+headlight: the spotlight is the only light (SPEC.md §6)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from aeroinspect.sim.textures import (
+    CORROSION_CLASSES,
+    corrosion_texture,
+    paint_texture,
+    plate_texture,
+    png,
+)
+from aeroinspect.sim.vehicle import Airframe, StereoRig
+
+
+@dataclass(frozen=True)
+class CorrosionPatch:
+    """A flat rectangular patch on the shell: class, centre, unit axes ``u`` (along the
+    vessel) and ``v`` (around it), half-sizes along them (m), and the inward normal."""
+
+    name: str
+    kind: str
+    centre: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    half: tuple[float, float]
+    normal: np.ndarray
+
+    def corners(self) -> np.ndarray:
+        """``(4, 3)`` world corners."""
+        hu, hv = self.half
+        return np.array(
+            [
+                self.centre + a * hu * self.u + b * hv * self.v
+                for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+            ]
+        )
+
+
+@dataclass(frozen=True)
+class VesselConfig:
+    """The vessel of SPEC.md §6 (7 m × 2.5 m × 2.5 m); ``light`` scales the spotlight
+    (1.0 = the default dark level)."""
+
+    length: float = 7.0
+    radius: float = 1.25
+    segments: int = 32
+    thickness: float = 0.02
+    bars: tuple[tuple[float, float], ...] = ((-0.75, -0.55), (0.75, -0.55))  # (y, z) of each bar
+    bar_span: tuple[float, float] = (0.8, 6.2)
+    bar_half: float = 0.03
+    pipes: tuple[tuple[float, float], ...] = ((5.2, -0.35), (5.2, 0.35), (5.6, 0.0))  # (x, y)
+    pipe_radius: float = 0.06
+    patches: int = 12
+    light: float = 1.0
+    spot_cutoff: float = 50.0
+    seed: int = 0
+
+
+@dataclass
+class VesselWorld:
+    xml: str
+    assets: dict[str, bytes]
+    patches: list[CorrosionPatch]
+    config: VesselConfig
+    airframe: Airframe
+    rig: StereoRig
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(v):.6g}" for v in values)
+
+
+def _shell_quat(phi: float) -> np.ndarray:
+    """Rotation about x by ``phi`` as a MuJoCo quaternion (w, x, y, z)."""
+    return np.array([np.cos(phi / 2), np.sin(phi / 2), 0.0, 0.0])
+
+
+def _patches(cfg: VesselConfig) -> list[CorrosionPatch]:
+    """Patches spread along the shell where the missions look: sides and lower half."""
+    rng = np.random.default_rng(cfg.seed + 1)
+    out = []
+    xs = np.linspace(1.0, cfg.length - 1.0, cfg.patches)
+    for i, x in enumerate(xs):
+        kind = CORROSION_CLASSES[i % len(CORROSION_CLASSES)]
+        phi = float(rng.uniform(-2.4, 2.4)) if i % 3 else float(rng.choice([-1.57, 1.57]))
+        hu, hv = (0.22, 0.08) if kind == "bar" else (float(rng.uniform(0.08, 0.14)),) * 2
+        r = cfg.radius - cfg.thickness / 2 - 0.012
+        radial = np.array([0.0, np.cos(phi), np.sin(phi)])
+        tangent = np.array([0.0, -np.sin(phi), np.cos(phi)])
+        centre = np.array([x + rng.uniform(-0.2, 0.2), 0.0, 0.0]) + r * radial
+        out.append(
+            CorrosionPatch(
+                f"patch{i}", kind, centre, np.array([1.0, 0, 0]), tangent, (hu, hv), -radial
+            )
+        )
+    return out
+
+
+def _uav(air: Airframe, rig: StereoRig, start: np.ndarray, cfg: VesselConfig) -> str:
+    ix, iy, iz = air.inertia
+    rotors = []
+    for i, (x, y) in enumerate(air.rotor_xy):
+        rotors.append(f'<site name="rotor{i}" pos="{x} {y} 0.03" size="0.01"/>')
+        rotors.append(
+            f'<geom name="prop{i}" type="cylinder" size="0.12 0.005" pos="{x} {y} 0.04"'
+            ' rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="2" mass="0"/>'
+        )
+    ox, oy, oz = rig.offset
+    view = f'xyaxes="0 -1 0 0 0 1" fovy="{rig.fovy_deg:.6f}"'
+    cams = (
+        f'<camera name="left" pos="{ox} {oy} {oz}" {view}/>'
+        f'<camera name="right" pos="{ox} {oy - rig.baseline} {oz}" {view}/>'
+    )
+    light = 0.9 * cfg.light
+    return f"""
+    <body name="uav" pos="{_fmt(start)}">
+      <freejoint name="uav"/>
+      <inertial pos="0 0 0" mass="{air.mass}" diaginertia="{ix} {iy} {iz}"/>
+      <geom name="uav_envelope" type="cylinder"
+            size="{air.envelope_radius} {air.envelope_half_height}"
+            contype="2" conaffinity="1" group="3" mass="0" rgba="1 0 0 0.2"/>
+      <geom name="uav_frame" type="box" size="0.09 0.06 0.03" rgba="0.15 0.15 0.15 1"
+            contype="0" conaffinity="0" group="2" mass="0"/>
+      {"".join(rotors)}
+      <site name="imu" pos="0 0 0" size="0.01"/>
+      {cams}
+      <light name="spot" pos="0.12 0 -0.05" dir="1 0 -0.08" mode="fixed" directional="false"
+             cutoff="{cfg.spot_cutoff}" exponent="2" attenuation="0.2 0.0 0.35"
+             diffuse="{light} {light} {light}" specular="0.1 0.1 0.1" ambient="0 0 0"
+             castshadow="false"/>
+    </body>"""
+
+
+def build_world(
+    config: VesselConfig = VesselConfig(),
+    start: tuple[float, float, float] = (1.0, 0.0, 0.0),
+    airframe: Airframe = Airframe(),
+    rig: StereoRig = StereoRig(),
+) -> VesselWorld:
+    """The MJCF text, its texture assets and the corrosion patches."""
+    cfg = config
+    assets = {
+        "plate.png": png(plate_texture(cfg.seed)),
+        "cap.png": png(plate_texture(cfg.seed + 7)),
+        "pipe.png": png(paint_texture(cfg.seed + 3)),
+        "bar.png": png(paint_texture(cfg.seed + 4, rgb=(0.6, 0.55, 0.45))),
+    }
+    patches = _patches(cfg)
+    textures = [
+        '<texture name="plate" type="2d" file="plate.png"/>',
+        '<texture name="cap" type="2d" file="cap.png"/>',
+        '<texture name="pipe" type="2d" file="pipe.png"/>',
+        '<texture name="bar" type="2d" file="bar.png"/>',
+    ]
+    materials = [
+        '<material name="plate" texture="plate" texrepeat="0.6 0.6" texuniform="true"'
+        ' specular="0.15" shininess="0.1"/>',
+        '<material name="cap" texture="cap" texrepeat="0.6 0.6" texuniform="true"'
+        ' specular="0.15" shininess="0.1"/>',
+        '<material name="pipe" texture="pipe" texrepeat="2 2" texuniform="true" specular="0.2"/>',
+        '<material name="bar" texture="bar" texrepeat="2 2" texuniform="true" specular="0.2"/>',
+    ]
+    for i, p in enumerate(patches):
+        assets[f"{p.name}.png"] = png(corrosion_texture(p.kind, cfg.seed + 100 + i))
+        textures.append(f'<texture name="{p.name}" type="2d" file="{p.name}.png"/>')
+        materials.append(f'<material name="{p.name}" texture="{p.name}" specular="0.05"/>')
+    geoms = []
+    chord = 2 * cfg.radius * np.tan(np.pi / cfg.segments) * 1.02
+    for k in range(cfg.segments):
+        phi = 2 * np.pi * k / cfg.segments
+        r = cfg.radius
+        pos = (cfg.length / 2, r * np.cos(phi), r * np.sin(phi))
+        geoms.append(
+            f'<geom name="shell{k}" type="box" size="{cfg.length / 2} {cfg.thickness / 2}'
+            f' {chord / 2}" pos="{_fmt(pos)}" quat="{_fmt(_shell_quat(phi))}" material="plate"/>'
+        )
+    for name, x in (("cap0", 0.0), ("cap1", cfg.length)):
+        geoms.append(
+            f'<geom name="{name}" type="box" size="{cfg.thickness / 2} {cfg.radius}'
+            f' {cfg.radius}" pos="{x} 0 0" material="cap"/>'
+        )
+    x0, x1 = cfg.bar_span
+    for i, (y, z) in enumerate(cfg.bars):
+        geoms.append(
+            f'<geom name="bar{i}" type="box" size="{(x1 - x0) / 2} {cfg.bar_half} {cfg.bar_half}"'
+            f' pos="{(x0 + x1) / 2} {y} {z}" material="bar"/>'
+        )
+    for i, (x, y) in enumerate(cfg.pipes):
+        half = np.sqrt(cfg.radius**2 - y**2)
+        geoms.append(
+            f'<geom name="pipe{i}" type="cylinder" size="{cfg.pipe_radius} {half}"'
+            f' pos="{x} {y} 0" material="pipe"/>'
+        )
+    for p in patches:
+        R = np.column_stack([p.u, -p.normal, p.v])  # box axes: along, radial (thin), around
+        quat = _mat_to_quat(R)
+        geoms.append(
+            f'<geom name="{p.name}" type="box" size="{p.half[0]} 0.002 {p.half[1]}"'
+            f' pos="{_fmt(p.centre)}" quat="{_fmt(quat)}" material="{p.name}"'
+            ' contype="0" conaffinity="0"/>'
+        )
+    xml = f"""<mujoco model="pressure_vessel">
+  <compiler angle="radian"/>
+  <option timestep="0.002" integrator="implicitfast"/>
+  <visual>
+    <global offwidth="{rig.width}" offheight="{rig.height}"/>
+    <headlight active="0" ambient="0 0 0" diffuse="0 0 0" specular="0 0 0"/>
+    <quality shadowsize="0"/>
+    <map znear="0.01" zfar="20"/>
+  </visual>
+  <asset>
+    {"".join(textures)}
+    {"".join(materials)}
+  </asset>
+  <worldbody>
+    {"".join(geoms)}
+    {_uav(airframe, rig, np.asarray(start, float), cfg)}
+  </worldbody>
+  <actuator>
+    {_actuators(airframe)}
+  </actuator>
+  <sensor>
+    <accelerometer name="accel" site="imu"/>
+    <gyro name="gyro" site="imu"/>
+  </sensor>
+</mujoco>"""
+    return VesselWorld(xml, assets, patches, cfg, airframe, rig)
+
+
+def _actuators(air: Airframe) -> str:
+    out = []
+    for i, s in enumerate(air.spin):
+        out.append(
+            f'<general name="motor{i}" site="rotor{i}" gear="0 0 1 0 0 {-s * air.moment_ratio}"'
+            f' dyntype="filter" dynprm="{air.motor_tau}"'
+            f' ctrlrange="{air.min_thrust} {air.max_thrust}"'
+            ' ctrllimited="true"/>'
+        )
+    return "".join(out)
+
+
+def _mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternion (w, x, y, z) of a rotation matrix."""
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])
