@@ -66,5 +66,17 @@ class StereoCamera:
         right = self.colour(data, "right")
         return self._grey(left), self._grey(right), left
 
+    def segmentation(self, data: mujoco.MjData, camera: str = "left") -> np.ndarray:
+        """``(H, W) int32`` the geom id seen at each pixel (−1: nothing)."""
+        self._renderer.enable_segmentation_rendering()
+        try:
+            self._renderer.update_scene(data, camera=camera, scene_option=self._option)
+            seg = self._renderer.render()
+        finally:
+            self._renderer.disable_segmentation_rendering()
+        ids = seg[..., 0].astype(np.int32)
+        ids[seg[..., 1] != int(mujoco.mjtObj.mjOBJ_GEOM)] = -1
+        return ids
+
     def close(self) -> None:
         self._renderer.close()

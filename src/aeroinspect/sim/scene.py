@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig, stereo_match
 from aeroinspect.sim.render import ImageEffects, StereoCamera
-from aeroinspect.sim.world import VesselConfig, VesselWorld, build_world
+from aeroinspect.sim.world import CorrosionPatch, VesselConfig, VesselWorld, build_world
 
 
 class Simulation:
@@ -37,6 +37,27 @@ class Simulation:
 
     def __exit__(self, *exc: object) -> None:
         self.camera.close()
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def hover(self) -> None:
+        """Motors spun up to hover thrust (their lag state too), the UAV at rest."""
+        thrust = self.world.airframe.mass * 9.81 / 4
+        self.data.ctrl[:] = thrust
+        self.data.act[:] = thrust
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, thrusts: np.ndarray) -> None:
+        """One physics step with rotor thrust commands (N; limited by the actuators)."""
+        self.data.ctrl[:] = thrusts
+        mujoco.mj_step(self.model, self.data)
+
+    def sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        """True specific force (m/s²) and body rates (rad/s) at the IMU, body frame."""
+        return self.data.sensor("accel").data.copy(), self.data.sensor("gyro").data.copy()
 
     def set_pose(self, T_wb: np.ndarray) -> None:
         """Place the UAV (body to world) and update the kinematics."""
@@ -90,3 +111,41 @@ def stereo_features(
         matches = stereo_match(fl, fr, el, er, runner.extractor)
         rows.append(FeatureRow(name, len(fl), len(fr), len(matches), float(left.mean())))
     return rows
+
+
+@dataclass(frozen=True)
+class ProjectedPatch:
+    """A corrosion patch as the camera sees it: its index, class and image box
+    (x0, y0, x1, y1), clipped to the image; ``fraction``: share of its corners in view."""
+
+    index: int
+    kind: str
+    box: tuple[float, float, float, float]
+    fraction: float
+    distance: float
+
+
+def project_patches(
+    patches: list[CorrosionPatch], T_wc: np.ndarray, K: np.ndarray, size: tuple[int, int]
+) -> list[ProjectedPatch]:
+    """The patches in front of the camera (OpenCV axes, ``T_wc`` camera to world) whose
+    front face looks at it, with their projected boxes. Occlusion is not checked."""
+    w, h = size
+    T_cw = np.linalg.inv(T_wc)
+    out = []
+    for i, p in enumerate(patches):
+        to_cam = T_wc[:3, 3] - p.centre
+        if to_cam @ p.normal <= 0:
+            continue  # seen from behind the shell
+        pts = np.vstack([p.corners(), p.centre]) @ T_cw[:3, :3].T + T_cw[:3, 3]
+        if np.any(pts[:, 2] <= 0.05):
+            continue
+        uv = pts[:, :2] / pts[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+        inside = (uv[:4, 0] >= 0) & (uv[:4, 0] < w) & (uv[:4, 1] >= 0) & (uv[:4, 1] < h)
+        x0, y0 = np.clip(uv[:4].min(axis=0), 0, [w - 1, h - 1])
+        x1, y1 = np.clip(uv[:4].max(axis=0), 0, [w - 1, h - 1])
+        if x1 - x0 < 1 or y1 - y0 < 1:
+            continue
+        box = (float(x0), float(y0), float(x1), float(y1))
+        out.append(ProjectedPatch(i, p.kind, box, float(inside.mean()), float(pts[4, 2])))
+    return out

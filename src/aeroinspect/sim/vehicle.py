@@ -27,7 +27,7 @@ class Airframe:
     omega_min: float = 100.0  # rad/s (idle)
     omega_max: float = 1100.0
     motor_tau: float = 0.0125  # s
-    envelope_radius: float = 0.3  # collision envelope around the props (m)
+    envelope_radius: float = 0.35  # collision envelope: arms and props (m)
     envelope_half_height: float = 0.06
 
     @property

@@ -55,8 +55,8 @@ class VesselConfig:
     bars: tuple[tuple[float, float], ...] = ((-0.75, -0.55), (0.75, -0.55))  # (y, z) of each bar
     bar_span: tuple[float, float] = (0.8, 6.2)
     bar_half: float = 0.03
-    pipes: tuple[tuple[float, float], ...] = ((5.2, -0.35), (5.2, 0.35), (5.6, 0.0))  # (x, y)
-    pipe_radius: float = 0.06
+    pipes: tuple[tuple[float, float], ...] = ((5.28, -0.12), (5.28, 0.12), (5.48, 0.0))  # (x, y)
+    pipe_radius: float = 0.05
     patches: int = 12
     light: float = 1.0
     spot_cutoff: float = 50.0

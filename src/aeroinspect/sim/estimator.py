@@ -1,0 +1,103 @@
+"""The simulated IMU and a small estimator fusing it with the VO (PX4's EKF's role).
+
+IMU: MuJoCo's accelerometer (specific force) and gyro at the body centre, with white
+noise and a constant bias per axis (seeded).
+
+Estimator: attitude by integrating the gyro, pulled towards each VO attitude with gain
+``k_att`` (the gyro bias learns from the same correction); position, velocity and an
+accelerometer bias per world axis in a linear Kalman filter, predicted with the rotated
+specific force and updated with each VO position. Nothing here reads the true state.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+G = np.array([0.0, 0.0, 9.81])
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    accel_sigma: float = 0.03  # m/s² per sample
+    gyro_sigma: float = 0.003  # rad/s per sample
+    accel_bias: float = 0.05  # m/s², σ of the constant bias
+    gyro_bias: float = 0.003  # rad/s, σ of the constant bias
+
+
+class Imu:
+    def __init__(self, noise: ImuNoise = ImuNoise(), seed: int = 0) -> None:
+        self.noise = noise
+        self.rng = np.random.default_rng(seed)
+        self.accel_bias = self.rng.normal(0.0, noise.accel_bias, 3)
+        self.gyro_bias = self.rng.normal(0.0, noise.gyro_bias, 3)
+
+    def __call__(self, accel: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (specific force, body rates) from the true ones."""
+        n = self.noise
+        a = accel + self.accel_bias + self.rng.normal(0.0, n.accel_sigma, 3)
+        w = gyro + self.gyro_bias + self.rng.normal(0.0, n.gyro_sigma, 3)
+        return a, w
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    k_att: float = 0.3  # share of the VO attitude error corrected per update
+    k_gyro_bias: float = 0.05  # share of it fed to the gyro bias (per second of update gap)
+    accel_psd: float = 0.05  # (m/s²)² s, process noise of the acceleration
+    bias_psd: float = 1e-4  # (m/s²)² / s, random walk of the accelerometer bias
+    vo_sigma: float = 0.01  # m, σ of a VO position
+
+
+class Estimator:
+    """State: R (body to world), p, v, accelerometer bias b (world); gyro bias."""
+
+    def __init__(self, T_wb: np.ndarray, config: EstimatorConfig = EstimatorConfig()) -> None:
+        self.cfg = config
+        self.R = T_wb[:3, :3].copy()
+        self.x = np.zeros((3, 3))  # per axis: p, v, b
+        self.x[:, 0] = T_wb[:3, 3]
+        self.P = np.tile(np.diag([1e-4, 1e-4, 0.01]), (3, 1, 1))
+        self.gyro_bias = np.zeros(3)
+        self.rate = np.zeros(3)
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.x[:, 0].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.x[:, 1].copy()
+
+    def pose(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.R, self.x[:, 0]
+        return T
+
+    def predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float) -> None:
+        self.rate = gyro - self.gyro_bias
+        self.R = self.R @ Rotation.from_rotvec(self.rate * dt).as_matrix()
+        a_world = self.R @ accel - G
+        F = np.array([[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
+        q = self.cfg.accel_psd
+        Q = np.array([[dt**3 / 3, dt**2 / 2, 0.0], [dt**2 / 2, dt, 0.0], [0.0, 0.0, 0.0]]) * q
+        Q[2, 2] = self.cfg.bias_psd * dt
+        for k in range(3):
+            p, v, b = self.x[k]
+            a = a_world[k] - b
+            self.x[k] = [p + v * dt + 0.5 * a * dt * dt, v + a * dt, b]
+            self.P[k] = F @ self.P[k] @ F.T + Q
+
+    def update(self, T_wb_vo: np.ndarray, gap: float) -> None:
+        """Fuse one VO body pose; ``gap``: seconds since the previous VO update."""
+        H = np.array([1.0, 0.0, 0.0])
+        r2 = self.cfg.vo_sigma**2
+        for k in range(3):
+            S = H @ self.P[k] @ H + r2
+            K = self.P[k] @ H / S
+            self.x[k] += K * (T_wb_vo[k, 3] - self.x[k, 0])
+            self.P[k] = (np.eye(3) - np.outer(K, H)) @ self.P[k]
+        err = Rotation.from_matrix(self.R.T @ T_wb_vo[:3, :3]).as_rotvec()  # body frame
+        self.R = self.R @ Rotation.from_rotvec(self.cfg.k_att * err).as_matrix()
+        if gap > 0:
+            self.gyro_bias -= self.cfg.k_gyro_bias * err / gap
