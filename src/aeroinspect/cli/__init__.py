@@ -13,6 +13,7 @@ from aeroinspect.cli.demo import demo_command
 from aeroinspect.cli.enhance import enhance_command
 from aeroinspect.cli.eval import app as eval_app
 from aeroinspect.cli.features import app as features_app
+from aeroinspect.cli.sim import app as sim_app
 from aeroinspect.cli.slam import app as slam_app
 from aeroinspect.errors import AeroinspectError
 
@@ -47,6 +48,7 @@ app.add_typer(features_app, name="features")
 app.add_typer(eval_app, name="eval")
 app.add_typer(datasets_app, name="datasets")
 app.add_typer(slam_app, name="slam")
+app.add_typer(sim_app, name="sim")
 
 
 def _fail(message: str) -> int:

@@ -126,6 +126,53 @@ def _sensor_yaml(cam: PinholeCamera, T_BS: np.ndarray, rate: float | None, name:
     )
 
 
+class EurocWriter:
+    """Writes an EuRoC ASL dataset under ``root/mav0`` frame by frame (lossless PNG, ns
+    timestamps); :meth:`finish` adds ``data.csv``, ``sensor.yaml`` per camera (for a stereo
+    rig the right camera's ``T_BS`` is ``T_BS_left · T_right_left⁻¹``) and the ground truth."""
+
+    def __init__(self, root: Path, rig: CameraRig, T_BS_left: np.ndarray | None = None) -> None:
+        self.mav = root / "mav0"
+        self.rig = rig
+        T0 = np.eye(4) if T_BS_left is None else T_BS_left
+        self.cams = [("cam0", rig.left, T0)]
+        if rig.right is not None and rig.T_right_left is not None:
+            self.cams.append(("cam1", rig.right, T0 @ np.linalg.inv(rig.T_right_left)))
+        self.rows: list[str] = []
+
+    def add(self, frame: Frame) -> None:
+        stamp = round(frame.timestamp * 1e9)
+        images = [frame.image] if len(self.cams) == 1 else [frame.image, frame.right]
+        for (name, _, _), image in zip(self.cams, images, strict=True):
+            if image is None:
+                raise InputError(f"frame {frame.index} has no right image for a stereo rig")
+            write_image(self.mav / name / "data" / f"{stamp}.png", image)
+        self.rows.append(f"{stamp},{stamp}.png")
+
+    def finish(self, groundtruth: Trajectory | None = None) -> int:
+        """Write the index files; returns the frame count."""
+        mav = self.mav
+        for name, cam, T_BS in self.cams:
+            (mav / name).mkdir(parents=True, exist_ok=True)
+            body = "#timestamp [ns],filename\n" + "\n".join(self.rows) + "\n"
+            (mav / name / "data.csv").write_text(body)
+            (mav / name / "sensor.yaml").write_text(_sensor_yaml(cam, T_BS, self.rig.rate, name))
+        if groundtruth is not None:
+            gt_dir = mav / "state_groundtruth_estimate0"
+            gt_dir.mkdir(parents=True, exist_ok=True)
+            lines = [
+                "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
+                "q_RS_y [], q_RS_z []"
+            ]
+            for t, p, q in zip(
+                groundtruth.timestamps, groundtruth.positions, groundtruth.quaternions, strict=True
+            ):
+                values = (*p, q[3], q[0], q[1], q[2])
+                lines.append(f"{round(t * 1e9)}," + ",".join(repr(float(v)) for v in values))
+            (gt_dir / "data.csv").write_text("\n".join(lines) + "\n")
+        return len(self.rows)
+
+
 def write_euroc(
     root: Path,
     frames: Iterable[Frame],
@@ -133,40 +180,8 @@ def write_euroc(
     groundtruth: Trajectory | None = None,
     T_BS_left: np.ndarray | None = None,
 ) -> int:
-    """Write an EuRoC ASL dataset under ``root/mav0`` (lossless PNG, ns timestamps,
-    ``sensor.yaml`` per camera, ground truth csv); returns the frame count. For a stereo
-    rig the right camera's ``T_BS`` is ``T_BS_left · T_right_left⁻¹``."""
-    mav = root / "mav0"
-    T0 = np.eye(4) if T_BS_left is None else T_BS_left
-    cams = [("cam0", rig.left, T0)]
-    if rig.right is not None and rig.T_right_left is not None:
-        cams.append(("cam1", rig.right, T0 @ np.linalg.inv(rig.T_right_left)))
-    rows: list[str] = []
-    count = 0
+    """Write an EuRoC ASL dataset (see :class:`EurocWriter`); returns the frame count."""
+    writer = EurocWriter(root, rig, T_BS_left)
     for frame in frames:
-        stamp = round(frame.timestamp * 1e9)
-        images = [frame.image] if len(cams) == 1 else [frame.image, frame.right]
-        for (name, _, _), image in zip(cams, images, strict=True):
-            if image is None:
-                raise InputError(f"frame {frame.index} has no right image for a stereo rig")
-            write_image(mav / name / "data" / f"{stamp}.png", image)
-        rows.append(f"{stamp},{stamp}.png")
-        count += 1
-    for name, cam, T_BS in cams:
-        (mav / name).mkdir(parents=True, exist_ok=True)
-        (mav / name / "data.csv").write_text("#timestamp [ns],filename\n" + "\n".join(rows) + "\n")
-        (mav / name / "sensor.yaml").write_text(_sensor_yaml(cam, T_BS, rig.rate, name))
-    if groundtruth is not None:
-        gt_dir = mav / "state_groundtruth_estimate0"
-        gt_dir.mkdir(parents=True, exist_ok=True)
-        lines = [
-            "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
-            "q_RS_y [], q_RS_z []"
-        ]
-        for t, p, q in zip(
-            groundtruth.timestamps, groundtruth.positions, groundtruth.quaternions, strict=True
-        ):
-            values = (*p, q[3], q[0], q[1], q[2])
-            lines.append(f"{round(t * 1e9)}," + ",".join(repr(float(v)) for v in values))
-        (gt_dir / "data.csv").write_text("\n".join(lines) + "\n")
-    return count
+        writer.add(frame)
+    return writer.finish(groundtruth)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aeroinspect.errors import ConfigError
 from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig
 from aeroinspect.sim.control import Controller
 from aeroinspect.sim.estimator import Estimator, Imu, ImuNoise
@@ -79,12 +80,17 @@ class FlightConfig:
 def fly(
     mission: Mission,
     config: FlightConfig = FlightConfig(),
-    on_frame: Callable[[FrameRecord, np.ndarray, np.ndarray], None] | None = None,
+    on_frame: Callable[[FrameRecord, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
 ) -> FlightResult:
-    """Fly ``mission`` in the closed loop; ``on_frame(record, left_grey, left_rgb)`` sees
-    every camera frame (video, recording, detections)."""
+    """Fly ``mission`` in the closed loop; ``on_frame(record, left, right, left_rgb)``
+    sees every camera frame (grey images as the VO got them; for video, recording,
+    detections)."""
     if config.frontend not in FRONTENDS:
-        raise ValueError(f"unknown front end {config.frontend!r}")
+        raise ConfigError(
+            f"unknown front end {config.frontend!r}; choose one of {', '.join(FRONTENDS)}"
+        )
+    if config.light <= 0:
+        raise ConfigError(f"light must be positive, got {config.light}")
     vessel = VesselConfig(**{**config.vessel.__dict__, "light": config.light})
     result = FlightResult(mission, config.frontend)
     started = time.perf_counter()
@@ -118,13 +124,13 @@ def fly(
                 accel, gyro = imu(*sim.sensors())
                 est.predict(accel, gyro, ATTITUDE_EVERY * dt)
             if step % camera_every == 0:
-                record, left, rgb = _camera_frame(
+                record, left, right, rgb = _camera_frame(
                     sim, runner, camera, tracker, est, T_w_vo, T_bc, step // camera_every, t,
                     manager.index,
                 )  # fmt: skip
                 result.frames.append(record)
                 if on_frame is not None:
-                    on_frame(record, left, rgb)
+                    on_frame(record, left, right, rgb)
                 if record.vo_cam is None and tracker.state is State.LOST:
                     result.outcome, result.reason = "lost", f"VO lost track at t = {t:.2f} s"
                     break
@@ -166,7 +172,7 @@ def _camera_frame(
     index: int,
     t: float,
     waypoint: int,
-) -> tuple[FrameRecord, np.ndarray, np.ndarray]:
+) -> tuple[FrameRecord, np.ndarray, np.ndarray, np.ndarray]:
     t0 = time.perf_counter()
     left, right, rgb = sim.camera.pair(sim.data)
     t1 = time.perf_counter()
@@ -192,4 +198,4 @@ def _camera_frame(
         1e3 * (t1 - t0),
         1e3 * (t2 - t1),
     )
-    return record, left, rgb
+    return record, left, right, rgb

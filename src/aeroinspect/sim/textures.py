@@ -4,8 +4,6 @@ painted pipes and bars; and the four corrosion classes of the thesis (SPEC.md §
 import cv2
 import numpy as np
 
-from aeroinspect.datasets.synthetic import inspection_scene
-
 CORROSION_CLASSES = ("nubby", "bar", "fastener", "exfoliation")
 
 
@@ -20,9 +18,30 @@ def _tint(grey: np.ndarray, rgb: tuple[float, float, float]) -> np.ndarray:
 
 
 def plate_texture(seed: int, size: int = 1024) -> np.ndarray:
-    """``(size, size, 3) uint8`` RGB: riveted, welded, stained steel plate."""
-    grey = inspection_scene(size, size, seed)
-    return _tint(grey, (0.92, 0.95, 1.0))
+    """``(size, size, 3) uint8`` RGB: steel plate with isotropic mottling, stains, pits,
+    scratches, a weld seam grid and rows of rivets (structure at every scale, and none of
+    it along one direction only, so that corners are well defined)."""
+    rng = np.random.default_rng(seed)
+    grey = 125 + 22 * _noise(rng, size, 128) + 14 * _noise(rng, size, 32) + 8 * _noise(rng, size, 6)
+    stains = _noise(rng, size, 64)
+    grey[stains > 1.0] -= 35 + 15 * _noise(rng, size, 4)[stains > 1.0]
+    for _ in range(400):  # pits and spots
+        c = (int(rng.integers(0, size)), int(rng.integers(0, size)))
+        cv2.circle(grey, c, int(rng.integers(1, 5)), float(rng.uniform(40, 210)), -1)
+    for _ in range(80):  # scratches in every direction
+        x, y = rng.integers(0, size, 2)
+        angle, length = rng.uniform(0, np.pi), int(rng.integers(15, 90))
+        end = (int(x + length * np.cos(angle)), int(y + length * np.sin(angle)))
+        cv2.line(grey, (int(x), int(y)), end, float(rng.uniform(70, 200)), 1)
+    step = size // 4
+    for k in range(step // 2, size, step):  # weld seams with beads and rivet rows beside them
+        bead = 150 + 30 * np.sin(np.arange(size) / 2.5)
+        grey[k - 5 : k + 5, :] = bead[None, :]
+        grey[:, k - 5 : k + 5] = np.minimum(grey[:, k - 5 : k + 5], 80)
+        for j in range(12, size, 36):
+            cv2.circle(grey, (j, k + 20), 7, 45, -1)
+            cv2.circle(grey, (j, k + 20), 4, 205, -1)
+    return _tint(np.clip(grey, 0, 255), (0.92, 0.95, 1.0))
 
 
 def paint_texture(seed: int, size: int = 512, rgb=(0.55, 0.6, 0.5)) -> np.ndarray:

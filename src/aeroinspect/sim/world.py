@@ -59,7 +59,8 @@ class VesselConfig:
     pipe_radius: float = 0.05
     patches: int = 12
     light: float = 1.0
-    spot_cutoff: float = 50.0
+    spot_cutoff: float = 80.0
+    pipe_sides: int = 10
     seed: int = 0
 
 
@@ -75,11 +76,6 @@ class VesselWorld:
 
 def _fmt(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
-
-
-def _shell_quat(phi: float) -> np.ndarray:
-    """Rotation about x by ``phi`` as a MuJoCo quaternion (w, x, y, z)."""
-    return np.array([np.cos(phi / 2), np.sin(phi / 2), 0.0, 0.0])
 
 
 def _patches(cfg: VesselConfig) -> list[CorrosionPatch]:
@@ -132,7 +128,7 @@ def _uav(air: Airframe, rig: StereoRig, start: np.ndarray, cfg: VesselConfig) ->
       <site name="imu" pos="0 0 0" size="0.01"/>
       {cams}
       <light name="spot" pos="0.12 0 -0.05" dir="1 0 -0.08" mode="fixed" directional="false"
-             cutoff="{cfg.spot_cutoff}" exponent="2" attenuation="0.2 0.0 0.35"
+             cutoff="{cfg.spot_cutoff}" exponent="1" attenuation="0.2 0.0 0.35"
              diffuse="{light} {light} {light}" specular="0.1 0.1 0.1" ambient="0 0 0"
              castshadow="false"/>
     </body>"""
@@ -161,11 +157,13 @@ def build_world(
     ]
     materials = [
         '<material name="plate" texture="plate" texrepeat="0.6 0.6" texuniform="true"'
-        ' specular="0.15" shininess="0.1"/>',
+        ' specular="0.05" shininess="0.05"/>',
         '<material name="cap" texture="cap" texrepeat="0.6 0.6" texuniform="true"'
-        ' specular="0.15" shininess="0.1"/>',
-        '<material name="pipe" texture="pipe" texrepeat="2 2" texuniform="true" specular="0.2"/>',
-        '<material name="bar" texture="bar" texrepeat="2 2" texuniform="true" specular="0.2"/>',
+        ' specular="0.05" shininess="0.05"/>',
+        '<material name="pipe" texture="pipe" texrepeat="2 2" texuniform="true" specular="0.05"'
+        ' shininess="0.05"/>',
+        '<material name="bar" texture="bar" texrepeat="2 2" texuniform="true" specular="0.05"'
+        ' shininess="0.05"/>',
     ]
     for i, p in enumerate(patches):
         assets[f"{p.name}.png"] = png(corrosion_texture(p.kind, cfg.seed + 100 + i))
@@ -173,19 +171,22 @@ def build_world(
         materials.append(f'<material name="{p.name}" texture="{p.name}" specular="0.05"/>')
     geoms = []
     chord = 2 * cfg.radius * np.tan(np.pi / cfg.segments) * 1.02
+    ex = np.array([1.0, 0.0, 0.0])
     for k in range(cfg.segments):
         phi = 2 * np.pi * k / cfg.segments
-        r = cfg.radius
-        pos = (cfg.length / 2, r * np.cos(phi), r * np.sin(phi))
+        radial = np.array([0.0, np.cos(phi), np.sin(phi)])
+        tangent = np.array([0.0, -np.sin(phi), np.cos(phi)])
         geoms.append(
-            f'<geom name="shell{k}" type="box" size="{cfg.length / 2} {cfg.thickness / 2}'
-            f' {chord / 2}" pos="{_fmt(pos)}" quat="{_fmt(_shell_quat(phi))}" material="plate"/>'
-        )
-    for name, x in (("cap0", 0.0), ("cap1", cfg.length)):
-        geoms.append(
-            f'<geom name="{name}" type="box" size="{cfg.thickness / 2} {cfg.radius}'
-            f' {cfg.radius}" pos="{x} 0 0" material="cap"/>'
-        )
+            _plate(f"shell{k}", cfg.length / 2 * ex + cfg.radius * radial, ex, tangent,
+                   (cfg.length / 2, chord / 2, cfg.thickness / 2), "plate")
+        )  # fmt: skip
+    ey, ez = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    geoms.append(
+        _plate("cap0", np.zeros(3), ey, ez, (cfg.radius,) * 2 + (cfg.thickness / 2,), "cap")
+    )
+    geoms.append(
+        _plate("cap1", cfg.length * ex, ey, -ez, (cfg.radius,) * 2 + (cfg.thickness / 2,), "cap")
+    )
     x0, x1 = cfg.bar_span
     for i, (y, z) in enumerate(cfg.bars):
         geoms.append(
@@ -193,19 +194,9 @@ def build_world(
             f' pos="{(x0 + x1) / 2} {y} {z}" material="bar"/>'
         )
     for i, (x, y) in enumerate(cfg.pipes):
-        half = np.sqrt(cfg.radius**2 - y**2)
-        geoms.append(
-            f'<geom name="pipe{i}" type="cylinder" size="{cfg.pipe_radius} {half}"'
-            f' pos="{x} {y} 0" material="pipe"/>'
-        )
+        geoms += _pipe(f"pipe{i}", x, y, cfg)
     for p in patches:
-        R = np.column_stack([p.u, -p.normal, p.v])  # box axes: along, radial (thin), around
-        quat = _mat_to_quat(R)
-        geoms.append(
-            f'<geom name="{p.name}" type="box" size="{p.half[0]} 0.002 {p.half[1]}"'
-            f' pos="{_fmt(p.centre)}" quat="{_fmt(quat)}" material="{p.name}"'
-            ' contype="0" conaffinity="0"/>'
-        )
+        geoms.append(_plate(p.name, p.centre, p.u, p.v, (*p.half, 0.002), p.name, collide=False))
     xml = f"""<mujoco model="pressure_vessel">
   <compiler angle="radian"/>
   <option timestep="0.002" integrator="implicitfast"/>
@@ -232,6 +223,45 @@ def build_world(
   </sensor>
 </mujoco>"""
     return VesselWorld(xml, assets, patches, cfg, airframe, rig)
+
+
+def _plate(
+    name: str,
+    centre: np.ndarray,
+    x_axis: np.ndarray,
+    y_axis: np.ndarray,
+    half: tuple[float, float, float],
+    material: str,
+    collide: bool = True,
+) -> str:
+    """A thin box whose local x, y axes are given (z = x × y is its thin direction, the
+    side the texture is laid on as a plane: MuJoCo maps 2-D textures well on ±z faces)."""
+    R = np.column_stack([x_axis, y_axis, np.cross(x_axis, y_axis)])
+    extra = "" if collide else ' contype="0" conaffinity="0"'
+    return (
+        f'<geom name="{name}" type="box" size="{_fmt(half)}" pos="{_fmt(centre)}"'
+        f' quat="{_fmt(_mat_to_quat(R))}" material="{material}"{extra}/>'
+    )
+
+
+def _pipe(name: str, x: float, y: float, cfg: VesselConfig) -> list[str]:
+    """A vertical pipe from floor to ceiling as a prism of ``pipe_sides`` thin plates (a
+    2-D texture wraps a plate properly, not a MuJoCo cylinder); the first face carries the
+    pipe's name."""
+    half = np.sqrt(cfg.radius**2 - y**2)
+    n = cfg.pipe_sides
+    face = 2 * cfg.pipe_radius * np.tan(np.pi / n) * 1.02
+    out = []
+    for k in range(n):
+        phi = 2 * np.pi * k / n
+        normal = np.array([np.cos(phi), np.sin(phi), 0.0])
+        tangent = np.array([-np.sin(phi), np.cos(phi), 0.0])
+        centre = np.array([x, y, 0.0]) + cfg.pipe_radius * normal
+        label = name if k == 0 else f"{name}_{k}"
+        out.append(
+            _plate(label, centre, tangent, np.array([0, 0, 1.0]), (face / 2, half, 0.004), "pipe")
+        )
+    return out
 
 
 def _actuators(air: Airframe) -> str:

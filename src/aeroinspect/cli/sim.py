@@ -1,0 +1,173 @@
+"""``aeroinspect sim``: the simulated dark pressure vessel (MuJoCo)."""
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from aeroinspect.camera import CameraRig, PinholeCamera
+from aeroinspect.cli._common import console, staged_output, write_json
+from aeroinspect.datasets.base import Frame
+from aeroinspect.datasets.euroc import EurocWriter
+from aeroinspect.errors import ConfigError, InputError
+from aeroinspect.features import FRONTENDS
+from aeroinspect.sim.loop import FlightConfig, FrameRecord, fly
+from aeroinspect.sim.mission import load_mission
+from aeroinspect.sim.render import ImageEffects, flicker
+from aeroinspect.sim.scene import Simulation, stereo_features
+from aeroinspect.sim.vehicle import StereoRig
+from aeroinspect.sim.world import VesselConfig
+from aeroinspect.trajectory import Trajectory
+
+app = typer.Typer(
+    help="Closed-loop inspection of a simulated dark pressure vessel.", no_args_is_help=True
+)
+
+LIGHT_HELP = "Spotlight level (1.0: the default dark vessel, first frame mean grey < 30)."
+
+
+def _effects(noise: float, blur: float, flicker_depth: float, seed: int) -> ImageEffects:
+    if noise < 0 or blur < 0 or not 0 <= flicker_depth < 1:
+        raise ConfigError("--noise and --blur must be ≥ 0 and --flicker in [0, 1)")
+    schedule = flicker(flicker_depth) if flicker_depth > 0 else None
+    return ImageEffects(noise=noise, blur=blur, light=schedule, seed=seed)
+
+
+def _config(frontend: str, light: float, effects: ImageEffects, seed: int) -> FlightConfig:
+    if frontend not in FRONTENDS:
+        raise ConfigError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
+    if light <= 0:
+        raise ConfigError(f"--light must be positive, got {light}")
+    return FlightConfig(frontend=frontend, light=light, effects=effects, seed=seed)
+
+
+@app.command("features")
+def features_command(
+    light: Annotated[float, typer.Option(help=LIGHT_HELP)] = 1.0,
+    noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
+    frontends: Annotated[str, typer.Option(help="Comma-separated front ends.")] = "orb,agcwd,afe",
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the table.")] = None,
+) -> None:
+    """Table 3.1 of the thesis: ORB points (left/right) and good stereo matches on the first
+    stereo frame in the dark vessel, per front end."""
+    names = tuple(n.strip() for n in frontends.split(",") if n.strip())
+    unknown = [n for n in names if n not in FRONTENDS]
+    if unknown or not names:
+        raise ConfigError(f"unknown front end(s) {unknown}; choose from {', '.join(FRONTENDS)}")
+    if light <= 0:
+        raise ConfigError(f"--light must be positive, got {light}")
+    mission = load_mission("default")
+    with Simulation(
+        VesselConfig(light=light), tuple(mission.start), _effects(noise, 0, 0, 0)
+    ) as sim:
+        left, right, _ = sim.camera.pair(sim.data)
+    rows = stereo_features(left, right, names)
+    base = next((r.good_matches for r in rows if r.frontend == "orb"), None)
+    table = Table(
+        title=f"first stereo frame, dark vessel (light {light}, mean grey {left.mean():.1f})"
+    )
+    for col in ("front end", "ORB points left", "ORB points right", "good matches", "× orb"):
+        table.add_column(col, justify="left" if col == "front end" else "right")
+    for r in rows:
+        ratio = f"{r.good_matches / base:.2f}" if base else "-"
+        table.add_row(
+            r.frontend, str(r.left_points), str(r.right_points), str(r.good_matches), ratio
+        )
+    console.print(table)
+    if json_path is not None:
+        write_json(json_path, {"light": light, "noise": noise, "mean_grey": float(left.mean()),
+                               "rows": [r.__dict__ for r in rows]})  # fmt: skip
+
+
+@app.command("run")
+def run_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Output folder.")],
+    mission: Annotated[str, typer.Option(help="'default' or a mission YAML file.")] = "default",
+    frontend: Annotated[str, typer.Option(help=f"One of {', '.join(FRONTENDS)}.")] = "afe",
+    light: Annotated[float, typer.Option(help=LIGHT_HELP)] = 1.0,
+    noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
+    blur: Annotated[float, typer.Option(help="Gaussian blur σ (px).")] = 0.0,
+    flicker_depth: Annotated[
+        float, typer.Option("--flicker", help="Light flicker depth (2 Hz).")
+    ] = 0.0,
+    seed: Annotated[int, typer.Option(help="Seed of the IMU and image noise.")] = 0,
+    video: Annotated[bool, typer.Option(help="Write left.mp4 (raw | enhanced).")] = True,
+    allow_fail: Annotated[bool, typer.Option(help="Exit 0 even when the mission fails.")] = False,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
+) -> None:
+    """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
+    video, per-frame statistics and an HTML report into OUTPUT.
+
+    Example: aeroinspect sim run -o out/sim --frontend afe
+    """
+    from aeroinspect.sim.inspection import run_inspection
+
+    plan = load_mission(mission)
+    config = _config(frontend, light, _effects(noise, blur, flicker_depth, seed), seed)
+    with staged_output(output) as staging:
+        folder = staging.path_for(output)
+        what = f"{plan.length():.1f} m, {len(plan.waypoints)} waypoints"
+        console.print(f"flying mission {plan.name!r} ({what}) with {frontend} …")
+        summary = run_inspection(plan, config, folder, video)
+    _print_summary(summary, output)
+    if json_path is not None:
+        write_json(json_path, summary)
+    if summary["outcome"] != "completed":
+        message = (
+            f"mission {summary['outcome']}: {summary['reason']} (report: {output / 'report.html'})"
+        )
+        if not allow_fail:
+            raise InputError(message + "; pass --allow-fail to exit 0")
+        console.print(f"[yellow]{message}")
+
+
+def _print_summary(summary: dict, output: Path) -> None:
+    table = Table(title=f"sim run: {summary['outcome']}")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    keys = ("frontend", "waypoints_reached", "waypoints_within_0.25m_truth", "frames_tracked",
+            "tracking_error_rms_m", "estimator_error_rms_m", "vo_ate_rmse_m",
+            "vo_ate_rmse_se3_m", "real_time_factor")  # fmt: skip
+    for key in keys:
+        value = summary.get(key)
+        table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
+    console.print(table)
+    console.print(f"report: {output / 'report.html'}")
+
+
+@app.command("record")
+def record_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Dataset folder (EuRoC).")],
+    mission: Annotated[str, typer.Option(help="'default' or a mission YAML file.")] = "default",
+    frontend: Annotated[str, typer.Option(help="Front end flying the mission.")] = "afe",
+    light: Annotated[float, typer.Option(help=LIGHT_HELP)] = 1.0,
+    noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
+    seed: Annotated[int, typer.Option(help="Seed of the IMU and image noise.")] = 0,
+) -> None:
+    """Fly a mission and write it as an EuRoC stereo dataset (raw frames, calibration,
+    ground-truth left-camera poses) for `slam run` and `eval` offline."""
+    plan = load_mission(mission)
+    config = _config(frontend, light, _effects(noise, 0, 0, seed), seed)
+    rig = StereoRig()
+    cam = PinholeCamera(rig.focal, rig.focal, rig.cx, rig.cy, (rig.width, rig.height))
+    T_right_left = np.eye(4)
+    T_right_left[0, 3] = -rig.baseline
+    camera_rig = CameraRig(cam, rig.rate, cam, T_right_left)
+    poses: list[tuple[float, np.ndarray]] = []
+    with staged_output(output) as staging:
+        root = staging.path_for(output)
+        writer = EurocWriter(root, camera_rig)
+
+        def keep(record: FrameRecord, left: np.ndarray, right: np.ndarray, rgb: np.ndarray) -> None:
+            writer.add(Frame(record.index, record.time, left, right))
+            poses.append((record.time, record.true_cam))
+
+        result = fly(plan, config, keep)
+        gt = Trajectory.from_matrices(
+            np.array([p[0] for p in poses]), np.array([p[1] for p in poses])
+        )
+        count = writer.finish(gt)
+    outcome = result.outcome + (f": {result.reason}" if result.reason else "")
+    console.print(f"wrote {count} stereo frames to {output} (mission {outcome})")

@@ -1,0 +1,130 @@
+"""The flight report: figures of a simulated inspection and one self-contained HTML page
+(images embedded, no network needed to open it)."""
+
+import base64
+import html
+import io
+from collections.abc import Mapping, Sequence
+
+import cv2
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def trajectory_figures(
+    plan: np.ndarray,
+    truth: np.ndarray,
+    vo: np.ndarray,
+    vessel: tuple[float, float],
+    pipes: Sequence[tuple[float, float]],
+    patches: np.ndarray,
+    lost_at: np.ndarray | None = None,
+) -> dict[str, bytes]:
+    """3-D view and top view: the plan, the true path, the VO path (NaN rows: not
+    tracking), the vessel outline, pipes and corrosion patch centres."""
+    length, radius = vessel
+    out = {}
+    fig = plt.figure(figsize=(8, 5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*plan.T, "k--", lw=1, label="plan")
+    ax.plot(*truth.T, "C2", lw=1.2, label="ground truth")
+    ax.plot(*vo.T, "C0", lw=1.0, label="VO")
+    if len(patches):
+        ax.scatter(*patches.T, c="C1", marker="s", s=12, label="corrosion patches")
+    if lost_at is not None:
+        ax.scatter(*lost_at, c="r", marker="x", s=60, label="tracking lost")
+    ax.set_xlim(0, length)
+    ax.set_ylim(-radius, radius)
+    ax.set_zlim(-radius, radius)
+    ax.set_box_aspect((length, 2 * radius, 2 * radius))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize=7)
+    out["trajectory_3d"] = _png(fig)
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    ax.add_patch(plt.Rectangle((0, -radius), length, 2 * radius, fill=False, color="0.5"))
+    for x, y in pipes:
+        ax.add_patch(plt.Circle((x, y), 0.05, color="0.3"))
+    ax.plot(plan[:, 0], plan[:, 1], "k--", lw=1, label="plan")
+    ax.plot(truth[:, 0], truth[:, 1], "C2", lw=1.2, label="ground truth")
+    ax.plot(vo[:, 0], vo[:, 1], "C0", lw=1.0, label="VO")
+    if len(patches):
+        ax.scatter(patches[:, 0], patches[:, 1], c="C1", marker="s", s=12, label="patches")
+    if lost_at is not None:
+        ax.scatter(lost_at[0], lost_at[1], c="r", marker="x", s=60, label="tracking lost")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("top view")
+    ax.legend(loc="upper right", fontsize=7, ncol=5)
+    fig.tight_layout()
+    out["top_view"] = _png(fig)
+    return out
+
+
+def series_figure(t: np.ndarray, panels: Mapping[str, Mapping[str, np.ndarray]]) -> bytes:
+    """One panel per entry, each with named series against time (NaN: gaps)."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.3 * len(panels)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (title, series) in zip(axes, panels.items(), strict=True):
+        for name, values in series.items():
+            ax.plot(t, values, lw=1, label=name)
+        ax.set_title(title, fontsize=9)
+        ax.legend(loc="upper right", fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def sample_strip(samples: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> bytes:
+    """Rows of (raw, enhanced) frames with their times, as one PNG."""
+    rows = []
+    for t, raw, enhanced in samples:
+        pair = np.hstack([raw, enhanced])
+        pair = cv2.resize(pair, (pair.shape[1] // 2, pair.shape[0] // 2))
+        pair = cv2.cvtColor(pair, cv2.COLOR_GRAY2BGR) if pair.ndim == 2 else pair
+        cv2.putText(pair, f"t = {t:.1f} s  raw | enhanced", (8, 18), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.5, (0, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
+        rows.append(pair)
+    ok, buf = cv2.imencode(".png", np.vstack(rows))
+    return buf.tobytes() if ok else b""
+
+
+def html_report(title: str, summary: Mapping[str, object], images: Mapping[str, bytes]) -> str:
+    """A self-contained HTML page: a summary table and the images, embedded as data URIs."""
+    rows = "".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
+        for k, v in summary.items()
+    )
+    figures = "".join(
+        f'<figure><img src="data:image/png;base64,{base64.b64encode(data).decode()}"'
+        f' alt="{html.escape(name)}"><figcaption>{html.escape(name.replace("_", " "))}'
+        "</figcaption></figure>"
+        for name, data in images.items()
+        if data
+    )
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ font-family: sans-serif; margin: 2em; max-width: 1000px; color: #222; }}
+table {{ border-collapse: collapse; margin-bottom: 2em; }}
+th, td {{ border: 1px solid #ccc; padding: 4px 10px; text-align: left; }}
+th {{ background: #f3f3f3; font-weight: normal; }}
+figure {{ margin: 0 0 2em 0; }} img {{ max-width: 100%; }}
+figcaption {{ color: #555; font-size: 0.9em; }}
+</style></head>
+<body><h1>{html.escape(title)}</h1>
+<table>{rows}</table>
+{figures}
+</body></html>
+"""

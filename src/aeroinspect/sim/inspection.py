@@ -1,0 +1,197 @@
+"""A whole simulated inspection: fly the mission in the closed loop and write everything a
+reviewer wants — trajectories, plan, video, per-frame statistics, summary, HTML report.
+
+Files written into ``out`` (a folder the caller stages):
+``groundtruth.txt`` / ``estimate_vo.txt`` (left-camera poses, TUM), ``groundtruth_body.txt``
+/ ``estimate_body.txt`` (the estimator's body poses, TUM), ``plan.csv``, ``left.mp4``
+(raw | enhanced), ``stats.csv``, ``summary.json``, ``report.html``.
+"""
+
+import csv
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from aeroinspect.datasets.media import VideoSink
+from aeroinspect.enhance import enhance
+from aeroinspect.evaluation.trajectory import Alignment, ape
+from aeroinspect.features import FRONTENDS, ORBConfig, ORBExtractor
+from aeroinspect.report.flight import html_report, sample_strip, series_figure, trajectory_figures
+from aeroinspect.sim.loop import FlightConfig, FlightResult, FrameRecord, fly
+from aeroinspect.sim.mission import Mission, distance_to_plan
+from aeroinspect.sim.world import VesselConfig, build_world
+from aeroinspect.trajectory import Trajectory, write_tum
+
+RAW_EVERY = 5  # frames between ORB counts on the raw frame (the "without enhancement" curve)
+SAMPLE_EVERY = 40  # frames between kept sample images
+
+
+def _trajectory(t: np.ndarray, poses: list[np.ndarray]) -> Trajectory:
+    return Trajectory.from_matrices(t, np.array(poses))
+
+
+def run_inspection(
+    mission: Mission, config: FlightConfig, out: Path, video: bool = True
+) -> dict[str, object]:
+    """Fly and write the outputs into ``out``; returns the summary (also in summary.json)."""
+    out.mkdir(parents=True, exist_ok=True)
+    raw_orb = ORBExtractor(ORBConfig())
+    enhancer = FRONTENDS[config.frontend].enhancer
+    raw_counts: dict[int, int] = {}
+    samples: list[tuple[float, np.ndarray, np.ndarray]] = []
+    sink = VideoSink(out / "left.mp4", 20.0, 752, 240) if video else None
+
+    def on_frame(record: FrameRecord, left: np.ndarray, right: np.ndarray, rgb: np.ndarray) -> None:
+        keep_sample = record.index % SAMPLE_EVERY == 0
+        if sink is not None or keep_sample:
+            enhanced = enhance(left, enhancer)
+            if sink is not None:
+                sink.write(np.hstack([left, enhanced])[::2, ::2])
+            if keep_sample:
+                samples.append((record.time, left.copy(), enhanced))
+        if record.index % RAW_EVERY == 0:
+            raw_counts[record.index] = len(raw_orb.extract(left))
+
+    try:
+        result = fly(mission, config, on_frame)
+    finally:
+        if sink is not None:
+            sink.close()
+    summary = _write(result, config, out, raw_counts, samples)
+    return summary
+
+
+def _write(
+    result: FlightResult,
+    config: FlightConfig,
+    out: Path,
+    raw_counts: dict[int, int],
+    samples: list[tuple[float, np.ndarray, np.ndarray]],
+) -> dict[str, object]:
+    frames = result.frames
+    t = np.array([f.time for f in frames])
+    truth_cam = _trajectory(t, [f.true_cam for f in frames])
+    truth_body = _trajectory(t, [f.true_body for f in frames])
+    est_body = _trajectory(t, [f.est_body for f in frames])
+    tracked = [f for f in frames if f.vo_cam is not None]
+    vo = _trajectory(np.array([f.time for f in tracked]), [f.vo_cam for f in tracked])
+    write_tum(out / "groundtruth.txt", truth_cam)
+    write_tum(out / "groundtruth_body.txt", truth_body)
+    write_tum(out / "estimate_body.txt", est_body)
+    write_tum(out / "estimate_vo.txt", vo)
+    plan = result.mission.plan()
+    np.savetxt(out / "plan.csv", plan, delimiter=",", header="x,y,z", comments="", fmt="%.4f")
+    to_plan = distance_to_plan(truth_body.positions, plan)
+    est_err = np.linalg.norm(truth_body.positions - est_body.positions, axis=1)
+    with (out / "stats.csv").open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ["frame", "time", "state", "features", "raw_orb_features", "stereo", "inliers",
+             "waypoint", "mean_grey", "ms_render", "ms_vo", "true_x", "true_y", "true_z",
+             "est_x", "est_y", "est_z", "est_error", "distance_to_plan"]
+        )  # fmt: skip
+        for i, f in enumerate(frames):
+            p, e = f.true_body[:3, 3], f.est_body[:3, 3]
+            writer.writerow(
+                [f.index, f"{f.time:.3f}", f.state, f.features, raw_counts.get(f.index, ""),
+                 f.stereo, f.inliers, f.waypoint, f"{f.mean_grey:.2f}", f"{f.ms_render:.1f}",
+                 f"{f.ms_vo:.1f}", *(f"{v:.4f}" for v in (*p, *e)), f"{est_err[i]:.4f}",
+                 f"{to_plan[i]:.4f}"]
+            )  # fmt: skip
+    summary: dict[str, object] = {
+        "mission": result.mission.name,
+        "frontend": result.frontend,
+        "light": config.light,
+        "outcome": result.outcome,
+        "reason": result.reason,
+        "waypoints": len(result.mission.waypoints),
+        "waypoints_reached": len(result.reached),
+        "frames": len(frames),
+        "frames_tracked": len(tracked),
+        "first_frame_mean_grey": frames[0].mean_grey if frames else None,
+        "sim_time_s": result.sim_time,
+        "wall_time_s": result.wall_time,
+        "real_time_factor": result.sim_time / result.wall_time if result.wall_time else None,
+        "plan_length_m": result.mission.length(),
+        "tracking_error_rms_m": float(np.sqrt(np.mean(to_plan**2))) if len(frames) else None,
+        "tracking_error_max_m": float(to_plan.max()) if len(frames) else None,
+        "estimator_error_rms_m": float(np.sqrt(np.mean(est_err**2))) if len(frames) else None,
+    }
+    summary |= _waypoint_check(result, truth_body)
+    if len(tracked) >= 3:
+        raw, *_ = ape(truth_cam, vo, Alignment.NONE, max_diff=1e-3)
+        aligned, *_ = ape(truth_cam, vo, Alignment.SE3, max_diff=1e-3)
+        summary["vo_ate_rmse_m"] = raw.rmse
+        summary["vo_ate_rmse_se3_m"] = aligned.rmse
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _report(result, config, out, summary, raw_counts, samples, t, to_plan, est_err)
+    return summary
+
+
+def _waypoint_check(result: FlightResult, truth_body: Trajectory) -> dict[str, object]:
+    """Every waypoint judged on the ground truth: the closest the UAV came to it."""
+    if len(truth_body) == 0:
+        return {}
+    closest = [
+        float(np.linalg.norm(truth_body.positions - w.position, axis=1).min())
+        for w in result.mission.waypoints
+    ]
+    return {
+        "waypoint_closest_m": [round(c, 3) for c in closest],
+        "waypoints_within_0.25m_truth": int(sum(c <= 0.25 for c in closest)),
+    }
+
+
+def _report(
+    result: FlightResult,
+    config: FlightConfig,
+    out: Path,
+    summary: dict[str, object],
+    raw_counts: dict[int, int],
+    samples: list[tuple[float, np.ndarray, np.ndarray]],
+    t: np.ndarray,
+    to_plan: np.ndarray,
+    est_err: np.ndarray,
+) -> None:
+    frames = result.frames
+    world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
+    vo_xyz = np.array(
+        [f.vo_cam[:3, 3] if f.vo_cam is not None else [np.nan] * 3 for f in frames]
+    ).reshape(-1, 3)
+    truth = np.array([f.true_body[:3, 3] for f in frames]).reshape(-1, 3)
+    lost = truth[-1] if result.outcome == "lost" and len(truth) else None
+    images = trajectory_figures(
+        result.mission.plan(),
+        truth,
+        vo_xyz,
+        (world.config.length, world.config.radius),
+        world.config.pipes,
+        np.array([p.centre for p in world.patches]).reshape(-1, 3),
+        lost,
+    )
+    if len(frames):
+        raw = np.array([raw_counts.get(f.index, np.nan) for f in frames], float)
+        images["tracking"] = series_figure(
+            t,
+            {
+                "error [m]": {"true path to plan": to_plan, "estimate to truth": est_err},
+                "features (left image)": {
+                    f"{result.frontend} front end": np.array([f.features for f in frames], float),
+                    "plain ORB on the raw frame": raw,
+                    "VO inliers": np.array([f.inliers for f in frames], float),
+                },
+                "mean grey level": {"raw left frame": np.array([f.mean_grey for f in frames])},
+            },
+        )
+    if samples:
+        picks = (
+            samples
+            if len(samples) <= 4
+            else [samples[i] for i in np.linspace(0, len(samples) - 1, 4).astype(int)]
+        )
+        images["frames_before_and_after_enhancement"] = sample_strip(picks)
+    title = f"aeroinspect: simulated vessel inspection ({result.frontend}) — {result.outcome}"
+    shown = {k: v for k, v in summary.items() if k != "waypoint_closest_m"}
+    (out / "report.html").write_text(html_report(title, shown, images))
