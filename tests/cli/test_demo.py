@@ -1,4 +1,5 @@
-"""``aeroinspect demo``: writes the comparison, one image per method and the stats."""
+"""``aeroinspect demo --quick``: the comparison, one image per method and the stats (the
+full demo is the simulated flight, tested in tests/sim)."""
 
 import json
 from pathlib import Path
@@ -8,7 +9,7 @@ from aeroinspect.enhance import METHODS
 
 def test_demo_writes_everything(run, tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    result = run("demo", "-o", out, "--json", tmp_path / "s.json")
+    result = run("demo", "--quick", "-o", out, "--json", tmp_path / "s.json")
     assert result.code == 0
     assert (out / "compare.png").stat().st_size > 10_000
     assert {p.stem for p in out.glob("*.png")} == {*METHODS, "compare"}

@@ -27,6 +27,11 @@ def test_version(run) -> None:
         ["eval", "rpe"],
         ["datasets"],
         ["datasets", "info"],
+        ["slam", "run"],
+        ["sim"],
+        ["sim", "run"],
+        ["sim", "features"],
+        ["sim", "record"],
     ],
 )
 def test_help_on_every_command(run, command: list[str]) -> None:

@@ -1,8 +1,6 @@
-"""``aeroinspect demo``: the built-in default job.
-
-Until the simulated vessel inspection exists, the demo renders a dark view of a
-vessel's riveted, welded, stained plates (spotlight only, mean grey level < 30), enhances
-it with every method and writes the images, a comparison figure and the statistics.
+"""``aeroinspect demo``: the built-in default job, the simulated inspection of a dark
+pressure vessel (``sim run`` with its defaults). ``--quick`` instead enhances a generated
+dark view of a vessel's riveted, welded, stained plates with every method, in seconds.
 """
 
 from pathlib import Path
@@ -22,11 +20,23 @@ def demo_command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Output folder.")] = Path(
         "out/demo"
     ),
-    light: Annotated[float, typer.Option(help="Spotlight level (scales the scene).")] = 0.12,
-    seed: Annotated[int, typer.Option(help="Seed of the generated scene and noise.")] = 0,
-    json_path: Annotated[Path | None, typer.Option("--json", help="Write the stats.")] = None,
+    quick: Annotated[
+        bool, typer.Option(help="Only the enhancement comparison on a generated dark scene.")
+    ] = False,
+    light: Annotated[
+        float | None, typer.Option(help="Light level (flight: 1.0; quick scene: 0.12).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the noise.")] = 0,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
-    """Enhance a generated dark vessel scene with every method; write the comparison figure."""
+    """Fly the default inspection mission in the dark simulated vessel with the afe front
+    end and write the report (a few minutes on 2 cores); --quick: enhancement only."""
+    if not quick:
+        from aeroinspect.cli.sim import run_command
+
+        run_command(output, light=1.0 if light is None else light, seed=seed, json_path=json_path)
+        return
+    light = 0.12 if light is None else light
     dark = dark_frame(inspection_scene(seed=seed), light=light, seed=seed)
     results = {name: entry.fn(dark, entry.config_type()) for name, entry in METHODS.items()}
     stats = {name: image_stats(img).as_dict() for name, img in results.items()}
