@@ -32,6 +32,7 @@ bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/features.py
 	MPLBACKEND=Agg $(PY) benchmarks/features_dark.py
 	MPLBACKEND=Agg $(PY) benchmarks/slam.py
+	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) benchmarks/sim.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks

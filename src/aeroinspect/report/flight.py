@@ -72,12 +72,13 @@ def trajectory_figures(
 
 
 def series_figure(t: np.ndarray, panels: Mapping[str, Mapping[str, np.ndarray]]) -> bytes:
-    """One panel per entry, each with named series against time (NaN: gaps)."""
+    """One panel per entry, each with named series against time (NaN: no sample)."""
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.3 * len(panels)), sharex=True)
     axes = np.atleast_1d(axes)
     for ax, (title, series) in zip(axes, panels.items(), strict=True):
         for name, values in series.items():
-            ax.plot(t, values, lw=1, label=name)
+            ok = np.isfinite(values)
+            ax.plot(t[ok], values[ok], lw=1, label=name)
         ax.set_title(title, fontsize=9)
         ax.legend(loc="upper right", fontsize=7)
         ax.grid(alpha=0.3)

@@ -157,8 +157,9 @@ def _report(
 ) -> None:
     frames = result.frames
     world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
-    vo_xyz = np.array(
-        [f.vo_cam[:3, 3] if f.vo_cam is not None else [np.nan] * 3 for f in frames]
+    T_cb = np.linalg.inv(world.rig.T_body_cam())
+    vo_xyz = np.array(  # the body position the VO implies (the truth is a body position)
+        [(f.vo_cam @ T_cb)[:3, 3] if f.vo_cam is not None else [np.nan] * 3 for f in frames]
     ).reshape(-1, 3)
     truth = np.array([f.true_body[:3, 3] for f in frames]).reshape(-1, 3)
     lost = truth[-1] if result.outcome == "lost" and len(truth) else None

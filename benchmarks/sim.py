@@ -1,0 +1,71 @@
+"""Closed-loop simulation speed: the real-time factor of the whole loop (render → enhance
+→ stereo VO → estimator → control → physics) and where the time goes.
+
+Flies the first two legs of the default mission (the square's start, about 10 s of
+flight) with the ``afe`` front end and reports: real-time factor (simulated seconds per
+wall second), median milliseconds per camera frame for rendering the stereo pair and for
+the VO (enhancement, extraction, stereo matching, tracking), and — the anchor, timed in
+the same run — the real-time factor of the same physics and control without camera or
+VO (the cost of the simulation itself).
+"""
+
+import argparse
+import time
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from aeroinspect.sim.control import Controller
+from aeroinspect.sim.loop import FlightConfig, fly
+from aeroinspect.sim.mission import Mission, WaypointManager, square_then_helix
+from aeroinspect.sim.scene import Simulation
+
+
+def physics_only(mission: Mission, seconds: float) -> float:
+    """Real-time factor of physics + control at the loop's rates, on the true state."""
+    with Simulation(start=tuple(mission.start)) as sim:
+        sim.hover()
+        ctl = Controller(sim.world.airframe)
+        manager = WaypointManager(mission)
+        dt = sim.dt
+        thrusts = np.full(4, sim.world.airframe.mass * 9.81 / 4)
+        start = time.perf_counter()
+        for k in range(int(seconds / dt)):
+            T = sim.body_pose()
+            _, gyro = sim.sensors()
+            if k % 10 == 0:
+                sp = manager(k * dt, T[:3, 3], 10 * dt)
+                ctl.position(sp, T[:3, 3], sim.data.qvel[:3].copy(), 10 * dt)
+            if k % 2 == 0:
+                thrusts = ctl.attitude(T[:3, :3], gyro, 2 * dt)
+            sim.step(thrusts)
+        return seconds / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frontend", default="afe")
+    args = parser.parse_args()
+    full = square_then_helix()
+    mission = Mission("bench", full.start, full.start_yaw, full.waypoints[:2])
+    result = fly(mission, FlightConfig(frontend=args.frontend))
+    rtf = result.sim_time / result.wall_time
+    render = float(np.median([f.ms_render for f in result.frames]))
+    vo = float(np.median([f.ms_vo for f in result.frames]))
+    anchor = physics_only(mission, result.sim_time)
+    table = Table(title=f"closed loop, {args.frontend}, {result.sim_time:.1f} s simulated")
+    for col in ("what", "value"):
+        table.add_column(col, justify="left" if col == "what" else "right")
+    table.add_row("outcome", result.outcome)
+    table.add_row("real-time factor, whole loop", f"{rtf:.3f}")
+    table.add_row("camera frames", str(len(result.frames)))
+    table.add_row("render stereo pair, median ms", f"{render:.1f}")
+    table.add_row("VO per frame, median ms", f"{vo:.1f}")
+    table.add_row("real-time factor, physics + control only (anchor)", f"{anchor:.2f}")
+    table.add_row("whole loop / anchor (time ratio)", f"{anchor / rtf:.1f}×")
+    Console(width=110).print(table)
+
+
+if __name__ == "__main__":
+    main()
