@@ -17,7 +17,7 @@ Loss, summed over the batch and divided by the batch size:
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
+from torch.nn import functional
 from torchvision.ops import box_iou
 
 from aeroinspect.detect.model import STRIDES, AMCDConfig
@@ -38,7 +38,7 @@ def focal_bce(
 ) -> torch.Tensor:
     """Element-wise focal binary cross-entropy (standard form)."""
     p = torch.sigmoid(logits)
-    ce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
+    ce = functional.binary_cross_entropy_with_logits(logits, target, reduction="none")
     p_t = p * target + (1 - p) * (1 - target)
     alpha_t = alpha * target + (1 - alpha) * (1 - target)
     return alpha_t * (1 - p_t) ** gamma * ce
@@ -149,7 +149,7 @@ def amcd_loss(
             xy_err = (torch.sigmoid(p[:, :2]) - tg.box[s][:, :2]).pow(2).sum(-1)
             wh_err = (p[:, 2:4] - tg.box[s][:, 2:4]).pow(2).sum(-1)
             box_loss = box_loss + (w * (xy_err + wh_err)).sum()
-            onehot = F.one_hot(tg.cls[s], config.num_classes).to(p.dtype)
+            onehot = functional.one_hot(tg.cls[s], config.num_classes).to(p.dtype)
             cls_loss = cls_loss + focal_bce(p[:, 5:], onehot, lc.alpha, lc.gamma).sum()
             obj_target[b, a, gy, gx] = 1.0
             mask[b, a, gy, gx] = True
