@@ -10,6 +10,7 @@ from aeroinspect import __version__
 from aeroinspect.cli.calibrate import calibrate_command
 from aeroinspect.cli.datasets import app as datasets_app
 from aeroinspect.cli.demo import demo_command
+from aeroinspect.cli.detect import app as detect_app
 from aeroinspect.cli.enhance import enhance_command
 from aeroinspect.cli.eval import app as eval_app
 from aeroinspect.cli.features import app as features_app
@@ -49,6 +50,7 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(datasets_app, name="datasets")
 app.add_typer(slam_app, name="slam")
 app.add_typer(sim_app, name="sim")
+app.add_typer(detect_app, name="detect")
 
 
 def _fail(message: str) -> int:

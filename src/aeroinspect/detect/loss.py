@@ -156,5 +156,8 @@ def amcd_loss(
         obj = focal_bce(o[..., 4], obj_target, lc.alpha, lc.gamma)
         obj_loss = obj_loss + (obj * mask).sum()
     total = (lc.box_weight * box_loss + lc.obj_weight * obj_loss + lc.cls_weight * cls_loss) / B
-    parts = {k: float(v) / B for k, v in (("box", box_loss), ("obj", obj_loss), ("cls", cls_loss))}
+    parts = {
+        k: float(v.detach()) / B
+        for k, v in (("box", box_loss), ("obj", obj_loss), ("cls", cls_loss))
+    }
     return total, parts

@@ -3,8 +3,9 @@
 Rates: physics 500 Hz, attitude and rate control and the IMU 250 Hz, position control
 50 Hz, the camera and VO 20 Hz (the VO is taken as instantaneous in simulated time). The
 controller and the waypoint manager see the estimator only, and the estimator sees the
-IMU and the VO only; the true state is recorded, never fed back. The mission fails on a
-collision, a tracking loss, or a timeout.
+IMU and the VO only; the true state is recorded, never fed back. Until the VO has
+initialised the UAV holds its start; the mission fails when the VO does not initialise
+within ``init_timeout``, on a collision, a tracking loss, or a timeout.
 """
 
 import time
@@ -15,7 +16,7 @@ import numpy as np
 
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig
-from aeroinspect.sim.control import Controller
+from aeroinspect.sim.control import Controller, PositionSetpoint
 from aeroinspect.sim.estimator import Estimator, Imu, ImuNoise
 from aeroinspect.sim.mission import Mission, WaypointManager
 from aeroinspect.sim.render import ImageEffects
@@ -55,7 +56,7 @@ class FlightResult:
     mission: Mission
     frontend: str
     frames: list[FrameRecord] = field(default_factory=list)
-    outcome: str = "running"  # completed | collision | lost | timeout
+    outcome: str = "running"  # completed | collision | lost | no_init | timeout
     reason: str = ""
     reached: list[float] = field(default_factory=list)
     sim_time: float = 0.0
@@ -74,6 +75,7 @@ class FlightConfig:
     imu: ImuNoise = field(default_factory=ImuNoise)
     seed: int = 0
     timeout_factor: float = 3.0  # × the plan's length at cruise speed, plus 20 s
+    init_timeout: float = 2.0  # s for the VO to initialise before the mission is abandoned
     vessel: VesselConfig = field(default_factory=VesselConfig)
 
 
@@ -134,11 +136,21 @@ def fly(
                 if record.vo_cam is None and tracker.state is State.LOST:
                     result.outcome, result.reason = "lost", f"VO lost track at t = {t:.2f} s"
                     break
+                if tracker.state is State.INITIALISING and t >= config.init_timeout:
+                    result.outcome = "no_init"
+                    result.reason = (
+                        f"the VO did not initialise in {config.init_timeout:.1f} s: "
+                        f"{record.stereo} stereo points, it needs {TrackerConfig().min_init_points}"
+                    )
+                    break
                 if record.vo_cam is not None:
                     est.update(record.vo_cam @ invert(T_bc), t - last_vo)
                     last_vo = t
             if step % POSITION_EVERY == 0:
-                sp = manager(t, est.position, POSITION_EVERY * dt)
+                if tracker.state is State.INITIALISING:  # no position fix yet: hold the start
+                    sp = PositionSetpoint(mission.start.copy(), mission.start_yaw)
+                else:
+                    sp = manager(t, est.position, POSITION_EVERY * dt)
                 if manager.done:
                     result.outcome = "completed"
                     break

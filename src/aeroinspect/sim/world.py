@@ -114,7 +114,7 @@ def _uav(air: Airframe, rig: StereoRig, start: np.ndarray, cfg: VesselConfig) ->
         f'<camera name="left" pos="{ox} {oy} {oz}" {view}/>'
         f'<camera name="right" pos="{ox} {oy - rig.baseline} {oz}" {view}/>'
     )
-    light = 0.9 * cfg.light
+    light = 0.54 * cfg.light  # 1.0: the default dark vessel (first frame mean grey ≈ 10)
     return f"""
     <body name="uav" pos="{_fmt(start)}">
       <freejoint name="uav"/>

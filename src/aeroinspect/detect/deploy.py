@@ -1,0 +1,123 @@
+"""Deployment: ONNX export checked against PyTorch, ONNX Runtime inference, and the
+numbers users compare detectors by (parameters, size, GFLOPs, FPS)."""
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from aeroinspect.detect.evaluate import postprocess
+from aeroinspect.detect.loss import decode
+from aeroinspect.detect.model import AMCD, parameter_count
+from aeroinspect.errors import InputError
+
+
+class Decoded(nn.Module):
+    """AMCD with decoding: ``(B, 3, S, S)`` → ``(B, N, 5 + C)`` boxes, objectness, class
+    probabilities (NMS stays outside the graph)."""
+
+    def __init__(self, model: AMCD) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return decode(self.model(x), self.model.config)
+
+
+def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
+    """Write ``path`` (opset 17, batch 1) and return the largest difference between ONNX
+    Runtime and PyTorch on a random input, absolute for values under 1 and relative above
+    (box corners are in pixels, up to the input size), checked ≤ 1e-4 when ``check``."""
+    model = model.eval()
+    size = model.config.input_size
+    x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0))
+    wrapped = Decoded(model).eval()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.onnx.export(wrapped, (x,), str(path), input_names=["images"], output_names=["detections"],
+                      opset_version=17, dynamo=False)  # fmt: skip
+    with torch.no_grad():
+        ref = wrapped(x).numpy()
+    got = session(path).run(None, {"images": x.numpy()})[0]
+    diff = float((np.abs(got - ref) / np.maximum(1.0, np.abs(ref))).max())
+    if check and diff > 1e-4:
+        raise InputError(f"{path}: ONNX Runtime differs from PyTorch by {diff:.2e} (> 1e-4)")
+    return diff
+
+
+def session(path: Path, threads: int = 2) -> ort.InferenceSession:
+    if not path.is_file():
+        raise InputError(f"{path}: no such ONNX file")
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+def gflops(model: AMCD) -> float:
+    """Multiply–accumulates ×2 of the convolutions at the model's input size, in GFLOPs."""
+    total = 0
+
+    def hook(module: nn.Conv2d, _inp, out: torch.Tensor) -> None:
+        nonlocal total
+        k = module.kernel_size[0] * module.kernel_size[1] * module.in_channels // module.groups
+        total += 2 * k * out.numel()
+
+    handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, nn.Conv2d)]
+    size = model.config.input_size
+    with torch.no_grad():
+        model.eval()(torch.zeros(1, 3, size, size))
+    for h in handles:
+        h.remove()
+    return total / 1e9
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    parameters: int
+    size_mb: float
+    gflops: float
+    fps_torch: float
+    fps_onnx: float
+    fps_onnx_nms: float
+
+
+def _fps(fn, runs: int) -> float:
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1.0 / float(np.median(times))
+
+
+def bench(model: AMCD, onnx_path: Path, runs: int = 30, threads: int = 2) -> BenchResult:
+    """FPS at batch 1 and the model's input size: PyTorch, ONNX Runtime (``threads``), and
+    ONNX Runtime followed by confidence filtering and NMS (conf 0.25)."""
+    torch.set_num_threads(threads)
+    size = model.config.input_size
+    x = torch.rand(1, 3, size, size)
+    wrapped = Decoded(model).eval()
+    sess = session(onnx_path, threads)
+    feed = {"images": x.numpy()}
+
+    def torch_run() -> None:
+        with torch.no_grad():
+            wrapped(x)
+
+    def onnx_nms() -> None:
+        postprocess(torch.from_numpy(sess.run(None, feed)[0]), conf=0.25)
+
+    return BenchResult(
+        parameter_count(model),
+        onnx_path.stat().st_size / 1e6,
+        gflops(model),
+        _fps(torch_run, runs),
+        _fps(lambda: sess.run(None, feed), runs),
+        _fps(onnx_nms, runs),
+    )

@@ -1,0 +1,67 @@
+"""Inference on images (BGR uint8 of any size): letterbox, run, undo the letterbox; draw;
+and k-means anchors for a dataset."""
+
+import cv2
+import numpy as np
+import torch
+
+from aeroinspect.detect.data import DatasetSpec, letterbox, load_sample
+from aeroinspect.detect.evaluate import postprocess
+from aeroinspect.detect.loss import decode
+from aeroinspect.detect.model import AMCD
+from aeroinspect.detect.train import to_tensor
+from aeroinspect.errors import InputError
+
+COLOURS = ((0, 200, 255), (0, 255, 0), (255, 128, 0), (255, 0, 255), (0, 0, 255), (255, 255, 0))
+
+
+def detect(model: AMCD, image: np.ndarray, conf: float = 0.25, iou: float = 0.5) -> np.ndarray:
+    """``(n, 6)`` rows (x1, y1, x2, y2, score, class) in the image's own pixels."""
+    if image.ndim == 2:
+        image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    boxed, _, (r, px, py) = letterbox(image, np.zeros((0, 5)), model.config.input_size)
+    with torch.no_grad():
+        out = postprocess(decode(model.eval()(to_tensor([boxed])), model.config), conf, iou)[0]
+    det = out.numpy().astype(np.float64)
+    det[:, [0, 2]] = ((det[:, [0, 2]] - px) / r).clip(0, image.shape[1])
+    det[:, [1, 3]] = ((det[:, [1, 3]] - py) / r).clip(0, image.shape[0])
+    return det
+
+
+def draw(image: np.ndarray, detections: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    out = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
+    for x1, y1, x2, y2, score, cls in detections:
+        colour = COLOURS[int(cls) % len(COLOURS)]
+        cv2.rectangle(out, (int(x1), int(y1)), (int(x2), int(y2)), colour, 2)
+        label = f"{names[int(cls)]} {score:.2f}"
+        cv2.putText(out, label, (int(x1), max(int(y1) - 4, 10)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    colour, 1, cv2.LINE_AA)  # fmt: skip
+    return out
+
+
+def kmeans_anchors(
+    spec: DatasetSpec, size: int, k: int = 9, seed: int = 0, iters: int = 100
+) -> np.ndarray:
+    """``(k, 2)`` anchors (w, h in pixels at input ``size``, sorted by area) by k-means on
+    the letterboxed train boxes with 1 − IoU as the distance (YOLOv2's)."""
+    wh = []
+    for sample in spec.split("train"):
+        image, boxes = load_sample(sample, spec.names)
+        r = size / max(image.shape[:2])
+        wh.append((boxes[:, 3:5] - boxes[:, 1:3]) * r)
+    wh = np.vstack(wh)
+    if len(wh) < k:
+        raise InputError(f"{spec.root}: only {len(wh)} boxes for {k} anchors")
+    rng = np.random.default_rng(seed)
+    centres = wh[rng.choice(len(wh), k, replace=False)]
+    for _ in range(iters):
+        inter = np.minimum(wh[:, None], centres[None]).prod(-1)
+        iou = inter / (wh.prod(-1)[:, None] + centres.prod(-1)[None] - inter)
+        assign = iou.argmax(1)
+        new = np.array(
+            [np.median(wh[assign == j], 0) if np.any(assign == j) else centres[j] for j in range(k)]
+        )
+        if np.allclose(new, centres):
+            break
+        centres = new
+    return centres[np.argsort(centres.prod(-1))]

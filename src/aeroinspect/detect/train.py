@@ -1,0 +1,218 @@
+"""Training AMCD: SGD with momentum and weight decay, linear warm-up then cosine decay,
+seeded; best and last checkpoints that carry their config and class names; resume; a CSV
+log and a loss-curve figure. Validation mAP@0.5 after every epoch picks the best."""
+
+import csv
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from aeroinspect.detect.data import (
+    Augment,
+    DatasetSpec,
+    Sample,
+    augment,
+    letterbox,
+    load_sample,
+    mosaic,
+)
+from aeroinspect.detect.evaluate import EvalResult, Evaluator, postprocess
+from aeroinspect.detect.loss import LossConfig, amcd_loss, decode
+from aeroinspect.detect.model import AMCD, AMCDConfig
+from aeroinspect.errors import InputError
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 50
+    batch: int = 16
+    lr0: float = 0.01
+    lr_final: float = 0.01  # × lr0 at the end of the cosine
+    momentum: float = 0.937  # the thesis prints 0.9995, almost certainly a typo (SPEC.md §5)
+    weight_decay: float = 5e-4
+    warmup_epochs: float = 1.0
+    input_size: int = 320
+    width: float = 1.0
+    seed: int = 0
+    threads: int = 2
+    augment: Augment = field(default_factory=Augment)
+    time_budget_s: float | None = None  # stop after this many seconds of training
+
+
+def to_tensor(images: list[np.ndarray]) -> torch.Tensor:
+    """BGR uint8 (H, W, 3) list → (B, 3, H, W) float RGB in [0, 1]."""
+    arr = np.stack([im[..., ::-1] for im in images]).astype(np.float32) / 255.0
+    return torch.from_numpy(arr).permute(0, 3, 1, 2).contiguous()
+
+
+class Loader:
+    """Letterboxed, optionally augmented batches from a list of samples (in memory)."""
+
+    def __init__(self, samples: list[Sample], names: tuple[str, ...], size: int) -> None:
+        self.items = []
+        for s in samples:
+            image, boxes = load_sample(s, names)
+            self.items.append(letterbox(image, boxes, size)[:2])
+        self.size = size
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def batches(self, batch: int, rng: np.random.Generator | None, cfg: Augment | None):
+        order = rng.permutation(len(self.items)) if rng is not None else np.arange(len(self.items))
+        for start in range(0, len(order), batch):
+            images, targets = [], []
+            for i in order[start : start + batch]:
+                img, boxes = self.items[i]
+                if cfg is not None and rng is not None:
+                    if cfg.mosaic > 0 and rng.random() < cfg.mosaic:
+                        picks = [self.items[j] for j in (i, *rng.integers(0, len(self.items), 3))]
+                        img, boxes = mosaic(picks, self.size)
+                    img, boxes = augment(img, boxes, cfg, rng)
+                images.append(img)
+                targets.append(torch.from_numpy(boxes.astype(np.float32)).reshape(-1, 5))
+            yield to_tensor(images), targets
+
+
+def evaluate(model: AMCD, loader: Loader, names: tuple[str, ...], batch: int = 16) -> EvalResult:
+    model.eval()
+    ev = Evaluator(names)
+    with torch.no_grad():
+        for images, targets in loader.batches(batch, None, None):
+            ev.update(postprocess(decode(model(images), model.config)), targets)
+    return ev.result()
+
+
+def _lr(step: int, total: int, warmup: int, cfg: TrainConfig) -> float:
+    if step < warmup:
+        return cfg.lr0 * (step + 1) / warmup
+    progress = (step - warmup) / max(total - warmup, 1)
+    return cfg.lr0 * (cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * progress)))
+
+
+def save_checkpoint(
+    path: Path, model: AMCD, optimizer, epoch: int, best: float, train: TrainConfig
+) -> None:
+    settings = {k: v for k, v in asdict(train).items() if k != "augment"}
+    state = {"model": model.state_dict(), "config": asdict(model.config),
+             "optimizer": optimizer.state_dict(), "epoch": epoch, "best_map50": best,
+             "train": settings}  # fmt: skip
+    torch.save(state, path)
+
+
+def load_model(path: Path) -> AMCD:
+    """An AMCD from a checkpoint (weights only; the config and names come with it)."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        cfg = ckpt["config"]
+        config = AMCDConfig(
+            **{**cfg, "anchors": tuple(map(tuple, cfg["anchors"])), "names": tuple(cfg["names"])}
+        )
+        model = AMCD(config)
+        model.load_state_dict(ckpt["model"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        raise InputError(f"{path}: not an AMCD checkpoint ({exc})") from None
+    return model.eval()
+
+
+def train(
+    spec: DatasetSpec,
+    out: Path,
+    cfg: TrainConfig = TrainConfig(),
+    resume: Path | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> dict[str, object]:
+    """Train on ``spec``'s train split, validate on its val split (or train when absent);
+    write ``best.pt``, ``last.pt``, ``log.csv`` and ``loss.png`` into ``out``."""
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng(cfg.seed)
+    train_loader = Loader(spec.split("train"), spec.names, cfg.input_size)
+    val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names, cfg.input_size)
+    model = AMCD(AMCDConfig(len(spec.names), cfg.width, cfg.input_size, names=spec.names))
+    decay, no_decay = [], []
+    for name, p in model.named_parameters():
+        (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+    optimizer = torch.optim.SGD(
+        [{"params": decay, "weight_decay": cfg.weight_decay},
+         {"params": no_decay, "weight_decay": 0.0}],
+        lr=cfg.lr0, momentum=cfg.momentum, nesterov=True,
+    )  # fmt: skip
+    start_epoch, best = 0, -1.0
+    if resume is not None:
+        ckpt = torch.load(resume, map_location="cpu", weights_only=True)
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        start_epoch, best = int(ckpt["epoch"]) + 1, float(ckpt["best_map50"])
+    steps_per_epoch = math.ceil(len(train_loader) / cfg.batch)
+    total = cfg.epochs * steps_per_epoch
+    warmup = max(1, int(cfg.warmup_epochs * steps_per_epoch))
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "log.csv"
+    rows: list[dict] = []
+    began = time.perf_counter()
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        sums = {"loss": 0.0, "box": 0.0, "obj": 0.0, "cls": 0.0}
+        n = 0
+        for i, (images, targets) in enumerate(train_loader.batches(cfg.batch, rng, cfg.augment)):
+            step = epoch * steps_per_epoch + i
+            for group in optimizer.param_groups:
+                group["lr"] = _lr(step, total, warmup, cfg)
+            loss, parts = amcd_loss(model(images), targets, model.config, LossConfig())
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            optimizer.step()
+            sums["loss"] += float(loss)
+            for k, v in parts.items():
+                sums[k] += v
+            n += 1
+        result = evaluate(model, val_loader, spec.names)
+        row = {"epoch": epoch, **{k: v / max(n, 1) for k, v in sums.items()},
+               "val_map50": result.map50, "lr": optimizer.param_groups[0]["lr"],
+               "seconds": time.perf_counter() - began}  # fmt: skip
+        rows.append(row)
+        save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg)
+        if result.map50 > best:
+            best = result.map50
+            save_checkpoint(out / "best.pt", model, optimizer, epoch, best, cfg)
+        if progress is not None:
+            progress(row)
+        if cfg.time_budget_s is not None and time.perf_counter() - began > cfg.time_budget_s:
+            break
+    with log_path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    _loss_figure(rows, out / "loss.png")
+    return {
+        "epochs": len(rows),
+        "best_map50": best,
+        "final": rows[-1],
+        "seconds": time.perf_counter() - began,
+    }
+
+
+def _loss_figure(rows: list[dict], path: Path) -> None:
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.5))
+    epochs = [r["epoch"] for r in rows]
+    for key in ("loss", "box", "obj", "cls"):
+        a.plot(epochs, [r[key] for r in rows], label=key)
+    a.set_xlabel("epoch")
+    a.set_title("training loss")
+    a.legend()
+    b.plot(epochs, [r["val_map50"] for r in rows], "C3")
+    b.set_xlabel("epoch")
+    b.set_title("validation mAP@0.5")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
