@@ -29,16 +29,17 @@ class Decoded(nn.Module):
 
 
 def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
-    """Write ``path`` (opset 17, batch 1) and return the largest difference between ONNX
-    Runtime and PyTorch on a random input, absolute for values under 1 and relative above
-    (box corners are in pixels, up to the input size), checked ≤ 1e-4 when ``check``."""
+    """Write ``path`` (opset 18, the torch.export-based exporter, batch 1) and return the
+    largest difference between ONNX Runtime and PyTorch on a random input, absolute for
+    values under 1 and relative above (box corners are in pixels, up to the input size),
+    checked ≤ 1e-4 when ``check``."""
     model = model.eval()
     size = model.config.input_size
     x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0))
     wrapped = Decoded(model).eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(wrapped, (x,), str(path), input_names=["images"], output_names=["detections"],
-                      opset_version=17, dynamo=False)  # fmt: skip
+                      opset_version=18, dynamo=True)  # fmt: skip
     with torch.no_grad():
         ref = wrapped(x).numpy()
     got = session(path).run(None, {"images": x.numpy()})[0]

@@ -29,6 +29,8 @@ SAMPLE_EVERY = 40  # frames between kept sample images
 
 
 def _trajectory(t: np.ndarray, poses: list[np.ndarray]) -> Trajectory:
+    if not poses:
+        return Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
     return Trajectory.from_matrices(t, np.array(poses))
 
 

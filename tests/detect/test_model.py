@@ -1,0 +1,136 @@
+"""AMCD blocks, the loss, target assignment, training and export."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from aeroinspect.detect.data import Augment, load_dataset
+from aeroinspect.detect.deploy import export_onnx, gflops
+from aeroinspect.detect.loss import amcd_loss, assign, decode, focal_bce
+from aeroinspect.detect.model import AMCD, CBAM, AMCDConfig, DSConv, ImprovedSPP, parameter_count
+from aeroinspect.detect.synth import write_synth
+from aeroinspect.detect.train import Loader, TrainConfig, evaluate, load_model, train
+
+
+def test_block_shapes() -> None:
+    x = torch.rand(2, 16, 40, 40)
+    assert DSConv(16, 32, 2)(x).shape == (2, 32, 20, 20)
+    assert ImprovedSPP()(x).shape == (2, 64, 40, 40)
+    assert CBAM(16)(x).shape == x.shape
+    outs = AMCD(AMCDConfig(4)).eval()(torch.rand(1, 3, 320, 320))
+    assert [tuple(o.shape) for o in outs] == [
+        (1, 3, 40, 40, 9),
+        (1, 3, 20, 20, 9),
+        (1, 3, 10, 10, 9),
+    ]
+
+
+def test_spp_concatenates_the_input_and_its_3_5_7_max_pools() -> None:
+    x = torch.zeros(1, 1, 15, 15)
+    x[0, 0, 7, 7] = 1.0
+    y = ImprovedSPP()(x)[0]
+    assert torch.equal(y[0], x[0, 0])
+    assert [int(y[k].sum()) for k in (1, 2, 3)] == [9, 25, 49]  # the peak spread over k×k
+
+
+def test_cbam_attends_and_never_amplifies() -> None:
+    torch.manual_seed(0)
+    block = CBAM(8)
+    x = torch.rand(1, 8, 12, 12)
+    y = block(x)
+    assert torch.all(y <= x + 1e-7) and torch.all(y >= 0)  # both attentions lie in (0, 1)
+    assert not torch.allclose(y / x, (y / x).flatten()[0])  # and vary over channels/space
+
+
+def test_model_is_light() -> None:
+    model = AMCD(AMCDConfig(4))
+    assert parameter_count(model) * 4 / 1e6 < 6.1  # fp32 MB, the thesis' 6.1 MB
+    assert gflops(model) < 1.0
+    narrow = AMCD(AMCDConfig(4, width=0.5))
+    assert parameter_count(narrow) < 0.4 * parameter_count(model)
+
+
+def test_focal_term_weights_an_easy_negative_1e4_below_a_hard_one() -> None:
+    logit = lambda p: torch.logit(torch.tensor([p]))  # noqa: E731
+    zero = torch.zeros(1)
+    easy = focal_bce(
+        logit(0.01), zero, 0.5, 2.0
+    ) / torch.nn.functional.binary_cross_entropy_with_logits(logit(0.01), zero)
+    hard = focal_bce(
+        logit(0.99), zero, 0.5, 2.0
+    ) / torch.nn.functional.binary_cross_entropy_with_logits(logit(0.99), zero)
+    assert float(easy / hard) == pytest.approx(1e-4, rel=0.05)
+
+
+def test_assignment_on_hand_made_boxes() -> None:
+    config = AMCDConfig(2)
+    t = torch.tensor([[1.0, 85.0, 51.5, 116.0, 68.5], [0.0, 100.0, 100.0, 193.0, 218.0]])
+    shapes = [(40, 40), (20, 20), (10, 10)]
+    tg = assign([t], config, shapes)
+    # box 1: 31×17 → anchor (31, 17), scale 0 (stride 8), centre (100.5, 60) → cell (12, 7)
+    b, a, gy, gx = (v.tolist() for v in tg.index[0])
+    assert (b, a, gy, gx) == ([0], [2], [7], [12]) and tg.cls[0].tolist() == [1]
+    assert torch.allclose(tg.box[0][0], torch.tensor([0.5625, 0.5, 0.0, 0.0]), atol=1e-6)
+    # box 2: 93×118 → the largest anchor (93, 118), scale 2 (stride 32)
+    b, a, gy, gx = (v.tolist() for v in tg.index[2])
+    assert (a, gy, gx) == ([2], [4], [4])
+    assert tg.weight[2][0] == pytest.approx(2 - 93 * 118 / 320**2)
+
+
+def test_loss_is_finite_and_decoding_inverts_the_targets() -> None:
+    config = AMCDConfig(2)
+    model = AMCD(config)
+    t = [torch.tensor([[0.0, 40.0, 40.0, 80.0, 100.0]]), torch.zeros(0, 5)]
+    loss, parts = amcd_loss(model(torch.rand(2, 3, 320, 320)), t, config)
+    assert torch.isfinite(loss) and all(np.isfinite(v) for v in parts.values())
+    loss.backward()
+    # a raw map built from the targets decodes back to the box
+    outs = [torch.full((1, 3, s, s, 7), -10.0) for s in (40, 20, 10)]
+    tg = assign([t[0]], config, [(40, 40), (20, 20), (10, 10)])
+    for s in range(3):
+        b, a, gy, gx = tg.index[s]
+        if len(b):
+            box = tg.box[s][0]
+            outs[s][b, a, gy, gx, :2] = torch.logit(box[:2])
+            outs[s][b, a, gy, gx, 2:4] = box[2:]
+            outs[s][b, a, gy, gx, 4:] = 10.0
+    d = decode(outs, config)[0]
+    best = d[d[:, 4].argmax(), :4]
+    assert torch.allclose(best, t[0][0, 1:], atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    return write_synth(tmp_path_factory.mktemp("synth"), {"train": 16}, size=160, seed=2)
+
+
+@pytest.mark.slow
+def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_path: Path) -> None:
+    """Acceptance: well under a minute; the loss falls; mAP@0.5 ≥ 0.5 on the set."""
+    spec = load_dataset(tiny)
+    still = Augment(
+        flip_lr=0, flip_ud=0, hue=0, saturation=0, value=0, darken=0, scale=(1, 1), translate=0
+    )
+    cfg = TrainConfig(epochs=40, batch=8, lr0=0.01, input_size=160, augment=still, warmup_epochs=3)
+    summary = train(spec, tmp_path / "run", cfg)
+    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    losses = [float(line.split(",")[1]) for line in log[1:]]
+    assert losses[-1] < 0.2 * losses[0]
+    assert summary["best_map50"] >= 0.5 and summary["seconds"] < 50
+    model = load_model(tmp_path / "run" / "best.pt")
+    assert model.config.names == spec.names
+    again = evaluate(model, Loader(spec.split("train"), spec.names, 160), spec.names)
+    assert again.map50 == pytest.approx(summary["best_map50"], abs=1e-6)
+    # resume continues from the checkpoint
+    more = train(
+        spec, tmp_path / "run", replace(cfg, epochs=42), resume=tmp_path / "run" / "last.pt"
+    )
+    assert more["epochs"] == 2
+
+
+def test_onnx_matches_pytorch(tmp_path: Path) -> None:
+    model = AMCD(AMCDConfig(4, input_size=160)).eval()
+    assert export_onnx(model, tmp_path / "m.onnx") <= 1e-4
