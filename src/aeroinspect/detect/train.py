@@ -4,6 +4,7 @@ log and a loss-curve figure. Validation mAP@0.5 after every epoch picks the best
 
 import csv
 import math
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -118,8 +119,9 @@ def load_model(path: Path) -> AMCD:
         )
         model = AMCD(config)
         model.load_state_dict(ckpt["model"])
-    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: not an AMCD checkpoint ({exc})") from None
+    except (KeyError, RuntimeError, TypeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{path}: not an AMCD checkpoint ({reason})") from None
     return model.eval()
 
 
@@ -172,7 +174,7 @@ def train(
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             optimizer.step()
-            sums["loss"] += float(loss)
+            sums["loss"] += float(loss.detach())
             for k, v in parts.items():
                 sums[k] += v
             n += 1
