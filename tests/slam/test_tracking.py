@@ -221,3 +221,14 @@ def test_ablation_table(run, shared_data: Path, tmp_path: Path) -> None:
     assert all(r["rmse"] is not None and r["rmse"] < 0.1 for r in records)
     bad = run("slam", "ablation", shared_data / "euroc_v101_micro", "--frontends", "sift")
     assert bad.code == 2 and "unknown front end" in bad.err
+
+
+def test_frames_of_the_wrong_size_are_one_line_errors(run, tmp_path: Path) -> None:
+    seq = lights_out(tmp_path / "seq", dark=range(0), frames=4)
+    frames = sorted((seq / "mav0" / "cam0" / "data").glob("*.png"), key=lambda p: int(p.stem))
+    small = np.full((400, 600), 90, np.uint8)
+    cv2.imwrite(str(frames[2]), small)
+    out = tmp_path / "t.txt"
+    result = run("slam", "run", seq, "-o", out, "--frontend", "orb")
+    assert result.code == 2 and "frame 2 is (600, 400), the camera is 640×480" in result.err
+    assert len(result.err.strip().splitlines()) == 1 and not out.exists()
