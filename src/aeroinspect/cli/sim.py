@@ -13,7 +13,7 @@ from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.euroc import EurocWriter
 from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features import FRONTENDS
-from aeroinspect.sim.loop import FlightConfig, FrameRecord, fly
+from aeroinspect.sim.loop import CameraImages, FlightConfig, FrameRecord, fly
 from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.render import ImageEffects, flicker
 from aeroinspect.sim.scene import Simulation, stereo_features
@@ -94,6 +94,13 @@ def run_command(
     ] = 0.0,
     seed: Annotated[int, typer.Option(help="Seed of the IMU and image noise.")] = 0,
     video: Annotated[bool, typer.Option(help="Write left.mp4 (raw | enhanced).")] = True,
+    detector: Annotated[
+        Path | None,
+        typer.Option(
+            "--detect", help="AMCD checkpoint (default: the built-in synthetic-data one)."
+        ),
+    ] = None,
+    no_detect: Annotated[bool, typer.Option("--no-detect", help="Run no detector.")] = False,
     allow_fail: Annotated[bool, typer.Option(help="Exit 0 even when the mission fails.")] = False,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
@@ -106,11 +113,12 @@ def run_command(
 
     plan = load_mission(mission)
     config = _config(frontend, light, _effects(noise, blur, flicker_depth, seed), seed)
+    model = None if no_detect else _detector(detector)
     with staged_output(output) as staging:
         folder = staging.path_for(output)
         what = f"{plan.length():.1f} m, {len(plan.waypoints)} waypoints"
         console.print(f"flying mission {plan.name!r} ({what}) with {frontend} …")
-        summary = run_inspection(plan, config, folder, video)
+        summary = run_inspection(plan, config, folder, video, model)
     _print_summary(summary, output)
     if json_path is not None:
         write_json(json_path, summary)
@@ -123,13 +131,25 @@ def run_command(
         console.print(f"[yellow]{message}")
 
 
+def _detector(path: Path | None):
+    from aeroinspect.detect import BUILTIN_WEIGHTS
+    from aeroinspect.detect.train import load_model
+
+    if path is None and not BUILTIN_WEIGHTS.is_file():
+        raise InputError(
+            f"{BUILTIN_WEIGHTS}: the built-in detector is missing; pass --detect or --no-detect"
+        )
+    return load_model(BUILTIN_WEIGHTS if path is None else path)
+
+
 def _print_summary(summary: dict, output: Path) -> None:
     table = Table(title=f"sim run: {summary['outcome']}")
     table.add_column("what")
     table.add_column("value", justify="right")
     keys = ("frontend", "waypoints_reached", "waypoints_within_0.25m_truth", "frames_tracked",
             "tracking_error_rms_m", "estimator_error_rms_m", "vo_ate_rmse_m",
-            "vo_ate_rmse_se3_m", "real_time_factor")  # fmt: skip
+            "vo_ate_rmse_se3_m", "real_time_factor", "detection_map50", "defects",
+            "defects_found_share", "defects_position_error_mean_m")  # fmt: skip
     for key in keys:
         value = summary.get(key)
         table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
@@ -160,8 +180,8 @@ def record_command(
         root = staging.path_for(output)
         writer = EurocWriter(root, camera_rig)
 
-        def keep(record: FrameRecord, left: np.ndarray, right: np.ndarray, rgb: np.ndarray) -> None:
-            writer.add(Frame(record.index, record.time, left, right))
+        def keep(record: FrameRecord, images: CameraImages) -> None:
+            writer.add(Frame(record.index, record.time, images.left, images.right))
             poses.append((record.time, record.true_cam))
 
         result = fly(plan, config, keep)

@@ -101,6 +101,41 @@ def sample_strip(samples: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> byt
     return buf.tobytes() if ok else b""
 
 
+def defect_figure(patches, seen: set[int], defects, vessel: tuple[float, float]) -> bytes:
+    """The defect map: the vessel unrolled (x along it, angle around it), true patches
+    (filled: seen by the camera) and the merged defects, by class."""
+    length, _ = vessel
+    kinds = sorted({p.kind for p in patches} | {d.kind for d in defects})
+    colour = {k: f"C{i}" for i, k in enumerate(kinds)}
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for i, p in enumerate(patches):
+        ang = np.degrees(np.arctan2(p.centre[2], p.centre[1]))
+        ax.scatter(p.centre[0], ang, s=80, marker="s", edgecolors=colour[p.kind],
+                   facecolors=colour[p.kind] if i in seen else "none", linewidths=1.5)  # fmt: skip
+    for d in defects:
+        ang = np.degrees(np.arctan2(d.position[2], d.position[1]))
+        ax.scatter(d.position[0], ang, s=60, marker="x", c=colour[d.kind])
+    for k in kinds:
+        ax.scatter([], [], marker="s", c=colour[k], label=f"{k} (patch)")
+    ax.scatter([], [], marker="x", c="k", label="defect found")
+    ax.set_xlim(0, length)
+    ax.set_ylim(-180, 180)
+    ax.set_xlabel("x along the vessel [m]")
+    ax.set_ylabel("angle around the axis [deg] (0: +y wall, 90: top)")
+    ax.set_title("defect map (open squares: never in view)")
+    ax.legend(fontsize=7, loc="upper right", ncol=3)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def image_strip(images: Sequence[np.ndarray]) -> bytes:
+    """Images side by side (half size), as one PNG."""
+    row = np.hstack([cv2.resize(im, (im.shape[1] // 2, im.shape[0] // 2)) for im in images])
+    ok, buf = cv2.imencode(".png", row)
+    return buf.tobytes() if ok else b""
+
+
 def html_report(title: str, summary: Mapping[str, object], images: Mapping[str, bytes]) -> str:
     """A self-contained HTML page: a summary table and the images, embedded as data URIs."""
     rows = "".join(

@@ -18,8 +18,16 @@ from aeroinspect.datasets.media import VideoSink
 from aeroinspect.enhance import enhance
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS, ORBConfig, ORBExtractor
-from aeroinspect.report.flight import html_report, sample_strip, series_figure, trajectory_figures
-from aeroinspect.sim.loop import FlightConfig, FlightResult, FrameRecord, fly
+from aeroinspect.report.flight import (
+    defect_figure,
+    html_report,
+    image_strip,
+    sample_strip,
+    series_figure,
+    trajectory_figures,
+)
+from aeroinspect.sim.defects import Defect, DefectSurvey
+from aeroinspect.sim.loop import CameraImages, FlightConfig, FlightResult, FrameRecord, fly
 from aeroinspect.sim.mission import Mission, distance_to_plan
 from aeroinspect.sim.world import VesselConfig, build_world
 from aeroinspect.trajectory import Trajectory, write_tum
@@ -35,17 +43,27 @@ def _trajectory(t: np.ndarray, poses: list[np.ndarray]) -> Trajectory:
 
 
 def run_inspection(
-    mission: Mission, config: FlightConfig, out: Path, video: bool = True
+    mission: Mission, config: FlightConfig, out: Path, video: bool = True, detector=None
 ) -> dict[str, object]:
-    """Fly and write the outputs into ``out``; returns the summary (also in summary.json)."""
+    """Fly and write the outputs into ``out``; returns the summary (also in summary.json).
+    ``detector``: an AMCD model run on every fifth frame (detections, defect map)."""
     out.mkdir(parents=True, exist_ok=True)
+    survey = None
+    if detector is not None:
+        world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
+        rig = world.rig
+        enhancer_name = FRONTENDS[config.frontend].enhancer
+        survey = DefectSurvey(
+            detector, world.patches, rig.K, (rig.width, rig.height), enhancer_name
+        )
     raw_orb = ORBExtractor(ORBConfig())
     enhancer = FRONTENDS[config.frontend].enhancer
     raw_counts: dict[int, int] = {}
     samples: list[tuple[float, np.ndarray, np.ndarray]] = []
     sink = VideoSink(out / "left.mp4", 20.0, 752, 240) if video else None
 
-    def on_frame(record: FrameRecord, left: np.ndarray, right: np.ndarray, rgb: np.ndarray) -> None:
+    def on_frame(record: FrameRecord, images: CameraImages) -> None:
+        left = images.left
         keep_sample = record.index % SAMPLE_EVERY == 0
         if sink is not None or keep_sample:
             enhanced = enhance(left, enhancer)
@@ -55,13 +73,15 @@ def run_inspection(
                 samples.append((record.time, left.copy(), enhanced))
         if record.index % RAW_EVERY == 0:
             raw_counts[record.index] = len(raw_orb.extract(left))
+        if survey is not None:
+            survey(record, images)
 
     try:
         result = fly(mission, config, on_frame)
     finally:
         if sink is not None:
             sink.close()
-    summary = _write(result, config, out, raw_counts, samples)
+    summary = _write(result, config, out, raw_counts, samples, survey)
     return summary
 
 
@@ -71,6 +91,7 @@ def _write(
     out: Path,
     raw_counts: dict[int, int],
     samples: list[tuple[float, np.ndarray, np.ndarray]],
+    survey: DefectSurvey | None,
 ) -> dict[str, object]:
     frames = result.frames
     t = np.array([f.time for f in frames])
@@ -127,9 +148,33 @@ def _write(
         aligned, *_ = ape(truth_cam, vo, Alignment.SE3, max_diff=1e-3)
         summary["vo_ate_rmse_m"] = raw.rmse
         summary["vo_ate_rmse_se3_m"] = aligned.rmse
+    defects: list[Defect] = []
+    if survey is not None:
+        found, defects = survey.summary()
+        summary |= {k: v for k, v in found.items() if k != "defects_per_patch"}
+        _write_detections(out, survey, defects, found["defects_per_patch"])
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _report(result, config, out, summary, raw_counts, samples, t, to_plan, est_err)
+    _report(result, config, out, summary, raw_counts, samples, t, to_plan, est_err, survey, defects)
     return summary
+
+
+def _write_detections(out: Path, survey: DefectSurvey, defects: list[Defect], per_patch) -> None:
+    with (out / "detections.jsonl").open("w") as handle:
+        for d in survey.detections:
+            pos = None if d.position is None else [round(float(v), 4) for v in d.position]
+            box = [round(v, 1) for v in d.box]
+            row = {"frame": d.frame, "time": round(d.time, 3), "class": d.kind,
+                   "score": round(d.score, 4), "box": box, "position": pos}  # fmt: skip
+            handle.write(json.dumps(row) + "\n")
+    listed = [
+        {"class": f.kind, "position": [round(float(v), 4) for v in f.position],
+         "width_m": round(f.width_m, 3), "score": round(f.score, 4), "detections": f.detections,
+         "best_frame": f.best_frame, "votes": f.votes}
+        for f in defects
+    ]  # fmt: skip
+    (out / "defects.json").write_text(
+        json.dumps({"defects": listed, "patches": per_patch}, indent=2) + "\n"
+    )
 
 
 def _waypoint_check(result: FlightResult, truth_body: Trajectory) -> dict[str, object]:
@@ -156,6 +201,8 @@ def _report(
     t: np.ndarray,
     to_plan: np.ndarray,
     est_err: np.ndarray,
+    survey: DefectSurvey | None,
+    defects: list[Defect],
 ) -> None:
     frames = result.frames
     world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
@@ -195,6 +242,12 @@ def _report(
             else [samples[i] for i in np.linspace(0, len(samples) - 1, 4).astype(int)]
         )
         images["frames_before_and_after_enhancement"] = sample_strip(picks)
+    if survey is not None:
+        images["defect_map"] = defect_figure(
+            world.patches, survey.seen, defects, (world.config.length, world.config.radius)
+        )
+        if survey.best:
+            images["strongest_detections"] = image_strip([b[2] for b in survey.best])
     title = f"aeroinspect: simulated vessel inspection ({result.frontend}) — {result.outcome}"
     shown = {k: v for k, v in summary.items() if k != "waypoint_closest_m"}
     (out / "report.html").write_text(html_report(title, shown, images))

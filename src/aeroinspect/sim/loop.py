@@ -23,7 +23,7 @@ from aeroinspect.sim.render import ImageEffects
 from aeroinspect.sim.scene import Simulation
 from aeroinspect.sim.world import VesselConfig
 from aeroinspect.slam.frame import StereoCamera as VOCamera
-from aeroinspect.slam.frame import make_stereo_frame
+from aeroinspect.slam.frame import StereoFrame, make_stereo_frame
 from aeroinspect.slam.geometry import invert
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
 
@@ -49,6 +49,17 @@ class FrameRecord:
     mean_grey: float
     ms_render: float
     ms_vo: float
+
+
+@dataclass(frozen=True)
+class CameraImages:
+    """What the camera gave at one frame: grey left and right as the VO got them, the left
+    colour frame, and the VO's stereo frame (keypoints, stereo depth)."""
+
+    left: np.ndarray
+    right: np.ndarray
+    rgb: np.ndarray
+    stereo: StereoFrame
 
 
 @dataclass
@@ -82,11 +93,10 @@ class FlightConfig:
 def fly(
     mission: Mission,
     config: FlightConfig = FlightConfig(),
-    on_frame: Callable[[FrameRecord, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+    on_frame: Callable[[FrameRecord, CameraImages], None] | None = None,
 ) -> FlightResult:
-    """Fly ``mission`` in the closed loop; ``on_frame(record, left, right, left_rgb)``
-    sees every camera frame (grey images as the VO got them; for video, recording,
-    detections)."""
+    """Fly ``mission`` in the closed loop; ``on_frame(record, images)`` sees every camera
+    frame (for video, recording, detections)."""
     if config.frontend not in FRONTENDS:
         raise ConfigError(
             f"unknown front end {config.frontend!r}; choose one of {', '.join(FRONTENDS)}"
@@ -126,13 +136,13 @@ def fly(
                 accel, gyro = imu(*sim.sensors())
                 est.predict(accel, gyro, ATTITUDE_EVERY * dt)
             if step % camera_every == 0:
-                record, left, right, rgb = _camera_frame(
+                record, images = _camera_frame(
                     sim, runner, camera, tracker, est, T_w_vo, T_bc, step // camera_every, t,
                     manager.index,
                 )  # fmt: skip
                 result.frames.append(record)
                 if on_frame is not None:
-                    on_frame(record, left, right, rgb)
+                    on_frame(record, images)
                 if record.vo_cam is None and tracker.state is State.LOST:
                     result.outcome, result.reason = "lost", f"VO lost track at t = {t:.2f} s"
                     break
@@ -184,7 +194,7 @@ def _camera_frame(
     index: int,
     t: float,
     waypoint: int,
-) -> tuple[FrameRecord, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[FrameRecord, CameraImages]:
     t0 = time.perf_counter()
     left, right, rgb = sim.camera.pair(sim.data)
     t1 = time.perf_counter()
@@ -210,4 +220,4 @@ def _camera_frame(
         1e3 * (t1 - t0),
         1e3 * (t2 - t1),
     )
-    return record, left, right, rgb
+    return record, CameraImages(left, right, rgb, frame)

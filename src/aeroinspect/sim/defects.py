@@ -1,0 +1,221 @@
+"""Corrosion detections in the simulated flight: scored per frame against the projected
+patch boxes, localised in 3-D from stereo depth and the VO pose, merged across frames into
+one list of defects, and scored against the patches' true centres."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aeroinspect.sim.world import CorrosionPatch
+from aeroinspect.slam.frame import StereoFrame
+
+
+@dataclass
+class Detection:
+    frame: int
+    time: float
+    kind: str
+    score: float
+    box: tuple[float, float, float, float]
+    position: np.ndarray | None  # world (m), from stereo depth and the VO pose
+    width_m: float | None
+
+
+def localise(
+    box: tuple[float, float, float, float],
+    stereo: StereoFrame,
+    K: np.ndarray,
+    T_wc: np.ndarray | None,
+    min_points: int = 3,
+) -> tuple[np.ndarray | None, float | None]:
+    """World position of a box's centre at the median stereo depth of the keypoints inside
+    the box's middle 80 %, and its width in metres; None without a pose or enough depth."""
+    if T_wc is None:
+        return None, None
+    x1, y1, x2, y2 = box
+    mx, my = 0.1 * (x2 - x1), 0.1 * (y2 - y1)
+    xy = stereo.features.xy
+    inside = (
+        stereo.has_depth
+        & (xy[:, 0] >= x1 + mx) & (xy[:, 0] <= x2 - mx)
+        & (xy[:, 1] >= y1 + my) & (xy[:, 1] <= y2 - my)
+    )  # fmt: skip
+    if inside.sum() < min_points:
+        return None, None
+    z = float(np.median(stereo.points_c[inside, 2]))
+    u, v = (x1 + x2) / 2, (y1 + y2) / 2
+    p_c = np.array([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z])
+    return T_wc[:3, :3] @ p_c + T_wc[:3, 3], (x2 - x1) / K[0, 0] * z
+
+
+@dataclass
+class Defect:
+    kind: str
+    position: np.ndarray
+    width_m: float
+    score: float
+    detections: int
+    best_frame: int
+    best_box: tuple[float, float, float, float]
+    votes: dict[str, int] = field(default_factory=dict)
+
+
+def merge(detections: list[Detection], radius: float = 0.3) -> list[Defect]:
+    """Greedy, strongest first: a localised detection joins the nearest defect within
+    ``radius`` (its position becomes the running mean), or starts a new one; the class is
+    the majority vote."""
+    defects: list[Defect] = []
+    for d in sorted((d for d in detections if d.position is not None), key=lambda d: -d.score):
+        near = [(np.linalg.norm(f.position - d.position), f) for f in defects]
+        near = [(dist, f) for dist, f in near if dist < radius]
+        if near:
+            _, f = min(near, key=lambda x: x[0])
+            n = f.detections
+            f.position = (f.position * n + d.position) / (n + 1)
+            f.width_m = (f.width_m * n + (d.width_m or 0.0)) / (n + 1)
+            f.detections += 1
+            f.votes[d.kind] = f.votes.get(d.kind, 0) + 1
+            f.kind = max(f.votes, key=f.votes.get)
+        else:
+            defects.append(
+                Defect(
+                    d.kind,
+                    d.position.copy(),
+                    d.width_m or 0.0,
+                    d.score,
+                    1,
+                    d.frame,
+                    d.box,
+                    {d.kind: 1},
+                )
+            )
+    return defects
+
+
+def score_defects(
+    defects: list[Defect], patches: list[CorrosionPatch], seen: set[int], max_dist: float = 0.5
+) -> dict[str, object]:
+    """Match each patch the camera saw (``seen``: patch indices) to the nearest defect
+    within ``max_dist``; position errors, share found, class agreement, unmatched defects."""
+    used: set[int] = set()
+    errors, correct, rows = [], 0, []
+    for i in sorted(seen):
+        p = patches[i]
+        cands = [
+            (np.linalg.norm(d.position - p.centre), k)
+            for k, d in enumerate(defects)
+            if k not in used
+        ]
+        cands = [c for c in cands if c[0] < max_dist]
+        if not cands:
+            rows.append({"patch": p.name, "kind": p.kind, "found": False})
+            continue
+        dist, k = min(cands)
+        used.add(k)
+        errors.append(float(dist))
+        correct += defects[k].kind == p.kind
+        rows.append(
+            {
+                "patch": p.name,
+                "kind": p.kind,
+                "found": True,
+                "error_m": float(dist),
+                "class": defects[k].kind,
+            }
+        )
+    return {
+        "patches_seen": len(seen),
+        "patches_found": len(errors),
+        "found_share": len(errors) / len(seen) if seen else None,
+        "position_error_mean_m": float(np.mean(errors)) if errors else None,
+        "position_error_max_m": float(np.max(errors)) if errors else None,
+        "class_agreement": correct / len(errors) if errors else None,
+        "unmatched_defects": len(defects) - len(used),
+        "per_patch": rows,
+    }
+
+
+class DefectSurvey:
+    """Runs the detector on every ``every``-th frame of a flight (on the enhanced colour
+    frame), scores it against the patches projected with the *true* camera pose (visible
+    corners ≥ half, nearer than ``max_range``, sides ≥ ``min_side`` px; occlusion ignored),
+    and localises the detections with the VO pose."""
+
+    def __init__(
+        self,
+        model,
+        patches: list[CorrosionPatch],
+        K: np.ndarray,
+        size: tuple[int, int],
+        enhancer: str,
+        every: int = 5,
+        conf: float = 0.25,
+        max_range: float = 3.0,
+        min_side: float = 12.0,
+    ) -> None:
+        from aeroinspect.detect.evaluate import Evaluator
+        from aeroinspect.errors import ConfigError
+
+        names = tuple(model.config.names)
+        missing = {p.kind for p in patches} - set(names)
+        if missing:
+            raise ConfigError(f"the detector's classes {names} lack the vessel's {sorted(missing)}")
+        self.model, self.patches, self.K, self.size = model, patches, K, size
+        self.names, self.enhancer, self.every, self.conf = names, enhancer, every, conf
+        self.max_range, self.min_side = max_range, min_side
+        self.evaluator = Evaluator(names)
+        self.detections: list[Detection] = []
+        self.seen: set[int] = set()
+        self.best: list[tuple[float, int, np.ndarray]] = []  # (score, frame, drawn image)
+        self.frames = 0
+
+    def __call__(self, record, images) -> None:
+        import cv2
+        import torch
+
+        from aeroinspect.detect.predict import detect, draw
+        from aeroinspect.enhance import enhance
+        from aeroinspect.sim.scene import project_patches
+
+        if record.index % self.every:
+            return
+        self.frames += 1
+        bgr = enhance(cv2.cvtColor(images.rgb, cv2.COLOR_RGB2BGR), self.enhancer)
+        det = detect(self.model, bgr, conf=0.01)
+        truth = [
+            p for p in project_patches(self.patches, record.true_cam, self.K, self.size)
+            if p.fraction >= 0.5 and p.distance < self.max_range
+            and min(p.box[2] - p.box[0], p.box[3] - p.box[1]) >= self.min_side
+        ]  # fmt: skip
+        self.seen.update(p.index for p in truth)
+        gt = torch.tensor([[self.names.index(p.kind), *p.box] for p in truth], dtype=torch.float32)
+        self.evaluator.update([torch.from_numpy(det).float()], [gt.reshape(-1, 5)])
+        strong = det[det[:, 4] >= self.conf]
+        for x1, y1, x2, y2, score, cls in strong:
+            box = (float(x1), float(y1), float(x2), float(y2))
+            pos, width = localise(box, images.stereo, self.K, record.vo_cam)
+            self.detections.append(
+                Detection(
+                    record.index, record.time, self.names[int(cls)], float(score), box, pos, width
+                )
+            )
+        if len(strong):
+            top = float(strong[:, 4].max())
+            if len(self.best) < 3 or top > self.best[-1][0]:
+                self.best.append((top, record.index, draw(bgr, strong, self.names)))
+                self.best = sorted(self.best, key=lambda b: -b[0])[:3]
+
+    def summary(self) -> tuple[dict[str, object], list[Defect]]:
+        result = self.evaluator.result()
+        defects = merge(self.detections)
+        scores = score_defects(defects, self.patches, self.seen)
+        out = {
+            "detection_frames": self.frames,
+            "detection_map50": result.map50,
+            "detection_ap50_per_class": result.per_class,
+            "detections": len(self.detections),
+            "detections_localised": sum(d.position is not None for d in self.detections),
+            "defects": len(defects),
+            **{f"defects_{k}": v for k, v in scores.items() if k != "per_patch"},
+        }
+        return out | {"defects_per_patch": scores["per_patch"]}, defects
