@@ -12,9 +12,10 @@ K = np.array([[376.0, 0, 375.5], [0, 376.0, 239.5], [0, 0, 1]])
 
 def frame_with_points(xy: np.ndarray, depth: np.ndarray) -> StereoFrame:
     n = len(xy)
+    zeros = np.zeros(n, np.float32)
     feats = Features(
-        xy.astype(np.float32), np.zeros(n, np.int32), np.ones(n, np.float32), np.zeros(n, np.float32),
-        np.zeros(n, np.float32), np.zeros((n, 32), np.uint8), np.zeros(n, bool), (20, 7), 0,
+        xy.astype(np.float32), np.zeros(n, np.int32), np.ones(n, np.float32), zeros, zeros,
+        np.zeros((n, 32), np.uint8), np.zeros(n, bool), (20, 7), 0,
     )  # fmt: skip
     pts = np.column_stack(
         [(xy[:, 0] - K[0, 2]) / K[0, 0] * depth, (xy[:, 1] - K[1, 2]) / K[1, 1] * depth, depth]
