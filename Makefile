@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint install clean
+.PHONY: demo test bench bench-detect bench-detect-env lint install clean
 
 install: $(STAMP)
 
@@ -33,6 +33,16 @@ bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/features_dark.py
 	MPLBACKEND=Agg $(PY) benchmarks/slam.py
 	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) benchmarks/sim.py
+
+# AMCD against YOLOv8n (issue 6): Ultralytics lives in its own virtualenv, because it
+# replaces opencv-python-headless with opencv-python.
+YOLO_VENV := benchmarks/.venv-yolo
+bench-detect-env:
+	test -x $(YOLO_VENV)/bin/python || $(PYTHON) -m venv $(YOLO_VENV)
+	$(YOLO_VENV)/bin/pip install -q torch==2.14.1 torchvision==0.29.1 ultralytics==8.4.190 onnx==1.23.1 onnxruntime==1.30.0
+
+bench-detect: $(STAMP) bench-detect-env
+	MPLBACKEND=Agg $(PY) benchmarks/detect.py --yolo-python $(YOLO_VENV)/bin/python
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
