@@ -100,10 +100,13 @@ def _lr(step: int, total: int, warmup: int, cfg: TrainConfig) -> float:
 def save_checkpoint(
     path: Path, model: AMCD, optimizer, epoch: int, best: float, train: TrainConfig
 ) -> None:
+    """Weights, config (with the class names), epoch and score; with ``optimizer`` (for
+    resuming: last.pt) its state too, without it (best.pt) half the size."""
     settings = {k: v for k, v in asdict(train).items() if k != "augment"}
-    state = {"model": model.state_dict(), "config": asdict(model.config),
-             "optimizer": optimizer.state_dict(), "epoch": epoch, "best_map50": best,
-             "train": settings}  # fmt: skip
+    state = {"model": model.state_dict(), "config": asdict(model.config), "epoch": epoch,
+             "best_map50": best, "train": settings}  # fmt: skip
+    if optimizer is not None:
+        state["optimizer"] = optimizer.state_dict()
     torch.save(state, path)
 
 
@@ -186,7 +189,7 @@ def train(
         save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg)
         if result.map50 > best:
             best = result.map50
-            save_checkpoint(out / "best.pt", model, optimizer, epoch, best, cfg)
+            save_checkpoint(out / "best.pt", model, None, epoch, best, cfg)
         if progress is not None:
             progress(row)
         if cfg.time_budget_s is not None and time.perf_counter() - began > cfg.time_budget_s:
