@@ -134,3 +134,5 @@ def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_
 def test_onnx_matches_pytorch(tmp_path: Path) -> None:
     model = AMCD(AMCDConfig(4, input_size=160)).eval()
     assert export_onnx(model, tmp_path / "m.onnx") <= 1e-4
+    assert [p.name for p in tmp_path.iterdir()] == ["m.onnx"]  # the weights are inside
+    assert (tmp_path / "m.onnx").stat().st_size > 4 * parameter_count(model)

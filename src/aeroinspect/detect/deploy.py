@@ -39,7 +39,7 @@ def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     wrapped = Decoded(model).eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(wrapped, (x,), str(path), input_names=["images"], output_names=["detections"],
-                      opset_version=18, dynamo=True)  # fmt: skip
+                      opset_version=18, dynamo=True, external_data=False)  # fmt: skip
     with torch.no_grad():
         ref = wrapped(x).numpy()
     got = session(path).run(None, {"images": x.numpy()})[0]
