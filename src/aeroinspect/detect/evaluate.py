@@ -41,13 +41,14 @@ class EvalResult:
 
 
 class Evaluator:
-    """Accumulates predictions and ground truth; :meth:`result` computes the metrics."""
+    """Accumulates predictions and ground truth; :meth:`result` computes the metrics
+    (COCO's 100 detections per image at most: more are dropped, strongest kept)."""
 
     def __init__(self, names: tuple[str, ...]) -> None:
         self.names = names
         self.metric = MeanAveragePrecision(
             box_format="xyxy", iou_thresholds=[0.5], class_metrics=True, backend="pycocotools",
-            extended_summary=True, max_detection_thresholds=[1, 10, 300],
+            extended_summary=True,
         )  # fmt: skip
         self.images = 0
         self.boxes = 0
