@@ -54,6 +54,7 @@ class Evaluator:
         self.boxes = 0
 
     def update(self, predictions: list[torch.Tensor], targets: list[torch.Tensor]) -> None:
+        predictions = [p[p[:, 4].argsort(descending=True)[:100]] for p in predictions]
         preds = [
             {"boxes": p[:, :4], "scores": p[:, 4], "labels": p[:, 5].long()} for p in predictions
         ]
