@@ -136,3 +136,17 @@ def test_onnx_matches_pytorch(tmp_path: Path) -> None:
     assert export_onnx(model, tmp_path / "m.onnx") <= 1e-4
     assert [p.name for p in tmp_path.iterdir()] == ["m.onnx"]  # the weights are inside
     assert (tmp_path / "m.onnx").stat().st_size > 4 * parameter_count(model)
+
+
+def test_learning_rate_warms_up_then_decays_by_steps_or_by_the_time_budget() -> None:
+    from aeroinspect.detect.train import _lr
+
+    cfg = TrainConfig(lr0=0.01, lr_final=0.01)
+    assert _lr(0, 100, 10, cfg) == pytest.approx(0.001) and _lr(9, 100, 10, cfg) == pytest.approx(
+        0.01
+    )
+    assert _lr(55, 100, 10, cfg) == pytest.approx(0.01 * (0.01 + 0.99 * 0.5))
+    assert _lr(99, 100, 10, cfg) < 0.0002
+    timed = TrainConfig(lr0=0.01, lr_final=0.01, epochs=10_000, time_budget_s=100.0)
+    assert _lr(20, 10**6, 10, timed, elapsed=50.0) == pytest.approx(0.01 * (0.01 + 0.99 * 0.5))
+    assert _lr(20, 10**6, 10, timed, elapsed=100.0) == pytest.approx(0.0001)

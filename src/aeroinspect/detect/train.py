@@ -90,10 +90,14 @@ def evaluate(model: AMCD, loader: Loader, names: tuple[str, ...], batch: int = 1
     return ev.result()
 
 
-def _lr(step: int, total: int, warmup: int, cfg: TrainConfig) -> float:
+def _lr(step: int, total: int, warmup: int, cfg: TrainConfig, elapsed: float = 0.0) -> float:
+    """Linear warm-up over ``warmup`` steps, then cosine decay to ``lr_final`` × lr0 over
+    the remaining steps, or, under a time budget, over the remaining time."""
     if step < warmup:
         return cfg.lr0 * (step + 1) / warmup
     progress = (step - warmup) / max(total - warmup, 1)
+    if cfg.time_budget_s is not None:
+        progress = max(progress, min(elapsed / cfg.time_budget_s, 1.0))
     return cfg.lr0 * (cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * progress)))
 
 
@@ -171,7 +175,7 @@ def train(
         for i, (images, targets) in enumerate(train_loader.batches(cfg.batch, rng, cfg.augment)):
             step = epoch * steps_per_epoch + i
             for group in optimizer.param_groups:
-                group["lr"] = _lr(step, total, warmup, cfg)
+                group["lr"] = _lr(step, total, warmup, cfg, time.perf_counter() - began)
             loss, parts = amcd_loss(model(images), targets, model.config, LossConfig())
             optimizer.zero_grad()
             loss.backward()
