@@ -29,7 +29,7 @@ from aeroinspect.report.flight import (
 from aeroinspect.sim.defects import Defect, DefectSurvey
 from aeroinspect.sim.loop import CameraImages, FlightConfig, FlightResult, FrameRecord, fly
 from aeroinspect.sim.mission import Mission, distance_to_plan
-from aeroinspect.sim.world import VesselConfig, build_world
+from aeroinspect.sim.world import VesselConfig, VesselWorld, build_world
 from aeroinspect.trajectory import Trajectory, write_tum
 
 RAW_EVERY = 5  # frames between ORB counts on the raw frame (the "without enhancement" curve)
@@ -48,9 +48,9 @@ def run_inspection(
     """Fly and write the outputs into ``out``; returns the summary (also in summary.json).
     ``detector``: an AMCD model run on every fifth frame (detections, defect map)."""
     out.mkdir(parents=True, exist_ok=True)
+    world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
     survey = None
     if detector is not None:
-        world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
         rig = world.rig
         enhancer_name = FRONTENDS[config.frontend].enhancer
         survey = DefectSurvey(
@@ -81,7 +81,7 @@ def run_inspection(
     finally:
         if sink is not None:
             sink.close()
-    summary = _write(result, config, out, raw_counts, samples, survey)
+    summary = _write(result, config, out, raw_counts, samples, survey, world)
     return summary
 
 
@@ -92,6 +92,7 @@ def _write(
     raw_counts: dict[int, int],
     samples: list[tuple[float, np.ndarray, np.ndarray]],
     survey: DefectSurvey | None,
+    world: VesselWorld,
 ) -> dict[str, object]:
     frames = result.frames
     t = np.array([f.time for f in frames])
@@ -154,7 +155,7 @@ def _write(
         summary |= {k: v for k, v in found.items() if k != "defects_per_patch"}
         _write_detections(out, survey, defects, found["defects_per_patch"])
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _report(result, config, out, summary, raw_counts, samples, t, to_plan, est_err, survey, defects)
+    _report(result, out, summary, raw_counts, samples, t, to_plan, est_err, survey, defects, world)
     return summary
 
 
@@ -193,7 +194,6 @@ def _waypoint_check(result: FlightResult, truth_body: Trajectory) -> dict[str, o
 
 def _report(
     result: FlightResult,
-    config: FlightConfig,
     out: Path,
     summary: dict[str, object],
     raw_counts: dict[int, int],
@@ -203,9 +203,9 @@ def _report(
     est_err: np.ndarray,
     survey: DefectSurvey | None,
     defects: list[Defect],
+    world: VesselWorld,
 ) -> None:
     frames = result.frames
-    world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
     T_cb = np.linalg.inv(world.rig.T_body_cam())
     vo_xyz = np.array(  # the body position the VO implies (the truth is a body position)
         [(f.vo_cam @ T_cb)[:3, 3] if f.vo_cam is not None else [np.nan] * 3 for f in frames]
