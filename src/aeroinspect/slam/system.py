@@ -1,4 +1,5 @@
-"""Running the tracker over a dataset: trajectory, per-frame statistics, loss reporting."""
+"""The odometry a caller drives frame by frame (:class:`VisualOdometry`), and the loop that
+runs it over a dataset: trajectory, per-frame statistics, loss reporting."""
 
 import time
 from collections.abc import Callable
@@ -7,6 +8,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from aeroinspect.camera import CameraRig
 from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
@@ -15,6 +17,127 @@ from aeroinspect.slam.frame import StereoCamera, StereoFrame, make_stereo_frame
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
 from aeroinspect.trajectory import Trajectory
+
+
+@dataclass
+class Step:
+    """What one frame gave: its stats ``row``, the tracking ``state``, the world pose
+    ``T_wc`` (None unless tracked), poses given afterwards to earlier frames
+    (``backfill``: monocular initialisation), the tracking frame (features, stereo depth)
+    and the grey image its features came from (rectified for stereo)."""
+
+    row: dict
+    state: State
+    T_wc: np.ndarray | None
+    frame: StereoFrame
+    image: np.ndarray
+    backfill: list[tuple[int, np.ndarray]] = field(default_factory=list)
+
+
+class VisualOdometry:
+    """Frame-by-frame odometry for a rig: rectify (stereo), extract with the named front
+    end, track. After a loss every later frame is LOST, or with ``reinit`` a new map starts
+    whose world frame is placed at the last tracked pose (so that a stereo trajectory stays
+    roughly continuous). :attr:`losses` lists the frames where tracking was lost;
+    :attr:`resets` counts the new maps. ``seed`` seeds OpenCV's RANSAC; ``where`` names
+    the source in error messages."""
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        frontend: str = "orb",
+        config: TrackerConfig = TrackerConfig(),
+        orb: ORBConfig = ORBConfig(),
+        mono: bool = False,
+        reinit: bool = False,
+        seed: int = 0,
+        where: str = "camera",
+    ) -> None:
+        if frontend not in FRONTENDS:
+            raise InputError(
+                f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}"
+            )
+        if not mono and not rig.stereo:
+            raise InputError(f"{where}: not a stereo dataset (no right camera)")
+        cv2.setRNGSeed(seed)
+        self.runner = FrontEndRunner(FRONTENDS[frontend], orb)
+        self.config, self.mono, self.reinit, self.where = config, mono, reinit, where
+        cam = rig.left
+        self.size = cam.size
+        if mono:
+            self.camera = StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, *cam.size)
+            self._K, self._D = cam.K, cam.D
+        else:
+            rect = rig.rectifier()
+            P = rect.P_left
+            self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
+            self._rectify = rect.rectify
+        self.tracker = self._new_tracker()
+        self.losses: list[int] = []
+        self._anchor = self._last = np.eye(4)
+
+    def _new_tracker(self) -> StereoTracker:
+        if self.mono:
+            return MonoTracker(self.camera, self.config)
+        return StereoTracker(self.camera, self.config)
+
+    @property
+    def resets(self) -> int:
+        return len(self.losses) if self.reinit else 0
+
+    def _prepare(self, frame: Frame) -> tuple[StereoFrame, np.ndarray, dict, dict]:
+        grey = to_grey(frame.image)
+        t0 = time.perf_counter()
+        if self.mono:
+            mf = make_mono_frame(self.runner, self._K, self._D, grey, frame.index, frame.timestamp)
+            return mf, grey, {}, {"ms_features": 1e3 * (time.perf_counter() - t0)}
+        if frame.right is None:
+            raise InputError(f"{self.where}: frame {frame.index} has no right image")
+        left, right = self._rectify(grey, to_grey(frame.right))
+        t1 = time.perf_counter()
+        sf = make_stereo_frame(
+            self.runner, self.camera, left, right, frame.index, frame.timestamp,
+            self.config.max_depth_baselines,
+        )  # fmt: skip
+        timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (time.perf_counter() - t1)}
+        return sf, left, {"stereo": int(sf.has_depth.sum())}, timings
+
+    def process(self, frame: Frame) -> Step:
+        """Track one frame (its size must be the camera's)."""
+        w, h = self.size
+        if frame.image.shape[:2] != (h, w):
+            raise InputError(
+                f"{self.where}: frame {frame.index} is {frame.image.shape[1::-1]}"
+                f", the camera is {w}×{h}"
+            )
+        tf, image, counts, timings = self._prepare(frame)
+        was_lost = self.tracker.state is State.LOST
+        start = time.perf_counter()
+        result = self.tracker.track(tf)
+        timings["ms_tracking"] = 1e3 * (time.perf_counter() - start)
+        backfill = [(i, self._anchor @ T) for i, T in getattr(result, "backfill", ())]
+        row = {
+            "frame": frame.index,
+            "timestamp": frame.timestamp,
+            "state": result.state.value,
+            "map": len(self.losses),
+            "features": len(tf.features),
+            **counts,
+            "matches": result.matches,
+            "inliers": result.inliers,
+            "keyframe": result.keyframe,
+            "map_points": len(self.tracker.map),
+            **timings,
+        }
+        T_wc = None
+        if result.state is State.LOST:
+            if not was_lost:
+                self.losses.append(frame.index)
+            if self.reinit:
+                self.tracker, self._anchor = self._new_tracker(), self._last
+        elif result.T_wc is not None:
+            T_wc = self._last = self._anchor @ result.T_wc
+        return Step(row, result.state, T_wc, tf, image, backfill)
 
 
 @dataclass
@@ -32,75 +155,27 @@ class RunResult:
     seconds: float = 0.0
 
 
-def stereo_camera(sequence: Sequence) -> tuple[StereoCamera, Callable]:
-    """The rectified camera of a stereo dataset and the function that rectifies a pair."""
-    if not sequence.rig.stereo:
-        raise InputError(f"{sequence.path}: not a stereo dataset (no right camera)")
-    rect = sequence.rig.rectifier()
-    P = rect.P_left
-    w, h = sequence.rig.left.size
-    camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, w, h)
-    return camera, rect.rectify
-
-
 def _track(
-    sequence: Sequence,
-    make_tracker: Callable[[], StereoTracker],
-    size: tuple[int, int],
-    prepare: Callable[[Frame], tuple[StereoFrame, dict, dict]],
-    progress: Callable[[dict], None] | None,
-    reinit: bool = False,
+    sequence: Sequence, vo: VisualOdometry, progress: Callable[[dict], None] | None
 ) -> RunResult:
-    """The loop both modes share: check each frame's size, prepare it (``prepare`` returns
-    the tracking frame, extra counts and its stage timings), track, record a stats row;
-    at a loss stop, or with ``reinit`` start a new map (its world frame placed at the last
-    tracked pose, so that a stereo trajectory stays roughly continuous) and go on. Poses
+    """Run ``vo`` over the sequence; stop at a loss unless it re-initialises. Poses
     (including back-filled ones) are sorted into a trajectory."""
-    w, h = size
     posed: dict[int, tuple[float, np.ndarray]] = {}
     stamps: dict[int, float] = {}
     stats: list[dict] = []
-    losses: list[int] = []
-    tracker, anchor, last_pose = make_tracker(), np.eye(4), np.eye(4)
     began = time.perf_counter()
     for frame in sequence:
-        if frame.image.shape[:2] != (h, w):
-            raise InputError(
-                f"{sequence.path}: frame {frame.index} is {frame.image.shape[1::-1]}"
-                f", the camera is {w}×{h}"
-            )
         stamps[frame.index] = frame.timestamp
-        tf, counts, timings = prepare(frame)
-        start = time.perf_counter()
-        result = tracker.track(tf)
-        timings["ms_tracking"] = 1e3 * (time.perf_counter() - start)
-        for index, T_wc in getattr(result, "backfill", ()):
-            posed[index] = (stamps[index], anchor @ T_wc)
-        row = {
-            "frame": frame.index,
-            "timestamp": frame.timestamp,
-            "state": result.state.value,
-            "map": len(losses),
-            "features": len(tf.features),
-            **counts,
-            "matches": result.matches,
-            "inliers": result.inliers,
-            "keyframe": result.keyframe,
-            "map_points": len(tracker.map),
-            **timings,
-        }
-        stats.append(row)
+        step = vo.process(frame)
+        for index, T_wc in step.backfill:
+            posed[index] = (stamps[index], T_wc)
+        stats.append(step.row)
         if progress is not None:
-            progress(row)
-        if result.state is State.LOST:
-            losses.append(frame.index)
-            if not reinit:
-                break
-            tracker, anchor = make_tracker(), last_pose
-            continue
-        if result.T_wc is not None:
-            last_pose = anchor @ result.T_wc
-            posed[frame.index] = (frame.timestamp, last_pose)
+            progress(step.row)
+        if step.state is State.LOST and not vo.reinit:
+            break
+        if step.T_wc is not None:
+            posed[frame.index] = (frame.timestamp, step.T_wc)
     order = sorted(posed)
     if not order:
         traj = Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
@@ -108,17 +183,9 @@ def _track(
         traj = Trajectory.from_matrices(
             np.array([posed[i][0] for i in order]), np.array([posed[i][1] for i in order])
         )
-    first = losses[0] if losses else None
-    resets = len(losses) if reinit else 0
+    first = vo.losses[0] if vo.losses else None
     seconds = time.perf_counter() - began
-    return RunResult(traj, stats, first, len(stats), losses, resets, seconds)
-
-
-def _runner(frontend: str, orb: ORBConfig, seed: int) -> FrontEndRunner:
-    cv2.setRNGSeed(seed)
-    if frontend not in FRONTENDS:
-        raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
-    return FrontEndRunner(FRONTENDS[frontend], orb)
+    return RunResult(traj, stats, first, len(stats), list(vo.losses), vo.resets, seconds)
 
 
 def run_stereo(
@@ -132,30 +199,9 @@ def run_stereo(
 ) -> RunResult:
     """Track a stereo sequence with the named front end; stops at the first loss, or
     with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC."""
-    runner = _runner(frontend, orb, seed)
-    camera, rectify = stereo_camera(sequence)
-
-    def prepare(frame: Frame) -> tuple[StereoFrame, dict, dict]:
-        if frame.right is None:
-            raise InputError(f"{sequence.path}: frame {frame.index} has no right image")
-        t0 = time.perf_counter()
-        left, right = rectify(to_grey(frame.image), to_grey(frame.right))
-        t1 = time.perf_counter()
-        sf = make_stereo_frame(
-            runner, camera, left, right, frame.index, frame.timestamp, config.max_depth_baselines
-        )
-        t2 = time.perf_counter()
-        timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (t2 - t1)}
-        return sf, {"stereo": int(sf.has_depth.sum())}, timings
-
-    return _track(
-        sequence,
-        lambda: StereoTracker(camera, config),
-        (camera.width, camera.height),
-        prepare,
-        progress,
-        reinit,
-    )
+    where = str(sequence.path)
+    vo = VisualOdometry(sequence.rig, frontend, config, orb, False, reinit, seed, where)
+    return _track(sequence, vo, progress)
 
 
 def run_mono(
@@ -170,16 +216,6 @@ def run_mono(
     """Track the left camera of a sequence monocularly (poses up to one global scale;
     each new map after a loss with ``reinit`` has a scale of its own). ``seed`` seeds
     OpenCV's RANSAC."""
-    runner = _runner(frontend, orb, seed)
-    cam = sequence.rig.left
-    w, h = cam.size
-
-    def prepare(frame: Frame) -> tuple[StereoFrame, dict, dict]:
-        t0 = time.perf_counter()
-        mf = make_mono_frame(
-            runner, cam.K, cam.D, to_grey(frame.image), frame.index, frame.timestamp
-        )
-        return mf, {}, {"ms_features": 1e3 * (time.perf_counter() - t0)}
-
-    camera = StereoCamera(cam.fx, cam.fy, cam.cx, cam.cy, 0.0, w, h)
-    return _track(sequence, lambda: MonoTracker(camera, config), (w, h), prepare, progress, reinit)
+    where = str(sequence.path)
+    vo = VisualOdometry(sequence.rig, frontend, config, orb, True, reinit, seed, where)
+    return _track(sequence, vo, progress)
