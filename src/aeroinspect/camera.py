@@ -59,6 +59,7 @@ class StereoRectifier:
             for cam, Rr, P in ((self.left, R1, P1), (self.right, R2, P2))
         ]
         object.__setattr__(self, "_maps", maps)
+        object.__setattr__(self, "R_left", R1)
         object.__setattr__(self, "P_left", P1)
         object.__setattr__(self, "P_right", P2)
 
@@ -71,6 +72,12 @@ class StereoRectifier:
     def baseline(self) -> float:
         """Distance between the rectified optical centres (units of the extrinsics)."""
         return float(-self.P_right[0, 3] / self.P_right[0, 0])
+
+    def rectify_points(self, xy: np.ndarray) -> np.ndarray:
+        """Left-image pixels ``(N, 2)`` → their pixels in the rectified left image."""
+        pts = np.asarray(xy, np.float64).reshape(-1, 1, 2)
+        out = cv2.undistortPoints(pts, self.left.K, self.left.D, R=self.R_left, P=self.P_left)
+        return out.reshape(-1, 2)
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rectified (left, right) images, same size and dtype as the inputs."""

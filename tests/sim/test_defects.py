@@ -2,8 +2,9 @@
 
 import numpy as np
 
+from aeroinspect.detect.localise import Detection, localise, merge
 from aeroinspect.features.orb import Features
-from aeroinspect.sim.defects import Detection, localise, merge, score_defects
+from aeroinspect.sim.defects import score_defects
 from aeroinspect.sim.world import build_world
 from aeroinspect.slam.frame import StereoFrame
 

@@ -3,6 +3,7 @@
 from pathlib import Path
 from typing import Annotated
 
+import cv2
 import numpy as np
 import typer
 from rich.table import Table
@@ -165,9 +166,13 @@ def record_command(
     light: Annotated[float, typer.Option(help=LIGHT_HELP)] = 1.0,
     noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
     seed: Annotated[int, typer.Option(help="Seed of the IMU and image noise.")] = 0,
+    colour: Annotated[
+        bool, typer.Option(help="Left camera in colour (BGR, without noise and blur).")
+    ] = False,
 ) -> None:
     """Fly a mission and write it as an EuRoC stereo dataset (raw frames, calibration,
-    ground-truth left-camera poses) for `slam run` and `eval` offline."""
+    ground-truth left-camera poses) for `slam run`, `eval` and `onboard --replay`
+    (with --colour, for the corrosion detector) offline."""
     plan = load_mission(mission)
     config = _config(frontend, light, _effects(noise, 0, 0, seed), seed)
     rig = StereoRig()
@@ -181,7 +186,8 @@ def record_command(
         writer = EurocWriter(root, camera_rig)
 
         def keep(record: FrameRecord, images: CameraImages) -> None:
-            writer.add(Frame(record.index, record.time, images.left, images.right))
+            left = cv2.cvtColor(images.rgb, cv2.COLOR_RGB2BGR) if colour else images.left
+            writer.add(Frame(record.index, record.time, left, images.right))
             poses.append((record.time, record.true_cam))
 
         result = fly(plan, config, keep)

@@ -4,6 +4,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from aeroinspect.camera import CameraRig, PinholeCamera, StereoRectifier
@@ -129,10 +130,18 @@ def _sensor_yaml(cam: PinholeCamera, T_BS: np.ndarray, rate: float | None, name:
 class EurocWriter:
     """Writes an EuRoC ASL dataset under ``root/mav0`` frame by frame (lossless PNG, ns
     timestamps); :meth:`finish` adds ``data.csv``, ``sensor.yaml`` per camera (for a stereo
-    rig the right camera's ``T_BS`` is ``T_BS_left · T_right_left⁻¹``) and the ground truth."""
+    rig the right camera's ``T_BS`` is ``T_BS_left · T_right_left⁻¹``) and the ground truth.
+    ``png_compression`` 0–9: lower writes faster and larger files."""
 
-    def __init__(self, root: Path, rig: CameraRig, T_BS_left: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        root: Path,
+        rig: CameraRig,
+        T_BS_left: np.ndarray | None = None,
+        png_compression: int = 3,
+    ) -> None:
         self.mav = root / "mav0"
+        self.params = (cv2.IMWRITE_PNG_COMPRESSION, png_compression)
         self.rig = rig
         T0 = np.eye(4) if T_BS_left is None else T_BS_left
         self.cams = [("cam0", rig.left, T0)]
@@ -146,7 +155,7 @@ class EurocWriter:
         for (name, _, _), image in zip(self.cams, images, strict=True):
             if image is None:
                 raise InputError(f"frame {frame.index} has no right image for a stereo rig")
-            write_image(self.mav / name / "data" / f"{stamp}.png", image)
+            write_image(self.mav / name / "data" / f"{stamp}.png", image, self.params)
         self.rows.append(f"{stamp},{stamp}.png")
 
     def finish(self, groundtruth: Trajectory | None = None) -> int:

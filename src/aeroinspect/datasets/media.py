@@ -38,10 +38,11 @@ def read_image(path: Path) -> np.ndarray:
     return image
 
 
-def write_image(path: Path, image: np.ndarray) -> None:
-    """Write ``image``; :class:`InputError` if OpenCV cannot encode it to ``path``."""
+def write_image(path: Path, image: np.ndarray, params: Sequence[int] = ()) -> None:
+    """Write ``image`` (``params``: OpenCV's ``IMWRITE_*`` pairs); :class:`InputError` if
+    OpenCV cannot encode it to ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), image):
+    if not cv2.imwrite(str(path), image, list(params)):
         raise InputError(f"{path}: could not write the image (check the extension)")
 
 

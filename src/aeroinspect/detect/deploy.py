@@ -1,15 +1,19 @@
 """Deployment: ONNX export checked against PyTorch, ONNX Runtime inference, and the
 numbers users compare detectors by (parameters, size, GFLOPs, FPS)."""
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
+import onnx
 import onnxruntime as ort
 import torch
 from torch import nn
 
+from aeroinspect.detect.data import letterbox
 from aeroinspect.detect.evaluate import postprocess
 from aeroinspect.detect.loss import decode
 from aeroinspect.detect.model import AMCD, parameter_count
@@ -29,10 +33,10 @@ class Decoded(nn.Module):
 
 
 def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
-    """Write ``path`` (opset 18, the torch.export-based exporter, batch 1) and return the
-    largest difference between ONNX Runtime and PyTorch on a random input, absolute for
-    values under 1 and relative above (box corners are in pixels, up to the input size),
-    checked ≤ 1e-4 when ``check``."""
+    """Write ``path`` (opset 18, the torch.export-based exporter, batch 1; the class names
+    and input size in its metadata) and return the largest difference between ONNX
+    Runtime and PyTorch on a random input, absolute for values under 1 and relative above
+    (box corners are in pixels, up to the input size), checked ≤ 1e-4 when ``check``."""
     model = model.eval()
     size = model.config.input_size
     x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0))
@@ -40,6 +44,10 @@ def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(wrapped, (x,), str(path), input_names=["images"], output_names=["detections"],
                       opset_version=18, dynamo=True, external_data=False)  # fmt: skip
+    proto = onnx.load(str(path))
+    for key, value in (("names", json.dumps(list(model.config.names))), ("input_size", str(size))):
+        proto.metadata_props.add(key=key, value=value)
+    onnx.save(proto, str(path))
     with torch.no_grad():
         ref = wrapped(x).numpy()
     got = session(path).run(None, {"images": x.numpy()})[0]
@@ -56,6 +64,39 @@ def session(path: Path, threads: int = 2) -> ort.InferenceSession:
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+def unletterbox(det: np.ndarray, transform: tuple[float, float, float], shape) -> np.ndarray:
+    """Boxes ``(n, 6)`` from letterboxed pixels back to the image's (clipped to it)."""
+    r, px, py = transform
+    det = det.astype(np.float64)
+    det[:, [0, 2]] = ((det[:, [0, 2]] - px) / r).clip(0, shape[1])
+    det[:, [1, 3]] = ((det[:, [1, 3]] - py) / r).clip(0, shape[0])
+    return det
+
+
+class OnnxDetector:
+    """An exported AMCD in ONNX Runtime: BGR or grey uint8 images of any size in,
+    ``(n, 6)`` rows (x1, y1, x2, y2, score, class) in the image's pixels out."""
+
+    def __init__(self, path: Path, threads: int = 1, conf: float = 0.25, iou: float = 0.5) -> None:
+        self.session = session(path, threads)
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if "names" not in meta or "input_size" not in meta:
+            raise InputError(f"{path}: no class names in its metadata; export it with "
+                             "`aeroinspect detect export`")  # fmt: skip
+        self.names: tuple[str, ...] = tuple(json.loads(meta["names"]))
+        self.size = int(meta["input_size"])
+        self.conf, self.iou = conf, iou
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        if image.ndim == 2:
+            image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        boxed, _, transform = letterbox(image, np.zeros((0, 5)), self.size)
+        x = np.ascontiguousarray(boxed[None, ..., ::-1].transpose(0, 3, 1, 2), np.float32) / 255
+        out = self.session.run(None, {"images": x})[0]
+        det = postprocess(torch.from_numpy(out), self.conf, self.iou)[0].numpy()
+        return unletterbox(det, transform, image.shape)
 
 
 def gflops(model: AMCD) -> float:

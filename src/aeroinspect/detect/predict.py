@@ -6,6 +6,7 @@ import numpy as np
 import torch
 
 from aeroinspect.detect.data import DatasetSpec, letterbox, load_sample
+from aeroinspect.detect.deploy import unletterbox
 from aeroinspect.detect.evaluate import postprocess
 from aeroinspect.detect.loss import decode
 from aeroinspect.detect.model import AMCD
@@ -19,13 +20,10 @@ def detect(model: AMCD, image: np.ndarray, conf: float = 0.25, iou: float = 0.5)
     """``(n, 6)`` rows (x1, y1, x2, y2, score, class) in the image's own pixels."""
     if image.ndim == 2:
         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    boxed, _, (r, px, py) = letterbox(image, np.zeros((0, 5)), model.config.input_size)
+    boxed, _, transform = letterbox(image, np.zeros((0, 5)), model.config.input_size)
     with torch.no_grad():
         out = postprocess(decode(model.eval()(to_tensor([boxed])), model.config), conf, iou)[0]
-    det = out.numpy().astype(np.float64)
-    det[:, [0, 2]] = ((det[:, [0, 2]] - px) / r).clip(0, image.shape[1])
-    det[:, [1, 3]] = ((det[:, [1, 3]] - py) / r).clip(0, image.shape[0])
-    return det
+    return unletterbox(out.numpy(), transform, image.shape)
 
 
 def draw(image: np.ndarray, detections: np.ndarray, names: tuple[str, ...]) -> np.ndarray:

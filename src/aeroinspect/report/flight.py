@@ -136,14 +136,43 @@ def image_strip(images: Sequence[np.ndarray]) -> bytes:
     return buf.tobytes() if ok else b""
 
 
-def html_report(title: str, summary: Mapping[str, object], images: Mapping[str, bytes]) -> str:
-    """A self-contained HTML page: a summary table and the images, embedded as data URIs."""
+def _uri(data: bytes) -> str:
+    return f"data:image/png;base64,{base64.b64encode(data).decode()}"
+
+
+def _defect_table(defects: Sequence[Mapping[str, object]]) -> str:
+    """A table of defects; a ``thumbnail`` entry (PNG bytes) becomes an embedded image."""
+    if not defects:
+        return "<p>No defects detected.</p>"
+    keys = [k for k in defects[0] if k != "thumbnail"]
+    head = "".join(f"<th>{html.escape(k.replace('_', ' '))}</th>" for k in keys)
+    body = ""
+    for d in defects:
+        cells = "".join(f"<td>{html.escape(str(d[k]))}</td>" for k in keys)
+        thumb = d.get("thumbnail")
+        img = (
+            f'<td><img class="thumb" src="{_uri(thumb)}" alt="defect"></td>'
+            if thumb
+            else "<td></td>"
+        )
+        body += f"<tr>{cells}<td>{img}</td></tr>"
+    return f"<h2>Defects</h2><table><tr>{head}<th>best view</th></tr>{body}</table>"
+
+
+def html_report(
+    title: str,
+    summary: Mapping[str, object],
+    images: Mapping[str, bytes],
+    defects: Sequence[Mapping[str, object]] | None = None,
+) -> str:
+    """A self-contained HTML page: a summary table, optionally a table of defects with
+    thumbnails, and the images, all embedded as data URIs."""
     rows = "".join(
         f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
         for k, v in summary.items()
     )
     figures = "".join(
-        f'<figure><img src="data:image/png;base64,{base64.b64encode(data).decode()}"'
+        f'<figure><img src="{_uri(data)}"'
         f' alt="{html.escape(name)}"><figcaption>{html.escape(name.replace("_", " "))}'
         "</figcaption></figure>"
         for name, data in images.items()
@@ -157,10 +186,11 @@ table {{ border-collapse: collapse; margin-bottom: 2em; }}
 th, td {{ border: 1px solid #ccc; padding: 4px 10px; text-align: left; }}
 th {{ background: #f3f3f3; font-weight: normal; }}
 figure {{ margin: 0 0 2em 0; }} img {{ max-width: 100%; }}
-figcaption {{ color: #555; font-size: 0.9em; }}
+figcaption {{ color: #555; font-size: 0.9em; }} img.thumb {{ max-width: 160px; }}
 </style></head>
 <body><h1>{html.escape(title)}</h1>
 <table>{rows}</table>
+{"" if defects is None else _defect_table(defects)}
 {figures}
 </body></html>
 """

@@ -71,10 +71,18 @@ class VisualOdometry:
             rect = rig.rectifier()
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
-            self._rectify = rect.rectify
+            self._rectify, self._rectify_points = rect.rectify, rect.rectify_points
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
         self._anchor = self._last = np.eye(4)
+
+    def to_tracking_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """Pixels ``(N, 2)`` of the camera's image → those of the image the features live in
+        (rectified for stereo, undistorted for mono)."""
+        if self.mono:
+            pts = np.asarray(xy, np.float64).reshape(-1, 1, 2)
+            return cv2.undistortPoints(pts, self._K, self._D, P=self._K).reshape(-1, 2)
+        return self._rectify_points(xy)
 
     def _new_tracker(self) -> StereoTracker:
         if self.mono:

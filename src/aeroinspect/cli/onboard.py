@@ -1,0 +1,273 @@
+"""``aeroinspect onboard``: the live runtime on the drone's computer (camera or replay in,
+pose to the autopilot, detections and a recording out)."""
+
+import logging
+import signal
+import sys
+import tempfile
+import threading
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+from aeroinspect.cli._common import console, err_console, write_json
+from aeroinspect.errors import InputError
+from aeroinspect.features import FRONTENDS
+
+log = logging.getLogger("aeroinspect.onboard")
+
+
+class _Stderr(logging.Handler):
+    """Log lines to whatever ``sys.stderr`` is when they are emitted."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"{record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
+
+
+@contextmanager
+def _logging():
+    root = logging.getLogger("aeroinspect")
+    handler, level = _Stderr(logging.INFO), root.level
+    root.addHandler(handler)
+    root.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(level)
+
+
+@contextmanager
+def _stop_on_signals(stop: threading.Event):
+    """SIGINT and SIGTERM set ``stop`` (the run then flushes and exits) while inside."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def handler(signum, _frame) -> None:
+        log.warning("%s: stopping, flushing the recording", signal.Signals(signum).name)
+        stop.set()
+
+    for s in previous:
+        signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _status_text(s: dict) -> str:
+    e2e = "–" if s["e2e_ms"] is None else f"{s['e2e_ms']:.0f} ms (p95 {s['e2e_p95_ms']:.0f})"
+    text = (
+        f"frames {s['frames_in']} in, {s['processed']} done, {s['dropped']} dropped | "
+        f"{s['state']}, resets {s['resets']} | e2e {e2e} | sent {s['sent']} | "
+        f"detections {s['detections']}"
+    )
+    if "autopilot" in s:
+        text += f" | autopilot {s['autopilot']}"
+    return text
+
+
+def _detector(model: Path, threads: int, stack: ExitStack):
+    from aeroinspect.detect.deploy import OnnxDetector, export_onnx
+
+    if model.suffix == ".onnx":
+        return OnnxDetector(model, threads)
+    from aeroinspect.detect.train import load_model
+
+    tmp = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+    export_onnx(load_model(model), tmp / "amcd.onnx")
+    return OnnxDetector(tmp / "amcd.onnx", threads)
+
+
+def _source(camera, calib, replay, mono, speed, camera_timeout):
+    from aeroinspect.datasets.detect import load_rig, open_dataset
+    from aeroinspect.onboard.sources import CameraSource, ReplaySource
+
+    if (camera is None) == (replay is None):
+        raise InputError("give either --camera SRC --calib CAM.yaml or --replay DATASET")
+    if replay is not None:
+        sequence = open_dataset(replay, mono=bool(mono), camera=calib)
+        stereo = sequence.rig.stereo if mono is None else not mono
+        if stereo and not sequence.rig.stereo:
+            raise InputError(f"{replay}: no right camera; use --mono")
+        return ReplaySource(sequence, speed, mono=not stereo), not stereo
+    if calib is None:
+        raise InputError("--camera needs --calib CAM.yaml (the camera's calibration)")
+    rig = load_rig(calib)
+    stereo = rig.stereo if mono is None else not mono
+    if stereo and not rig.stereo:
+        raise InputError(f"{calib}: a single camera; use --mono or a stereo calibration")
+    return CameraSource(camera, rig, camera_timeout), not stereo
+
+
+def _table(summary: dict) -> Table:
+    table = Table(title="onboard run")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    lat = summary["latency_ms"]
+
+    def ms(d: dict) -> str:
+        return "–" if d["median"] is None else f"{d['median']:.1f} / {d['p95']:.1f}"
+
+    bound = summary["latency_bound_ms"]
+    rows = [
+        ("frames in / processed / dropped",
+         f"{summary['frames_in']} / {summary['processed']} / {summary['dropped']}"),
+        ("tracked / losses / resets",
+         f"{summary['tracked']} / {len(summary['losses'])} / {summary['resets']}"),
+        ("poses sent (stale, not sent)", f"{summary['poses_sent']} ({summary['stale_not_sent']})"),
+        ("end-to-end ms median / p95", ms(lat["end_to_end"])),
+        ("queue wait ms median / p95", ms(lat["queue_wait"])),
+        ("odometry ms median / p95", ms(lat["odometry"])),
+        ("p95 bound: 2 × odometry + period (ms)", "–" if bound is None else f"{bound:.1f}"),
+        ("detector runs / dropped / detections",
+         f"{summary['detector_runs']} / {summary['detector_dropped']} / {summary['detections']}"),
+        ("detector ms median / p95", ms(lat["detector"])),
+    ]  # fmt: skip
+    for k, v in rows:
+        table.add_row(k, v)
+    return table
+
+
+def onboard_command(
+    camera: Annotated[
+        str | None,
+        typer.Option(help="Camera: V4L2 index or /dev/videoN, a video file, an RTSP/HTTP URL."),
+    ] = None,
+    calib: Annotated[
+        Path | None, typer.Option(help="CAM.yaml of the camera (stereo: side-by-side frames).")
+    ] = None,
+    replay: Annotated[
+        Path | None, typer.Option(help="Play a dataset at its own rate instead of a camera.")
+    ] = None,
+    mono: Annotated[
+        bool | None,
+        typer.Option("--mono/--stereo", help="Default: stereo when the camera is a pair."),
+    ] = None,
+    frontend: Annotated[str, typer.Option(help=f"One of {', '.join(FRONTENDS)}.")] = "afe",
+    mavlink: Annotated[
+        str | None, typer.Option(help="Autopilot link, e.g. udpout:127.0.0.1:14540.")
+    ] = None,
+    udp: Annotated[
+        str | None, typer.Option(help="Plain 'x z -y' datagrams to HOST:PORT (MAVROS bridge).")
+    ] = None,
+    detect: Annotated[
+        Path | None, typer.Option(help="AMCD model: ONNX (detect export) or a checkpoint.")
+    ] = None,
+    detect_rate: Annotated[float, typer.Option(help="Detector runs per second.")] = 5.0,
+    detect_threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 1,
+    record: Annotated[
+        Path | None, typer.Option(help="Record an EuRoC dataset + poses + detections here.")
+    ] = None,
+    bag: Annotated[bool, typer.Option(help="Also record a ROS 2 bag (with --record).")] = False,
+    reinit: Annotated[
+        bool, typer.Option(help="After a loss start a new map (MAVLink reset counter + 1).")
+    ] = True,
+    scale: Annotated[
+        float | None, typer.Option(help="Monocular: metres per map unit (needed to send).")
+    ] = None,
+    camera_to_body: Annotated[
+        str, typer.Option(help="Mounting: forward, down, or 9 numbers (row-major R_bc).")
+    ] = "forward",
+    speed: Annotated[float, typer.Option(help="Replay speed (× real time).")] = 1.0,
+    duration: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
+    camera_timeout: Annotated[
+        float, typer.Option(help="Seconds without a frame before giving up on the camera.")
+    ] = 5.0,
+    max_age: Annotated[float, typer.Option(help="Never send a pose older than this (s).")] = 0.5,
+    allow_lost: Annotated[bool, typer.Option(help="Exit 0 even when tracking is lost.")] = False,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
+) -> None:
+    """Run the onboard pipeline until the source ends, the camera is gone for longer than
+    --camera-timeout, --duration passes, or SIGINT/SIGTERM (the recording is flushed).
+
+    Example: aeroinspect onboard --replay ../shared/data/euroc_v101_micro
+    --mavlink udpout:127.0.0.1:14540 --detect amcd.onnx --record out/flight1
+    """
+    from aeroinspect.link import MavlinkLink, UdpTextLink
+    from aeroinspect.link.frames import parse_rotation
+    from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
+    from aeroinspect.onboard.recorder import Recorder
+
+    if bag and record is None:
+        raise InputError("--bag needs --record DIR")
+    if detect_rate <= 0:
+        raise InputError(f"--detect-rate must be > 0 (got {detect_rate:g})")
+    R_bc = parse_rotation(camera_to_body)
+    source, monocular = _source(camera, calib, replay, mono, speed, camera_timeout)
+    config = OnboardConfig(frontend, monocular, reinit, scale, detect_rate, duration=duration,
+                           max_age=max_age)  # fmt: skip
+    stop = threading.Event()
+    with ExitStack() as stack:
+        detector = _detector(detect, detect_threads, stack) if detect else None
+        recorder = Recorder(record, source.rig, bag) if record else None
+        try:
+            link = MavlinkLink(mavlink, R_bc) if mavlink else None
+            if link is not None:
+                stack.callback(link.close)
+            text = UdpTextLink(udp, scale or 1.0) if udp else None
+            if text is not None:
+                stack.callback(text.close)
+            pipeline = Onboard(source, config, link, text, detector, recorder)
+        except BaseException:
+            if recorder is not None:
+                recorder.abort()
+            raise
+        live = Live(Text(""), console=err_console, transient=True, refresh_per_second=4)
+        shown = err_console.is_terminal
+        every = 1.0 if shown else 5.0
+
+        def show(status: dict) -> None:
+            if shown:
+                live.update(Text(_status_text(status)))
+            else:
+                print(_status_text(status), file=sys.stderr)
+
+        with _stop_on_signals(stop), _logging(), live if shown else ExitStack():
+            summary = pipeline.run(stop, show, every)
+        if recorder is not None:
+            recorder.close(pipeline.trajectory(), pipeline.stats, summary)
+            summary["recorded_to"] = str(record)
+    console.print(_table(summary))
+    if json_path is not None:
+        write_json(json_path, summary)
+    if pipeline.error is not None:
+        raise InputError(pipeline.error + (f" (recording in {record} is complete)"
+                                           if record else ""))  # fmt: skip
+    if summary["losses"] and not allow_lost:
+        where = ", ".join(str(f) for f in summary["losses"])
+        raise InputError(f"tracking lost {len(summary['losses'])} time(s) (frames {where})")
+
+
+def report_command(
+    recording: Annotated[Path, typer.Argument(help="A folder written by onboard --record.")],
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="HTML file (default RECORDING/report.html)."),
+    ] = None,
+    json_path: Annotated[
+        Path | None, typer.Option("--json", help="JSON file (default RECORDING/report.json).")
+    ] = None,
+) -> None:
+    """The post-flight inspection report: trajectory, de-duplicated defects (class, 3-D
+    position, best view) and flight statistics, as one self-contained HTML file plus JSON.
+
+    Example: aeroinspect report out/flight1
+    """
+    from aeroinspect.cli._common import staged_output
+    from aeroinspect.report.recording import build_report
+
+    html_path = output or recording / "report.html"
+    json_file = json_path or recording / "report.json"
+    with staged_output(html_path) as staging:
+        payload = build_report(recording, staging.path_for(html_path), staging.path_for(json_file))
+    n = len(payload["defects"])
+    console.print(f"{n} defect(s); wrote {html_path} and {json_file}")

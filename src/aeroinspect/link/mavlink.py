@@ -1,0 +1,126 @@
+"""MAVLink 2 to PX4 / ArduPilot: ``VISION_POSITION_ESTIMATE`` per tracked frame, a 1 Hz
+heartbeat, and the autopilot's own heartbeat and status read back, never blocking."""
+
+import logging
+import os
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from aeroinspect.errors import ConfigError
+from aeroinspect.link.frames import CAMERA_TO_BODY, camera_to_ned, covariance
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # reads MAVLINK20 on import
+
+log = logging.getLogger(__name__)
+
+VIO_COMPONENT = mavutil.mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
+
+
+@dataclass
+class PeerStatus:
+    """What the link heard from the other end."""
+
+    heartbeats: int = 0
+    last_heartbeat: float | None = None  # time.monotonic()
+    system: int | None = None
+    autopilot: str | None = None
+    system_status: str | None = None
+    battery_percent: int | None = None
+
+
+class MavlinkLink:
+    """A pymavlink connection (``udpout:HOST:PORT`` and every other address pymavlink
+    takes) that speaks as a visual-odometry component. Sending is thread-safe; a thread
+    sends the heartbeat at ``heartbeat_hz`` and drains incoming messages without blocking
+    (an absent peer costs nothing: UDP has no handshake)."""
+
+    def __init__(
+        self,
+        address: str,
+        R_bc: np.ndarray = CAMERA_TO_BODY["forward"],
+        system: int = 1,
+        component: int = VIO_COMPONENT,
+        heartbeat_hz: float = 1.0,
+    ) -> None:
+        try:
+            self.conn = mavutil.mavlink_connection(
+                address, source_system=system, source_component=component
+            )
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"MAVLink address {address!r}: {exc}") from None
+        self.address, self.R_bc = address, R_bc
+        self.peer = PeerStatus()
+        self.sent_poses = 0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._period = 1.0 / heartbeat_hz
+        self._thread = threading.Thread(target=self._service, name="mavlink", daemon=True)
+        self._thread.start()
+
+    def send_pose(self, usec: int, T_wc: np.ndarray, inliers: int, reset_counter: int) -> None:
+        """One ``VISION_POSITION_ESTIMATE``: the body pose in local NED at ``usec`` (the
+        capture time), covariance from the inlier count, the odometry's reset count."""
+        pose = camera_to_ned(T_wc, self.R_bc)
+        x, y, z = (float(v) for v in pose.position)
+        roll, pitch, yaw = (float(v) for v in pose.rpy)
+        cov = covariance(inliers)
+        with self._lock:
+            self.conn.mav.vision_position_estimate_send(
+                usec, x, y, z, roll, pitch, yaw, cov, reset_counter % 256
+            )
+            self.sent_poses += 1
+
+    def _heartbeat(self) -> None:
+        with self._lock:
+            self.conn.mav.heartbeat_send(
+                mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                mavutil.mavlink.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                mavutil.mavlink.MAV_STATE_ACTIVE,
+            )
+
+    def _read(self) -> None:
+        while True:
+            with self._lock:
+                msg = self.conn.recv_match(blocking=False)
+            if msg is None:
+                return
+            kind = msg.get_type()
+            if kind == "HEARTBEAT" and msg.get_srcComponent() != VIO_COMPONENT:
+                first = self.peer.heartbeats == 0
+                self.peer.heartbeats += 1
+                self.peer.last_heartbeat = time.monotonic()
+                self.peer.system = msg.get_srcSystem()
+                self.peer.autopilot = mavutil.mavlink.enums["MAV_AUTOPILOT"][msg.autopilot].name
+                self.peer.system_status = mavutil.mavlink.enums["MAV_STATE"][msg.system_status].name
+                if first:
+                    log.info(
+                        "autopilot heard on %s: system %d, %s, %s", self.address,
+                        self.peer.system, self.peer.autopilot, self.peer.system_status,
+                    )  # fmt: skip
+            elif kind == "SYS_STATUS":
+                self.peer.battery_percent = int(msg.battery_remaining)
+
+    def _service(self) -> None:
+        next_beat = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            try:
+                if now >= next_beat:
+                    self._heartbeat()
+                    next_beat = now + self._period
+                self._read()
+            except OSError as exc:  # e.g. ICMP port unreachable surfacing on a UDP socket
+                log.debug("MAVLink %s: %s", self.address, exc)
+            self._stop.wait(0.05)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        with self._lock:
+            self.conn.close()

@@ -1,0 +1,325 @@
+"""The onboard pipeline: capture → odometry → pose to the autopilot, and odometry →
+detection, each stage in its own thread joined by drop-oldest queues, so a stage that
+falls behind loses frames (counted) instead of building latency.
+
+Latency is measured on the monotonic clock from the moment a frame was captured to the
+moment its pose was handed to the links (end to end), with the queue wait and the
+odometry time (enhancement, features, tracking) beside it.
+"""
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aeroinspect.datasets.base import Frame
+from aeroinspect.datasets.synthetic import inspection_scene
+from aeroinspect.detect.deploy import OnnxDetector
+from aeroinspect.detect.localise import localise
+from aeroinspect.enhance import enhance
+from aeroinspect.errors import AeroinspectError, ConfigError
+from aeroinspect.features import FRONTENDS
+from aeroinspect.link import MavlinkLink, UdpTextLink
+from aeroinspect.onboard.queues import DropOldest
+from aeroinspect.onboard.recorder import Recorder
+from aeroinspect.onboard.sources import Captured
+from aeroinspect.slam.system import Step, VisualOdometry
+from aeroinspect.slam.tracking import State, TrackerConfig
+from aeroinspect.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    """``reinit``: start a new map after a loss (the MAVLink reset counter goes up).
+    ``scale``: metres per map unit for a monocular run (required to send poses).
+    ``max_age``: a pose older than this (s, capture to send) is not sent (stale).
+    ``detect_enhance``: the detector sees the frame enhanced by the front end's enhancer
+    (as the simulated inspection does); off: the raw frame."""
+
+    frontend: str = "afe"
+    mono: bool = False
+    reinit: bool = True
+    scale: float | None = None
+    detect_rate: float = 5.0
+    queue: int = 1
+    duration: float | None = None
+    max_age: float = 0.5
+    detect_enhance: bool = True
+    seed: int = 0
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+
+
+def _percentiles(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"median": None, "p95": None, "max": None}
+    a = np.asarray(values)
+    return {
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "max": float(a.max()),
+    }
+
+
+@dataclass
+class Counters:
+    frames_in: int = 0
+    processed: int = 0
+    tracked: int = 0
+    sent: int = 0
+    stale: int = 0
+    detector_runs: int = 0
+    detections: int = 0
+    e2e_ms: list[float] = field(default_factory=list)
+    wait_ms: list[float] = field(default_factory=list)
+    vo_ms: list[float] = field(default_factory=list)
+    detect_ms: list[float] = field(default_factory=list)
+
+
+class Onboard:
+    """Runs a source (:mod:`aeroinspect.onboard.sources`) through the odometry, the links
+    and the detector until the source ends, ``stop`` is set or ``duration`` passes."""
+
+    def __init__(
+        self,
+        source,
+        config: OnboardConfig = OnboardConfig(),
+        mavlink: MavlinkLink | None = None,
+        udp: UdpTextLink | None = None,
+        detector: OnnxDetector | None = None,
+        recorder: Recorder | None = None,
+    ) -> None:
+        if config.mono and (mavlink or udp) and config.scale is None:
+            raise ConfigError(
+                "a monocular run knows poses only up to scale: give --scale (metres per "
+                "map unit) to send them to the autopilot, or use a stereo camera"
+            )
+        self.source, self.config = source, config
+        self.mavlink, self.udp, self.detector, self.recorder = mavlink, udp, detector, recorder
+        self.vo = VisualOdometry(source.rig, config.frontend, config.tracker,
+                                 mono=config.mono, reinit=config.reinit, seed=config.seed,
+                                 where=source.name)  # fmt: skip
+        self.counters = Counters()
+        self.stats: list[dict] = []
+        self.poses: dict[int, tuple[float, np.ndarray]] = {}
+        self.error: str | None = None
+        self.state = "starting"
+        self._vo_queue: DropOldest[Captured] = DropOldest(config.queue)
+        self._det_queue: DropOldest[tuple[Captured, Step]] = DropOldest(1)
+        self._stop = threading.Event()
+
+    # -- stages ---------------------------------------------------------------------------
+
+    def _fail(self, exc: Exception) -> None:
+        self.error = str(exc)
+        log.error("%s", exc)
+        self._stop.set()
+
+    def _capture(self) -> None:
+        began = time.monotonic()
+        try:
+            for cap in self.source.frames(self._stop):
+                self.counters.frames_in += 1
+                if self.recorder is not None:
+                    self.recorder.add_frame(cap.frame)
+                self._vo_queue.put(cap)
+                if self.config.duration and time.monotonic() - began >= self.config.duration:
+                    break
+        except AeroinspectError as exc:
+            self._fail(exc)
+        finally:
+            self._vo_queue.close(drain=True)
+
+    def _send(self, cap: Captured, step: Step) -> bool:
+        if step.T_wc is None or not (self.mavlink or self.udp):
+            return False
+        if time.monotonic() - cap.t_capture > self.config.max_age:
+            self.counters.stale += 1
+            return False
+        T = step.T_wc.copy()
+        T[:3, 3] *= self.config.scale or 1.0
+        if self.mavlink is not None:
+            usec = round(cap.frame.timestamp * 1e6)
+            self.mavlink.send_pose(usec, T, int(step.row["inliers"]), self.vo.resets)
+        if self.udp is not None:
+            self.udp.send_pose(T)
+        return True
+
+    def _odometry(self) -> None:
+        c, period = self.counters, 1.0 / self.config.detect_rate
+        next_detect = -np.inf
+        try:
+            while (cap := self._vo_queue.get()) is not None:
+                t0 = time.monotonic()
+                step = self.vo.process(cap.frame)
+                t1 = time.monotonic()
+                sent = self._send(cap, step)
+                t2 = time.monotonic()
+                c.processed += 1
+                c.sent += sent
+                c.wait_ms.append(1e3 * (t0 - cap.t_capture))
+                c.vo_ms.append(1e3 * (t1 - t0))
+                c.e2e_ms.append(1e3 * (t2 - cap.t_capture))
+                self.state = step.state.value
+                for index, T_wc in step.backfill:
+                    self.poses.setdefault(index, (np.nan, T_wc))
+                if step.T_wc is not None:
+                    c.tracked += 1
+                    self.poses[cap.frame.index] = (cap.frame.timestamp, step.T_wc)
+                self.stats.append({**step.row, "sent": sent, "ms_wait": c.wait_ms[-1],
+                                   "ms_vo": c.vo_ms[-1], "ms_e2e": c.e2e_ms[-1]})  # fmt: skip
+                if step.state is State.LOST and self.vo.losses[-1] == cap.frame.index:
+                    log.warning("tracking lost at frame %d%s", cap.frame.index,
+                                "; starting a new map" if self.config.reinit else "")  # fmt: skip
+                if self.detector is not None and cap.t_capture >= next_detect:
+                    next_detect = max(next_detect + period, cap.t_capture)
+                    self._det_queue.put((cap, step))
+        except AeroinspectError as exc:
+            self._fail(exc)
+        finally:
+            self._det_queue.close(drain=True)
+
+    def _place(self, box, step: Step):
+        """World position and width of a detection: the box's centre at the stereo depth of
+        the keypoints inside it, or failing that of those in the box grown to twice its
+        size (a corroded patch is often too smooth for keypoints of its own)."""
+        (u1, v1), (u2, v2) = self.vo.to_tracking_pixels([box[:2], box[2:]])
+        K = self.vo.camera.K
+        position, width = localise((u1, v1, u2, v2), step.frame, K, step.T_wc)
+        if position is None:
+            mx, my = 0.5 * (u2 - u1), 0.5 * (v2 - v1)
+            grown = (u1 - mx, v1 - my, u2 + mx, v2 + my)
+            position, width = localise(grown, step.frame, K, step.T_wc)
+            width = None if width is None else width / 2
+        return position, width
+
+    def _detect(self) -> None:
+        assert self.detector is not None
+        names, stereo = self.detector.names, not self.config.mono
+        while (item := self._det_queue.get()) is not None:
+            cap, step = item
+            t0 = time.monotonic()
+            image = cap.frame.image
+            if self.config.detect_enhance:
+                image = enhance(image, FRONTENDS[self.config.frontend].enhancer)
+            det = self.detector(image)
+            self.counters.detect_ms.append(1e3 * (time.monotonic() - t0))
+            self.counters.detector_runs += 1
+            records = []
+            for x1, y1, x2, y2, score, cls in det:
+                position, width = None, None
+                if stereo and step.T_wc is not None:
+                    position, width = self._place((x1, y1, x2, y2), step)
+                records.append({
+                    "frame": cap.frame.index, "timestamp": cap.frame.timestamp,
+                    "class": names[int(cls)], "score": round(float(score), 4),
+                    "box": [round(float(v), 1) for v in (x1, y1, x2, y2)],
+                    "pose": None if step.T_wc is None else step.T_wc.round(6).tolist(),
+                    "position": None if position is None else position.round(4).tolist(),
+                    "width_m": None if width is None else round(float(width), 4),
+                })  # fmt: skip
+            self.counters.detections += len(records)
+            if records and self.recorder is not None:
+                self.recorder.add_detections(cap.frame.index, image, records)
+
+    # -- running --------------------------------------------------------------------------
+
+    def status(self) -> dict[str, object]:
+        c = self.counters
+        recent = c.e2e_ms[-50:]
+        out: dict[str, object] = {
+            "frames_in": c.frames_in, "processed": c.processed, "dropped": self._vo_queue.dropped,
+            "tracked": c.tracked, "state": self.state, "resets": self.vo.resets,
+            "sent": c.sent, "detections": c.detections,
+            "e2e_ms": float(np.median(recent)) if recent else None,
+            "e2e_p95_ms": float(np.percentile(recent, 95)) if recent else None,
+        }  # fmt: skip
+        if self.mavlink is not None:
+            peer = self.mavlink.peer
+            out["autopilot"] = peer.autopilot if peer.heartbeats else "not heard"
+        return out
+
+    def warm_up(self) -> None:
+        """Compile and cache what the first frame would otherwise pay for (JIT kernels),
+        on a throwaway odometry and a generated scene, before the camera starts."""
+        w, h = self.source.rig.left.size
+        scene = inspection_scene(h, w + 16, seed=0)
+        left, right = scene[:, 16:], scene[:, :w]
+        vo = VisualOdometry(self.source.rig, self.config.frontend, self.config.tracker,
+                            mono=self.config.mono, where="warm-up")  # fmt: skip
+        for i in range(2):
+            vo.process(Frame(i, 0.05 * i, left, None if self.config.mono else right))
+        if self.detector is not None:
+            self.detector(left)
+
+    def run(self, stop: threading.Event, on_status: Callable[[dict], None] | None = None,
+            status_every: float = 1.0) -> dict[str, object]:  # fmt: skip
+        """Run to the end; returns the summary (see :meth:`summary`)."""
+        stages = [self._capture, self._odometry]
+        if self.detector is not None:
+            stages.append(self._detect)
+        threads = [threading.Thread(target=fn, name=fn.__name__, daemon=True) for fn in stages]
+        self.warm_up()
+        began = time.monotonic()
+        for t in threads:
+            t.start()
+        while any(t.is_alive() for t in threads):
+            if stop.wait(status_every) or self._stop.is_set():
+                self._stop.set()
+            if on_status is not None:
+                on_status(self.status())
+            for t in threads:
+                t.join(timeout=0.0)
+        for t in threads:
+            t.join()
+        return self.summary(time.monotonic() - began, interrupted=stop.is_set())
+
+    def trajectory(self) -> Trajectory:
+        order = sorted(i for i in self.poses if np.isfinite(self.poses[i][0]))
+        if not order:
+            return Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
+        return Trajectory.from_matrices(
+            np.array([self.poses[i][0] for i in order]), np.array([self.poses[i][1] for i in order])
+        )
+
+    def summary(self, seconds: float, interrupted: bool = False) -> dict[str, object]:
+        """Counts, drops (``frames_in − processed`` exactly), latencies (ms) and the bound
+        the end-to-end p95 is held to: 2 × the median odometry time + one frame period."""
+        c = self.counters
+        vo = _percentiles(c.vo_ms)
+        e2e = _percentiles(c.e2e_ms)
+        period_ms = 1e3 * self.source.period
+        bound = None if vo["median"] is None else 2 * vo["median"] + period_ms
+        out: dict[str, object] = {
+            "source": self.source.name, "frontend": self.config.frontend,
+            "mode": "mono" if self.config.mono else "stereo", "seconds": seconds,
+            "interrupted": interrupted, "error": self.error,
+            "frames_in": c.frames_in, "processed": c.processed, "dropped": self._vo_queue.dropped,
+            "tracked": c.tracked, "losses": list(self.vo.losses), "resets": self.vo.resets,
+            "poses_sent": c.sent, "stale_not_sent": c.stale,
+            "frame_period_ms": period_ms,
+            "processed_fps": c.processed / seconds if seconds > 0 else None,
+            "latency_ms": {"end_to_end": e2e, "queue_wait": _percentiles(c.wait_ms),
+                           "odometry": vo, "detector": _percentiles(c.detect_ms)},
+            "latency_bound_ms": bound,
+            "latency_within_bound": None if bound is None else bool(e2e["p95"] <= bound),
+            "detector_runs": c.detector_runs, "detector_dropped": self._det_queue.dropped,
+            "detections": c.detections,
+            "camera_reconnects": getattr(self.source, "reconnects", 0),
+        }  # fmt: skip
+        if self.mavlink is not None:
+            peer = self.mavlink.peer
+            out["mavlink"] = {
+                "address": self.mavlink.address,
+                "sent": self.mavlink.sent_poses,
+                "autopilot_heartbeats": peer.heartbeats,
+                "autopilot": peer.autopilot,
+                "system_status": peer.system_status,
+            }
+        if self.udp is not None:
+            out["udp"] = {"sent": self.udp.sent, "failed": self.udp.failed}
+        return out

@@ -1,0 +1,76 @@
+"""MAVLink 2 over loopback UDP with a real pymavlink peer."""
+
+import time
+
+import numpy as np
+import pytest
+
+from aeroinspect.errors import ConfigError
+from aeroinspect.link import MavlinkLink, UdpTextLink
+from aeroinspect.link.mavlink import mavutil
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def receive(conn, kind: str, timeout: float = 3.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = conn.recv_match(type=kind, blocking=True, timeout=0.2)
+        if msg is not None:
+            return msg
+    return None
+
+
+def test_pose_and_heartbeat_reach_the_autopilot_and_its_heartbeat_comes_back() -> None:
+    port = free_port()
+    autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1)
+    link = MavlinkLink(f"udpout:127.0.0.1:{port}")
+    try:
+        beat = receive(autopilot, "HEARTBEAT")
+        assert beat is not None and beat.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+        assert beat.get_srcComponent() == mavutil.mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
+        T = np.eye(4)
+        T[:3, 3] = (0.5, -0.2, 2.0)  # camera: right 0.5, up 0.2, forward 2
+        link.send_pose(1_700_000_000_123_456, T, inliers=100, reset_counter=3)
+        msg = receive(autopilot, "VISION_POSITION_ESTIMATE")
+        assert msg is not None and msg.get_msgbuf()[0] == 0xFD  # a MAVLink 2 frame
+        assert msg.usec == 1_700_000_000_123_456 and msg.reset_counter == 3
+        assert np.allclose([msg.x, msg.y, msg.z], [2.0, 0.5, -0.2], atol=1e-6)
+        assert np.isclose(msg.covariance[0], 0.02**2)
+        autopilot.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                                     mavutil.mavlink.MAV_AUTOPILOT_PX4, 0, 0,
+                                     mavutil.mavlink.MAV_STATE_STANDBY)  # fmt: skip
+        end = time.monotonic() + 3.0
+        while link.peer.heartbeats == 0 and time.monotonic() < end:
+            time.sleep(0.05)
+        assert link.peer.autopilot == "MAV_AUTOPILOT_PX4"
+        assert link.peer.system_status == "MAV_STATE_STANDBY"
+    finally:
+        link.close()
+        autopilot.close()
+
+
+def test_an_absent_peer_never_blocks() -> None:
+    link = MavlinkLink(f"udpout:127.0.0.1:{free_port()}")  # nobody listens
+    text = UdpTextLink(f"127.0.0.1:{free_port()}")
+    try:
+        start = time.monotonic()
+        for i in range(200):
+            link.send_pose(i, np.eye(4), 50, 0)
+            text.send_pose(np.eye(4))
+        assert time.monotonic() - start < 1.0 and link.sent_poses == 200
+        assert text.sent + text.failed == 200
+    finally:
+        link.close()
+        text.close()
+
+
+def test_bad_addresses_are_one_line_errors() -> None:
+    with pytest.raises(ConfigError, match="HOST:PORT"):
+        UdpTextLink("localhost")

@@ -1,0 +1,116 @@
+"""The onboard runtime end to end through the CLI: replayed datasets at real-time rate,
+MAVLink to a pymavlink peer on loopback, forced tracking loss, overload, bad input."""
+
+import csv
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from aeroinspect.datasets.detect import open_dataset
+
+
+def summary_of(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def sent_rows(recording: Path) -> list[dict]:
+    with (recording / "stats.csv").open() as handle:
+        return [r for r in csv.DictReader(handle) if r["sent"] == "True"]
+
+
+def check_latency_and_drops(s: dict) -> None:
+    assert s["dropped"] == s["frames_in"] - s["processed"]
+    p95 = s["latency_ms"]["end_to_end"]["p95"]
+    bound = 2 * s["latency_ms"]["odometry"]["median"] + s["frame_period_ms"]
+    assert np.isclose(s["latency_bound_ms"], bound) and p95 <= bound, (p95, bound)
+
+
+def test_euroc_replay_at_real_time_sends_one_pose_per_tracked_frame(
+    run, shared_data: Path, tmp_path: Path, autopilot
+) -> None:
+    """Acceptance: drops = in − processed exactly, p95 latency within the bound, one
+    VISION_POSITION_ESTIMATE per tracked frame with monotonic capture timestamps."""
+    out = tmp_path / "run.json"
+    rec = tmp_path / "flight"
+    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--mavlink",
+                 autopilot.address, "--record", rec, "--json", out)  # fmt: skip
+    assert result.code == 0, result.err
+    autopilot.settle()
+    s = summary_of(out)
+    assert s["frames_in"] == 50 and s["mode"] == "stereo" and s["losses"] == []
+    check_latency_and_drops(s)
+    usec = [m.usec for m in autopilot.poses]
+    assert len(usec) == s["tracked"] == s["poses_sent"] > 0
+    assert all(b > a for a, b in itertools.pairwise(usec))
+    # the timestamps are the capture times of exactly the frames that were sent
+    expected = [round(float(r["timestamp"]) * 1e6) for r in sent_rows(rec)]
+    assert usec == expected
+    assert all(m.reset_counter == 0 for m in autopilot.poses) and autopilot.heartbeats >= 1
+    # the drone sits still: every pose within 1 cm of the start
+    assert max(np.linalg.norm([m.x, m.y, m.z]) for m in autopilot.poses) < 0.01
+    # the recording is a dataset slam run can read back
+    recorded = open_dataset(rec)
+    assert len(recorded) == 50 and recorded.rig.stereo
+
+
+def test_forced_tracking_loss_sends_nothing_and_bumps_the_reset_counter(
+    run, tmp_path: Path, autopilot, wall_sequence
+) -> None:
+    seq = wall_sequence(tmp_path / "seq", frames=12, rate=5.0, dark=range(4, 6))
+    out = tmp_path / "run.json"
+    args = ("onboard", "--replay", seq, "--frontend", "orb", "--mavlink", autopilot.address,
+            "--json", out)  # fmt: skip
+    result = run(*args)
+    assert result.code == 2 and "tracking lost 1 time(s) (frames 4)" in result.err
+    autopilot.settle()
+    s = summary_of(out)
+    assert s["processed"] == 12 and s["dropped"] == 0 and s["losses"] == [4]
+    assert s["resets"] == 1 and s["tracked"] == 10
+    stamps = [m.usec for m in autopilot.poses]
+    dark = {round((100.0 + i / 5.0) * 1e6) for i in (4, 5)}
+    assert len(stamps) == 10 and not dark & set(stamps)
+    assert [m.reset_counter for m in autopilot.poses] == [0] * 4 + [1] * 6
+    assert run(*args, "--allow-lost").code == 0
+
+
+def test_frames_faster_than_the_odometry_are_dropped_not_queued(
+    run, shared_data: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "run.json"
+    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--speed", "10",
+                 "--frontend", "orb", "--json", out)  # fmt: skip
+    assert result.code == 0, result.err
+    s = summary_of(out)
+    assert s["frames_in"] == 50 and s["dropped"] > 0
+    check_latency_and_drops(s)
+    assert s["latency_ms"]["queue_wait"]["p95"] <= s["latency_ms"]["odometry"]["p95"] + 5.0
+
+
+def test_monocular_poses_need_a_scale(run, shared_data: Path, tmp_path: Path, autopilot) -> None:
+    rec = tmp_path / "flight"
+    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--mono",
+                 "--mavlink", autopilot.address, "--record", rec)  # fmt: skip
+    assert result.code == 2 and "up to scale" in result.err
+    assert not rec.exists() and not list(tmp_path.glob(".flight.partial-*"))
+    autopilot.settle(0.2)
+    assert autopilot.poses == []
+
+
+def test_bad_input_is_one_line(run, shared_data: Path, tmp_path: Path) -> None:
+    calib = tmp_path / "cam.yaml"
+    calib.write_text("width: 320\nheight: 240\nfx: 300\nfy: 300\ncx: 160\ncy: 120\n")
+    r = run("onboard", "--camera", tmp_path / "nope.mp4", "--calib", calib)
+    assert r.code == 2 and "no such camera" in r.err
+    r = run("onboard", "--camera", tmp_path / "nope.mp4", "--calib", tmp_path / "none.yaml")
+    assert r.code == 2 and "none.yaml: no such file" in r.err
+    r = run("onboard")
+    assert r.code == 2 and "either --camera" in r.err
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "x").write_text("x")
+    r = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--record", busy)
+    assert r.code == 2 and "not empty" in r.err
+    r = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--udp", "nowhere")
+    assert r.code == 2 and "HOST:PORT" in r.err

@@ -1,0 +1,35 @@
+"""The drop-oldest queue between pipeline stages."""
+
+import threading
+import time
+
+from aeroinspect.onboard.queues import DropOldest
+
+
+def test_a_full_queue_drops_the_oldest_and_counts_it() -> None:
+    q: DropOldest[int] = DropOldest(2)
+    for i in range(5):
+        q.put(i)
+    assert q.dropped == 3 and len(q) == 2
+    assert q.get() == 3 and q.get() == 4
+
+
+def test_close_drains_or_drops() -> None:
+    q: DropOldest[int] = DropOldest(3)
+    q.put(1)
+    q.put(2)
+    q.close(drain=True)
+    assert [q.get(), q.get(), q.get()] == [1, 2, None]
+    r: DropOldest[int] = DropOldest(3)
+    r.put(1)
+    r.close(drain=False)
+    r.put(2)  # after close: counted as dropped
+    assert r.get() is None and r.dropped == 2
+
+
+def test_get_waits_for_a_producer() -> None:
+    q: DropOldest[str] = DropOldest(1)
+    threading.Timer(0.1, q.put, ("late",)).start()
+    start = time.monotonic()
+    assert q.get(timeout=2.0) == "late" and time.monotonic() - start >= 0.05
+    assert q.get(timeout=0.05) is None
