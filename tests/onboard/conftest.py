@@ -76,8 +76,8 @@ def _wall_sequence(path: Path, frames: int, rate: float, dark: range = range(0))
         if i in dark:
             left = right = np.full((480, 640), 90, np.uint8)
         else:
-            left = np.ascontiguousarray(scene[:, 40 + i : 680 + i])
-            right = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
+            left = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
+            right = np.ascontiguousarray(scene[:, 40 + i : 680 + i])  # 12 px to the left
         out.append(Frame(i, 100.0 + i / rate, left, right))
     write_euroc(path, out, CameraRig(cam, rate, cam, T))
     return path

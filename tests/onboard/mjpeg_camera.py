@@ -41,7 +41,7 @@ def main(port_file: Path, up: float, down: float, up_again: float) -> None:
             try:
                 while phase() == "up":
                     i = state["sent"] % 300
-                    pair = np.hstack([scene[:, 40 + i : 40 + i + W], scene[:, 28 + i : 28 + i + W]])
+                    pair = np.hstack([scene[:, 28 + i : 28 + i + W], scene[:, 40 + i : 40 + i + W]])
                     jpeg = cv2.imencode(".jpg", pair)[1].tobytes()
                     head = f"--f\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
                     self.wfile.write(head.encode() + jpeg + b"\r\n")

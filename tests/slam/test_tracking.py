@@ -84,8 +84,8 @@ def test_dark_room_orb_fails_afe_tracks(shared_data: Path, room_path) -> None:
 
 
 def lights_out(path: Path, dark: range, frames: int = 5) -> Path:
-    """A stereo EuRoC sequence of a textured wall (12 px disparity) moving 1 px per frame,
-    whose frames in ``dark`` are flat grey (the lights went out)."""
+    """A stereo EuRoC sequence of a textured wall 3.3 m away (12 px disparity) moving 1 px
+    per frame, whose frames in ``dark`` are flat grey (the lights went out)."""
     cam = PinholeCamera(400.0, 400.0, 320.0, 240.0, (640, 480))
     T = np.eye(4)
     T[0, 3] = -0.1
@@ -95,8 +95,8 @@ def lights_out(path: Path, dark: range, frames: int = 5) -> Path:
         if i in dark:
             left = right = np.full((480, 640), 90, np.uint8)
         else:
-            left = np.ascontiguousarray(scene[:, 40 + i : 680 + i])
-            right = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
+            left = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
+            right = np.ascontiguousarray(scene[:, 40 + i : 680 + i])  # 12 px to the left
         out.append(Frame(i, 0.05 * i, left, right))
     write_euroc(path, out, CameraRig(cam, 20.0, cam, T))
     return path
