@@ -67,6 +67,7 @@ def test_forced_tracking_loss_sends_nothing_and_bumps_the_reset_counter(
     autopilot.settle()
     s = summary_of(out)
     assert s["processed"] == 12 and s["dropped"] == 0 and s["losses"] == [4]
+    check_latency_and_drops(s)
     assert s["resets"] == 1 and s["tracked"] == 10
     stamps = [m.usec for m in autopilot.poses]
     dark = {round((100.0 + i / 5.0) * 1e6) for i in (4, 5)}
@@ -114,3 +115,42 @@ def test_bad_input_is_one_line(run, shared_data: Path, tmp_path: Path) -> None:
     assert r.code == 2 and "not empty" in r.err
     r = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--udp", "nowhere")
     assert r.code == 2 and "HOST:PORT" in r.err
+
+
+def test_a_video_file_is_a_camera_that_ends(run, tmp_path: Path) -> None:
+    """A video file plays through the camera path (side-by-side stereo) and simply ends."""
+    from aeroinspect.datasets.media import VideoSink
+    from aeroinspect.datasets.synthetic import inspection_scene
+
+    scene = inspection_scene(240, 720, seed=5)
+    video = tmp_path / "flight.avi"
+    with VideoSink(video, 20.0, 640, 240) as sink:
+        for i in range(30):
+            pair = np.hstack([scene[:, 28 + i : 348 + i], scene[:, 40 + i : 360 + i]])
+            sink.write(np.dstack([pair] * 3))
+    calib = tmp_path / "cam.yaml"
+    calib.write_text(
+        "width: 320\nheight: 240\nfx: 300\nfy: 300\ncx: 160\ncy: 120\nrate: 20\n"
+        "right:\n  fx: 300\n  fy: 300\n  cx: 160\n  cy: 120\n"
+        "  T_right_left: [1, 0, 0, -0.1, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n"
+    )
+    out = tmp_path / "run.json"
+    result = run("onboard", "--camera", video, "--calib", calib, "--frontend", "orb",
+                 "--json", out)  # fmt: skip
+    assert result.code == 0, result.err
+    s = summary_of(out)
+    assert s["frames_in"] == 30 and s["error"] is None and s["tracked"] > 0
+    assert s["dropped"] == s["frames_in"] - s["processed"]
+
+
+def test_the_ros2_bag_holds_the_raw_frames(run, tmp_path: Path, wall_sequence) -> None:
+    seq = wall_sequence(tmp_path / "seq", frames=6, rate=10.0)
+    rec = tmp_path / "flight"
+    result = run("onboard", "--replay", seq, "--frontend", "orb", "--record", rec, "--bag")
+    assert result.code == 0, result.err
+    bag = open_dataset(rec / "bag", topic="/cam0/image_raw", camera=rec / "CAM.yaml")
+    original = open_dataset(seq)
+    assert len(bag) == 6
+    assert np.allclose(bag.timestamps, original.timestamps)
+    assert np.array_equal(bag.frame(5).image, original.frame(5).image)
+    assert run("onboard", "--replay", seq, "--bag").code == 2  # --bag needs --record

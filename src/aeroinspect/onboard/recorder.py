@@ -85,7 +85,7 @@ class Recorder:
         self.staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.partial-", dir=root.parent))
         self.rig = rig
         self.euroc = EurocWriter(self.staging, rig, png_compression=1)
-        self.bag = BagWriter(self.staging / "bag", rig.stereo) if bag else None
+        self.bag_wanted = bag
         (self.staging / "CAM.yaml").write_text(yaml.safe_dump(rig_to_mapping(rig)))
         (self.staging / "detections").mkdir()
         self._detections = (self.staging / "detections.jsonl").open("w")
@@ -105,17 +105,21 @@ class Recorder:
         self._queue.put(frame)
 
     def _write_frames(self) -> None:
-        while (frame := self._queue.get()) is not None:
-            try:
+        """The writer thread (the bag's SQLite handle must live in the thread using it)."""
+        bag = BagWriter(self.staging / "bag", self.rig.stereo) if self.bag_wanted else None
+        try:
+            while (frame := self._queue.get()) is not None:
                 self.euroc.add(frame)
-                if self.bag is not None:
-                    self.bag.add(frame)
-            except (OSError, InputError) as exc:
-                self.error = f"recording {self.root}: {exc}"
-                log.error(self.error)
-                self._queue.close(drain=False)
-                return
-            self.frames_written += 1
+                if bag is not None:
+                    bag.add(frame)
+                self.frames_written += 1
+        except (OSError, InputError) as exc:
+            self.error = f"recording {self.root}: {exc}"
+            log.error(self.error)
+            self._queue.close(drain=False)
+        finally:
+            if bag is not None:
+                bag.close()
 
     def add_detections(self, frame: int, image: np.ndarray, records: list[dict]) -> None:
         """One detector run: its image (JPEG, as the detector saw it) and one JSON line
@@ -134,8 +138,6 @@ class Recorder:
         self._queue.close(drain=True)
         self._thread.join()
         self._detections.close()
-        if self.bag is not None:
-            self.bag.close()
         if self.error is not None:
             raise InputError(self.error)
         self.euroc.finish()
@@ -152,7 +154,7 @@ class Recorder:
                 "frames": self.frames_written,
                 "frames_dropped": self.frames_dropped,
                 "detections": self.detections_written,
-                "bag": self.bag is not None,
+                "bag": self.bag_wanted,
             },
         }
         (self.staging / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
@@ -166,6 +168,4 @@ class Recorder:
         self._queue.close(drain=False)
         self._thread.join()
         self._detections.close()
-        if self.bag is not None:
-            self.bag.close()
         shutil.rmtree(self.staging, ignore_errors=True)

@@ -1,0 +1,130 @@
+"""Onboard pipeline speed on this machine: the sustainable frame rate and the latency of
+the whole runtime (capture → enhancement + stereo VO → MAVLink, with AMCD in ONNX Runtime
+at 5 Hz and the recording off), against its anchor — the same odometry run serially over
+the same frames in the same process, with no detector and no threads.
+
+For each sequence (frames held in memory, as a camera driver delivers them):
+1. anchor: serial odometry frames per second;
+2. real time (the sequence's own 20 Hz, more than the odometry takes on 2 cores): drops,
+   tracking losses, end-to-end latency median and p95, the bound p95 ≤ 2 × median
+   odometry time + one frame period, and the throughput (frames processed per second
+   while the rest are dropped) — the sustainable rate;
+3. 0.9 × the sustainable rate: the drop share, which should be near zero.
+"""
+
+import argparse
+import json
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from aeroinspect.datasets.base import Frame, Sequence
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.datasets.room import Room, RoomSequence, default_textures, loop_path
+from aeroinspect.detect.deploy import OnnxDetector, export_onnx
+from aeroinspect.detect.train import load_model
+from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
+from aeroinspect.onboard.sources import ReplaySource
+from aeroinspect.slam.system import VisualOdometry
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+WEIGHTS = Path(__file__).resolve().parents[1] / "src/aeroinspect/detect/weights/amcd_synth.pt"
+
+
+class InMemory(Sequence):
+    """Frames decoded once, replayed from memory; ``repeat`` plays them several times."""
+
+    kind = "memory"
+
+    def __init__(self, source: Sequence, repeat: int = 1, name: str = "") -> None:
+        self.frames = [source.frame(i) for i in range(len(source))]
+        t = source.timestamps
+        step = float(np.median(np.diff(t)))
+        stamps = np.concatenate([t - t[0] + k * (t[-1] - t[0] + step) for k in range(repeat)])
+        super().__init__(Path(name or str(source.path)), source.rig, stamps)
+
+    def _load(self, index: int) -> Frame:
+        f = self.frames[index % len(self.frames)]
+        return Frame(index, float(self.timestamps[index]), f.image, f.right)
+
+
+def anchor_fps(seq: Sequence, frontend: str) -> float:
+    vo = VisualOdometry(seq.rig, frontend)
+    vo.process(seq.frame(0))  # the same warm-up the pipeline does
+    vo = VisualOdometry(seq.rig, frontend)
+    import time
+
+    start = time.perf_counter()
+    for i in range(len(seq)):
+        vo.process(seq.frame(i))
+    return len(seq) / (time.perf_counter() - start)
+
+
+def pipeline(seq: Sequence, speed: float, frontend: str, detector: OnnxDetector) -> dict:
+    config = OnboardConfig(frontend=frontend, detect_rate=5.0)
+    return Onboard(ReplaySource(seq, speed), config, detector=detector).run(threading.Event())
+
+
+def sequences(data: Path) -> dict[str, Sequence]:
+    out = {"EuRoC V1_01 micro ×4 (still)": InMemory(open_dataset(data / "euroc_v101_micro"), 4)}
+    t, poses = loop_path(frames=300, rate=20.0, yaw_total=np.pi)
+    from aeroinspect.camera import PinholeCamera
+
+    cam = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
+    room = RoomSequence(Room(default_textures(data)), cam, 0.05, t, poses)
+    out["rendered room, 300 frames (moving)"] = InMemory(room, 1, "room")
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frontend", default="afe")
+    parser.add_argument("--data", type=Path, default=DATA)
+    args = parser.parse_args()
+    console = Console(width=160)
+    with tempfile.TemporaryDirectory() as tmp:
+        onnx = Path(tmp) / "amcd.onnx"
+        export_onnx(load_model(WEIGHTS), onnx)
+        detector = OnnxDetector(onnx, threads=1)
+        table = Table(title=f"onboard pipeline ({args.frontend}, AMCD at 5 Hz), 2 threads")
+        for col in ("sequence", "anchor: serial VO fps", "sustainable fps", "ratio",
+                    "real time: drops", "losses", "e2e median / p95 ms", "bound ms",
+                    "drops at 0.9× sustainable", "losses "):  # fmt: skip
+            table.add_column(col, justify="left" if col == "sequence" else "right")
+        results: dict[str, dict] = {}
+        for name, seq in sequences(args.data).items():
+            rate = 1.0 / float(np.median(np.diff(seq.timestamps)))
+            anchor = anchor_fps(seq, args.frontend)
+            real = pipeline(seq, 1.0, args.frontend, detector)
+            sustainable = real["processed_fps"]
+            slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector)
+            e2e = real["latency_ms"]["end_to_end"]
+            results[name] = {
+                "anchor_fps": round(anchor, 2),
+                "sustainable_fps": round(sustainable, 2),
+                "real_time_dropped": real["dropped"],
+                "frames": real["frames_in"],
+                "e2e_median_ms": round(e2e["median"], 1),
+                "e2e_p95_ms": round(e2e["p95"], 1),
+                "bound_ms": round(real["latency_bound_ms"], 1),
+                "within_bound": real["latency_within_bound"],
+                "dropped_at_0.9x": slow["dropped"],
+            }
+            table.add_row(
+                name, f"{anchor:.1f}", f"{sustainable:.1f}", f"{sustainable / anchor:.2f}",
+                f"{real['dropped']}/{real['frames_in']}", str(len(real["losses"])),
+                f"{e2e['median']:.0f} / {e2e['p95']:.0f}", f"{real['latency_bound_ms']:.0f}",
+                f"{slow['dropped']}/{slow['frames_in']}", str(len(slow["losses"])),
+            )  # fmt: skip
+        console.print(table)
+        for name, row in results.items():
+            console.print(f"{name}: {json.dumps(row)}")
+        console.print("ratio = sustainable pipeline rate / serial odometry rate (anchor)")
+
+
+if __name__ == "__main__":
+    main()
