@@ -1,0 +1,96 @@
+"""From network outputs to keypoints: heatmap, non-maximum suppression, border removal,
+top-k, and descriptors sampled bilinearly from the coarse map and L2-normalised."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional
+
+from aeroinspect.errors import InputError
+from aeroinspect.features.learned.model import heatmap
+
+
+@dataclass(frozen=True)
+class Keypoints:
+    """``xy (N, 2)`` float pixels, ``scores (N,)`` and ``descriptors (N, D)`` float32 unit
+    vectors (``(N, 0)`` for a detector-only network), strongest first."""
+
+    xy: np.ndarray
+    scores: np.ndarray
+    descriptors: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
+def nms(heat: torch.Tensor, radius: int = 4) -> torch.Tensor:
+    """``(B, H, W)`` → the same with everything but local maxima in a (2r+1)² window set
+    to zero (ties all kept)."""
+    size = 2 * radius + 1
+    peak = functional.max_pool2d(heat[:, None], size, stride=1, padding=radius)[:, 0]
+    return torch.where(heat == peak, heat, torch.zeros_like(heat))
+
+
+def select(
+    heat: torch.Tensor, threshold: float, radius: int, border: int, top_k: int | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints of one ``(H, W)`` heatmap: local maxima above ``threshold``, at least
+    ``border`` px inside the image, the ``top_k`` strongest. Returns ``xy``, ``scores``."""
+    h = nms(heat[None], radius)[0] if radius > 0 else heat
+    if border > 0:
+        h[:border], h[-border:], h[:, :border], h[:, -border:] = 0, 0, 0, 0
+    ys, xs = torch.nonzero(h > threshold, as_tuple=True)
+    scores = h[ys, xs]
+    order = torch.argsort(scores, descending=True)
+    if top_k is not None:
+        order = order[:top_k]
+    xy = torch.stack([xs[order], ys[order]], 1).float().numpy()
+    return xy, scores[order].numpy()
+
+
+def sample_descriptors(desc: torch.Tensor, xy: np.ndarray, cell: int = 8) -> np.ndarray:
+    """Descriptors at pixel positions ``xy (N, 2)`` from a ``(1, D, H/cell, W/cell)`` map,
+    bilinearly interpolated (cell centres at ``cell/2 − 0.5``), L2-normalised."""
+    if len(xy) == 0:
+        return np.zeros((0, desc.shape[1]), np.float32)
+    _, _, hc, wc = desc.shape
+    p = torch.from_numpy(xy).float()
+    gx = (p[:, 0] - (cell / 2 - 0.5)) / (wc * cell - cell) * 2 - 1
+    gy = (p[:, 1] - (cell / 2 - 0.5)) / (hc * cell - cell) * 2 - 1
+    grid = torch.stack([gx, gy], 1)[None, None]
+    d = functional.grid_sample(desc, grid, mode="bilinear", align_corners=True)[0, :, 0].T
+    return functional.normalize(d, dim=1).numpy().astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ExtractConfig:
+    """``threshold`` on the heatmap (SuperPoint: 0.015; 1/65 is the uniform level),
+    NMS radius, border, top-k (None: all)."""
+
+    threshold: float = 0.015
+    nms_radius: int = 4
+    border: int = 4
+    top_k: int | None = 1000
+
+
+class KeypointExtractor:
+    """A keypoint network on grey uint8 ``(H, W)`` images (H, W cropped to multiples of 8:
+    the network's cells)."""
+
+    def __init__(self, model: nn.Module, config: ExtractConfig = ExtractConfig()) -> None:
+        self.model, self.config = model.eval(), config
+
+    def __call__(self, image: np.ndarray) -> Keypoints:
+        if image.ndim != 2 or image.dtype != np.uint8:
+            raise InputError(f"keypoints need a grey uint8 image, got {image.dtype} {image.shape}")
+        h, w = (image.shape[0] // 8) * 8, (image.shape[1] // 8) * 8
+        x = torch.from_numpy(np.ascontiguousarray(image[:h, :w])).float()[None, None] / 255.0
+        with torch.no_grad():
+            out = self.model(x)
+        semi, desc = out if isinstance(out, tuple) else (out, None)
+        c = self.config
+        xy, scores = select(heatmap(semi)[0], c.threshold, c.nms_radius, c.border, c.top_k)
+        d = sample_descriptors(desc, xy) if desc is not None else np.zeros((len(xy), 0), np.float32)
+        return Keypoints(xy, scores, d)

@@ -1,0 +1,141 @@
+"""Learned keypoints: the network's size and cost against SuperPoint's, its parts, the
+extraction steps, and the MagicPoint teacher on a checkerboard."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from aeroinspect.datasets.synthetic import checkerboard_view
+from aeroinspect.errors import InputError
+from aeroinspect.features.learned import (
+    DeformBlock,
+    ExtractConfig,
+    KeypointExtractor,
+    LightKeypointNet,
+    SuperPointNet,
+    flops,
+    heatmap,
+    load_magicpoint,
+    nms,
+    parameters,
+    sample_descriptors,
+)
+
+
+def test_ours_is_under_a_quarter_of_superpoints_flops_and_a_million_parameters() -> None:
+    """Acceptance (size): both counted by torch.utils.flop_counter at 240×320."""
+    ours, sp = LightKeypointNet(), SuperPointNet()
+    f_ours, per_op = flops(ours)
+    f_sp, _ = flops(sp)
+    assert 12.5e9 < f_sp < 13.5e9 and 1.25e6 < parameters(sp) < 1.35e6  # SuperPoint's known size
+    assert f_ours <= f_sp / 4 and parameters(ours) <= 1_000_000
+    assert per_op["torchvision.deform_conv2d"] > 0  # the deformable convolutions are counted
+
+
+def test_deformable_flops_formula() -> None:
+    block = DeformBlock(8, 4)
+    _, per_op = flops_of(block, (1, 8, 16, 16))
+    macs = 4 * 16 * 16 * 8 * 9
+    assert per_op["torchvision.deform_conv2d"] == 2 * macs + 7 * (8 * 9 * 16 * 16)
+
+
+def flops_of(module, shape):
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from aeroinspect.features.learned.cost import _custom
+
+    counter = FlopCounterMode(display=False, custom_mapping=_custom())
+    with counter, torch.no_grad():
+        module.eval()(torch.zeros(shape))
+    per = {str(k): int(v) for k, v in counter.get_flop_counts()["Global"].items()}
+    return counter.get_total_flops(), per
+
+
+def test_shapes() -> None:
+    semi, desc = LightKeypointNet().eval()(torch.zeros(2, 1, 240, 320))
+    assert semi.shape == (2, 65, 30, 40) and desc.shape == (2, 256, 30, 40)
+
+
+def test_zero_offsets_make_a_plain_convolution() -> None:
+    block = DeformBlock(6, 5).eval()
+    x = torch.randn(1, 6, 12, 12)
+    with torch.no_grad():
+        assert torch.count_nonzero(block.offset(x)) == 0  # offsets start at zero
+        plain = torch.nn.functional.conv2d(x, block.weight, padding=1)
+        expected = torch.nn.functional.elu(block.bn(plain))
+        assert torch.allclose(block(x), expected, atol=1e-5)
+
+
+def test_onnx_export_matches_pytorch(tmp_path: Path) -> None:
+    import onnxruntime as ort
+
+    net = LightKeypointNet().eval()
+    x = torch.rand(1, 1, 240, 320, generator=torch.Generator().manual_seed(0))
+    torch.onnx.export(net, (x,), str(tmp_path / "k.onnx"), input_names=["image"],
+                      output_names=["semi", "desc"], opset_version=19, dynamo=True,
+                      external_data=False)  # fmt: skip
+    got = ort.InferenceSession(str(tmp_path / "k.onnx")).run(None, {"image": x.numpy()})
+    with torch.no_grad():
+        ref = net(x)
+    for a, b in zip(got, ref, strict=True):
+        assert np.abs(a - b.numpy()).max() < 1e-4
+
+
+def test_heatmap_unfolds_cells_to_pixels() -> None:
+    semi = torch.full((1, 65, 2, 3), -10.0)
+    semi[0, 64] = 10.0  # "no keypoint" everywhere…
+    semi[0, 64, 1, 2], semi[0, 8 * 5 + 3, 1, 2] = -10.0, 10.0  # …but row 5, col 3 of cell (1, 2)
+    heat = heatmap(semi)[0]
+    assert heat.shape == (16, 24)
+    y, x = np.unravel_index(int(heat.argmax()), heat.shape)
+    assert (y, x) == (8 + 5, 16 + 3) and heat[y, x] > 0.99
+
+
+def test_nms_keeps_only_local_maxima() -> None:
+    heat = torch.zeros(1, 20, 20)
+    heat[0, 5, 5], heat[0, 5, 7], heat[0, 15, 15] = 0.9, 0.5, 0.4
+    kept = nms(heat, radius=4)[0]
+    assert kept[5, 5] == 0.9 and kept[5, 7] == 0 and kept[15, 15] == 0.4
+
+
+def test_descriptors_at_cell_centres_are_the_cells_vectors() -> None:
+    desc = torch.randn(1, 16, 4, 5)
+    xy = np.array([[8 * 2 + 3.5, 8 * 1 + 3.5], [3.5, 3.5]], np.float32)
+    d = sample_descriptors(desc, xy)
+    expected = torch.nn.functional.normalize(desc[0, :, [1, 0], [2, 0]].T, dim=1).numpy()
+    assert np.allclose(d, expected, atol=1e-5) and np.allclose(np.linalg.norm(d, axis=1), 1)
+
+
+@pytest.fixture(scope="module")
+def teacher(shared_data: Path):
+    return load_magicpoint(shared_data / "keypoint_weights/magicpoint_shaofengzeng/mg_coco_s2.pth")
+
+
+def test_teacher_finds_the_checkerboard_corners(teacher) -> None:
+    """Acceptance: the MagicPoint weights load and detect a synthetic board's corners."""
+    K = np.array([[300, 0, 160], [0, 300, 120], [0, 0, 1.0]])
+    image = checkerboard_view(K, np.zeros(5), (320, 240), np.array([0.2, -0.3, 0.1]),
+                              np.array([-0.12, -0.08, 0.5]))  # fmt: skip
+    found, corners = cv2.findChessboardCorners(image, (9, 6))
+    assert found
+    corners = corners.reshape(-1, 2)
+    kp = KeypointExtractor(teacher, ExtractConfig(top_k=None))(image)
+    dist = np.linalg.norm(corners[:, None] - kp.xy[None], axis=2)
+    assert (dist.min(axis=1) < 3.0).mean() >= 0.95  # (nearly) every inner corner
+    assert kp.descriptors.shape == (len(kp), 0)  # detector only
+    flat = KeypointExtractor(teacher)(np.full((240, 320), 128, np.uint8))
+    # a blank image: at most a few weak responses to the zero padding at the border
+    assert len(flat) <= 5 and (len(flat) == 0 or flat.scores.max() < 0.1 * kp.scores.max())
+
+
+def test_bad_teacher_files(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="no such"):
+        load_magicpoint(tmp_path / "none.pth")
+    torch.save({"x": torch.zeros(1)}, tmp_path / "other.pth")
+    with pytest.raises(InputError, match="not a MagicPoint checkpoint"):
+        load_magicpoint(tmp_path / "other.pth")
+    with pytest.raises(InputError, match="grey uint8"):
+        KeypointExtractor(LightKeypointNet())(np.zeros((16, 16, 3), np.uint8))
