@@ -16,6 +16,7 @@ from aeroinspect.features.learned import (
     KeypointExtractor,
     LightKeypointNet,
     SuperPointNet,
+    deform_conv3x3,
     flops,
     heatmap,
     load_magicpoint,
@@ -35,21 +36,38 @@ def test_ours_is_under_a_quarter_of_superpoints_flops_and_a_million_parameters()
     assert per_op["torchvision.deform_conv2d"] > 0  # the deformable convolutions are counted
 
 
-def test_deformable_flops_formula() -> None:
-    block = DeformBlock(8, 4)
-    _, per_op = flops_of(block, (1, 8, 16, 16))
-    macs = 4 * 16 * 16 * 8 * 9
-    assert per_op["torchvision.deform_conv2d"] == 2 * macs + 7 * (8 * 9 * 16 * 16)
+def test_deformable_flops_are_the_same_for_both_implementations() -> None:
+    from torchvision.ops import deform_conv2d
+
+    x, offset, weight = (
+        torch.zeros(1, 8, 16, 16),
+        torch.zeros(1, 18, 16, 16),
+        torch.zeros(4, 8, 3, 3),
+    )
+    expected = 2 * (4 * 16 * 16 * 8 * 9) + 7 * (8 * 9 * 16 * 16)
+    _, ours = flops_of(lambda t: deform_conv3x3(t, offset, weight), x)
+    _, theirs = flops_of(lambda t: deform_conv2d(t, offset, weight, padding=1), x)
+    assert sum(ours.values()) == expected == theirs["torchvision.deform_conv2d"]
 
 
-def flops_of(module, shape):
+def test_our_deformable_convolution_is_torchvisions() -> None:
+    from torchvision.ops import deform_conv2d
+
+    g = torch.Generator().manual_seed(0)
+    x, weight = torch.randn(2, 8, 13, 17, generator=g), torch.randn(5, 8, 3, 3, generator=g)
+    offset = 2.5 * torch.randn(2, 18, 13, 17, generator=g)  # taps land off the image too
+    assert torch.allclose(deform_conv3x3(x, offset, weight),
+                          deform_conv2d(x, offset, weight, padding=1), atol=1e-4)  # fmt: skip
+
+
+def flops_of(fn, x):
     from torch.utils.flop_counter import FlopCounterMode
 
     from aeroinspect.features.learned.cost import _custom
 
     counter = FlopCounterMode(display=False, custom_mapping=_custom())
     with counter, torch.no_grad():
-        module.eval()(torch.zeros(shape))
+        fn(x)
     per = {str(k): int(v) for k, v in counter.get_flop_counts()["Global"].items()}
     return counter.get_total_flops(), per
 
@@ -66,6 +84,9 @@ def test_zero_offsets_make_a_plain_convolution() -> None:
         assert torch.count_nonzero(block.offset(x)) == 0  # offsets start at zero
         plain = torch.nn.functional.conv2d(x, block.weight, padding=1)
         expected = torch.nn.functional.elu(block.bn(plain))
+        assert torch.allclose(block(x), expected, atol=1e-5)
+        block.train()  # the training-time implementation gives the same (BN aside)
+        block.bn.eval()
         assert torch.allclose(block(x), expected, atol=1e-5)
 
 
@@ -139,3 +160,42 @@ def test_bad_teacher_files(tmp_path: Path) -> None:
         load_magicpoint(tmp_path / "other.pth")
     with pytest.raises(InputError, match="grey uint8"):
         KeypointExtractor(LightKeypointNet())(np.zeros((16, 16, 3), np.uint8))
+
+
+def test_training_loss_falls_and_the_student_beats_chance(tmp_path: Path) -> None:
+    """Seconds of training on three generated 96×128 scenes labelled by FAST."""
+    from aeroinspect.datasets.synthetic import inspection_scene
+    from aeroinspect.features.learned.train import TrainConfig, load_keypoint_model, train
+
+    images = [inspection_scene(96, 128, seed=s) for s in range(3)]
+    fast = cv2.FastFeatureDetector_create(40)
+    labels = [np.array([k.pt for k in sorted(fast.detect(im), key=lambda k: -k.response)][:60],
+                       np.float32) for im in images]  # fmt: skip
+    rows = train(images, labels, tmp_path, TrainConfig(steps=60, batch=4, lr=3e-3, log_every=10))
+    assert rows[-1]["loss"] < 0.4 * rows[0]["loss"]
+    assert (tmp_path / "log.csv").is_file() and (tmp_path / "loss.png").is_file()
+    student = KeypointExtractor(load_keypoint_model(tmp_path / "last.pt"),
+                                ExtractConfig(threshold=0.0, top_k=60))  # fmt: skip
+    kp = student(images[0])
+    hit = np.linalg.norm(kp.xy[:, None] - labels[0][None], axis=2).min(axis=1) < 3
+    rng = np.random.default_rng(0)
+    chance = rng.uniform([0, 0], [128, 96], (2000, 2))
+    base = np.linalg.norm(chance[:, None] - labels[0][None], axis=2).min(axis=1) < 3
+    assert hit.mean() > 2 * base.mean()
+    assert kp.descriptors.shape == (60, 256)
+
+
+def test_homography_round_trip_and_labels(teacher) -> None:
+    from aeroinspect.datasets.synthetic import inspection_scene
+    from aeroinspect.features.learned.adaptation import adapted_heatmap, teacher_heatmap
+    from aeroinspect.features.learned.homography import random_homography, warp_points
+
+    rng = np.random.default_rng(3)
+    H = random_homography(rng, (320, 240))
+    xy = rng.uniform(0, 200, (10, 2))
+    assert np.allclose(warp_points(warp_points(xy, H), np.linalg.inv(H)), xy)
+    image = inspection_scene(240, 320, seed=2)
+    single = teacher_heatmap(teacher, image)
+    adapted = adapted_heatmap(teacher, image, 4, np.random.default_rng(0))
+    assert adapted.shape == single.shape and np.isfinite(adapted).all()
+    assert not np.allclose(adapted, single)  # the warps changed the estimate

@@ -17,6 +17,7 @@ from aeroinspect.features.learned.model import (
     LightKeypointNet,
     MagicPoint,
     SuperPointNet,
+    deform_conv3x3,
     heatmap,
     load_magicpoint,
 )
@@ -31,6 +32,7 @@ __all__ = [
     "LightKeypointNet",
     "MagicPoint",
     "SuperPointNet",
+    "deform_conv3x3",
     "flops",
     "heatmap",
     "load_magicpoint",

@@ -1,9 +1,11 @@
 """What a keypoint network costs: parameters and FLOPs, both counted by
 ``torch.utils.flop_counter`` for every network alike.
 
-PyTorch's counter knows convolutions but not torchvision's ``deform_conv2d``; we add it:
-the convolution's 2 FLOPs per multiply-accumulate plus 7 per bilinearly sampled input
-value (4 multiplies, 3 adds; the interpolation weights themselves are not counted).
+PyTorch's counter knows convolutions and matrix products but not bilinear sampling;
+we add 7 FLOPs per sampled value (4 multiplies, 3 adds; the interpolation weights
+themselves are not counted) for ``grid_sample`` — our deformable convolution is sampling
+plus a matrix product — and for torchvision's ``deform_conv2d`` (its products counted
+too), so that either implementation costs the same.
 """
 
 import torch
@@ -20,10 +22,18 @@ def _deform_conv2d_flops(input_shape, weight_shape, *_args, out_shape=None, **_k
     return 2 * macs + 7 * samples
 
 
+def _grid_sample_flops(input_shape, grid_shape, *_args, out_shape=None, **_kw) -> int:
+    n, c = input_shape[0], input_shape[1]
+    return 7 * n * c * grid_shape[1] * grid_shape[2]
+
+
 def _custom() -> dict:
     import torchvision  # noqa: F401  (registers torch.ops.torchvision)
 
-    return {torch.ops.torchvision.deform_conv2d: _deform_conv2d_flops}
+    return {
+        torch.ops.torchvision.deform_conv2d: _deform_conv2d_flops,
+        torch.ops.aten.grid_sampler_2d: _grid_sample_flops,
+    }
 
 
 def parameters(model: nn.Module) -> int:

@@ -1,0 +1,230 @@
+"""Training the lightweight network on pseudo ground truth (SPEC §4): image pairs under
+random homographies with photometric augmentation, the cell-wise cross-entropy detector
+loss on both images (Eq. 6.7) and the descriptor hinge loss over cell correspondences
+(Eq. 6.8–6.9), joined as in Eq. 6.10; Adam at 1e-4 on 240×320 images."""
+
+import csv
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.nn import functional
+
+from aeroinspect.errors import InputError
+from aeroinspect.features.learned.homography import (
+    inside,
+    random_homography,
+    warp_image,
+    warp_points,
+)
+from aeroinspect.features.learned.model import LightConfig, LightKeypointNet
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Loss weights as in SuperPoint: positive margin ``m_p``, negative margin ``m_n``,
+    positive weight ``lambda_d``, descriptor term ``desc_weight``; correspondences within
+    ``cell`` px. ``seconds``: a wall-clock budget (None: run all ``steps``)."""
+
+    steps: int = 2000
+    batch: int = 8
+    lr: float = 1e-4
+    m_p: float = 1.0
+    m_n: float = 0.2
+    lambda_d: float = 250.0
+    desc_weight: float = 1e-4
+    seconds: float | None = None
+    seed: int = 0
+    log_every: int = 10
+
+
+def keypoint_map(xy: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``(H, W)`` float32 with 1 at each (rounded) keypoint."""
+    w, h = size
+    out = np.zeros((h, w), np.float32)
+    p = np.rint(xy).astype(int)
+    ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+    out[p[ok, 1], p[ok, 0]] = 1.0
+    return out
+
+
+def cell_labels(kmap: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """``(B, H, W)`` keypoint maps → ``(B, H/8, W/8)`` class per cell: the index (0–63) of
+    one of its keypoints chosen at random, or 64 ("no keypoint")."""
+    cells = functional.pixel_unshuffle(kmap[:, None], 8) * 2.0
+    dust = torch.ones_like(cells[:, :1])
+    noise = torch.rand(cells.shape[0], 65, *cells.shape[2:], generator=generator) * 0.1
+    return (torch.cat([cells, dust], 1) + noise).argmax(1)
+
+
+def detector_loss(semi: torch.Tensor, labels: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Eq. 6.7: cross-entropy over the 65 bins, averaged over the ``valid`` cells."""
+    ce = functional.cross_entropy(semi, labels, reduction="none")
+    return (ce * valid).sum() / valid.sum().clamp(min=1)
+
+
+def descriptor_loss(
+    da: torch.Tensor, db: torch.Tensor, H: torch.Tensor, valid_b: torch.Tensor, c: TrainConfig
+) -> torch.Tensor:
+    """Eq. 6.8–6.9 for a batch: ``da, db (B, D, Hc, Wc)``, ``H (B, 3, 3)`` mapping image a
+    into b, ``valid_b (B, Hc, Wc)``. Cells correspond when a's centre warped by ``H`` lands
+    within 8 px of b's centre; hinge with margins m_p, m_n, positives weighted λ_d; summed
+    over the partners of each valid cell of b and averaged over those cells."""
+    b, d, hc, wc = da.shape
+    ys, xs = torch.meshgrid(torch.arange(hc), torch.arange(wc), indexing="ij")
+    centres = torch.stack([xs, ys], -1).reshape(-1, 2).float() * 8 + 3.5
+    ones = torch.ones(len(centres), 1)
+    warped = torch.cat([centres, ones], 1) @ H.transpose(1, 2)
+    warped = warped[..., :2] / warped[..., 2:3]
+    s = (torch.cdist(warped, centres[None].expand(b, -1, -1)) <= 8.0).float()
+    a = functional.normalize(da.reshape(b, d, -1), dim=1)
+    bb = functional.normalize(db.reshape(b, d, -1), dim=1)
+    dot = a.transpose(1, 2) @ bb
+    loss = c.lambda_d * s * (c.m_p - dot).clamp(min=0) + (1 - s) * (dot - c.m_n).clamp(min=0)
+    mask = valid_b.reshape(b, 1, -1).float()
+    return (loss * mask).sum() / mask.sum().clamp(min=1)  # per valid cell, as SuperPoint
+
+
+def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Random contrast, darkening, motion blur and noise (each often, not always)."""
+    x = image.astype(np.float32)
+    if rng.random() < 0.7:
+        x = (x - x.mean()) * rng.uniform(0.5, 1.5) + x.mean()
+    if rng.random() < 0.5:
+        x *= rng.uniform(0.15, 1.0)
+    if rng.random() < 0.5:
+        k = int(rng.choice([3, 5, 7]))
+        kernel = np.zeros((k, k), np.float32)
+        kernel[k // 2] = 1.0 / k
+        R = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), rng.uniform(0, 180), 1.0)
+        kernel = cv2.warpAffine(kernel, R, (k, k))
+        x = cv2.filter2D(x, -1, kernel / max(kernel.sum(), 1e-6))
+    if rng.random() < 0.5:
+        x += rng.normal(0, rng.uniform(0, 8), x.shape)
+    return np.clip(x, 0, 255).astype(np.uint8)
+
+
+def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator):
+    """One training pair: (image a, keypoints a, image b = a warped, keypoints b, H, the
+    valid mask of b)."""
+    h, w = image.shape
+    H = random_homography(rng, (w, h))
+    b = warp_image(image, H)
+    valid = warp_image(np.ones((h, w), np.float32), H, (w, h)) > 0.999
+    xyb = warp_points(xy, H)
+    xyb = xyb[inside(xyb, (w, h))]
+    return photometric(image, rng), xy, photometric(b, rng), xyb, H, valid
+
+
+def _batch(images, labels, rng, n, generator):
+    idx = rng.integers(0, len(images), n)
+    pairs = [make_pair(images[i], labels[i], rng) for i in idx]
+    h, w = images[0].shape
+
+    def tensor(arrs):
+        return torch.from_numpy(np.stack(arrs)).float()
+
+    ia = tensor([p[0] for p in pairs])[:, None] / 255.0
+    ib = tensor([p[2] for p in pairs])[:, None] / 255.0
+    la = cell_labels(tensor([keypoint_map(p[1], (w, h)) for p in pairs]), generator)
+    lb = cell_labels(tensor([keypoint_map(p[3], (w, h)) for p in pairs]), generator)
+    valid = tensor([p[5] for p in pairs])
+    valid_cells = functional.max_pool2d(-valid[:, None], 8)[:, 0] * -1  # all pixels valid
+    H = tensor([p[4] for p in pairs])
+    return ia, ib, la, lb, valid_cells, H
+
+
+def train(
+    images: list[np.ndarray],
+    labels: list[np.ndarray],
+    out: Path,
+    config: TrainConfig = TrainConfig(),
+    model_config: LightConfig = LightConfig(),
+    progress: Callable[[int, dict], None] | None = None,
+) -> list[dict]:
+    """Train on grey uint8 images (all one size, multiples of 8) with their pseudo ground
+    truth keypoints; writes ``out/last.pt`` (weights and config), ``log.csv`` and
+    ``loss.png``. Returns the log rows."""
+    if not images or len(images) != len(labels):
+        raise InputError("training needs images, each with its keypoints")
+    shape = images[0].shape
+    if any(im.shape != shape for im in images) or shape[0] % 8 or shape[1] % 8:
+        raise InputError(f"training images must share one size, multiples of 8 (got {shape})")
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    model = LightKeypointNet(model_config).train()
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = []
+    began = time.perf_counter()
+    for step in range(1, config.steps + 1):
+        ia, ib, la, lb, valid_b, H = _batch(images, labels, rng, config.batch, generator)
+        semi_a, desc_a = model(ia)
+        semi_b, desc_b = model(ib)
+        det = detector_loss(semi_a, la, torch.ones_like(valid_b)) + detector_loss(
+            semi_b, lb, valid_b
+        )
+        desc = descriptor_loss(desc_a, desc_b, H, valid_b, config)
+        loss = det + config.desc_weight * desc
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % config.log_every == 0 or step == 1:
+            row = {
+                "step": step,
+                "seconds": round(time.perf_counter() - began, 2),
+                "loss": loss.item(),
+                "detector": det.item(),
+                "descriptor": desc.item(),
+            }
+            rows.append(row)
+            if progress is not None:
+                progress(step, row)
+        if config.seconds is not None and time.perf_counter() - began > config.seconds:
+            break
+    torch.save({"model": model.state_dict(), "config": asdict(model_config),
+                "train": asdict(config)}, out / "last.pt")  # fmt: skip
+    _write_log(out, rows)
+    return rows
+
+
+def _write_log(out: Path, rows: list[dict]) -> None:
+    with (out / "log.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    steps = [r["step"] for r in rows]
+    for key in ("loss", "detector", "descriptor"):
+        ax.plot(steps, [r[key] for r in rows], label=key)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "loss.png", dpi=100)
+    plt.close(fig)
+
+
+def load_keypoint_model(path: Path) -> LightKeypointNet:
+    """A trained network from ``last.pt`` (weights only)."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        cfg = ckpt["config"]
+        model = LightKeypointNet(LightConfig(**{**cfg, "widths": tuple(cfg["widths"])}))
+        model.load_state_dict(ckpt["model"])
+    except (KeyError, RuntimeError, TypeError) as exc:
+        raise InputError(f"{path}: not a keypoint checkpoint ({exc})") from None
+    return model.eval()
