@@ -14,6 +14,7 @@ from aeroinspect.cli.detect import app as detect_app
 from aeroinspect.cli.enhance import enhance_command
 from aeroinspect.cli.eval import app as eval_app
 from aeroinspect.cli.features import app as features_app
+from aeroinspect.cli.keypoints import app as keypoints_app
 from aeroinspect.cli.onboard import onboard_command, report_command
 from aeroinspect.cli.sim import app as sim_app
 from aeroinspect.cli.slam import app as slam_app
@@ -49,6 +50,7 @@ app.command("calibrate")(calibrate_command)
 app.command("onboard")(onboard_command)
 app.command("report")(report_command)
 app.add_typer(features_app, name="features")
+app.add_typer(keypoints_app, name="keypoints")
 app.add_typer(eval_app, name="eval")
 app.add_typer(datasets_app, name="datasets")
 app.add_typer(slam_app, name="slam")

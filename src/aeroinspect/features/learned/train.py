@@ -177,7 +177,8 @@ def train(
         opt.zero_grad()
         loss.backward()
         opt.step()
-        if step % config.log_every == 0 or step == 1:
+        out_of_time = config.seconds is not None and time.perf_counter() - began > config.seconds
+        if step % config.log_every == 0 or step in (1, config.steps) or out_of_time:
             row = {
                 "step": step,
                 "seconds": round(time.perf_counter() - began, 2),
@@ -188,7 +189,7 @@ def train(
             rows.append(row)
             if progress is not None:
                 progress(step, row)
-        if config.seconds is not None and time.perf_counter() - began > config.seconds:
+        if out_of_time:
             break
     torch.save({"model": model.state_dict(), "config": asdict(model_config),
                 "train": asdict(config)}, out / "last.pt")  # fmt: skip

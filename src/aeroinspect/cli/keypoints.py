@@ -1,0 +1,161 @@
+"""``aeroinspect keypoints``: pseudo ground truth by homographic adaptation, training the
+lightweight network, and extraction."""
+
+from pathlib import Path
+from typing import Annotated
+
+import cv2
+import numpy as np
+import typer
+
+from aeroinspect.cli._common import console, progress_bar, staged_output, write_json
+from aeroinspect.datasets.media import read_image, resolve_inputs, write_image
+from aeroinspect.enhance import to_grey
+from aeroinspect.errors import InputError
+
+app = typer.Typer(help="Learned keypoints: label, train, extract.", no_args_is_help=True)
+
+Size = Annotated[str, typer.Option(help="Network input WIDTHxHEIGHT (multiples of 8).")]
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
+    if w % 8 or h % 8 or w <= 0 or h <= 0:
+        raise InputError(f"--size {text}: both sides must be positive multiples of 8")
+    return w, h
+
+
+def _image_files(paths: list[Path]) -> list[Path]:
+    files: list[Path] = []
+    for source in resolve_inputs(paths):
+        if source.kind == "video":
+            raise InputError(f"{source.path}: keypoints take images, not videos")
+        files.extend(source.images if source.kind == "folder" else [source.path])
+    if not files:
+        raise InputError("no images among the inputs")
+    return files
+
+
+def _images(paths: list[Path], size: tuple[int, int]) -> list[tuple[Path, np.ndarray]]:
+    files = _image_files(paths)
+    return [(f, cv2.resize(to_grey(read_image(f)), size, interpolation=cv2.INTER_AREA))
+            for f in files]  # fmt: skip
+
+
+@app.command("label")
+def label_command(
+    inputs: Annotated[list[Path], typer.Argument(help="Images or folders of images.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Labels file (.npz).")],
+    teacher: Annotated[Path, typer.Option(help="MagicPoint weights (mg_coco_s2.pth).")],
+    n_h: Annotated[int, typer.Option("--n-h", help="Homographies per image (Eq. 6.6).")] = 20,
+    size: Size = "320x240",
+    seed: Annotated[int, typer.Option(help="Seed of the homographies.")] = 0,
+) -> None:
+    """Pseudo ground-truth keypoints by homographic adaptation of the teacher.
+
+    Example: aeroinspect keypoints label out/frames -o labels.npz --teacher mg_coco_s2.pth
+    """
+    from aeroinspect.features.learned import load_magicpoint
+    from aeroinspect.features.learned.adaptation import pseudo_labels
+
+    net = load_magicpoint(teacher)
+    images = _images(inputs, _size(size))
+    points, stack = [], []
+    with progress_bar() as bar:
+        task = bar.add_task(f"labelling (N_H = {n_h})", total=len(images))
+        for i, (_, image) in enumerate(images):
+            points.append(pseudo_labels(net, image, n_h, seed + i))
+            stack.append(image)
+            bar.advance(task)
+    counts = np.array([len(p) for p in points])
+    with staged_output(output) as staging, staging.path_for(output).open("wb") as handle:
+        np.savez_compressed(handle, images=np.stack(stack), counts=counts,
+                            points=np.concatenate(points).astype(np.float32),
+                            n_h=n_h)  # fmt: skip
+    console.print(f"wrote {output}: {len(images)} images, {counts.mean():.0f} keypoints each")
+
+
+def _load_labels(path: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    if not path.is_file():
+        raise InputError(f"{path}: no such labels file")
+    try:
+        data = np.load(path)
+        images, counts, points = data["images"], data["counts"], data["points"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"{path}: not a labels file from `keypoints label` ({exc})") from None
+    if images.ndim != 3 or len(counts) != len(images) or counts.sum() != len(points):
+        raise InputError(f"{path}: images, counts and points do not agree")
+    splits = np.split(points, np.cumsum(counts)[:-1])
+    return list(images), splits
+
+
+@app.command("train")
+def train_command(
+    labels: Annotated[Path, typer.Argument(help="Labels file from `keypoints label`.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Run folder.")],
+    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
+    batch: Annotated[int, typer.Option(help="Image pairs per step.")] = 8,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-4,
+    seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of warps and augmentation.")] = 0,
+) -> None:
+    """Train the lightweight network on image pairs under random homographies with
+    photometric augmentation; writes last.pt, log.csv and loss.png.
+
+    Example: aeroinspect keypoints train labels.npz -o runs/kp --seconds 1800
+    """
+    from aeroinspect.features.learned.train import TrainConfig, train
+
+    images, points = _load_labels(labels)
+    config = TrainConfig(steps=steps, batch=batch, lr=lr, seconds=seconds, seed=seed)
+    with progress_bar() as bar:
+        task = bar.add_task("training", total=steps)
+
+        def show(step: int, row: dict) -> None:
+            bar.update(task, completed=step, description=f"training, loss {row['loss']:.3f}")
+
+        rows = train(images, points, output, config, progress=show)
+    console.print(f"{rows[-1]['step']} steps, loss {rows[0]['loss']:.3f} → {rows[-1]['loss']:.3f};"
+                  f" wrote {output / 'last.pt'}")  # fmt: skip
+
+
+@app.command("extract")
+def extract_command(
+    inputs: Annotated[list[Path], typer.Argument(help="Images or folders of images.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Folder for drawn images.")],
+    model: Annotated[Path | None, typer.Option(help="Trained network (last.pt).")] = None,
+    teacher: Annotated[Path | None, typer.Option(help="Or the MagicPoint teacher.")] = None,
+    top_k: Annotated[int, typer.Option(help="Keypoints per image.")] = 1000,
+    threshold: Annotated[float, typer.Option(help="Heatmap threshold.")] = 0.015,
+    nms_radius: Annotated[int, typer.Option(help="NMS radius (px).")] = 4,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Counts per image.")] = None,
+) -> None:
+    """Keypoints (and descriptors) per image; writes each image with its keypoints drawn
+    and a .npz of xy, scores and descriptors beside it."""
+    from aeroinspect.features.learned import ExtractConfig, KeypointExtractor, load_magicpoint
+    from aeroinspect.features.learned.train import load_keypoint_model
+
+    if (model is None) == (teacher is None):
+        raise InputError("give either --model last.pt or --teacher mg_coco_s2.pth")
+    net = load_keypoint_model(model) if model else load_magicpoint(teacher)
+    extractor = KeypointExtractor(net, ExtractConfig(threshold, nms_radius, 4, top_k))
+    files = _image_files(inputs)
+    counts = {}
+    with staged_output(output) as staging:
+        for f in files:
+            grey = to_grey(read_image(f))
+            kp = extractor(grey)
+            drawn = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+            for x, y in kp.xy:
+                cv2.circle(drawn, (int(x), int(y)), 2, (0, 255, 0), -1)
+            write_image(staging.path_for(output / f"{f.stem}.png"), drawn)
+            with staging.path_for(output / f"{f.stem}.npz").open("wb") as handle:
+                np.savez(handle, xy=kp.xy, scores=kp.scores, descriptors=kp.descriptors)
+            counts[f.name] = len(kp)
+    console.print(f"{len(files)} image(s), {np.mean(list(counts.values())):.0f} keypoints each;"
+                  f" wrote {output}")  # fmt: skip
+    if json_path is not None:
+        write_json(json_path, {"keypoints": counts})

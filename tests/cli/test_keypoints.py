@@ -1,0 +1,44 @@
+"""``aeroinspect keypoints``: label with the teacher, train, extract; bad input."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from aeroinspect.datasets.synthetic import inspection_scene
+
+
+def test_label_train_extract(run, shared_data: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for s in range(2):
+        cv2.imwrite(str(folder / f"{s}.png"), inspection_scene(120, 160, seed=s))
+    teacher = shared_data / "keypoint_weights/magicpoint_shaofengzeng/mg_coco_s2.pth"
+    labels = tmp_path / "labels.npz"
+    r = run("keypoints", "label", folder, "-o", labels, "--teacher", teacher, "--n-h", "2",
+            "--size", "160x120")  # fmt: skip
+    assert r.code == 0, r.err
+    data = np.load(labels)
+    assert data["images"].shape == (2, 120, 160) and data["counts"].sum() == len(data["points"])
+    assert data["counts"].min() > 20
+    r = run("keypoints", "train", labels, "-o", tmp_path / "run", "--steps", "3", "--batch", "2")
+    assert r.code == 0 and "3 steps" in r.out
+    out = tmp_path / "kp"
+    r = run("keypoints", "extract", folder, "-o", out, "--model", tmp_path / "run/last.pt",
+            "--top-k", "50")  # fmt: skip
+    assert r.code == 0, r.err
+    kp = np.load(out / "0.npz")
+    assert kp["xy"].shape == (50, 2) and kp["descriptors"].shape == (50, 256)
+    assert (out / "0.png").is_file()
+
+
+def test_bad_input(run, tmp_path: Path) -> None:
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    r = run("keypoints", "train", tmp_path / "bad.npz", "-o", tmp_path / "run")
+    assert r.code == 2 and "not a labels file" in r.err
+    r = run("keypoints", "extract", tmp_path, "-o", tmp_path / "o")
+    assert r.code == 2 and "either --model" in r.err
+    r = run("keypoints", "label", tmp_path, "-o", tmp_path / "l.npz", "--teacher",
+            tmp_path / "t.pth", "--size", "100x75")  # fmt: skip
+    assert r.code == 2
+    assert not (tmp_path / "run").exists() and not (tmp_path / "o").exists()
