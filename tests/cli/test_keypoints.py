@@ -42,3 +42,19 @@ def test_bad_input(run, tmp_path: Path) -> None:
             tmp_path / "t.pth", "--size", "100x75")  # fmt: skip
     assert r.code == 2
     assert not (tmp_path / "run").exists() and not (tmp_path / "o").exists()
+
+
+def test_eval_table(run, tmp_path: Path) -> None:
+    import json
+
+    folder = tmp_path / "real"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), inspection_scene(240, 320, seed=4))
+    out = tmp_path / "table.json"
+    r = run("keypoints", "eval", "--images", folder, "--per-image", "2", "--json", out)
+    assert r.code == 0, r.err
+    table = json.loads(out.read_text())
+    assert table["pairs"] == 2 and set(table["results"]) == {"ORB", "SIFT"}
+    assert 0 < table["results"]["ORB"]["repeatability"] <= 1
+    r = run("keypoints", "eval", "--images", folder, "--pairs", folder)
+    assert r.code == 2 and "exactly one" in r.err

@@ -159,3 +159,63 @@ def extract_command(
                   f" wrote {output}")  # fmt: skip
     if json_path is not None:
         write_json(json_path, {"keypoints": counts})
+
+
+@app.command("eval")
+def eval_command(
+    hpatches: Annotated[Path | None, typer.Option(help="A folder in HPatches layout.")] = None,
+    pairs: Annotated[
+        Path | None, typer.Option(help="Pairs with homographies: 1/NAME, 2/NAME, h/NAME.txt.")
+    ] = None,
+    images: Annotated[
+        list[Path] | None, typer.Option(help="Real images to warp (repeatable).")
+    ] = None,
+    per_image: Annotated[int, typer.Option(help="Generated warps per image.")] = 5,
+    model: Annotated[Path | None, typer.Option(help="Our trained network (last.pt).")] = None,
+    teacher: Annotated[Path | None, typer.Option(help="The MagicPoint teacher.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the generated warps.")] = 0,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the table.")] = None,
+) -> None:
+    """The HPatches protocol — repeatability and localisation error (300 keypoints),
+    descriptor mAP, matching score and homography accuracy at 1, 3, 5 px (1000
+    keypoints) — for ORB, SIFT, the teacher and ours, in one table.
+
+    Example: aeroinspect keypoints eval --images ../shared/data/lowlight_lime_real/images
+    --teacher mg_coco_s2.pth --model runs/kp/last.pt
+    """
+    from rich.table import Table
+
+    from aeroinspect.evaluation import keypoints as kpe
+    from aeroinspect.features.learned import load_magicpoint
+    from aeroinspect.features.learned.train import load_keypoint_model
+
+    chosen = [x is not None for x in (hpatches, pairs, images)]
+    if sum(chosen) != 1:
+        raise InputError("give exactly one of --hpatches DIR, --pairs DIR, --images PATH")
+    if hpatches is not None:
+        data = list(kpe.hpatches_pairs(hpatches))
+    elif pairs is not None:
+        data = list(kpe.homography_pairs(pairs))
+    else:
+        data = list(kpe.generated_pairs(_image_files(images), per_image, seed))
+    detectors = {"ORB": kpe.opencv_detector("orb"), "SIFT": kpe.opencv_detector("sift")}
+    if teacher is not None:
+        detectors["teacher (MagicPoint)"] = kpe.network_detector(load_magicpoint(teacher))
+    if model is not None:
+        detectors["ours"] = kpe.network_detector(load_keypoint_model(model))
+    results = {}
+    with progress_bar() as bar:
+        task = bar.add_task(f"{len(data)} pairs", total=len(detectors))
+        for name, det in detectors.items():
+            results[name] = kpe.evaluate(det, data)
+            bar.advance(task)
+    keys = list(next(iter(results.values())))
+    table = Table(title=f"keypoints on {len(data)} pairs (320×240, correct within 3 px)")
+    table.add_column("detector")
+    for k in keys:
+        table.add_column(k, justify="right")
+    for name, r in results.items():
+        table.add_row(name, *("–" if r[k] is None else f"{r[k]:.3f}" for k in keys))
+    console.print(table)
+    if json_path is not None:
+        write_json(json_path, {"pairs": len(data), "results": results})
