@@ -56,3 +56,36 @@ def run(capsys: pytest.CaptureFixture[str]) -> Callable[..., Result]:
         return Result(code, captured.out, captured.err)
 
     return _run
+
+
+def _wall_sequence(
+    path: Path, frames: int, rate: float = 20.0, dark: range = range(0), start: float = 0.0
+) -> Path:
+    """A stereo EuRoC sequence of a textured wall 3.3 m away (12 px disparity) sliding
+    1 px per frame at ``rate`` Hz from time ``start``; frames in ``dark`` are flat grey
+    (the lights went out)."""
+    from aeroinspect.camera import CameraRig, PinholeCamera
+    from aeroinspect.datasets.base import Frame
+    from aeroinspect.datasets.euroc import write_euroc
+    from aeroinspect.datasets.synthetic import inspection_scene
+
+    cam = PinholeCamera(400.0, 400.0, 320.0, 240.0, (640, 480))
+    T = np.eye(4)
+    T[0, 3] = -0.1
+    scene = inspection_scene(480, 720, seed=5)
+    out = []
+    for i in range(frames):
+        if i in dark:
+            left = right = np.full((480, 640), 90, np.uint8)
+        else:
+            left = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
+            right = np.ascontiguousarray(scene[:, 40 + i : 680 + i])  # 12 px to the left
+        out.append(Frame(i, start + i / rate, left, right))
+    write_euroc(path, out, CameraRig(cam, rate, cam, T))
+    return path
+
+
+@pytest.fixture
+def wall_sequence() -> Callable[..., Path]:
+    """``wall_sequence(path, frames, rate=20, dark=range(0), start=0)`` (see above)."""
+    return _wall_sequence

@@ -3,15 +3,9 @@
 import socket
 import threading
 import time
-from pathlib import Path
 
-import numpy as np
 import pytest
 
-from aeroinspect.camera import CameraRig, PinholeCamera
-from aeroinspect.datasets.base import Frame
-from aeroinspect.datasets.euroc import write_euroc
-from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.link.mavlink import mavutil
 
 
@@ -57,27 +51,3 @@ def autopilot():
     ap = Autopilot()
     yield ap
     ap.close()
-
-
-@pytest.fixture
-def wall_sequence():
-    return _wall_sequence
-
-
-def _wall_sequence(path: Path, frames: int, rate: float, dark: range = range(0)) -> Path:
-    """A stereo EuRoC sequence of a textured wall (12 px disparity) sliding 1 px per frame
-    at ``rate`` Hz; frames in ``dark`` are flat grey (the lights went out)."""
-    cam = PinholeCamera(400.0, 400.0, 320.0, 240.0, (640, 480))
-    T = np.eye(4)
-    T[0, 3] = -0.1
-    scene = inspection_scene(480, 720, seed=5)
-    out = []
-    for i in range(frames):
-        if i in dark:
-            left = right = np.full((480, 640), 90, np.uint8)
-        else:
-            left = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
-            right = np.ascontiguousarray(scene[:, 40 + i : 680 + i])  # 12 px to the left
-        out.append(Frame(i, 100.0 + i / rate, left, right))
-    write_euroc(path, out, CameraRig(cam, rate, cam, T))
-    return path

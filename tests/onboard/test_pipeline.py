@@ -58,7 +58,7 @@ def test_euroc_replay_at_real_time_sends_one_pose_per_tracked_frame(
 def test_forced_tracking_loss_sends_nothing_and_bumps_the_reset_counter(
     run, tmp_path: Path, autopilot, wall_sequence
 ) -> None:
-    seq = wall_sequence(tmp_path / "seq", frames=12, rate=5.0, dark=range(4, 6))
+    seq = wall_sequence(tmp_path / "seq", frames=12, rate=5.0, dark=range(4, 6), start=100.0)
     out = tmp_path / "run.json"
     args = ("onboard", "--replay", seq, "--frontend", "orb", "--mavlink", autopilot.address,
             "--json", out)  # fmt: skip

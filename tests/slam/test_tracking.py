@@ -6,12 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from aeroinspect.camera import CameraRig, PinholeCamera
-from aeroinspect.datasets.base import Frame
+from aeroinspect.camera import PinholeCamera
 from aeroinspect.datasets.detect import open_dataset
-from aeroinspect.datasets.euroc import write_euroc
 from aeroinspect.datasets.room import Room, RoomSequence, loop_path
-from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.slam.system import run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
@@ -83,31 +80,12 @@ def test_dark_room_orb_fails_afe_tracks(shared_data: Path, room_path) -> None:
     assert len(ours.trajectory) >= 0.95 * len(sequence)
 
 
-def lights_out(path: Path, dark: range, frames: int = 5) -> Path:
-    """A stereo EuRoC sequence of a textured wall 3.3 m away (12 px disparity) moving 1 px
-    per frame, whose frames in ``dark`` are flat grey (the lights went out)."""
-    cam = PinholeCamera(400.0, 400.0, 320.0, 240.0, (640, 480))
-    T = np.eye(4)
-    T[0, 3] = -0.1
-    scene = inspection_scene(480, 720, seed=5)
-    out = []
-    for i in range(frames):
-        if i in dark:
-            left = right = np.full((480, 640), 90, np.uint8)
-        else:
-            left = np.ascontiguousarray(scene[:, 28 + i : 668 + i])
-            right = np.ascontiguousarray(scene[:, 40 + i : 680 + i])  # 12 px to the left
-        out.append(Frame(i, 0.05 * i, left, right))
-    write_euroc(path, out, CameraRig(cam, 20.0, cam, T))
-    return path
-
-
 def rows(path: Path) -> list[str]:
     return [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
 
 
-def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:
-    seq = lights_out(tmp_path / "seq", dark=range(3, 5))
+def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path, wall_sequence) -> None:
+    seq = wall_sequence(tmp_path / "seq", 5, dark=range(3, 5))
     out = tmp_path / "traj.txt"
     result = run("slam", "run", seq, "-o", out, "--frontend", "orb")
     assert result.code == 2 and "tracking lost at frame 3" in result.err
@@ -115,10 +93,10 @@ def test_loss_is_reported_and_the_trajectory_stops(run, tmp_path: Path) -> None:
     assert run("slam", "run", seq, "-o", out, "--frontend", "orb", "--allow-lost").code == 0
 
 
-def test_reinit_starts_a_new_map_and_counts_the_reset(run, tmp_path: Path) -> None:
+def test_reinit_starts_a_new_map_and_counts_the_reset(run, tmp_path: Path, wall_sequence) -> None:
     import json
 
-    seq = lights_out(tmp_path / "seq", dark=range(3, 5), frames=9)
+    seq = wall_sequence(tmp_path / "seq", 9, dark=range(3, 5))
     out, summary = tmp_path / "traj.txt", tmp_path / "run.json"
     args = ("slam", "run", seq, "-o", out, "--frontend", "orb", "--reinit", "--json", summary)
     result = run(*args, "--stats", tmp_path / "stats.csv")
@@ -135,10 +113,10 @@ def test_reinit_starts_a_new_map_and_counts_the_reset(run, tmp_path: Path) -> No
     assert run(*args, "--allow-lost").code == 0
 
 
-def test_several_runs_write_numbered_files(run, tmp_path: Path) -> None:
+def test_several_runs_write_numbered_files(run, tmp_path: Path, wall_sequence) -> None:
     import json
 
-    seq = lights_out(tmp_path / "seq", dark=range(0), frames=4)
+    seq = wall_sequence(tmp_path / "seq", 4, dark=range(0))
     out = tmp_path / "traj.txt"
     args = ("slam", "run", seq, "-o", out, "--frontend", "orb")
     result = run(*args, "--runs", "2", "--json", tmp_path / "r.json")
@@ -223,8 +201,8 @@ def test_ablation_table(run, shared_data: Path, tmp_path: Path) -> None:
     assert bad.code == 2 and "unknown front end" in bad.err
 
 
-def test_frames_of_the_wrong_size_are_one_line_errors(run, tmp_path: Path) -> None:
-    seq = lights_out(tmp_path / "seq", dark=range(0), frames=4)
+def test_frames_of_the_wrong_size_are_one_line_errors(run, tmp_path: Path, wall_sequence) -> None:
+    seq = wall_sequence(tmp_path / "seq", 4, dark=range(0))
     frames = sorted((seq / "mav0" / "cam0" / "data").glob("*.png"), key=lambda p: int(p.stem))
     small = np.full((400, 600), 90, np.uint8)
     cv2.imwrite(str(frames[2]), small)
