@@ -80,7 +80,9 @@ def test_frames_faster_than_the_odometry_are_dropped_not_queued(
     run, shared_data: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "run.json"
-    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--speed", "10",
+    # 30 Hz, twice what the odometry takes here: about half the frames are dropped, and
+    # enough are processed for a p95
+    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--speed", "1.5",
                  "--frontend", "orb", "--json", out)  # fmt: skip
     assert result.code == 0, result.err
     s = summary_of(out)
