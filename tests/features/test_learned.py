@@ -171,7 +171,7 @@ def test_training_loss_falls_and_the_student_beats_chance(tmp_path: Path) -> Non
     fast = cv2.FastFeatureDetector_create(40)
     labels = [np.array([k.pt for k in sorted(fast.detect(im), key=lambda k: -k.response)][:60],
                        np.float32) for im in images]  # fmt: skip
-    rows = train(images, labels, tmp_path, TrainConfig(steps=60, batch=4, lr=3e-3, log_every=10))
+    rows = train(images, labels, tmp_path, TrainConfig(steps=60, batch=4, lr=3e-3, crop=(64, 96), log_every=10))
     assert rows[-1]["loss"] < 0.4 * rows[0]["loss"]
     assert (tmp_path / "log.csv").is_file() and (tmp_path / "loss.png").is_file()
     student = KeypointExtractor(load_keypoint_model(tmp_path / "last.pt"),
@@ -199,3 +199,27 @@ def test_homography_round_trip_and_labels(teacher) -> None:
     adapted = adapted_heatmap(teacher, image, 4, np.random.default_rng(0))
     assert adapted.shape == single.shape and np.isfinite(adapted).all()
     assert not np.allclose(adapted, single)  # the warps changed the estimate
+
+
+def test_random_crop_keeps_and_shifts_the_keypoints_inside() -> None:
+    from aeroinspect.features.learned.train import random_crop
+
+    image = np.arange(96 * 128, dtype=np.int64).reshape(96, 128)
+    xy = np.array([[5.0, 5.0], [60.0, 40.0], [120.0, 90.0]])
+    crop, kept = random_crop(image, xy, (32, 64), np.random.default_rng(3))
+    assert crop.shape == (32, 64)
+    y0, x0 = divmod(int(crop[0, 0]), 128)
+    inside = (xy[:, 0] >= x0) & (xy[:, 0] < x0 + 64) & (xy[:, 1] >= y0) & (xy[:, 1] < y0 + 32)
+    np.testing.assert_allclose(kept, xy[inside] - (x0, y0))
+    same, all_kept = random_crop(image, xy, None, np.random.default_rng(3))
+    assert same is image and all_kept is xy
+
+
+def test_a_crop_that_does_not_fit_is_refused(tmp_path: Path) -> None:
+    from aeroinspect.features.learned.train import TrainConfig, train
+
+    images = [np.zeros((64, 64), np.uint8)]
+    with pytest.raises(InputError, match="crop"):
+        train(images, [np.zeros((0, 2))], tmp_path, TrainConfig(steps=1, crop=(128, 160)))
+    with pytest.raises(InputError, match="crop"):
+        train(images, [np.zeros((0, 2))], tmp_path, TrainConfig(steps=1, crop=(60, 64)))

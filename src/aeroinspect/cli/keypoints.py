@@ -18,13 +18,13 @@ app = typer.Typer(help="Learned keypoints: label, train, extract.", no_args_is_h
 Size = Annotated[str, typer.Option(help="Network input WIDTHxHEIGHT (multiples of 8).")]
 
 
-def _size(text: str) -> tuple[int, int]:
+def _size(text: str, option: str = "--size") -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise InputError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
+        raise InputError(f"{option} {text!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
     if w % 8 or h % 8 or w <= 0 or h <= 0:
-        raise InputError(f"--size {text}: both sides must be positive multiples of 8")
+        raise InputError(f"{option} {text}: both sides must be positive multiples of 8")
     return w, h
 
 
@@ -94,11 +94,15 @@ def _load_labels(path: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
 
 @app.command("train")
 def train_command(
-    labels: Annotated[Path, typer.Argument(help="Labels file from `keypoints label`.")],
+    labels: Annotated[list[Path], typer.Argument(help="Labels files from `keypoints label`.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="Run folder.")],
     steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
     batch: Annotated[int, typer.Option(help="Image pairs per step.")] = 8,
-    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-4,
+    lr: Annotated[float, typer.Option(help="Adam learning rate (cosine decay).")] = 1e-4,
+    desc_weight: Annotated[
+        float, typer.Option(help="Weight of the descriptor term (mean over cell pairs).")
+    ] = 1.0,
+    crop: Annotated[str, typer.Option(help="Training crop WxH, or 'none'.")] = "160x128",
     seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of warps and augmentation.")] = 0,
 ) -> None:
@@ -109,8 +113,14 @@ def train_command(
     """
     from aeroinspect.features.learned.train import TrainConfig, train
 
-    images, points = _load_labels(labels)
-    config = TrainConfig(steps=steps, batch=batch, lr=lr, seconds=seconds, seed=seed)
+    images, points = [], []
+    for path in labels:
+        more_images, more_points = _load_labels(path)
+        images += more_images
+        points += more_points
+    window = None if crop == "none" else _size(crop, "--crop")[::-1]
+    config = TrainConfig(steps=steps, batch=batch, lr=lr, desc_weight=desc_weight,
+                         crop=window, seconds=seconds, seed=seed)  # fmt: skip
     with progress_bar() as bar:
         task = bar.add_task("training", total=steps)
 

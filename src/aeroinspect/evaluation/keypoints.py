@@ -169,13 +169,14 @@ def evaluate(detector: Detector, pairs: list[Pair], n_rep: int = 300, n_match: i
     """The protocol's means over ``pairs`` for one detector."""
     reps, mles, maps, scores, corners = [], [], [], [], []
     for p in pairs:
-        (xa, _), (xb, _) = detector(p.a, n_rep), detector(p.b, n_rep)
+        (xa, _), (xa_all, da) = detector(p.a, n_rep), detector(p.a, n_match)
+        (xb, _), (xb_all, db) = detector(p.b, n_rep), detector(p.b, n_match)
         rep, mle = repeatability(xa, xb, p.H)
         if rep is not None:
             reps.append(rep)
         if mle is not None:
             mles.append(mle)
-        (xa, da), (xb, db) = detector(p.a, n_match), detector(p.b, n_match)
+        xa, xb = xa_all, xb_all
         if da is None or db is None:
             continue
         m = matching(xa, da, xb, db, p.H)
@@ -212,11 +213,20 @@ def opencv_detector(kind: str) -> Detector:
 
 
 def network_detector(model, nms_radius: int = 4, threshold: float = 0.001) -> Detector:
-    """A keypoint network (ours or the teacher) through :class:`KeypointExtractor`."""
+    """A keypoint network (ours or the teacher) through :class:`KeypointExtractor`. The
+    network runs once per image: the ``n`` strongest keypoints are a prefix of all of them,
+    so the last image's keypoints are kept and sliced."""
     from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
 
+    extractor = KeypointExtractor(model, ExtractConfig(threshold, nms_radius, 4, None))
+    last: dict[str, object] = {}
+
     def run(image: np.ndarray, n: int):
-        kp = KeypointExtractor(model, ExtractConfig(threshold, nms_radius, 4, n))(image)
-        return kp.xy.astype(np.float64), (kp.descriptors if kp.descriptors.shape[1] else None)
+        key = hash(image.tobytes())
+        if last.get("key") != key:
+            last["key"], last["kp"] = key, extractor(image)
+        kp = last["kp"]
+        desc = kp.descriptors[:n] if kp.descriptors.shape[1] else None
+        return kp.xy[:n].astype(np.float64), desc
 
     return run

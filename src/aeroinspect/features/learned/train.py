@@ -29,9 +29,21 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Loss weights as in SuperPoint: positive margin ``m_p``, negative margin ``m_n``,
-    positive weight ``lambda_d``, descriptor term ``desc_weight``; correspondences within
-    ``cell`` px. ``seconds``: a wall-clock budget (None: run all ``steps``)."""
+    """Margins and positive weight as in SuperPoint: positive margin ``m_p``, negative
+    margin ``m_n``, positive weight ``lambda_d``.
+
+    ``desc_weight`` weights the descriptor term, which is the mean over all
+    (cell, partner cell) pairs (the 1/(Hc·Wc)² of SuperPoint's Eq. 6.9). SuperPoint's
+    1e-4 on that mean leaves the descriptor head untrained within a CPU budget: in a
+    1500 s run at 1e-4 (on the per-cell sum, 1200× larger), the homography accuracy at
+    3 px was 0.02. The default, 1, puts the two terms on one footing; 1e-4 is one option
+    away.
+
+    ``crop`` (H, W): each pair is made from a random crop of the labelled image (None: the
+    whole image). A 128×160 crop is about 5× cheaper per step than 240×320, at the same
+    pixel scale; the network is fully convolutional and runs on 240×320 afterwards.
+    ``lr`` decays by a cosine to ``lr × lr_floor`` over the run (``steps`` or ``seconds``,
+    whichever ends first). ``seconds``: a wall-clock budget (None: run all ``steps``)."""
 
     steps: int = 2000
     batch: int = 8
@@ -39,10 +51,13 @@ class TrainConfig:
     m_p: float = 1.0
     m_n: float = 0.2
     lambda_d: float = 250.0
-    desc_weight: float = 1e-4
+    desc_weight: float = 1.0
+    crop: tuple[int, int] | None = (128, 160)
+    lr_floor: float = 0.05
     seconds: float | None = None
     seed: int = 0
     log_every: int = 10
+    save_every: int = 500
 
 
 def keypoint_map(xy: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -75,8 +90,8 @@ def descriptor_loss(
 ) -> torch.Tensor:
     """Eq. 6.8–6.9 for a batch: ``da, db (B, D, Hc, Wc)``, ``H (B, 3, 3)`` mapping image a
     into b, ``valid_b (B, Hc, Wc)``. Cells correspond when a's centre warped by ``H`` lands
-    within 8 px of b's centre; hinge with margins m_p, m_n, positives weighted λ_d; summed
-    over the partners of each valid cell of b and averaged over those cells."""
+    within 8 px of b's centre; hinge with margins m_p, m_n, positives weighted λ_d;
+    averaged over the pairs of every cell of a with every valid cell of b."""
     b, d, hc, wc = da.shape
     ys, xs = torch.meshgrid(torch.arange(hc), torch.arange(wc), indexing="ij")
     centres = torch.stack([xs, ys], -1).reshape(-1, 2).float() * 8 + 3.5
@@ -89,7 +104,7 @@ def descriptor_loss(
     dot = a.transpose(1, 2) @ bb
     loss = c.lambda_d * s * (c.m_p - dot).clamp(min=0) + (1 - s) * (dot - c.m_n).clamp(min=0)
     mask = valid_b.reshape(b, 1, -1).float()
-    return (loss * mask).sum() / mask.sum().clamp(min=1)  # per valid cell, as SuperPoint
+    return (loss * mask).sum() / (mask.sum() * hc * wc).clamp(min=1)
 
 
 def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -123,10 +138,23 @@ def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator):
     return photometric(image, rng), xy, photometric(b, rng), xyb, H, valid
 
 
-def _batch(images, labels, rng, n, generator):
+def random_crop(image: np.ndarray, xy: np.ndarray, size: tuple[int, int] | None, rng):
+    """A random ``size`` (H, W) window of ``image`` and the keypoints inside it, shifted."""
+    if size is None:
+        return image, xy
+    h, w = size
+    y0 = int(rng.integers(0, image.shape[0] - h + 1))
+    x0 = int(rng.integers(0, image.shape[1] - w + 1))
+    shifted = xy - (x0, y0)
+    keep = (shifted[:, 0] > -0.5) & (shifted[:, 0] < w - 0.5)
+    keep &= (shifted[:, 1] > -0.5) & (shifted[:, 1] < h - 0.5)
+    return image[y0 : y0 + h, x0 : x0 + w], shifted[keep]
+
+
+def _batch(images, labels, rng, n, generator, crop):
     idx = rng.integers(0, len(images), n)
-    pairs = [make_pair(images[i], labels[i], rng) for i in idx]
-    h, w = images[0].shape
+    pairs = [make_pair(*random_crop(images[i], labels[i], crop, rng), rng) for i in idx]
+    h, w = pairs[0][0].shape
 
     def tensor(arrs):
         return torch.from_numpy(np.stack(arrs)).float()
@@ -157,6 +185,11 @@ def train(
     shape = images[0].shape
     if any(im.shape != shape for im in images) or shape[0] % 8 or shape[1] % 8:
         raise InputError(f"training images must share one size, multiples of 8 (got {shape})")
+    crop = config.crop
+    if crop is not None and (
+        crop[0] % 8 or crop[1] % 8 or crop[0] > shape[0] or crop[1] > shape[1]
+    ):
+        raise InputError(f"crop {crop} must be multiples of 8 within the images ({shape})")
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
@@ -166,7 +199,13 @@ def train(
     rows: list[dict] = []
     began = time.perf_counter()
     for step in range(1, config.steps + 1):
-        ia, ib, la, lb, valid_b, H = _batch(images, labels, rng, config.batch, generator)
+        done = step / config.steps
+        if config.seconds is not None:
+            done = max(done, (time.perf_counter() - began) / config.seconds)
+        scale = config.lr_floor + (1 - config.lr_floor) * 0.5 * (1 + np.cos(np.pi * min(done, 1)))
+        for group in opt.param_groups:
+            group["lr"] = config.lr * scale
+        ia, ib, la, lb, valid_b, H = _batch(images, labels, rng, config.batch, generator, crop)
         semi_a, desc_a = model(ia)
         semi_b, desc_b = model(ib)
         det = detector_loss(semi_a, la, torch.ones_like(valid_b)) + detector_loss(
@@ -185,16 +224,27 @@ def train(
                 "loss": loss.item(),
                 "detector": det.item(),
                 "descriptor": desc.item(),
+                "lr": config.lr * scale,
             }
             rows.append(row)
             if progress is not None:
                 progress(step, row)
         if out_of_time:
             break
-    torch.save({"model": model.state_dict(), "config": asdict(model_config),
-                "train": asdict(config)}, out / "last.pt")  # fmt: skip
-    _write_log(out, rows)
+        if step % config.save_every == 0:
+            _save(out, model, model_config, config, rows)
+    _save(out, model, model_config, config, rows)
     return rows
+
+
+def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows) -> None:
+    """``last.pt`` (written beside and renamed, so a reader never sees half a file), the
+    log and the loss curve."""
+    staging = out / ".last.pt.part"
+    torch.save({"model": model.state_dict(), "config": asdict(model_config),
+                "train": asdict(config)}, staging)  # fmt: skip
+    staging.replace(out / "last.pt")
+    _write_log(out, rows)
 
 
 def _write_log(out: Path, rows: list[dict]) -> None:
@@ -206,7 +256,7 @@ def _write_log(out: Path, rows: list[dict]) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     steps = [r["step"] for r in rows]
-    for key in ("loss", "detector", "descriptor"):
+    for key in ("loss", "detector", "descriptor"):  # lr is in log.csv
         ax.plot(steps, [r[key] for r in rows], label=key)
     ax.set_yscale("log")
     ax.set_xlabel("step")

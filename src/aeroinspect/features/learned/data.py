@@ -1,0 +1,160 @@
+"""Training images the project makes itself (a checkpoint trained on them may ship):
+views of the simulated vessel from random poses under random light, and the synthetic
+shapes (polygons, stars, checkerboards, lines, ellipses on smooth noise) whose corners
+are known, on which a teacher can be trained without outside weights."""
+
+from collections.abc import Iterator
+
+import cv2
+import numpy as np
+
+
+def vessel_views(
+    n: int, seed: int = 0, size: tuple[int, int] = (320, 240), worlds: int = 4
+) -> Iterator[np.ndarray]:
+    """``n`` grey ``(H, W) uint8`` views of the simulated vessel (``size`` = (W, H)) from
+    random poses inside it — along the whole length, off the axis, looking anywhere with
+    pitch ±35° and roll ±20° — with the spotlight at 0.5–6× its default (dark) level.
+    The views are spread over ``worlds`` vessels with different surface textures."""
+    from scipy.spatial.transform import Rotation
+
+    from aeroinspect.sim.scene import Simulation
+    from aeroinspect.sim.world import VesselConfig
+
+    rng = np.random.default_rng(seed)
+    per_world = -(-n // worlds)
+    made = 0
+    for w in range(worlds):
+        light = float(rng.uniform(0.5, 6.0))
+        with Simulation(VesselConfig(seed=seed * 101 + w, light=light)) as sim:
+            for _ in range(min(per_world, n - made)):
+                T = np.eye(4)
+                r, phi = 0.7 * np.sqrt(rng.random()), rng.uniform(0, 2 * np.pi)
+                T[:3, 3] = (rng.uniform(0.6, 6.4), r * np.cos(phi), r * np.sin(phi))
+                angles = (rng.uniform(-20, 20), rng.uniform(-35, 35), rng.uniform(0, 360))
+                T[:3, :3] = Rotation.from_euler("xyz", angles, degrees=True).as_matrix()
+                sim.set_pose(T)
+                grey = cv2.cvtColor(sim.camera.colour(sim.data), cv2.COLOR_RGB2GRAY)
+                made += 1
+                yield cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+
+
+def _background(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    low, span = rng.uniform(0, 160), rng.uniform(30, 95)
+    small = rng.uniform(low, low + span, (max(h // 48, 2), max(w // 48, 2))).astype(np.float32)
+    base = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+    base += rng.normal(0, 6, (h, w)).astype(np.float32)
+    return cv2.GaussianBlur(base, (0, 0), 2.0)
+
+
+def _contrasting(rng: np.random.Generator, under: float) -> float:
+    """A grey level at least 40 away from ``under``."""
+    for _ in range(20):
+        value = float(rng.uniform(0, 255))
+        if abs(value - under) >= 40:
+            return value
+    return 255.0 - under
+
+
+def _polygon(rng, image, corners, w, h) -> None:
+    n = int(rng.integers(3, 7))
+    centre = rng.uniform((0.15 * w, 0.15 * h), (0.85 * w, 0.85 * h))
+    radius = rng.uniform(0.08, 0.25) * min(w, h)
+    angles = rng.uniform(0, 2 * np.pi) + (np.arange(n) + rng.uniform(-0.3, 0.3, n)) * 2 * np.pi / n
+    pts = centre + radius * rng.uniform(0.6, 1.0, (n, 1)) * np.c_[np.cos(angles), np.sin(angles)]
+    colour = _contrasting(rng, float(image[int(centre[1]), int(centre[0])]))
+    cv2.fillPoly(image, [np.rint(pts).astype(np.int32)], colour, cv2.LINE_8)
+    corners.extend(pts)
+
+
+def _star(rng, image, corners, w, h) -> None:
+    n = int(rng.integers(3, 6))
+    centre = rng.uniform((0.2 * w, 0.2 * h), (0.8 * w, 0.8 * h))
+    radius = rng.uniform(0.1, 0.25) * min(w, h)
+    angles = rng.uniform(0, 2 * np.pi) + np.arange(n) * 2 * np.pi / n
+    tips = centre + radius * np.c_[np.cos(angles), np.sin(angles)]
+    colour = _contrasting(rng, float(image[int(centre[1]), int(centre[0])]))
+    for tip in tips:
+        cv2.line(image, tuple(np.rint(centre).astype(int)), tuple(np.rint(tip).astype(int)),
+                 colour, int(rng.integers(2, 4)))  # fmt: skip
+    corners.extend(tips)
+    corners.append(centre)
+
+
+def _checkerboard(rng, image, corners, w, h) -> None:
+    rows, cols = int(rng.integers(3, 6)), int(rng.integers(3, 6))
+    step = rng.uniform(0.06, 0.12) * min(w, h)
+    grid = np.stack(np.meshgrid(np.arange(cols + 1), np.arange(rows + 1)), -1).reshape(-1, 2)
+    square = (grid * step).astype(np.float32)
+    shift = rng.uniform(0.05, 0.3) * np.array([w, h])
+    jitter = rng.uniform(-0.15, 0.15, (4, 2)) * min(w, h)
+    src = np.float32([[0, 0], [cols * step, 0], [cols * step, rows * step], [0, rows * step]])
+    dst = (src + shift + jitter).astype(np.float32)
+    H = cv2.getPerspectiveTransform(src, dst)
+    light, dark = sorted([float(rng.uniform(0, 255)), float(rng.uniform(0, 255))])
+    if dark - light < 50:
+        light, dark = max(dark - 120, 0.0), min(light + 120, 255.0)
+    for r in range(rows):
+        for c in range(cols):
+            cell = np.float32([[c, r], [c + 1, r], [c + 1, r + 1], [c, r + 1]]) * step
+            quad = cv2.perspectiveTransform(cell[None], H)[0]
+            cv2.fillPoly(image, [np.rint(quad).astype(np.int32)], light if (r + c) % 2 else dark)
+    pts = cv2.perspectiveTransform(square[None], H)[0]
+    corners.extend(pts)
+
+
+def _lines(rng, image, corners, w, h) -> None:
+    for _ in range(int(rng.integers(1, 4))):
+        a = rng.uniform((0, 0), (w, h))
+        b = rng.uniform((0, 0), (w, h))
+        if np.linalg.norm(a - b) < 0.2 * min(w, h):
+            continue
+        colour = _contrasting(rng, float(image[int(a[1]) % h, int(a[0]) % w]))
+        cv2.line(image, tuple(np.rint(a).astype(int)), tuple(np.rint(b).astype(int)),
+                 colour, int(rng.integers(2, 4)))  # fmt: skip
+        corners.extend([a, b])
+
+
+def _ellipse(rng, image, corners, w, h) -> None:
+    centre = rng.uniform((0.1 * w, 0.1 * h), (0.9 * w, 0.9 * h))
+    axes = rng.uniform(0.04, 0.15, 2) * min(w, h)
+    colour = _contrasting(rng, float(image[int(centre[1]), int(centre[0])]))
+    cv2.ellipse(image, tuple(np.rint(centre).astype(int)), tuple(np.rint(axes).astype(int)),
+                float(rng.uniform(0, 180)), 0, 360, colour, -1)  # fmt: skip
+
+
+_SHAPES = (_polygon, _star, _checkerboard, _lines, _ellipse)
+
+
+def synthetic_shapes(
+    seed: int = 0, size: tuple[int, int] = (320, 240)
+) -> tuple[np.ndarray, np.ndarray]:
+    """One image of synthetic shapes and its ground-truth corners: ``(H, W) uint8`` and
+    ``(N, 2) float32`` xy (corners inside the image only). Ellipses add texture without
+    corners, as in MagicPoint's set; a corner hidden by a later shape is dropped."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    image = _background(rng, h, w)
+    corners: list[np.ndarray] = []
+    for _ in range(int(rng.integers(1, 4))):
+        drawn = np.array(image)
+        before = len(corners)
+        rng.choice(_SHAPES)(rng, image, corners, w, h)
+        changed = np.abs(image - drawn) > 1
+        kept = [p for p in corners[:before] if not _covered(changed, p)]
+        corners[:before] = kept
+    image = cv2.GaussianBlur(image, (0, 0), float(rng.uniform(0.5, 1.2)))
+    image += rng.normal(0, float(rng.uniform(0, 5)), image.shape).astype(np.float32)
+    xy = np.array(corners, np.float32).reshape(-1, 2)
+    ok = (xy[:, 0] >= 2) & (xy[:, 0] <= w - 3) & (xy[:, 1] >= 2) & (xy[:, 1] <= h - 3)
+    return np.clip(image, 0, 255).astype(np.uint8), xy[ok]
+
+
+def _covered(changed: np.ndarray, p: np.ndarray) -> bool:
+    h, w = changed.shape
+    x, y = int(round(p[0])), int(round(p[1]))
+    return (
+        0 <= x < w
+        and 0 <= y < h
+        and bool(changed[max(y - 1, 0) : y + 2, max(x - 1, 0) : x + 2].all())
+    )
