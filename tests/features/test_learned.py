@@ -171,7 +171,8 @@ def test_training_loss_falls_and_the_student_beats_chance(tmp_path: Path) -> Non
     fast = cv2.FastFeatureDetector_create(40)
     labels = [np.array([k.pt for k in sorted(fast.detect(im), key=lambda k: -k.response)][:60],
                        np.float32) for im in images]  # fmt: skip
-    rows = train(images, labels, tmp_path, TrainConfig(steps=60, batch=4, lr=3e-3, crop=(64, 96), log_every=10))
+    config = TrainConfig(steps=60, batch=4, lr=3e-3, crop=(64, 96), log_every=10)
+    rows = train(images, labels, tmp_path, config)
     assert rows[-1]["loss"] < 0.4 * rows[0]["loss"]
     assert (tmp_path / "log.csv").is_file() and (tmp_path / "loss.png").is_file()
     student = KeypointExtractor(load_keypoint_model(tmp_path / "last.pt"),
@@ -223,3 +224,54 @@ def test_a_crop_that_does_not_fit_is_refused(tmp_path: Path) -> None:
         train(images, [np.zeros((0, 2))], tmp_path, TrainConfig(steps=1, crop=(128, 160)))
     with pytest.raises(InputError, match="crop"):
         train(images, [np.zeros((0, 2))], tmp_path, TrainConfig(steps=1, crop=(60, 64)))
+
+
+def test_synthetic_shapes_are_seeded_and_their_corners_lie_on_corners() -> None:
+    from aeroinspect.features.learned.data import synthetic_shapes
+
+    a, xy = synthetic_shapes(seed=4)
+    b, xy_b = synthetic_shapes(seed=4)
+    assert a.shape == (240, 320) and a.dtype == np.uint8
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(xy, xy_b)
+    counts = [len(synthetic_shapes(seed=s)[1]) for s in range(20)]
+    assert sum(counts) > 100  # most images hold corners
+    # a labelled corner has a strong Harris response nearby; a random pixel mostly does not
+    found, random = [], []
+    rng = np.random.default_rng(0)
+    for s in range(10):
+        image, pts = synthetic_shapes(seed=s)
+        harris = cv2.cornerHarris(image.astype(np.float32), 3, 3, 0.04)
+        strong = harris > 0.01 * harris.max()
+        near = cv2.dilate(strong.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+        found += [near[int(round(y)), int(round(x))] for x, y in pts]
+        random += [near[y, x] for x, y in rng.integers((0, 0), (320, 240), (50, 2))]
+    assert np.mean(found) > 0.8 and np.mean(found) > 2 * np.mean(random)
+
+
+def test_a_teacher_trains_on_synthetic_shapes_and_loads(tmp_path: Path) -> None:
+    from aeroinspect.features.learned.teacher import TeacherConfig, load_teacher, train_teacher
+
+    from aeroinspect.features.learned.data import synthetic_shapes
+
+    config = TeacherConfig(arch="light", steps=60, batch=8, size=(96, 64), log_every=5)
+    rows = train_teacher(tmp_path, config)
+    assert np.mean([r["loss"] for r in rows[-3:]]) < 0.7 * rows[0]["loss"]
+    teacher = load_teacher(tmp_path / "teacher.pt")
+    at_corners, elsewhere = [], []
+    for s in range(100, 110):  # shapes it never saw
+        image, xy = synthetic_shapes(seed=s, size=(96, 64))
+        x = torch.from_numpy(image).float()[None, None] / 255.0
+        with torch.no_grad():
+            heat = heatmap(teacher(x))[0].numpy()
+        peak = cv2.dilate(heat, np.ones((5, 5), np.uint8))
+        at_corners += [peak[int(round(y)), int(round(x))] for x, y in xy]
+        elsewhere.append(peak.mean())
+    assert np.mean(at_corners) > 1.2 * np.mean(elsewhere)  # it has begun to find corners
+    semi = teacher(torch.zeros(1, 1, 64, 96))
+    assert semi.shape == (1, 65, 8, 12)
+    with pytest.raises(InputError, match="no such teacher"):
+        load_teacher(tmp_path / "none.pt")
+    torch.save({"teacher": "vgg", "model": {}}, tmp_path / "odd.pt")
+    with pytest.raises(InputError, match="unknown teacher architecture"):
+        load_teacher(tmp_path / "odd.pt")

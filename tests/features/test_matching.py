@@ -1,4 +1,5 @@
-"""Hamming matching, the rotation check and stereo matching."""
+"""Descriptor matching (Hamming, and the angle of learned descriptors on the same scale), the
+rotation check and stereo matching."""
 
 from pathlib import Path
 
@@ -11,9 +12,11 @@ from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import (
     ORBExtractor,
-    hamming_matches,
+    descriptor_distances,
+    descriptor_matches,
     hamming_matrix,
     rotation_consistent,
+    row_distances,
     stereo_match,
 )
 
@@ -30,8 +33,32 @@ def test_ratio_and_mutual_tests(rng: np.random.Generator) -> None:
     a = b[:10].copy()
     a[:, 0] ^= 1  # one bit off their originals: unambiguous matches
     a = np.vstack([a, rng.integers(0, 256, (5, 32), dtype=np.uint8)])  # 5 without a partner
-    pairs, dist = hamming_matches(a, b, ratio=0.8, mutual=True)
+    pairs, dist = descriptor_matches(a, b, ratio=0.8, mutual=True)
     assert pairs.tolist() == [[i, i] for i in range(10)] and (dist == 1).all()
+
+
+def test_learned_descriptors_are_compared_by_angle_on_the_hamming_scale() -> None:
+    e = np.eye(4, dtype=np.float32)
+    d = descriptor_distances(e[:2], np.vstack([e[0], e[1], -e[0]]))
+    np.testing.assert_allclose(d, [[0, 128, 256], [128, 0, 128]], atol=1e-3)
+    tilt = np.array([[np.cos(0.3), np.sin(0.3), 0, 0]], np.float32)  # 0.3 rad from e0
+    assert descriptor_distances(e[:1], tilt)[0, 0] == pytest.approx(256 * 0.3 / np.pi, abs=0.05)
+    np.testing.assert_allclose(row_distances(e[:2], e[[0, 2]]), [0, 128], atol=1e-3)
+    bits = np.random.default_rng(1).integers(0, 256, (3, 32), dtype=np.uint8)
+    np.testing.assert_array_equal(descriptor_distances(bits, bits), hamming_matrix(bits, bits))
+
+
+def test_learned_descriptors_match_with_the_ratio_and_mutual_tests(rng) -> None:
+    b = rng.normal(size=(50, 64)).astype(np.float32)
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    a = b[:10] + 0.05 * rng.normal(size=(10, 64)).astype(np.float32)
+    a = np.vstack([a, rng.normal(size=(5, 64)).astype(np.float32)])
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    pairs, dist = descriptor_matches(a, b, ratio=0.8, mutual=True)
+    assert pairs.tolist() == [[i, i] for i in range(10)]
+    assert (dist < 45).all()  # about 20° apart; unrelated 64-d vectors sit near 128
+    pairs, _ = descriptor_matches(a, b, ratio=0.8, max_distance=1.0)
+    assert len(pairs) == 0
 
 
 def test_rotation_histogram_keeps_the_dominant_rotation() -> None:

@@ -11,7 +11,7 @@ from aeroinspect.errors import ConfigError, InvalidImageError
 from aeroinspect.features import (
     ORBConfig,
     ORBExtractor,
-    hamming_matches,
+    descriptor_matches,
     rotation_consistent,
 )
 from aeroinspect.features.orb import two_pass_corners
@@ -92,7 +92,7 @@ def test_descriptors_are_rotation_aware(real_frames, name: str) -> None:
     M = cv2.getRotationMatrix2D((w / 2, h / 2), 30, 1.0)
     extractor = ORBExtractor()
     f1, f2 = extractor.extract(image), extractor.extract(cv2.warpAffine(image, M, (w, h)))
-    pairs, _ = hamming_matches(f1.descriptors, f2.descriptors, ratio=0.8)
+    pairs, _ = descriptor_matches(f1.descriptors, f2.descriptors, ratio=0.8)
     pairs = pairs[rotation_consistent(f1.angle[pairs[:, 0]], f2.angle[pairs[:, 1]])]
     error = np.linalg.norm(f1.xy[pairs[:, 0]] @ M[:, :2].T + M[:, 2] - f2.xy[pairs[:, 1]], axis=1)
     assert len(pairs) >= 300

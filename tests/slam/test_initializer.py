@@ -8,14 +8,14 @@ import numpy as np
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.enhance import to_grey
-from aeroinspect.features import ORBExtractor, hamming_matches, rotation_consistent
+from aeroinspect.features import ORBExtractor, descriptor_matches, rotation_consistent
 from aeroinspect.slam.initializer import initialise
 
 
 def matched(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     extractor = ORBExtractor()
     fa, fb = extractor.extract(a), extractor.extract(b)
-    pairs, _ = hamming_matches(fa.descriptors, fb.descriptors, ratio=0.9)
+    pairs, _ = descriptor_matches(fa.descriptors, fb.descriptors, ratio=0.9)
     pairs = pairs[rotation_consistent(fa.angle[pairs[:, 0]], fb.angle[pairs[:, 1]])]
     return fa.xy[pairs[:, 0]].astype(np.float64), fb.xy[pairs[:, 1]].astype(np.float64)
 

@@ -49,7 +49,7 @@ def _images(paths: list[Path], size: tuple[int, int]) -> list[tuple[Path, np.nda
 def label_command(
     inputs: Annotated[list[Path], typer.Argument(help="Images or folders of images.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="Labels file (.npz).")],
-    teacher: Annotated[Path, typer.Option(help="MagicPoint weights (mg_coco_s2.pth).")],
+    teacher: Annotated[Path, typer.Option(help="mg_coco_s2.pth or a train-teacher teacher.pt.")],
     n_h: Annotated[int, typer.Option("--n-h", help="Homographies per image (Eq. 6.6).")] = 20,
     size: Size = "320x240",
     seed: Annotated[int, typer.Option(help="Seed of the homographies.")] = 0,
@@ -58,10 +58,10 @@ def label_command(
 
     Example: aeroinspect keypoints label out/frames -o labels.npz --teacher mg_coco_s2.pth
     """
-    from aeroinspect.features.learned import load_magicpoint
     from aeroinspect.features.learned.adaptation import pseudo_labels
+    from aeroinspect.features.learned.teacher import load_teacher
 
-    net = load_magicpoint(teacher)
+    net = load_teacher(teacher)
     images = _images(inputs, _size(size))
     points, stack = [], []
     with progress_bar() as bar:
@@ -132,6 +132,39 @@ def train_command(
                   f" wrote {output / 'last.pt'}")  # fmt: skip
 
 
+@app.command("train-teacher")
+def train_teacher_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Run folder.")],
+    arch: Annotated[str, typer.Option(help="magicpoint (SuperPoint's VGG) or light.")] = (
+        "magicpoint"
+    ),
+    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
+    batch: Annotated[int, typer.Option(help="Images per step.")] = 16,
+    lr: Annotated[float, typer.Option(help="Adam learning rate (cosine decay).")] = 1e-3,
+    size: Size = "160x120",
+    seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the shapes and warps.")] = 0,
+) -> None:
+    """Train a teacher detector on synthetic shapes with known corners (MagicPoint's
+    recipe), for `keypoints label --teacher` without outside weights; writes teacher.pt,
+    log.csv and loss.png.
+
+    Example: aeroinspect keypoints train-teacher -o runs/teacher --seconds 3600
+    """
+    from aeroinspect.features.learned.teacher import TeacherConfig, train_teacher
+
+    config = TeacherConfig(arch, steps, batch, lr, _size(size), seconds, seed)
+    with progress_bar() as bar:
+        task = bar.add_task("training the teacher", total=steps)
+
+        def show(step: int, row: dict) -> None:
+            bar.update(task, completed=step, description=f"teacher, loss {row['loss']:.3f}")
+
+        rows = train_teacher(output, config, progress=show)
+    console.print(f"{rows[-1]['step']} steps, loss {rows[0]['loss']:.3f} → {rows[-1]['loss']:.3f};"
+                  f" wrote {output / 'teacher.pt'}")  # fmt: skip
+
+
 @app.command("extract")
 def extract_command(
     inputs: Annotated[list[Path], typer.Argument(help="Images or folders of images.")],
@@ -145,12 +178,13 @@ def extract_command(
 ) -> None:
     """Keypoints (and descriptors) per image; writes each image with its keypoints drawn
     and a .npz of xy, scores and descriptors beside it."""
-    from aeroinspect.features.learned import ExtractConfig, KeypointExtractor, load_magicpoint
+    from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
+    from aeroinspect.features.learned.teacher import load_teacher
     from aeroinspect.features.learned.train import load_keypoint_model
 
     if (model is None) == (teacher is None):
         raise InputError("give either --model last.pt or --teacher mg_coco_s2.pth")
-    net = load_keypoint_model(model) if model else load_magicpoint(teacher)
+    net = load_keypoint_model(model) if model else load_teacher(teacher)
     extractor = KeypointExtractor(net, ExtractConfig(threshold, nms_radius, 4, top_k))
     files = _image_files(inputs)
     counts = {}
@@ -196,7 +230,7 @@ def eval_command(
     from rich.table import Table
 
     from aeroinspect.evaluation import keypoints as kpe
-    from aeroinspect.features.learned import load_magicpoint
+    from aeroinspect.features.learned.teacher import load_teacher
     from aeroinspect.features.learned.train import load_keypoint_model
 
     chosen = [x is not None for x in (hpatches, pairs, images)]
@@ -210,7 +244,7 @@ def eval_command(
         data = list(kpe.generated_pairs(_image_files(images), per_image, seed))
     detectors = {"ORB": kpe.opencv_detector("orb"), "SIFT": kpe.opencv_detector("sift")}
     if teacher is not None:
-        detectors["teacher (MagicPoint)"] = kpe.network_detector(load_magicpoint(teacher))
+        detectors["teacher"] = kpe.network_detector(load_teacher(teacher))
     if model is not None:
         detectors["ours"] = kpe.network_detector(load_keypoint_model(model))
     results = {}

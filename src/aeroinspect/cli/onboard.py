@@ -153,6 +153,10 @@ def onboard_command(
         typer.Option("--mono/--stereo", help="Default: stereo when the camera is a pair."),
     ] = None,
     frontend: Annotated[str, typer.Option(help=f"One of {', '.join(FRONTENDS)}.")] = "afe",
+    keypoint_model: Annotated[
+        Path | None,
+        typer.Option(help="Network of the learned front end (default: the shipped one)."),
+    ] = None,
     mavlink: Annotated[
         str | None, typer.Option(help="Autopilot link, e.g. udpout:127.0.0.1:14540.")
     ] = None,
@@ -204,7 +208,7 @@ def onboard_command(
     R_bc = parse_rotation(camera_to_body)
     source, monocular = _source(camera, calib, replay, mono, speed, camera_timeout)
     config = OnboardConfig(frontend, monocular, reinit, scale, detect_rate, duration=duration,
-                           max_age=max_age)  # fmt: skip
+                           max_age=max_age, keypoint_model=keypoint_model)  # fmt: skip
     stop = threading.Event()
     with ExitStack() as stack:
         detector = _detector(detect, detect_threads, stack) if detect else None

@@ -8,17 +8,16 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from aeroinspect.camera import CameraRig, PinholeCamera
 from aeroinspect.cli._common import console, staged_output, write_json
 from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.euroc import EurocWriter
 from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features import FRONTENDS
+from aeroinspect.sim.glide import Glide, render_glide, stereo_rig
 from aeroinspect.sim.loop import CameraImages, FlightConfig, FrameRecord, fly
 from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.render import ImageEffects, flicker
 from aeroinspect.sim.scene import Simulation, stereo_features
-from aeroinspect.sim.vehicle import StereoRig
 from aeroinspect.sim.world import VesselConfig
 from aeroinspect.trajectory import Trajectory
 
@@ -158,6 +157,44 @@ def _print_summary(summary: dict, output: Path) -> None:
     console.print(f"report: {output / 'report.html'}")
 
 
+@app.command("glide")
+def glide_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Dataset folder (EuRoC).")],
+    frames: Annotated[int, typer.Option(help="Frames at the camera's 20 Hz.")] = 60,
+    light: Annotated[float, typer.Option(help="Spotlight level (1.0: the dark vessel).")] = 1.0,
+    noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
+    start: Annotated[str, typer.Option(help="Start position x,y,z (m).")] = "1.0,0.0,0.0",
+    heading: Annotated[float, typer.Option(help="Initial heading (deg; 0: down the vessel).")] = (
+        0.0
+    ),
+    velocity: Annotated[str, typer.Option(help="Velocity vx,vy,vz (m/s).")] = "0.25,0.05,0.0",
+    yaw_rate: Annotated[float, typer.Option(help="Yaw rate (deg/s).")] = 4.0,
+    seed: Annotated[int, typer.Option(help="Seed of the noise and textures.")] = 0,
+) -> None:
+    """Render a scripted glide through the vessel open loop (no controller, no odometry in
+    the loop) as an EuRoC stereo dataset with true poses, so that every front end can be
+    compared on the same frames.
+
+    Example: aeroinspect sim glide -o out/glide --light 0.5 --noise 2
+    """
+    if frames < 2 or light <= 0 or noise < 0:
+        raise ConfigError("--frames must be ≥ 2, --light > 0 and --noise ≥ 0")
+    glide = Glide(_triple(start, "--start"), heading, _triple(velocity, "--velocity"), yaw_rate,
+                  frames)  # fmt: skip
+    with staged_output(output) as staging:
+        count = render_glide(staging.path_for(output), glide, VesselConfig(light=light, seed=seed),
+                             _effects(noise, 0, 0, seed))  # fmt: skip
+    console.print(f"wrote {count} stereo frames to {output}")
+
+
+def _triple(text: str, option: str) -> tuple[float, float, float]:
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{option} {text!r}: expected three numbers x,y,z") from None
+    return x, y, z
+
+
 @app.command("record")
 def record_command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Dataset folder (EuRoC).")],
@@ -175,11 +212,7 @@ def record_command(
     (with --colour, for the corrosion detector) offline."""
     plan = load_mission(mission)
     config = _config(frontend, light, _effects(noise, 0, 0, seed), seed)
-    rig = StereoRig()
-    cam = PinholeCamera(rig.focal, rig.focal, rig.cx, rig.cy, (rig.width, rig.height))
-    T_right_left = np.eye(4)
-    T_right_left[0, 3] = -rig.baseline
-    camera_rig = CameraRig(cam, rig.rate, cam, T_right_left)
+    camera_rig = stereo_rig()
     poses: list[tuple[float, np.ndarray]] = []
     with staged_output(output) as staging:
         root = staging.path_for(output)

@@ -92,6 +92,10 @@ def run_command(
         bool, typer.Option(help="ORB-SLAM's map-point and keyframe culling.")
     ] = False,
     seed: Annotated[int, typer.Option(help="Seed of run 0 (OpenCV's RANSAC).")] = 0,
+    keypoint_model: Annotated[
+        Path | None,
+        typer.Option(help="Network of the learned front end (default: the shipped one)."),
+    ] = None,
     mono: Annotated[
         bool | None,
         typer.Option(
@@ -118,9 +122,9 @@ def run_command(
         for i in range(runs):
             show = _live(bar, f"slam ({frontend}) run {i}", len(sequence))
             config = TrackerConfig(culling=culling)
-            results.append(
-                track(sequence, frontend, config, progress=show, seed=seed + i, reinit=reinit)
-            )
+            result = track(sequence, frontend, config, progress=show, seed=seed + i,
+                           reinit=reinit, keypoint_model=keypoint_model)  # fmt: skip
+            results.append(result)
     summaries = [_summary(r, sequence, monocular, seed + i) for i, r in enumerate(results)]
     with staged_output(output) as staging:
         for i, result in enumerate(results):

@@ -1,11 +1,21 @@
 """Feature extraction and matching (SPEC §2): ORB with an adaptive FAST threshold."""
 
-from aeroinspect.features.frontend import FRONTENDS, FrontEnd, FrontEndRunner, get_frontend
+from aeroinspect.features.frontend import (
+    FRONTENDS,
+    FrontEnd,
+    FrontEndRunner,
+    LearnedFrontEndRunner,
+    Runner,
+    get_frontend,
+    make_runner,
+)
 from aeroinspect.features.matching import (
     StereoMatches,
-    hamming_matches,
+    descriptor_distances,
+    descriptor_matches,
     hamming_matrix,
     rotation_consistent,
+    row_distances,
     stereo_match,
 )
 from aeroinspect.features.orb import Features, ORBConfig, ORBExtractor, extract_orb
@@ -16,14 +26,19 @@ __all__ = [
     "Features",
     "FrontEnd",
     "FrontEndRunner",
+    "LearnedFrontEndRunner",
     "ORBConfig",
     "ORBExtractor",
+    "Runner",
     "StereoMatches",
+    "descriptor_distances",
+    "descriptor_matches",
     "extract_orb",
     "fast_thresholds",
     "get_frontend",
-    "hamming_matches",
     "hamming_matrix",
+    "make_runner",
     "rotation_consistent",
+    "row_distances",
     "stereo_match",
 ]

@@ -1,26 +1,31 @@
-"""Front ends: an enhancer and an ORB threshold policy, selected by name (SPEC §3).
-
-``th`` and ``afe`` take λ from the raw frame (the enhancement step computes it anyway;
-§5.3.2); the others use ORB-SLAM3's fixed thresholds.
+"""Front ends: an enhancer and a keypoint detector, selected by name (SPEC §3). The ORB
+front ends differ in their threshold policy: ``th`` and ``afe`` take λ from the raw frame
+(the enhancement step computes it anyway; §5.3.2), the others use ORB-SLAM3's fixed
+thresholds. ``learned`` runs the lightweight keypoint network of SPEC §4.
 """
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
 from aeroinspect.enhance import contrast, enhance, histogram, to_grey
-from aeroinspect.errors import ConfigError
+from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features.orb import Features, ORBConfig, ORBExtractor
+
+DEFAULT_KEYPOINT_MODEL = Path(__file__).parent / "learned" / "weights" / "vessel.pt"
 
 
 @dataclass(frozen=True)
 class FrontEnd:
-    """``enhancer``: an enhancement method name (``identity`` for none); ``threshold``:
-    ``fixed`` or ``adaptive``."""
+    """``enhancer``: an enhancement method name (``identity`` for none); ``detector``:
+    ``orb`` or ``learned``; ``threshold``: the ORB policy, ``fixed`` or ``adaptive``
+    (unused by ``learned``)."""
 
     name: str
     enhancer: str
     threshold: str
+    detector: str = "orb"
 
 
 FRONTENDS: dict[str, FrontEnd] = {
@@ -34,6 +39,7 @@ FRONTENDS: dict[str, FrontEnd] = {
         FrontEnd("ie", "afe", "fixed"),
         FrontEnd("th", "identity", "adaptive"),
         FrontEnd("afe", "afe", "adaptive"),
+        FrontEnd("learned", "identity", "fixed", "learned"),
     )
 }
 
@@ -60,3 +66,62 @@ class FrontEndRunner:
         lam = contrast(histogram(grey))
         enhanced = enhance(grey, self.frontend.enhancer)
         return enhanced, self.extractor.extract(enhanced, contrast_value=lam)
+
+
+class LearnedFrontEndRunner:
+    """Enhance a frame and run the keypoint network on it: up to ``top_k`` keypoints at
+    one scale (octave 0, scale 1, angle 0) with 256-d unit descriptors, which the matchers
+    compare by angle on the Hamming scale. ``extractor`` is a one-level ORB extractor whose
+    pyramid (the image itself) the stereo matcher refines on."""
+
+    def __init__(
+        self,
+        frontend: FrontEnd,
+        model: Path | None = None,
+        top_k: int = 1000,
+        threshold: float = 0.005,
+    ) -> None:
+        from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
+        from aeroinspect.features.learned.train import load_keypoint_model
+
+        path = DEFAULT_KEYPOINT_MODEL if model is None else model
+        if not path.is_file():
+            raise InputError(
+                f"{path}: no trained keypoint network; train one with `aeroinspect keypoints"
+                " train` and give it with --keypoint-model"
+            )
+        self.frontend = frontend
+        self.extractor = ORBExtractor(ORBConfig(n_levels=1))
+        config = ExtractConfig(threshold=threshold, nms_radius=4, border=8, top_k=top_k)
+        self.network = KeypointExtractor(load_keypoint_model(path), config)
+
+    def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
+        """The enhanced grey frame and its learned features."""
+        enhanced = enhance(to_grey(image), self.frontend.enhancer)
+        kp = self.network(enhanced)
+        n = len(kp)
+        features = Features(
+            xy=kp.xy.astype(np.float32),
+            octave=np.zeros(n, np.int32),
+            scale=np.ones(n, np.float32),
+            angle=np.zeros(n, np.float32),
+            response=kp.scores.astype(np.float32),
+            descriptors=kp.descriptors,
+            second_pass=np.zeros(n, bool),
+            thresholds=(0, 0),
+            second_pass_cells=0,
+        )
+        return enhanced, features
+
+
+def make_runner(
+    frontend: FrontEnd, config: ORBConfig = ORBConfig(), keypoint_model: Path | None = None
+) -> "Runner":
+    """The runner of a front end: ORB with its settings, or the keypoint network
+    (``keypoint_model``: a ``keypoints train`` checkpoint; None: the shipped one)."""
+    if frontend.detector == "learned":
+        return LearnedFrontEndRunner(frontend, keypoint_model, top_k=config.n_features)
+    return FrontEndRunner(frontend, config)
+
+
+Runner = FrontEndRunner | LearnedFrontEndRunner

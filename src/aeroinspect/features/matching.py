@@ -1,5 +1,6 @@
-"""Descriptor matching: Hamming nearest neighbours with a ratio test and ORB-SLAM's rotation
-consistency check, and stereo matching along the rows of a rectified pair."""
+"""Descriptor matching: nearest neighbours (Hamming for ORB, the angle on the same scale for
+learned descriptors) with a ratio test and ORB-SLAM's rotation consistency check, and
+stereo matching along the rows of a rectified pair."""
 
 from dataclasses import dataclass
 
@@ -19,25 +20,59 @@ def hamming_matrix(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
     return (a.sum(1)[:, None] + b.sum(1)[None, :] - 2.0 * (a @ b.T)).astype(np.int32)
 
 
-def hamming_matches(
+HAMMING_SCALE = 256.0 / np.pi
+
+
+def descriptor_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
+    """All distances ``(N1, N2)`` on the Hamming scale, so one threshold serves both kinds
+    of descriptor. Binary ``(N, 32) uint8`` rows: the Hamming distance (int32). Unit
+    vectors ``(N, D) float32`` (learned descriptors): the angle θ between them as
+    256·θ/π (float32) — the expected Hamming distance of their 256-bit random-hyperplane
+    hashes (0: the same direction, 128: orthogonal)."""
+    if desc1.dtype == np.uint8:
+        return hamming_matrix(desc1, desc2)
+    cos = np.clip(desc1.astype(np.float32) @ desc2.astype(np.float32).T, -1.0, 1.0)
+    return (HAMMING_SCALE * np.arccos(cos)).astype(np.float32)
+
+
+def row_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
+    """Distances between paired rows (row i with row i), on the Hamming scale."""
+    if desc1.dtype == np.uint8:
+        return np.unpackbits(desc1 ^ desc2, axis=1).sum(axis=1)
+    cos = np.clip(np.einsum("ij,ij->i", desc1, desc2), -1.0, 1.0)
+    return HAMMING_SCALE * np.arccos(cos)
+
+
+def descriptor_matches(
     desc1: np.ndarray,
     desc2: np.ndarray,
     ratio: float = 0.8,
-    max_distance: int = 256,
+    max_distance: float = 256,
     mutual: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest neighbours of ``desc1`` rows among ``desc2`` rows by Hamming distance.
+    """Nearest neighbours of ``desc1`` rows among ``desc2`` rows: Hamming distance for
+    binary descriptors, the angle on the Hamming scale for learned ones
+    (:func:`descriptor_distances`).
 
     Keeps a match when best < ``ratio`` · second best and best ≤ ``max_distance``; with
     ``mutual`` also when it is the nearest the other way. Returns pairs ``(M, 2) int64``
-    (index in 1, index in 2) and their distances ``(M,) int32``.
+    (index in 1, index in 2) and their distances ``(M,)``.
     """
     if len(desc1) == 0 or len(desc2) < 2:
         return np.zeros((0, 2), np.int64), np.zeros(0, np.int32)
-    dist, idx = cv2.batchDistance(desc1, desc2, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2)
+    if desc1.dtype == np.uint8:
+        dist, idx = cv2.batchDistance(desc1, desc2, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2)
+        if mutual:
+            _, back = cv2.batchDistance(desc2, desc1, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
+    else:
+        full = descriptor_distances(desc1, desc2)
+        idx = np.argpartition(full, 1, axis=1)[:, :2]
+        dist = np.take_along_axis(full, idx, axis=1)
+        swap = dist[:, 1] < dist[:, 0]
+        idx[swap], dist[swap] = idx[swap][:, ::-1], dist[swap][:, ::-1]
+        back = full.argmin(axis=0)[:, None]
     ok = (dist[:, 0] < ratio * dist[:, 1]) & (dist[:, 0] <= max_distance)
     if mutual:
-        _, back = cv2.batchDistance(desc2, desc1, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
         ok &= back[idx[:, 0], 0] == np.arange(len(desc1))
     rows = np.flatnonzero(ok)
     return np.stack([rows, idx[rows, 0]], axis=1).astype(np.int64), dist[rows, 0]
@@ -101,7 +136,7 @@ def stereo_match(
     empty = StereoMatches(*(np.zeros(0, t) for t in (np.int64, np.int64, np.float32, np.int64)))
     if len(left) == 0 or len(right) == 0:
         return empty
-    dist = hamming_matrix(left.descriptors, right.descriptors)
+    dist = descriptor_distances(left.descriptors, right.descriptors)
     dy = np.abs(left.xy[:, None, 1] - right.xy[None, :, 1])
     disparity = left.xy[:, None, 0] - right.xy[None, :, 0]
     allowed = (
@@ -110,7 +145,7 @@ def stereo_match(
         & (disparity >= min_disparity)
         & (disparity <= max_disparity)
     )
-    dist = np.where(allowed, dist, np.iinfo(np.int32).max)
+    dist = np.where(allowed, dist, np.inf)
     best = np.argmin(dist, axis=1)
     candidates = np.flatnonzero(dist[np.arange(len(left)), best] <= max_hamming)
     levels_l = extractor.pyramid(left_image)

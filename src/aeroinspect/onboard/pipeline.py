@@ -12,6 +12,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -39,7 +40,8 @@ class OnboardConfig:
     ``scale``: metres per map unit for a monocular run (required to send poses).
     ``max_age``: a pose older than this (s, capture to send) is not sent (stale).
     ``detect_enhance``: the detector sees the frame enhanced by the front end's enhancer
-    (as the simulated inspection does); off: the raw frame."""
+    (as the simulated inspection does); off: the raw frame. ``keypoint_model``: the
+    network of the ``learned`` front end (None: the shipped one)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -52,6 +54,7 @@ class OnboardConfig:
     detect_enhance: bool = True
     seed: int = 0
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    keypoint_model: Path | None = None
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -102,7 +105,8 @@ class Onboard:
         self.mavlink, self.udp, self.detector, self.recorder = mavlink, udp, detector, recorder
         self.vo = VisualOdometry(source.rig, config.frontend, config.tracker,
                                  mono=config.mono, reinit=config.reinit, seed=config.seed,
-                                 where=source.name)  # fmt: skip
+                                 where=source.name,
+                                 keypoint_model=config.keypoint_model)  # fmt: skip
         self.counters = Counters()
         self.stats: list[dict] = []
         self.poses: dict[int, tuple[float, np.ndarray]] = {}
@@ -250,7 +254,8 @@ class Onboard:
         scene = inspection_scene(h, w + 16, seed=0)
         left, right = scene[:, 16:], scene[:, :w]
         vo = VisualOdometry(self.source.rig, self.config.frontend, self.config.tracker,
-                            mono=self.config.mono, where="warm-up")  # fmt: skip
+                            mono=self.config.mono, where="warm-up",
+                            keypoint_model=self.config.keypoint_model)  # fmt: skip
         for i in range(2):
             vo.process(Frame(i, 0.05 * i, left, None if self.config.mono else right))
         if self.detector is not None:

@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 
-def _png(fig: Figure) -> bytes:
+def figure_png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
@@ -49,7 +49,7 @@ def trajectory_figures(
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(loc="upper left", fontsize=7)
-    out["trajectory_3d"] = _png(fig)
+    out["trajectory_3d"] = figure_png(fig)
     fig, ax = plt.subplots(figsize=(9, 3.6))
     ax.add_patch(plt.Rectangle((0, -radius), length, 2 * radius, fill=False, color="0.5"))
     for x, y in pipes:
@@ -67,7 +67,7 @@ def trajectory_figures(
     ax.set_title("top view")
     ax.legend(loc="upper right", fontsize=7, ncol=5)
     fig.tight_layout()
-    out["top_view"] = _png(fig)
+    out["top_view"] = figure_png(fig)
     return out
 
 
@@ -84,7 +84,7 @@ def series_figure(t: np.ndarray, panels: Mapping[str, Mapping[str, np.ndarray]])
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     fig.tight_layout()
-    return _png(fig)
+    return figure_png(fig)
 
 
 def sample_strip(samples: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> bytes:
@@ -126,7 +126,7 @@ def defect_figure(patches, seen: set[int], defects, vessel: tuple[float, float])
     ax.legend(fontsize=7, loc="upper right", ncol=3)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return figure_png(fig)
 
 
 def image_strip(images: Sequence[np.ndarray]) -> bytes:

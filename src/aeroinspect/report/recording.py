@@ -16,7 +16,7 @@ from aeroinspect.detect.localise import Defect, Detection, merge
 from aeroinspect.detect.predict import COLOURS
 from aeroinspect.errors import InputError
 from aeroinspect.onboard.recorder import SUMMARY
-from aeroinspect.report.flight import _png, html_report, series_figure
+from aeroinspect.report.flight import figure_png, html_report, series_figure
 from aeroinspect.trajectory import Trajectory, read_tum
 
 
@@ -168,7 +168,7 @@ def trajectory_figure(poses: Trajectory, defects: list[dict]) -> bytes:
     axes[0].set_title("top view")
     axes[1].set_title("side view")
     fig.tight_layout()
-    return _png(fig)
+    return figure_png(fig)
 
 
 def _series(rec: Recording) -> bytes:

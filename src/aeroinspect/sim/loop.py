@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aeroinspect.errors import ConfigError
-from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig
+from aeroinspect.features import FRONTENDS, ORBConfig, Runner, make_runner
 from aeroinspect.sim.control import Controller, PositionSetpoint
 from aeroinspect.sim.estimator import Estimator, Imu, ImuNoise
 from aeroinspect.sim.mission import Mission, WaypointManager
@@ -119,7 +119,7 @@ def fly(
         T_w_vo = T_wb0 @ T_bc
         camera = VOCamera(rig.focal, rig.focal, rig.cx, rig.cy, rig.baseline, rig.width, rig.height)
         tracker = StereoTracker(camera, TrackerConfig())
-        runner = FrontEndRunner(FRONTENDS[config.frontend], ORBConfig())
+        runner = make_runner(FRONTENDS[config.frontend], ORBConfig())
         imu = Imu(config.imu, config.seed)
         est = Estimator(T_wb0)
         ctl = Controller(sim.world.airframe)
@@ -185,7 +185,7 @@ def fly(
 
 def _camera_frame(
     sim: Simulation,
-    runner: FrontEndRunner,
+    runner: Runner,
     camera: VOCamera,
     tracker: StereoTracker,
     est: Estimator,

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig, stereo_match
+from aeroinspect.features import FRONTENDS, ORBConfig, make_runner, stereo_match
 from aeroinspect.sim.render import ImageEffects, StereoCamera
 from aeroinspect.sim.world import CorrosionPatch, VesselConfig, VesselWorld, build_world
 
@@ -105,7 +105,7 @@ def stereo_features(
     per front end."""
     rows = []
     for name in frontends:
-        runner = FrontEndRunner(FRONTENDS[name], ORBConfig())
+        runner = make_runner(FRONTENDS[name], ORBConfig())
         el, fl = runner(left)
         er, fr = runner(right)
         matches = stereo_match(fl, fr, el, er, runner.extractor)

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aeroinspect.features import Features, FrontEndRunner, stereo_match
+from aeroinspect.features import Features, Runner, stereo_match
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class StereoFrame:
 
 
 def make_stereo_frame(
-    runner: FrontEndRunner,
+    runner: Runner,
     camera: StereoCamera,
     left: np.ndarray,
     right: np.ndarray,

@@ -52,7 +52,10 @@ class Map:
         start = len(self.positions)
         n = len(positions)
         self.positions = np.vstack([self.positions, positions])
-        self.descriptors = np.vstack([self.descriptors, descriptors])
+        if len(self.descriptors):
+            self.descriptors = np.vstack([self.descriptors, descriptors])
+        else:  # the first points set the kind of descriptor (ORB's bits or learned floats)
+            self.descriptors = np.array(descriptors)
         self.origin = np.concatenate([self.origin, np.full(n, keyframe, np.int64)])
         self.visible = np.concatenate([self.visible, np.ones(n, np.int64)])
         self.found = np.concatenate([self.found, np.ones(n, np.int64)])

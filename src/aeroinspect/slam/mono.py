@@ -12,9 +12,9 @@ import cv2
 import numpy as np
 
 from aeroinspect.features import (
-    FrontEndRunner,
-    hamming_matches,
-    hamming_matrix,
+    Runner,
+    descriptor_distances,
+    descriptor_matches,
     rotation_consistent,
 )
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
@@ -25,7 +25,7 @@ from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig, Track
 
 
 def make_mono_frame(
-    runner: FrontEndRunner,
+    runner: Runner,
     K: np.ndarray,
     D: np.ndarray,
     image: np.ndarray,
@@ -46,7 +46,7 @@ class MonoResult(TrackResult):
 
 
 def _matches(a: StereoFrame, b: StereoFrame, ratio: float = 0.9) -> np.ndarray:
-    pairs, _ = hamming_matches(a.features.descriptors, b.features.descriptors, ratio=ratio)
+    pairs, _ = descriptor_matches(a.features.descriptors, b.features.descriptors, ratio=ratio)
     if len(pairs) == 0:
         return pairs
     return pairs[rotation_consistent(a.features.angle[pairs[:, 0]], b.features.angle[pairs[:, 1]])]
@@ -119,7 +119,7 @@ class MonoTracker(StereoTracker):
 
     def _locate(self, frame: StereoFrame) -> np.ndarray | None:
         """Pose of a frame by descriptor matching to all map points and PnP-RANSAC."""
-        pairs, _ = hamming_matches(
+        pairs, _ = descriptor_matches(
             self.map.descriptors,
             frame.features.descriptors,
             ratio=0.8,
@@ -150,7 +150,9 @@ class MonoTracker(StereoTracker):
         h_new = np.column_stack([kf.xy[free_new], np.ones(len(free_new))])
         lines = h_old @ F.T  # epipolar lines in the new keyframe, one per old keypoint
         dist = np.abs(lines @ h_new.T) / np.linalg.norm(lines[:, :2], axis=1)[:, None]
-        ham = hamming_matrix(prev.descriptors[free_old], kf.descriptors[free_new]).astype(float)
+        ham = descriptor_distances(prev.descriptors[free_old], kf.descriptors[free_new]).astype(
+            float
+        )
         ham[dist > 2.0 * kf.scale[free_new][None, :]] = np.inf
         best = np.argmin(ham, axis=1)
         rows = np.arange(len(free_old))

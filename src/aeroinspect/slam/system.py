@@ -4,6 +4,7 @@ runs it over a dataset: trajectory, per-frame statistics, loss reporting."""
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,7 +13,7 @@ from aeroinspect.camera import CameraRig
 from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
-from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig
+from aeroinspect.features import FRONTENDS, ORBConfig, make_runner
 from aeroinspect.slam.frame import StereoCamera, StereoFrame, make_stereo_frame
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
@@ -52,6 +53,7 @@ class VisualOdometry:
         reinit: bool = False,
         seed: int = 0,
         where: str = "camera",
+        keypoint_model: Path | None = None,
     ) -> None:
         if frontend not in FRONTENDS:
             raise InputError(
@@ -60,7 +62,7 @@ class VisualOdometry:
         if not mono and not rig.stereo:
             raise InputError(f"{where}: not a stereo dataset (no right camera)")
         cv2.setRNGSeed(seed)
-        self.runner = FrontEndRunner(FRONTENDS[frontend], orb)
+        self.runner = make_runner(FRONTENDS[frontend], orb, keypoint_model)
         self.config, self.mono, self.reinit, self.where = config, mono, reinit, where
         cam = rig.left
         self.size = cam.size
@@ -204,11 +206,15 @@ def run_stereo(
     progress: Callable[[dict], None] | None = None,
     seed: int = 0,
     reinit: bool = False,
+    keypoint_model: Path | None = None,
 ) -> RunResult:
     """Track a stereo sequence with the named front end; stops at the first loss, or
-    with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC."""
+    with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC;
+    ``keypoint_model``: the network of the ``learned`` front end (None: the shipped one)."""
     where = str(sequence.path)
-    vo = VisualOdometry(sequence.rig, frontend, config, orb, False, reinit, seed, where)
+    vo = VisualOdometry(
+        sequence.rig, frontend, config, orb, False, reinit, seed, where, keypoint_model
+    )
     return _track(sequence, vo, progress)
 
 
@@ -220,10 +226,13 @@ def run_mono(
     progress: Callable[[dict], None] | None = None,
     seed: int = 0,
     reinit: bool = False,
+    keypoint_model: Path | None = None,
 ) -> RunResult:
     """Track the left camera of a sequence monocularly (poses up to one global scale;
     each new map after a loss with ``reinit`` has a scale of its own). ``seed`` seeds
-    OpenCV's RANSAC."""
+    OpenCV's RANSAC; ``keypoint_model`` as for :func:`run_stereo`."""
     where = str(sequence.path)
-    vo = VisualOdometry(sequence.rig, frontend, config, orb, True, reinit, seed, where)
+    vo = VisualOdometry(
+        sequence.rig, frontend, config, orb, True, reinit, seed, where, keypoint_model
+    )
     return _track(sequence, vo, progress)

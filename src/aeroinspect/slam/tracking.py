@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from aeroinspect.features import hamming_matches
+from aeroinspect.features import descriptor_matches, row_distances
 from aeroinspect.slam.ba import local_bundle_adjustment
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import from_rvec, invert, project, refine_pose
@@ -65,10 +65,6 @@ class TrackResult:
     matches: int
     inliers: int
     keyframe: bool
-
-
-def _popcount_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.unpackbits(a ^ b, axis=1).sum(axis=1)
 
 
 class StereoTracker:
@@ -194,7 +190,7 @@ class StereoTracker:
             return none, none, ids
         near = np.linalg.norm(feats.xy[ki] - uv[pi], axis=1) <= radius * feats.scale[ki]
         pi, ki = pi[near], ki[near]
-        dist = _popcount_rows(self.map.descriptors[ids[pi]], feats.descriptors[ki])
+        dist = row_distances(self.map.descriptors[ids[pi]], feats.descriptors[ki])
         good = dist <= self.config.max_hamming
         pi, ki, dist = pi[good], ki[good], dist[good]
         order = np.lexsort((dist, pi))  # best candidate per point first
@@ -216,7 +212,7 @@ class StereoTracker:
         ref = self.map.keyframes[-1]
         have = np.flatnonzero(ref.point_ids >= 0)
         ids_ref = ref.point_ids[have]
-        pairs, _ = hamming_matches(
+        pairs, _ = descriptor_matches(
             self.map.descriptors[ids_ref],
             frame.features.descriptors,
             ratio=0.8,

@@ -6,6 +6,8 @@ Every network maps a grey ``(B, 1, H, W)`` float image in [0, 1] (H, W multiples
 "no keypoint" bin — and, except MagicPoint, ``desc (B, D, H/8, W/8)`` coarse descriptors.
 """
 
+import pickle
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -186,12 +188,22 @@ def _magicpoint_keys() -> dict[str, str]:
     return out
 
 
+def read_checkpoint(path: Path, what: str) -> object:
+    """``torch.load`` of a weights-only file; a missing, truncated or foreign file is an
+    :class:`InputError` naming ``what`` was expected."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such {what}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, OSError, ValueError, EOFError, struct.error,
+            pickle.UnpicklingError) as exc:  # fmt: skip
+        raise InputError(f"{path}: not a {what} ({exc})") from None
+
+
 def load_magicpoint(path: Path) -> MagicPoint:
     """The teacher from ``mg_coco_s2.pth`` (weights only)."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such MagicPoint checkpoint")
+    state = read_checkpoint(path, "MagicPoint checkpoint")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
         model = MagicPoint()
         model.load_state_dict({ours: state[theirs] for ours, theirs in _magicpoint_keys().items()})
     except (KeyError, RuntimeError, TypeError) as exc:

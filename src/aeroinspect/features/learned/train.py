@@ -22,7 +22,7 @@ from aeroinspect.features.learned.homography import (
     warp_image,
     warp_points,
 )
-from aeroinspect.features.learned.model import LightConfig, LightKeypointNet
+from aeroinspect.features.learned.model import LightConfig, LightKeypointNet, read_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -244,10 +244,10 @@ def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows
     torch.save({"model": model.state_dict(), "config": asdict(model_config),
                 "train": asdict(config)}, staging)  # fmt: skip
     staging.replace(out / "last.pt")
-    _write_log(out, rows)
+    write_log(out, rows)
 
 
-def _write_log(out: Path, rows: list[dict]) -> None:
+def write_log(out: Path, rows: list[dict]) -> None:
     with (out / "log.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -269,10 +269,8 @@ def _write_log(out: Path, rows: list[dict]) -> None:
 
 def load_keypoint_model(path: Path) -> LightKeypointNet:
     """A trained network from ``last.pt`` (weights only)."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such checkpoint")
+    ckpt = read_checkpoint(path, "keypoint checkpoint")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
         cfg = ckpt["config"]
         model = LightKeypointNet(LightConfig(**{**cfg, "widths": tuple(cfg["widths"])}))
         model.load_state_dict(ckpt["model"])

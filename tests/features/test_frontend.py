@@ -1,0 +1,81 @@
+"""Front ends by name: the ORB ones and ``learned`` (the keypoint network)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from aeroinspect.datasets.synthetic import inspection_scene
+from aeroinspect.errors import InputError
+from aeroinspect.features import (
+    FRONTENDS,
+    FrontEndRunner,
+    LearnedFrontEndRunner,
+    descriptor_matches,
+    make_runner,
+    stereo_match,
+)
+from aeroinspect.features.frontend import DEFAULT_KEYPOINT_MODEL
+from aeroinspect.features.learned import LightConfig, LightKeypointNet
+
+
+@pytest.fixture(scope="module")
+def untrained(tmp_path_factory) -> Path:
+    """A checkpoint in the `keypoints train` layout with untrained weights (for shapes)."""
+    from dataclasses import asdict
+
+    path = tmp_path_factory.mktemp("kp") / "last.pt"
+    torch.manual_seed(0)
+    model = LightKeypointNet()
+    torch.save({"model": model.state_dict(), "config": asdict(LightConfig())}, path)
+    return path
+
+
+def test_the_names_pick_the_runner(untrained: Path) -> None:
+    assert FRONTENDS["learned"].detector == "learned"
+    assert all(FRONTENDS[n].detector == "orb" for n in ("orb", "afe", "th", "agcwd"))
+    assert isinstance(make_runner(FRONTENDS["afe"]), FrontEndRunner)
+    learned = make_runner(FRONTENDS["learned"], keypoint_model=untrained)
+    assert isinstance(learned, LearnedFrontEndRunner)
+
+
+def test_learned_features_have_one_scale_and_unit_descriptors(untrained: Path) -> None:
+    runner = LearnedFrontEndRunner(FRONTENDS["learned"], untrained, top_k=300, threshold=0.0)
+    image = inspection_scene(240, 320, seed=2)
+    enhanced, f = runner(image)
+    assert enhanced.shape == image.shape and len(f) == 300
+    assert (f.octave == 0).all() and (f.scale == 1).all() and (f.angle == 0).all()
+    assert f.descriptors.dtype == np.float32 and f.descriptors.shape == (300, 256)
+    np.testing.assert_allclose(np.linalg.norm(f.descriptors, axis=1), 1.0, atol=1e-5)
+    assert (f.xy >= 8).all() and (f.xy[:, 0] < 320 - 8).all() and (f.xy[:, 1] < 240 - 8).all()
+    assert np.all(np.diff(f.response) <= 0)  # strongest first
+
+
+def test_learned_stereo_matching_recovers_a_known_disparity() -> None:
+    """The shipped network on a pair shifted by 12 px: matches at 12 px disparity, through
+    the stereo code the ORB front ends use."""
+    runner = LearnedFrontEndRunner(FRONTENDS["learned"], top_k=400)
+    scene = inspection_scene(240, 352, seed=5)
+    left, right = np.ascontiguousarray(scene[:, 12:332]), np.ascontiguousarray(scene[:, :320])
+    (el, fl), (er, fr) = runner(left), runner(right)
+    m = stereo_match(fl, fr, el, er, runner.extractor, max_disparity=40)
+    assert len(m) > 50
+    assert np.median(np.abs(m.disparity - 12)) < 0.5
+    pairs, _ = descriptor_matches(fl.descriptors, fr.descriptors, mutual=True)
+    assert len(pairs) > 50
+
+
+def test_a_missing_keypoint_model_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="no trained keypoint network"):
+        LearnedFrontEndRunner(FRONTENDS["learned"], tmp_path / "none.pt")
+    (tmp_path / "bad.pt").write_bytes(b"junk")
+    with pytest.raises(InputError, match="not a keypoint checkpoint"):
+        LearnedFrontEndRunner(FRONTENDS["learned"], tmp_path / "bad.pt")
+
+
+def test_the_shipped_network_is_the_default() -> None:
+    assert DEFAULT_KEYPOINT_MODEL.is_file(), "the shipped keypoint network is missing"
+    runner = make_runner(FRONTENDS["learned"])
+    _, f = runner(inspection_scene(240, 320, seed=1))
+    assert len(f) > 100
