@@ -33,6 +33,9 @@ def test_label_train_extract(run, shared_data: Path, tmp_path: Path) -> None:
     kp = np.load(out / "0.npz")
     assert kp["xy"].shape == (50, 2) and kp["descriptors"].shape == (50, 256)
     assert (out / "0.png").is_file()
+    r = run("keypoints", "export", tmp_path / "run/last.pt", "-o", tmp_path / "kp.onnx")
+    assert r.code == 0 and "max |Δ|" in r.out, r.err
+    assert (tmp_path / "kp.onnx").stat().st_size > 1_000_000
 
 
 def test_bad_input(run, tmp_path: Path) -> None:

@@ -275,3 +275,24 @@ def test_a_teacher_trains_on_synthetic_shapes_and_loads(tmp_path: Path) -> None:
     torch.save({"teacher": "vgg", "model": {}}, tmp_path / "odd.pt")
     with pytest.raises(InputError, match="unknown teacher architecture"):
         load_teacher(tmp_path / "odd.pt")
+
+
+def test_the_onnx_export_matches_pytorch_at_any_size(tmp_path: Path) -> None:
+    from aeroinspect.features.learned.deploy import OnnxKeypointNet, export_onnx
+
+    torch.manual_seed(3)
+    net = LightKeypointNet().eval()
+    for bn in (m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.2, 0.2)  # statistics of a trained network, not identity
+        bn.running_var.uniform_(0.5, 2.0)
+    onnx = OnnxKeypointNet(export_onnx(net, tmp_path / "kp.onnx", size=(64, 96)))
+    for shape in ((240, 320), (120, 200)):
+        x = torch.rand(1, 1, *shape, generator=torch.Generator().manual_seed(0))
+        with torch.no_grad():
+            semi, desc = net(x)
+        semi_o, desc_o = onnx(x)
+        assert semi_o.shape == semi.shape and desc_o.shape == desc.shape
+        assert (semi - semi_o).abs().max() < 1e-4 and (desc - desc_o).abs().max() < 1e-4
+    (tmp_path / "bad.onnx").write_bytes(b"nope")
+    with pytest.raises(InputError, match="not an ONNX model"):
+        OnnxKeypointNet(tmp_path / "bad.onnx")

@@ -205,6 +205,35 @@ def extract_command(
         write_json(json_path, {"keypoints": counts})
 
 
+@app.command("export")
+def export_command(
+    model: Annotated[Path, typer.Argument(help="Trained network (last.pt).")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="ONNX file to write.")],
+) -> None:
+    """Export a trained network to ONNX (opset 19, any input size in multiples of 8) and
+    check ONNX Runtime against PyTorch on a 240×320 input; the `learned` front end takes
+    the file with --keypoint-model.
+
+    Example: aeroinspect keypoints export runs/kp/last.pt -o kp.onnx
+    """
+    import torch
+
+    from aeroinspect.features.learned.deploy import OnnxKeypointNet, export_onnx
+    from aeroinspect.features.learned.train import load_keypoint_model
+
+    net = load_keypoint_model(model)
+    with staged_output(output) as staging:
+        path = export_onnx(net, staging.path_for(output))
+        x = torch.rand(1, 1, 240, 320, generator=torch.Generator().manual_seed(1))
+        with torch.no_grad():
+            ref = net(x)
+        got = OnnxKeypointNet(path)(x)
+        diff = max(float((a - b).abs().max()) for a, b in zip(ref, got, strict=True))
+        if diff > 1e-4:
+            raise InputError(f"{model}: ONNX Runtime differs from PyTorch by {diff:.2e}")
+    console.print(f"wrote {output} (ONNX Runtime vs PyTorch: max |Δ| {diff:.1e})")
+
+
 @app.command("eval")
 def eval_command(
     hpatches: Annotated[Path | None, typer.Option(help="A folder in HPatches layout.")] = None,

@@ -13,7 +13,7 @@ from aeroinspect.enhance import contrast, enhance, histogram, to_grey
 from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features.orb import Features, ORBConfig, ORBExtractor
 
-DEFAULT_KEYPOINT_MODEL = Path(__file__).parent / "learned" / "weights" / "vessel.pt"
+DEFAULT_KEYPOINT_MODEL = Path(__file__).parent / "learned" / "weights" / "vessel.onnx"
 
 
 @dataclass(frozen=True)
@@ -69,10 +69,12 @@ class FrontEndRunner:
 
 
 class LearnedFrontEndRunner:
-    """Enhance a frame and run the keypoint network on it: up to ``top_k`` keypoints at
-    one scale (octave 0, scale 1, angle 0) with 256-d unit descriptors, which the matchers
-    compare by angle on the Hamming scale. ``extractor`` is a one-level ORB extractor whose
-    pyramid (the image itself) the stereo matcher refines on."""
+    """Enhance a frame and run the keypoint network on it in ONNX Runtime: up to ``top_k``
+    keypoints at one scale (octave 0, scale 1, angle 0) with 256-d unit descriptors, which
+    the matchers compare by angle on the Hamming scale. ``model``: an exported ``.onnx`` or
+    a ``keypoints train`` checkpoint (exported on the way in); None: the shipped network.
+    ``extractor`` is a one-level ORB extractor whose pyramid (the image itself) the stereo
+    matcher refines on."""
 
     def __init__(
         self,
@@ -82,7 +84,7 @@ class LearnedFrontEndRunner:
         threshold: float = 0.005,
     ) -> None:
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
-        from aeroinspect.features.learned.train import load_keypoint_model
+        from aeroinspect.features.learned.deploy import open_network
 
         path = DEFAULT_KEYPOINT_MODEL if model is None else model
         if not path.is_file():
@@ -93,7 +95,7 @@ class LearnedFrontEndRunner:
         self.frontend = frontend
         self.extractor = ORBExtractor(ORBConfig(n_levels=1))
         config = ExtractConfig(threshold=threshold, nms_radius=4, border=8, top_k=top_k)
-        self.network = KeypointExtractor(load_keypoint_model(path), config)
+        self.network = KeypointExtractor(open_network(path), config)
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""
