@@ -22,7 +22,7 @@ def test_label_train_extract(run, shared_data: Path, tmp_path: Path) -> None:
     assert data["images"].shape == (2, 120, 160) and data["counts"].sum() == len(data["points"])
     assert data["counts"].min() > 20
     r = run("keypoints", "train", labels, "-o", tmp_path / "run", "--steps", "3", "--batch", "2")
-    assert r.code == 2 and "crop (128, 160) must be multiples of 8 within" in r.err
+    assert r.code == 2 and "crop 160x128 must be multiples of 8 within the 160x120" in r.err
     r = run("keypoints", "train", labels, labels, "-o", tmp_path / "run", "--steps", "3",
             "--batch", "2", "--crop", "96x64")  # fmt: skip
     assert r.code == 0 and "3 steps" in r.out

@@ -57,7 +57,7 @@ def test_learned_stereo_matching_recovers_a_known_disparity() -> None:
     the stereo code the ORB front ends use."""
     runner = LearnedFrontEndRunner(FRONTENDS["learned"], top_k=400)
     scene = inspection_scene(240, 352, seed=5)
-    left, right = np.ascontiguousarray(scene[:, 12:332]), np.ascontiguousarray(scene[:, :320])
+    left, right = np.ascontiguousarray(scene[:, :320]), np.ascontiguousarray(scene[:, 12:332])
     (el, fl), (er, fr) = runner(left), runner(right)
     m = stereo_match(fl, fr, el, er, runner.extractor, max_disparity=40)
     assert len(m) > 50

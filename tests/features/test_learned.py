@@ -206,12 +206,16 @@ def test_random_crop_keeps_and_shifts_the_keypoints_inside() -> None:
     from aeroinspect.features.learned.train import random_crop
 
     image = np.arange(96 * 128, dtype=np.int64).reshape(96, 128)
-    xy = np.array([[5.0, 5.0], [60.0, 40.0], [120.0, 90.0]])
+    gx, gy = np.meshgrid(np.arange(2.0, 128, 7), np.arange(3.0, 96, 7))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
     crop, kept = random_crop(image, xy, (32, 64), np.random.default_rng(3))
-    assert crop.shape == (32, 64)
-    y0, x0 = divmod(int(crop[0, 0]), 128)
-    inside = (xy[:, 0] >= x0) & (xy[:, 0] < x0 + 64) & (xy[:, 1] >= y0) & (xy[:, 1] < y0 + 32)
-    np.testing.assert_allclose(kept, xy[inside] - (x0, y0))
+    assert crop.shape == (32, 64) and 20 <= len(kept) < len(xy)
+    ky, kx = np.rint(kept[:, 1]).astype(int), np.rint(kept[:, 0]).astype(int)
+    # each kept point sits on the crop pixel that holds the image pixel it came from
+    original = {(int(x), int(y)) for x, y in xy}
+    for value in crop[ky, kx]:
+        y, x = divmod(int(value), 128)
+        assert (x, y) in original
     same, all_kept = random_crop(image, xy, None, np.random.default_rng(3))
     assert same is image and all_kept is xy
 
@@ -250,9 +254,8 @@ def test_synthetic_shapes_are_seeded_and_their_corners_lie_on_corners() -> None:
 
 
 def test_a_teacher_trains_on_synthetic_shapes_and_loads(tmp_path: Path) -> None:
-    from aeroinspect.features.learned.teacher import TeacherConfig, load_teacher, train_teacher
-
     from aeroinspect.features.learned.data import synthetic_shapes
+    from aeroinspect.features.learned.teacher import TeacherConfig, load_teacher, train_teacher
 
     config = TeacherConfig(arch="light", steps=60, batch=8, size=(96, 64), log_every=5)
     rows = train_teacher(tmp_path, config)

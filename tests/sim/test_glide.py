@@ -25,6 +25,14 @@ def test_a_glide_is_a_stereo_dataset_with_its_true_path(tmp_path: Path) -> None:
     assert gt.matrices()[0][:3, 2] @ np.array([1.0, 0, 0]) > 0.99
 
 
+def test_a_positive_yaw_rate_turns_the_view_towards_plus_y(tmp_path: Path) -> None:
+    glide = Glide(velocity=(0.0, 0.0, 0.0), yaw_rate=90.0, frames=3)  # 4.5° per frame
+    render_glide(tmp_path / "g", glide)
+    axes = open_dataset(tmp_path / "g").groundtruth.matrices()[:, :3, 2]
+    heading = np.degrees(np.arctan2(axes[:, 1], axes[:, 0]))
+    np.testing.assert_allclose(heading, [0.0, 4.5, 9.0], atol=1e-6)
+
+
 def test_the_cli_renders_a_glide_and_refuses_bad_options(run, tmp_path: Path) -> None:
     r = run("sim", "glide", "-o", tmp_path / "g", "--frames", "3", "--light", "2")
     assert r.code == 0 and "wrote 3 stereo frames" in r.out

@@ -12,7 +12,7 @@ from aeroinspect.cli._common import console, progress_bar, staged_output, write_
 from aeroinspect.datasets.media import read_image, resolve_inputs, write_image
 from aeroinspect.enhance import METHODS, to_grey
 from aeroinspect.errors import InputError
-from aeroinspect.features import FRONTENDS, FrontEnd, FrontEndRunner, ORBConfig, stereo_match
+from aeroinspect.features import FRONTENDS, ORBConfig, Runner, make_runner, stereo_match
 from aeroinspect.features.thresholds import POLICIES
 from aeroinspect.report.features import draw_keypoints, draw_stereo
 
@@ -26,20 +26,23 @@ FrontEndName = Annotated[str, typer.Option("--frontend", help=f"Preset: {', '.jo
 Count = Annotated[int, typer.Option("--features", "-n", help="Features per image.")]
 
 
-def _runner(frontend: str, threshold: str | None, enhance: str | None, n: int) -> FrontEndRunner:
+def _runner(frontend: str, threshold: str | None, enhance: str | None, n: int) -> Runner:
     if frontend not in FRONTENDS:
         raise InputError(f"unknown front end {frontend!r}; choose one of: {', '.join(FRONTENDS)}")
     base = FRONTENDS[frontend]
-    chosen = FrontEnd(
-        base.name if threshold is None and enhance is None else "custom",
-        base.enhancer if enhance is None else enhance,
-        base.threshold if threshold is None else threshold,
+    if base.detector != "orb" and threshold is not None:
+        raise InputError(f"--threshold is an ORB setting; the {frontend} front end has none")
+    chosen = replace(
+        base,
+        name=base.name if threshold is None and enhance is None else "custom",
+        enhancer=base.enhancer if enhance is None else enhance,
+        threshold=base.threshold if threshold is None else threshold,
     )
     if chosen.enhancer not in METHODS:
         raise InputError(
             f"unknown enhancement {chosen.enhancer!r}; choose one of: {', '.join(METHODS)}"
         )
-    return FrontEndRunner(chosen, replace(ORBConfig(), n_features=n))
+    return make_runner(chosen, replace(ORBConfig(), n_features=n))
 
 
 def _read_grey(path: Path) -> np.ndarray:

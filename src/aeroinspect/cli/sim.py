@@ -162,6 +162,7 @@ def glide_command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Dataset folder (EuRoC).")],
     frames: Annotated[int, typer.Option(help="Frames at the camera's 20 Hz.")] = 60,
     light: Annotated[float, typer.Option(help="Spotlight level (1.0: the dark vessel).")] = 1.0,
+    texture: Annotated[float, typer.Option(help="Plate contrast (below 1: low texture).")] = 1.0,
     noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
     start: Annotated[str, typer.Option(help="Start position x,y,z (m).")] = "1.0,0.0,0.0",
     heading: Annotated[float, typer.Option(help="Initial heading (deg; 0: down the vessel).")] = (
@@ -177,13 +178,13 @@ def glide_command(
 
     Example: aeroinspect sim glide -o out/glide --light 0.5 --noise 2
     """
-    if frames < 2 or light <= 0 or noise < 0:
-        raise ConfigError("--frames must be ≥ 2, --light > 0 and --noise ≥ 0")
+    if frames < 2 or light <= 0 or noise < 0 or texture < 0:
+        raise ConfigError("--frames must be ≥ 2, --light > 0, --texture and --noise ≥ 0")
     glide = Glide(_triple(start, "--start"), heading, _triple(velocity, "--velocity"), yaw_rate,
                   frames)  # fmt: skip
+    vessel = VesselConfig(light=light, texture=texture, seed=seed)
     with staged_output(output) as staging:
-        count = render_glide(staging.path_for(output), glide, VesselConfig(light=light, seed=seed),
-                             _effects(noise, 0, 0, seed))  # fmt: skip
+        count = render_glide(staging.path_for(output), glide, vessel, _effects(noise, 0, 0, seed))
     console.print(f"wrote {count} stereo frames to {output}")
 
 

@@ -179,9 +179,13 @@ def run_command(
 @app.command("ablation")
 def ablation_command(
     datasets: Annotated[list[Path], typer.Argument(metavar="DATASET...", help="Datasets to run.")],
-    frontends: Annotated[str, typer.Option(help="Comma-separated front ends.")] = ",".join(
-        FRONTENDS
-    ),
+    frontends: Annotated[
+        str, typer.Option(help="Comma-separated front ends (add 'learned' for the network).")
+    ] = ",".join(n for n in FRONTENDS if FRONTENDS[n].detector == "orb"),
+    keypoint_model: Annotated[
+        Path | None,
+        typer.Option(help="Network of the learned front end (default: the shipped one)."),
+    ] = None,
     runs: Annotated[int, typer.Option(help="Runs per dataset and front end (seed + i).")] = 3,
     seed: Annotated[int, typer.Option(help="Seed of run 0.")] = 0,
     mono: Annotated[
@@ -216,7 +220,8 @@ def ablation_command(
             alignment = Alignment.SIM3 if monocular else Alignment.SE3
             for name in names:
                 for i in range(runs):
-                    result = run(sequence, name, seed=seed + i)
+                    model = keypoint_model if FRONTENDS[name].detector == "learned" else None
+                    result = run(sequence, name, seed=seed + i, keypoint_model=model)
                     rmse = None
                     if result.lost_at is None and len(result.trajectory) >= 3:
                         err, *_ = ape(

@@ -57,6 +57,8 @@ class FrontEndRunner:
     """Enhance a frame and extract ORB features from it, as one named front end does."""
 
     def __init__(self, frontend: FrontEnd, config: ORBConfig = ORBConfig()) -> None:
+        if frontend.detector != "orb":
+            raise ConfigError(f"{frontend.name} is not an ORB front end; use make_runner")
         self.frontend = frontend
         self.extractor = ORBExtractor(replace(config, threshold=frontend.threshold))
 
@@ -95,7 +97,10 @@ class LearnedFrontEndRunner:
         self.frontend = frontend
         self.extractor = ORBExtractor(ORBConfig(n_levels=1))
         config = ExtractConfig(threshold=threshold, nms_radius=4, border=8, top_k=top_k)
-        self.network = KeypointExtractor(open_network(path), config)
+        network = open_network(path)
+        if "desc" not in network.outputs:
+            raise InputError(f"{path}: a detector without descriptors cannot track")
+        self.network = KeypointExtractor(network, config)
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""

@@ -23,13 +23,28 @@ def hamming_matrix(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
 HAMMING_SCALE = 256.0 / np.pi
 
 
+def _same_kind(desc1: np.ndarray, desc2: np.ndarray) -> bool:
+    """True for binary descriptors, False for learned ones; refuses a mix."""
+    if desc1.dtype != desc2.dtype or desc1.shape[1:] != desc2.shape[1:]:
+        raise ConfigError(
+            f"cannot compare {desc1.dtype} descriptors of width {desc1.shape[1:]} with "
+            f"{desc2.dtype} ones of width {desc2.shape[1:]} (ORB bits and learned vectors differ)"
+        )
+    return desc1.dtype == np.uint8
+
+
+def _angle_scale(l2: np.ndarray) -> np.ndarray:
+    """L2 distance between unit vectors → their angle on the Hamming scale."""
+    return (HAMMING_SCALE * 2.0 * np.arcsin(np.clip(l2 / 2.0, 0.0, 1.0))).astype(np.float32)
+
+
 def descriptor_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
     """All distances ``(N1, N2)`` on the Hamming scale, so one threshold serves both kinds
     of descriptor. Binary ``(N, 32) uint8`` rows: the Hamming distance (int32). Unit
     vectors ``(N, D) float32`` (learned descriptors): the angle θ between them as
     256·θ/π (float32) — the expected Hamming distance of their 256-bit random-hyperplane
     hashes (0: the same direction, 128: orthogonal)."""
-    if desc1.dtype == np.uint8:
+    if _same_kind(desc1, desc2):
         return hamming_matrix(desc1, desc2)
     cos = np.clip(desc1.astype(np.float32) @ desc2.astype(np.float32).T, -1.0, 1.0)
     return (HAMMING_SCALE * np.arccos(cos)).astype(np.float32)
@@ -37,10 +52,10 @@ def descriptor_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
 
 def row_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
     """Distances between paired rows (row i with row i), on the Hamming scale."""
-    if desc1.dtype == np.uint8:
+    if _same_kind(desc1, desc2):
         return np.unpackbits(desc1 ^ desc2, axis=1).sum(axis=1)
     cos = np.clip(np.einsum("ij,ij->i", desc1, desc2), -1.0, 1.0)
-    return HAMMING_SCALE * np.arccos(cos)
+    return (HAMMING_SCALE * np.arccos(cos)).astype(np.float32)
 
 
 def descriptor_matches(
@@ -52,27 +67,22 @@ def descriptor_matches(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Nearest neighbours of ``desc1`` rows among ``desc2`` rows: Hamming distance for
     binary descriptors, the angle on the Hamming scale for learned ones
-    (:func:`descriptor_distances`).
+    (:func:`descriptor_distances`; found by L2, which orders unit vectors the same way).
 
     Keeps a match when best < ``ratio`` · second best and best ≤ ``max_distance``; with
     ``mutual`` also when it is the nearest the other way. Returns pairs ``(M, 2) int64``
-    (index in 1, index in 2) and their distances ``(M,)``.
+    (index in 1, index in 2) and their distances ``(M,)`` (int32 Hamming or float32).
     """
+    binary = _same_kind(desc1, desc2)
     if len(desc1) == 0 or len(desc2) < 2:
-        return np.zeros((0, 2), np.int64), np.zeros(0, np.int32)
-    if desc1.dtype == np.uint8:
-        dist, idx = cv2.batchDistance(desc1, desc2, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2)
-        if mutual:
-            _, back = cv2.batchDistance(desc2, desc1, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=1)
-    else:
-        full = descriptor_distances(desc1, desc2)
-        idx = np.argpartition(full, 1, axis=1)[:, :2]
-        dist = np.take_along_axis(full, idx, axis=1)
-        swap = dist[:, 1] < dist[:, 0]
-        idx[swap], dist[swap] = idx[swap][:, ::-1], dist[swap][:, ::-1]
-        back = full.argmin(axis=0)[:, None]
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int32 if binary else np.float32)
+    norm, dtype = (cv2.NORM_HAMMING, cv2.CV_32S) if binary else (cv2.NORM_L2, cv2.CV_32F)
+    dist, idx = cv2.batchDistance(desc1, desc2, dtype, normType=norm, K=2)
+    if not binary:
+        dist = _angle_scale(dist)
     ok = (dist[:, 0] < ratio * dist[:, 1]) & (dist[:, 0] <= max_distance)
     if mutual:
+        _, back = cv2.batchDistance(desc2, desc1, dtype, normType=norm, K=1)
         ok &= back[idx[:, 0], 0] == np.arange(len(desc1))
     rows = np.flatnonzero(ok)
     return np.stack([rows, idx[rows, 0]], axis=1).astype(np.int64), dist[rows, 0]
@@ -121,13 +131,14 @@ def stereo_match(
 ) -> StereoMatches:
     """Match keypoints of a rectified pair along rows, refine with SAD, reject outliers.
 
-    ORB-SLAM's scheme: each left keypoint takes the right keypoint of least Hamming
-    distance (≤ ``max_hamming``) on its row — within 2·scale rows of the right keypoint, at
-    an adjacent or equal octave, with disparity in [min, max] — then the SAD of an
-    11×11 window over ±``search`` px at the keypoint's octave gives a sub-pixel parabola
-    fit. For keypoints above octave 0 a second SAD pass at full resolution, ±⌈scale⌉ px
-    around that result, gives the sub-pixel disparity (an octave-k estimate is only good to
-    ~0.3·1.2^k px). Matches whose SAD exceeds 2.1 × the median SAD are dropped.
+    ORB-SLAM's scheme: each left keypoint takes the right keypoint of least descriptor
+    distance on the Hamming scale (≤ ``max_hamming``) on its row — within 2·scale rows of
+    the right keypoint, at an adjacent or equal octave, with disparity in [min, max] — then
+    the SAD of an 11×11 window over ±``search`` px at the keypoint's octave gives a
+    sub-pixel parabola fit. For keypoints above octave 0 a second SAD pass at full
+    resolution, ±⌈scale⌉ px around that result, gives the sub-pixel disparity (an octave-k
+    estimate is only good to ~0.3·1.2^k px). Matches whose SAD exceeds 2.1 × the median
+    SAD are dropped.
     """
     if left_image.shape != right_image.shape:
         raise ConfigError(

@@ -252,7 +252,7 @@ class Onboard:
         on a throwaway odometry and a generated scene, before the camera starts."""
         w, h = self.source.rig.left.size
         scene = inspection_scene(h, w + 16, seed=0)
-        left, right = scene[:, 16:], scene[:, :w]
+        left, right = scene[:, :w], scene[:, 16:]  # 16 px of disparity
         vo = VisualOdometry(self.source.rig, self.config.frontend, self.config.tracker,
                             mono=self.config.mono, where="warm-up",
                             keypoint_model=self.config.keypoint_model)  # fmt: skip

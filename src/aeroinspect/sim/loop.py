@@ -11,6 +11,7 @@ within ``init_timeout``, on a collision, a tracking loss, or a timeout.
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -88,6 +89,7 @@ class FlightConfig:
     timeout_factor: float = 3.0  # × the plan's length at cruise speed, plus 20 s
     init_timeout: float = 2.0  # s for the VO to initialise before the mission is abandoned
     vessel: VesselConfig = field(default_factory=VesselConfig)
+    keypoint_model: Path | None = None  # the learned front end's network (None: shipped)
 
 
 def fly(
@@ -119,7 +121,7 @@ def fly(
         T_w_vo = T_wb0 @ T_bc
         camera = VOCamera(rig.focal, rig.focal, rig.cx, rig.cy, rig.baseline, rig.width, rig.height)
         tracker = StereoTracker(camera, TrackerConfig())
-        runner = make_runner(FRONTENDS[config.frontend], ORBConfig())
+        runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model)
         imu = Imu(config.imu, config.seed)
         est = Estimator(T_wb0)
         ctl = Controller(sim.world.airframe)

@@ -17,10 +17,11 @@ def _tint(grey: np.ndarray, rgb: tuple[float, float, float]) -> np.ndarray:
     return np.clip(g * np.asarray(rgb, np.float32) * 255.0, 0, 255).astype(np.uint8)
 
 
-def plate_texture(seed: int, size: int = 1024) -> np.ndarray:
+def plate_texture(seed: int, size: int = 1024, contrast: float = 1.0) -> np.ndarray:
     """``(size, size, 3) uint8`` RGB: steel plate with isotropic mottling, stains, pits,
     scratches, a weld seam grid and rows of rivets (structure at every scale, and none of
-    it along one direction only, so that corners are well defined)."""
+    it along one direction only, so that corners are well defined). ``contrast`` scales
+    every grey level's distance from the mean (below 1: a smoother, low-texture plate)."""
     rng = np.random.default_rng(seed)
     grey = 125 + 22 * _noise(rng, size, 128) + 14 * _noise(rng, size, 32) + 8 * _noise(rng, size, 6)
     stains = _noise(rng, size, 64)
@@ -41,6 +42,8 @@ def plate_texture(seed: int, size: int = 1024) -> np.ndarray:
         for j in range(12, size, 36):
             cv2.circle(grey, (j, k + 20), 7, 45, -1)
             cv2.circle(grey, (j, k + 20), 4, 205, -1)
+    if contrast != 1.0:
+        grey = grey.mean() + contrast * (grey - grey.mean())
     return _tint(np.clip(grey, 0, 255), (0.92, 0.95, 1.0))
 
 

@@ -46,7 +46,8 @@ class CorrosionPatch:
 @dataclass(frozen=True)
 class VesselConfig:
     """The vessel of SPEC.md §6 (7 m × 2.5 m × 2.5 m); ``light`` scales the spotlight
-    (1.0 = the default dark level)."""
+    (1.0 = the default dark level); ``texture`` scales the contrast of the shell and cap
+    plates (below 1: a low-texture vessel)."""
 
     length: float = 7.0
     radius: float = 1.25
@@ -59,6 +60,7 @@ class VesselConfig:
     pipe_radius: float = 0.05
     patches: int = 12
     light: float = 1.0
+    texture: float = 1.0
     spot_cutoff: float = 80.0
     pipe_sides: int = 10
     seed: int = 0
@@ -143,8 +145,8 @@ def build_world(
     """The MJCF text, its texture assets and the corrosion patches."""
     cfg = config
     assets = {
-        "plate.png": png(plate_texture(cfg.seed)),
-        "cap.png": png(plate_texture(cfg.seed + 7)),
+        "plate.png": png(plate_texture(cfg.seed, contrast=cfg.texture)),
+        "cap.png": png(plate_texture(cfg.seed + 7, contrast=cfg.texture)),
         "pipe.png": png(paint_texture(cfg.seed + 3)),
         "bar.png": png(paint_texture(cfg.seed + 4, rgb=(0.6, 0.55, 0.45))),
     }

@@ -61,6 +61,8 @@ class VisualOdometry:
             )
         if not mono and not rig.stereo:
             raise InputError(f"{where}: not a stereo dataset (no right camera)")
+        if keypoint_model is not None and FRONTENDS[frontend].detector != "learned":
+            raise InputError(f"a keypoint model is for the learned front end, not {frontend}")
         cv2.setRNGSeed(seed)
         self.runner = make_runner(FRONTENDS[frontend], orb, keypoint_model)
         self.config, self.mono, self.reinit, self.where = config, mono, reinit, where

@@ -91,14 +91,14 @@ def _checkerboard(rng, image, corners, w, h) -> None:
     src = np.float32([[0, 0], [cols * step, 0], [cols * step, rows * step], [0, rows * step]])
     dst = (src + shift + jitter).astype(np.float32)
     H = cv2.getPerspectiveTransform(src, dst)
-    light, dark = sorted([float(rng.uniform(0, 255)), float(rng.uniform(0, 255))])
-    if dark - light < 50:
-        light, dark = max(dark - 120, 0.0), min(light + 120, 255.0)
+    dark, light = sorted([float(rng.uniform(0, 255)), float(rng.uniform(0, 255))])
+    if light - dark < 50:
+        dark, light = max(light - 120, 0.0), min(dark + 120, 255.0)
     for r in range(rows):
         for c in range(cols):
             cell = np.float32([[c, r], [c + 1, r], [c + 1, r + 1], [c, r + 1]]) * step
             quad = cv2.perspectiveTransform(cell[None], H)[0]
-            cv2.fillPoly(image, [np.rint(quad).astype(np.int32)], light if (r + c) % 2 else dark)
+            cv2.fillPoly(image, [np.rint(quad).astype(np.int32)], dark if (r + c) % 2 else light)
     pts = cv2.perspectiveTransform(square[None], H)[0]
     corners.extend(pts)
 
@@ -109,7 +109,7 @@ def _lines(rng, image, corners, w, h) -> None:
         b = rng.uniform((0, 0), (w, h))
         if np.linalg.norm(a - b) < 0.2 * min(w, h):
             continue
-        colour = _contrasting(rng, float(image[int(a[1]) % h, int(a[0]) % w]))
+        colour = _contrasting(rng, float(image[min(int(a[1]), h - 1), min(int(a[0]), w - 1)]))
         cv2.line(image, tuple(np.rint(a).astype(int)), tuple(np.rint(b).astype(int)),
                  colour, int(rng.integers(2, 4)))  # fmt: skip
         corners.extend([a, b])

@@ -1,7 +1,9 @@
 """Training the lightweight network on pseudo ground truth (SPEC §4): image pairs under
 random homographies with photometric augmentation, the cell-wise cross-entropy detector
 loss on both images (Eq. 6.7) and the descriptor hinge loss over cell correspondences
-(Eq. 6.8–6.9), joined as in Eq. 6.10; Adam at 1e-4 on 240×320 images."""
+(Eq. 6.8–6.9), joined as in Eq. 6.10; Adam with a cosine decay on random crops of the
+labelled 240×320 images (see :class:`TrainConfig` for where and why this departs from
+SuperPoint's recipe)."""
 
 import csv
 import logging
@@ -35,8 +37,8 @@ class TrainConfig:
     ``desc_weight`` weights the descriptor term, which is the mean over all
     (cell, partner cell) pairs (the 1/(Hc·Wc)² of SuperPoint's Eq. 6.9). SuperPoint's
     1e-4 on that mean leaves the descriptor head untrained within a CPU budget: in a
-    1500 s run at 1e-4 (on the per-cell sum, 1200× larger), the homography accuracy at
-    3 px was 0.02. The default, 1, puts the two terms on one footing; 1e-4 is one option
+    1500 s run at 1e-4 (on the per-cell sum, 1200× larger at 240×320), the homography
+    accuracy at 3 px was 0.02. The default, 1, puts the two terms on one footing; 1e-4 is one option
     away.
 
     ``crop`` (H, W): each pair is made from a random crop of the labelled image (None: the
@@ -185,11 +187,16 @@ def train(
     shape = images[0].shape
     if any(im.shape != shape for im in images) or shape[0] % 8 or shape[1] % 8:
         raise InputError(f"training images must share one size, multiples of 8 (got {shape})")
+    if config.save_every < 1 or config.log_every < 1:
+        raise InputError("save_every and log_every must be at least 1")
     crop = config.crop
     if crop is not None and (
         crop[0] % 8 or crop[1] % 8 or crop[0] > shape[0] or crop[1] > shape[1]
     ):
-        raise InputError(f"crop {crop} must be multiples of 8 within the images ({shape})")
+        raise InputError(
+            f"crop {crop[1]}x{crop[0]} must be multiples of 8 within the {shape[1]}x{shape[0]}"
+            " images"
+        )
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
