@@ -29,7 +29,8 @@ def test_extract_draws_and_counts(run, tmp_path: Path) -> None:
     assert result.code == 0, result.err
     assert cv2.imread(str(tmp_path / "out" / "a_keypoints.png")).shape == (240, 320, 3)
     report = json.loads((tmp_path / "f.json").read_text())
-    assert report["frontend"] == {"name": "afe", "enhancer": "afe", "threshold": "adaptive"}
+    assert report["frontend"] == {"name": "afe", "enhancer": "afe", "threshold": "adaptive",
+                                  "detector": "orb"}  # fmt: skip
     for row in report["images"]:
         assert 0 < row["keypoints"] <= 300 and sum(row["per_octave"]) == row["keypoints"]
         assert row["thresholds"][0] > 20
