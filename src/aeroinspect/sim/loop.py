@@ -107,6 +107,9 @@ def fly(
         raise ConfigError(f"light must be positive, got {config.light}")
     vessel = VesselConfig(**{**config.vessel.__dict__, "light": config.light})
     result = FlightResult(mission, config.frontend)
+    # before the renderer's EGL context exists: exporting a learned model imports Triton,
+    # which crashes a process that holds one
+    runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model)
     started = time.perf_counter()
     with Simulation(vessel, tuple(mission.start), config.effects) as sim:
         yaw = mission.start_yaw
@@ -121,7 +124,6 @@ def fly(
         T_w_vo = T_wb0 @ T_bc
         camera = VOCamera(rig.focal, rig.focal, rig.cx, rig.cy, rig.baseline, rig.width, rig.height)
         tracker = StereoTracker(camera, TrackerConfig())
-        runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model)
         imu = Imu(config.imu, config.seed)
         est = Estimator(T_wb0)
         ctl = Controller(sim.world.airframe)

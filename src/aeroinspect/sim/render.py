@@ -8,6 +8,12 @@ import cv2
 import mujoco
 import numpy as np
 
+# Triton, which torchvision and torch's ONNX exporter import, crashes (SIGSEGV) when it is
+# first imported in a process that already holds MuJoCo's EGL context; so it is imported
+# here, before any renderer exists, for the learned front end and the detector that may
+# run beside the simulator.
+import torchvision  # noqa: F401
+
 from aeroinspect.sim.world import VesselWorld
 
 

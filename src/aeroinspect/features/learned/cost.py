@@ -10,7 +10,6 @@ too), so that either implementation costs the same.
 
 import torch
 from torch import nn
-from torch.utils.flop_counter import FlopCounterMode
 
 
 def _deform_conv2d_flops(input_shape, weight_shape, *_args, out_shape=None, **_kw) -> int:
@@ -41,7 +40,12 @@ def parameters(model: nn.Module) -> int:
 
 
 def flops(model: nn.Module, height: int = 240, width: int = 320) -> tuple[int, dict[str, int]]:
-    """Total FLOPs of one forward pass on a ``(1, 1, height, width)`` image, and per op."""
+    """Total FLOPs of one forward pass on a ``(1, 1, height, width)`` image, and per op.
+
+    The counter is imported here, not with the package: it pulls in Triton, whose import
+    crashes a process that already holds MuJoCo's EGL context (the simulator)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
     x = torch.zeros(1, 1, height, width)
     counter = FlopCounterMode(display=False, custom_mapping=_custom())
     with counter, torch.no_grad():

@@ -14,7 +14,6 @@ from pathlib import Path
 import torch
 from torch import nn
 from torch.nn import functional
-from torchvision.ops import deform_conv2d
 
 from aeroinspect.errors import InputError
 
@@ -77,6 +76,10 @@ class DeformBlock(nn.Module):
         if self.training:
             out = deform_conv3x3(x, offset, self.weight)
         else:
+            # imported here: torchvision pulls in Triton, which crashes a process that
+            # already holds MuJoCo's EGL context, and ONNX inference never needs it
+            from torchvision.ops import deform_conv2d
+
             out = deform_conv2d(x, offset, self.weight, padding=1)
         return functional.elu(self.bn(out), inplace=True)
 
