@@ -35,6 +35,7 @@ bench: $(STAMP)
 	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) benchmarks/sim.py
 	MPLBACKEND=Agg $(PY) benchmarks/onboard.py
 	MPLBACKEND=Agg $(PY) benchmarks/keypoints.py
+	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) benchmarks/learned_vo.py
 
 # AMCD against YOLOv8n (issue 6): Ultralytics lives in its own virtualenv, because it
 # replaces opencv-python-headless with opencv-python.
