@@ -299,3 +299,15 @@ def test_the_onnx_export_matches_pytorch_at_any_size(tmp_path: Path) -> None:
     (tmp_path / "bad.onnx").write_bytes(b"nope")
     with pytest.raises(InputError, match="not an ONNX model"):
         OnnxKeypointNet(tmp_path / "bad.onnx")
+
+
+def test_the_cosine_schedule_runs_from_the_base_rate_to_its_floor() -> None:
+    from aeroinspect.features.learned.train import cosine_lr
+
+    opt = torch.optim.Adam([torch.zeros(1, requires_grad=True)], lr=1.0)
+    assert cosine_lr(opt, 1e-3, 0.05, 0, 100, None, 0.0) == pytest.approx(1e-3)
+    assert cosine_lr(opt, 1e-3, 0.05, 50, 100, None, 0.0) == pytest.approx(0.525e-3)
+    assert cosine_lr(opt, 1e-3, 0.05, 100, 100, None, 0.0) == pytest.approx(0.05e-3)
+    # a time budget that is further on than the step count wins
+    assert cosine_lr(opt, 1e-3, 0.05, 1, 100, 10.0, 10.0) == pytest.approx(0.05e-3)
+    assert opt.param_groups[0]["lr"] == pytest.approx(0.05e-3)

@@ -30,6 +30,7 @@ from aeroinspect.features.learned.model import (
 )
 from aeroinspect.features.learned.train import (
     cell_labels,
+    cosine_lr,
     detector_loss,
     keypoint_map,
     photometric,
@@ -99,11 +100,8 @@ def train_teacher(
     rows: list[dict] = []
     began = time.perf_counter()
     for step in range(1, config.steps + 1):
-        done = step / config.steps
-        if config.seconds is not None:
-            done = max(done, (time.perf_counter() - began) / config.seconds)
-        for group in opt.param_groups:
-            group["lr"] = config.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * min(done, 1))))
+        cosine_lr(opt, config.lr, 0.05, step, config.steps, config.seconds,
+                  time.perf_counter() - began)  # fmt: skip
         samples = [_sample(rng, config.size) for _ in range(config.batch)]
         x = torch.from_numpy(np.stack([s[0] for s in samples])).float()[:, None] / 255.0
         kmap = torch.from_numpy(np.stack([keypoint_map(s[1], config.size) for s in samples]))

@@ -140,6 +140,24 @@ def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator):
     return photometric(image, rng), xy, photometric(b, rng), xyb, H, valid
 
 
+def cosine_lr(
+    opt: torch.optim.Optimizer,
+    base: float,
+    floor: float,
+    step: int,
+    steps: int,
+    seconds: float | None,
+    elapsed: float,
+) -> float:
+    """Set and return the learning rate at ``step`` of ``steps`` (or ``elapsed`` of
+    ``seconds``, whichever is further on): a cosine from ``base`` to ``base × floor``."""
+    done = step / steps if seconds is None else max(step / steps, elapsed / seconds)
+    lr = base * (floor + (1 - floor) * 0.5 * (1 + np.cos(np.pi * min(done, 1.0))))
+    for group in opt.param_groups:
+        group["lr"] = lr
+    return lr
+
+
 def random_crop(image: np.ndarray, xy: np.ndarray, size: tuple[int, int] | None, rng):
     """A random ``size`` (H, W) window of ``image`` and the keypoints inside it, shifted."""
     if size is None:
@@ -206,12 +224,8 @@ def train(
     rows: list[dict] = []
     began = time.perf_counter()
     for step in range(1, config.steps + 1):
-        done = step / config.steps
-        if config.seconds is not None:
-            done = max(done, (time.perf_counter() - began) / config.seconds)
-        scale = config.lr_floor + (1 - config.lr_floor) * 0.5 * (1 + np.cos(np.pi * min(done, 1)))
-        for group in opt.param_groups:
-            group["lr"] = config.lr * scale
+        lr = cosine_lr(opt, config.lr, config.lr_floor, step, config.steps, config.seconds,
+                       time.perf_counter() - began)  # fmt: skip
         ia, ib, la, lb, valid_b, H = _batch(images, labels, rng, config.batch, generator, crop)
         semi_a, desc_a = model(ia)
         semi_b, desc_b = model(ib)
@@ -231,7 +245,7 @@ def train(
                 "loss": loss.item(),
                 "detector": det.item(),
                 "descriptor": desc.item(),
-                "lr": config.lr * scale,
+                "lr": lr,
             }
             rows.append(row)
             if progress is not None:
