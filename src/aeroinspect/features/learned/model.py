@@ -203,9 +203,11 @@ def read_checkpoint(path: Path, what: str) -> object:
         raise InputError(f"{path}: not a {what} ({exc})") from None
 
 
-def load_magicpoint(path: Path) -> MagicPoint:
-    """The teacher from ``mg_coco_s2.pth`` (weights only)."""
-    state = read_checkpoint(path, "MagicPoint checkpoint")
+def load_magicpoint(path: Path, state: object = None) -> MagicPoint:
+    """The teacher from ``mg_coco_s2.pth`` (weights only); ``state``: the file's contents
+    when the caller has read it already."""
+    if state is None:
+        state = read_checkpoint(path, "MagicPoint checkpoint")
     try:
         model = MagicPoint()
         model.load_state_dict({ours: state[theirs] for ours, theirs in _magicpoint_keys().items()})

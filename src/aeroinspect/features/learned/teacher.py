@@ -132,7 +132,7 @@ def load_teacher(path: Path) -> nn.Module:
     ``teacher.pt`` from :func:`train_teacher`."""
     ckpt = read_checkpoint(path, "teacher checkpoint")
     if not (isinstance(ckpt, dict) and "teacher" in ckpt):
-        return load_magicpoint(path)
+        return load_magicpoint(path, ckpt)
     try:
         model = _network(str(ckpt["teacher"]))
         model.load_state_dict(ckpt["model"])
