@@ -1,78 +1,45 @@
-"""Numba kernels for the per-keypoint loops: FAST-9 corner scores and the intensity-centroid
-orientation. Reading ``KeyPoint.response`` from Python objects costs more than recomputing
-the score here, and the orientation needs a loop over a disc per keypoint."""
+"""Numba kernels for the extractor's loops: the two-pass FAST selection, the intensity-centroid
+orientation (a loop over a disc per keypoint) and the stereo SAD refinement."""
 
 import numba as nb
 import numpy as np
 
-# Bresenham circle of radius 3, in order around the circle: (dx, dy).
-CIRCLE = np.array(
-    [(0, -3), (1, -3), (2, -2), (3, -1), (3, 0), (3, 1), (2, 2), (1, 3),
-     (0, 3), (-1, 3), (-2, 2), (-3, 1), (-3, 0), (-3, -1), (-2, -2), (-1, -3)],
-    dtype=np.int64,
-)  # fmt: skip
-ARC = 9
-
-
-@nb.njit(cache=True, inline="always")
-def _arc_score(d: np.ndarray, m: np.ndarray) -> int:
-    """max over the 16 arcs of 9 of (min over the arc of d) − 1, for d and −d; ``m`` scratch.
-
-    The segment test at t asks for 9 contiguous circle pixels all brighter than p + t (or
-    all darker than p − t); this is the largest such t. Arc minima by doubling: 2, 4, 8, 9.
-    """
-    best = -1
-    for sign in (1, -1):
-        for k in range(16):
-            m[k] = min(sign * d[k], sign * d[(k + 1) & 15])
-        for k in range(16):
-            m[16 + k] = min(m[k], m[(k + 2) & 15])
-        for k in range(16):
-            v = min(min(m[16 + k], m[16 + ((k + 4) & 15)]), sign * d[(k + 8) & 15])
-            best = max(best, v - 1)
-    return best
-
-
-@nb.njit(cache=True, inline="always")
-def _has_run9(bits: int) -> bool:
-    """Whether the 16-bit circular mask ``bits`` holds 9 contiguous set bits."""
-    r = bits | (bits << 16)
-    r2 = r & (r >> 1)
-    r4 = r2 & (r2 >> 2)
-    r8 = r4 & (r4 >> 4)
-    return (r8 & (r >> 8)) != 0
-
-
-@nb.njit(cache=True, inline="always")
-def _pixel_score(
-    flat: np.ndarray, i: int, offsets: np.ndarray, t: int, d: np.ndarray, m: np.ndarray
-) -> int:
-    """FAST score of flat pixel ``i`` if it passes the segment test at ``t``, else −1."""
-    p = np.int32(flat[i])
-    brighter = 0
-    darker = 0
-    for k in range(16):
-        d[k] = np.int32(flat[i + offsets[k]]) - p
-        brighter |= np.int32(d[k] > t) << k
-        darker |= np.int32(d[k] < -t) << k
-    if not (_has_run9(brighter) or _has_run9(darker)):
-        return -1
-    s = _arc_score(d, m)
-    return s if s >= t else -1
-
-
 @nb.njit(cache=True, nogil=True)
-def corner_scores(img: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """FAST scores (OpenCV's ``response``) of known corners (xs, ys) of ``img``."""
-    w = img.shape[1]
-    flat = img.ravel()
-    offsets = CIRCLE[:, 1] * w + CIRCLE[:, 0]
-    d = np.empty(16, np.int32)
-    m = np.empty(32, np.int32)
-    out = np.empty(xs.size, np.int32)
-    for j in range(xs.size):
-        out[j] = _pixel_score(flat, ys[j] * w + xs[j], offsets, 1, d, m)
-    return out
+def two_pass_select(
+    xs: np.ndarray, ys: np.ndarray, score: np.ndarray,
+    ini: int, low: int, nx: int, ny: int, w: int, h: int,
+) -> tuple[np.ndarray, np.ndarray, int]:  # fmt: skip
+    """ORB-SLAM's two FAST passes from the corners of one run at ``min(ini, low)``.
+
+    First-pass corners score ≥ ``ini``; second-pass corners score ≥ ``low`` and lie in a
+    cell of the nx × ny grid that holds no first-pass corner. Returns the indices of both,
+    first-pass ones first and each in input order, their second-pass flags, and the number
+    of empty cells."""
+    n = xs.size
+    empty = np.ones(nx * ny, np.bool_)
+    cell = np.empty(n, np.int64)
+    n_first = 0
+    for i in range(n):
+        cell[i] = (ys[i] * ny // h) * nx + xs[i] * nx // w
+        if score[i] >= ini:
+            empty[cell[i]] = False
+            n_first += 1
+    n_second = 0
+    for i in range(n):
+        if score[i] < ini and score[i] >= low and empty[cell[i]]:
+            n_second += 1
+    order = np.empty(n_first + n_second, np.int64)
+    second = np.zeros(n_first + n_second, np.bool_)
+    a, b = 0, n_first
+    for i in range(n):
+        if score[i] >= ini:
+            order[a] = i
+            a += 1
+        elif score[i] >= low and empty[cell[i]]:
+            order[b] = i
+            second[b] = True
+            b += 1
+    return order, second, int(empty.sum())
 
 
 def disc_half_widths(radius: int) -> np.ndarray:
@@ -103,16 +70,22 @@ def centroid_angles(
     for i in range(xs.size):
         cx = xs[i] + pad
         cy = ys[i] + pad
-        m10 = 0
+        m10 = 0  # int32 sums (|u|·255·31² < 2^31): the row loops vectorise
         m01 = 0
-        for v in range(-radius, radius + 1):
-            um = umax[abs(v)]
-            row = 0
+        centre = padded[cy]
+        for u in range(-radius, radius + 1):
+            m10 += u * np.int32(centre[cx + u])
+        for v in range(1, radius + 1):  # rows v above and below the centre together
+            um = umax[v]
+            top = padded[cy - v]
+            bottom = padded[cy + v]
+            column = np.int32(0)
             for u in range(-um, um + 1):
-                value = np.int64(padded[cy + v, cx + u])
-                m10 += u * value
-                row += value
-            m01 += v * row
+                t = np.int32(top[cx + u])
+                b = np.int32(bottom[cx + u])
+                column += b - t
+                m10 += u * (t + b)
+            m01 += v * column
         angle = np.degrees(np.arctan2(np.float64(m01), np.float64(m10)))
         out[i] = angle + 360.0 if angle < 0 else angle
     return out

@@ -5,20 +5,18 @@ Per pyramid level (8 levels, scale 1.2, a geometric per-level budget):
 1. FAST at θ_ini over the whole level, with non-maximum suppression. The level is divided
    into cells of about ``cell_size`` px; running FAST over the whole level evaluates every
    pixel of every cell, which is what ORB-SLAM's 3 px cell overlap exists for.
-2. FAST at θ_min, kept only in the cells where step 1 found nothing.
-
-Both passes come from one FAST run at θ_min: a corner's score does not depend on the
-threshold, and a corner scoring ≥ θ_ini beats every neighbour that scores below θ_ini, so
-the corners that survive suppression at θ_ini are exactly those of the θ_min run that
-score ≥ θ_ini. (OpenCV's masked FAST scores the whole image anyway, so a separate
-second pass would cost a full run at θ_min on top of the first.)
+2. FAST at θ_min in the cells where step 1 found nothing, run on each horizontal run of
+   such cells with a 4 px margin, so that it gives exactly what a whole-level run masked
+   to those cells would (OpenCV's masked FAST scores and builds every corner of the
+   level, which costs more than the first pass).
 3. Quadtree distribution down to the level's budget, strongest corner per node
    (:mod:`aeroinspect.features.quadtree`).
 4. Orientation by intensity centroid over a radius-15 disc.
 
-Descriptors are OpenCV's rBRIEF (``cv2.ORB.compute`` on our keypoints, with the angles
-set here). OpenCV uses the same 256-pair pattern and the same 7×7, σ = 2 smoothing of
-each level as ORB-SLAM.
+Descriptors are OpenCV's rBRIEF: ``cv2.ORB.compute`` of a one-level ORB on each of our
+pyramid levels, with the angles set here. OpenCV uses the same 256-pair pattern and the
+same 7×7, σ = 2 smoothing of each level as ORB-SLAM; computing level by level gives the
+same bytes as one call on the full image, which would rebuild the pyramid.
 """
 
 from collections.abc import Sequence
@@ -32,8 +30,8 @@ from aeroinspect.enhance import check_image, contrast, histogram, to_grey
 from aeroinspect.errors import ConfigError
 from aeroinspect.features._kernels import (
     centroid_angles,
-    corner_scores,
     disc_half_widths,
+    two_pass_select,
 )
 from aeroinspect.features.quadtree import distribute_points
 from aeroinspect.features.thresholds import POLICIES, fast_thresholds
@@ -114,17 +112,14 @@ class Features:
 UMAX = disc_half_widths(HALF_PATCH)
 
 
-def _fast(image: np.ndarray, threshold: int, mask: np.ndarray | None) -> np.ndarray:
-    """OpenCV's SIMD FAST-9 with non-maximum suppression: positions ``(N, 2) int32``."""
-    kps = cv2.FastFeatureDetector_create(threshold, True).detect(image, mask)
-    return _positions(kps).astype(np.int32)
-
-
-def _positions(kps: Sequence[cv2.KeyPoint]) -> np.ndarray:
-    """``(N, 2) float32`` positions of keypoints (OpenCV returns a bare tuple for none)."""
+def _fast(image: np.ndarray, threshold: int) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's SIMD FAST-9 with non-maximum suppression: positions ``(N, 2) int32`` and
+    FAST scores ``(N,) int32`` (row order)."""
+    kps = cv2.FastFeatureDetector_create(threshold, True).detect(image)
     if not kps:
-        return np.zeros((0, 2), np.float32)
-    return np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2)
+        return np.zeros((0, 2), np.int32), np.zeros(0, np.int32)
+    xy = np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2).astype(np.int32)
+    return xy, np.fromiter((k.response for k in kps), np.float32, len(kps)).astype(np.int32)
 
 
 def two_pass_corners(
@@ -136,17 +131,10 @@ def two_pass_corners(
     pass's corners, then the second's, each in row order, as two runs would give them),
     their scores, which came from the second pass, and the number of empty cells."""
     h, w = image.shape
-    xy = _fast(image, min(ini, low), None)
+    xy, response = _fast(image, min(ini, low))
     xs, ys = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-    response = corner_scores(image, xs, ys)
-    cell = (ys * ny // h) * nx + xs * nx // w
-    first = response >= ini
-    empty = np.ones(nx * ny, bool)
-    empty[cell[first]] = False
-    second = ~first & empty[cell] & (response >= low)
-    cand = np.flatnonzero(first | second)
-    cand = cand[np.argsort(second[cand], kind="stable")]  # first-pass corners first
-    return xs[cand], ys[cand], response[cand], second[cand], int(empty.sum())
+    order, second, empty = two_pass_select(xs, ys, response, ini, low, nx, ny, w, h)
+    return xs[order], ys[order], response[order], second, empty
 
 
 @dataclass(frozen=True)
@@ -165,12 +153,8 @@ class ORBExtractor:
         self.config = config
         self.budgets = config.level_budgets()
         self.scales = config.scale_factor ** np.arange(config.n_levels)
-        self._orb = cv2.ORB_create(
-            nfeatures=config.n_features,
-            scaleFactor=config.scale_factor,
-            nlevels=config.n_levels,
-            edgeThreshold=3,
-            patchSize=PATCH_SIZE,
+        self._orb = cv2.ORB_create(  # describes one pyramid level per call
+            nfeatures=config.n_features, nlevels=1, edgeThreshold=3, patchSize=PATCH_SIZE
         )
         self._pool = ThreadPoolExecutor(config.threads) if config.threads > 1 else None
 
@@ -207,7 +191,8 @@ class ORBExtractor:
         ini, low = fast_thresholds(
             cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega
         )
-        work = zip(self.pyramid(grey), self.budgets, strict=True)
+        pyramid = self.pyramid(grey)
+        work = zip(pyramid, self.budgets, strict=True)
         if self._pool is None:
             levels = [self._level(level, budget, ini, low) for level, budget in work]
         else:
@@ -216,21 +201,25 @@ class ORBExtractor:
         scale = self.scales[octave].astype(np.float32)
         xy = np.concatenate([lv.xy for lv in levels]).astype(np.float32) * scale[:, None]
         angle = np.concatenate([lv.angle for lv in levels])
-        kps = []
-        for i, lv in enumerate(levels):
-            s = float(self.scales[i])
-            kps += cv2.KeyPoint_convert(lv.xy.astype(np.float32) * s, PATCH_SIZE * s, 0.0, i)
-        for i, (kp, a) in enumerate(zip(kps, angle.tolist(), strict=True)):
-            kp.angle, kp.class_id = a, i
-        kps_out, desc = self._orb.compute(grey, kps)
-        idx = np.fromiter((k.class_id for k in kps_out), np.int64, len(kps_out))
+        idx, desc = [], []
+        base = 0
+        for lv, level in zip(levels, pyramid, strict=True):
+            kps = cv2.KeyPoint_convert(lv.xy.astype(np.float32), float(PATCH_SIZE), 0.0, 0)
+            for i, (kp, a) in enumerate(zip(kps, lv.angle.tolist(), strict=True)):
+                kp.angle, kp.class_id = a, base + i
+            kps_out, d = self._orb.compute(level, kps)
+            if d is not None and len(kps_out):
+                idx.append(np.fromiter((k.class_id for k in kps_out), np.int64, len(kps_out)))
+                desc.append(d)
+            base += len(lv.xy)
+        idx = np.concatenate(idx) if idx else np.zeros(0, np.int64)
         return Features(
             xy=xy[idx],
             octave=octave[idx],
             scale=scale[idx],
             angle=angle[idx],
             response=np.concatenate([lv.response for lv in levels]).astype(np.float32)[idx],
-            descriptors=desc if desc is not None else np.zeros((0, 32), np.uint8),
+            descriptors=np.concatenate(desc) if desc else np.zeros((0, 32), np.uint8),
             second_pass=np.concatenate([lv.second for lv in levels])[idx],
             thresholds=(ini, low),
             second_pass_cells=sum(lv.empty_cells for lv in levels),
