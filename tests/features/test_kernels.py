@@ -1,25 +1,9 @@
-"""The numba kernels: the two-pass selection, and ORB's orientation as OpenCV computes it."""
+"""The numba kernels: ORB's orientation as OpenCV computes it."""
 
 import cv2
 import numpy as np
 
-from aeroinspect.features._kernels import centroid_angles, disc_half_widths, two_pass_select
-
-
-def test_two_pass_select_matches_a_plain_reading() -> None:
-    rng = np.random.default_rng(3)
-    w, h, nx, ny = 200, 120, 7, 4
-    xs = rng.integers(0, w, 400).astype(np.int32)
-    ys = rng.integers(0, h, 400).astype(np.int32)
-    score = rng.integers(5, 40, 400).astype(np.int32)
-    order, second, empty = two_pass_select(xs, ys, score, 30, 8, nx, ny, w, h)
-    cell = (ys * ny // h) * nx + xs * nx // w
-    full = set(cell[score >= 30].tolist())
-    first = [i for i in range(400) if score[i] >= 30]
-    late = [i for i in range(400) if 8 <= score[i] < 30 and cell[i] not in full]
-    assert order.tolist() == first + late and 0 < len(late) < 400 - len(first)
-    assert second.tolist() == [False] * len(first) + [True] * len(late)
-    assert empty == nx * ny - len(full)
+from aeroinspect.features._kernels import centroid_angles, disc_half_widths
 
 
 def test_disc_is_symmetric() -> None:

@@ -140,3 +140,21 @@ def test_threads_give_identical_results(real_frames) -> None:
     b = ORBExtractor().extract(image)
     np.testing.assert_array_equal(a.xy, b.xy)
     np.testing.assert_array_equal(a.descriptors, b.descriptors)
+
+
+def test_keypoints_that_rbrief_drops_are_dropped_with_their_fields(real_frames) -> None:
+    """If OpenCV's compute drops keypoints (here: a wider border), every other field still
+    belongs to the descriptor it is returned with."""
+    image = real_frames["euroc"]
+    full = ORBExtractor().extract(image)
+    narrow = ORBExtractor()
+    narrow._orb = cv2.ORB_create(1000, nlevels=1, edgeThreshold=40, patchSize=31)
+    part = narrow.extract(image)
+    assert 0 < len(part) < len(full)
+    lookup = {
+        (x, y, o): i
+        for i, ((x, y), o) in enumerate(zip(full.xy.tolist(), full.octave, strict=True))
+    }
+    rows = [lookup[(x, y, o)] for (x, y), o in zip(part.xy.tolist(), part.octave, strict=True)]
+    np.testing.assert_array_equal(part.descriptors, full.descriptors[rows])
+    np.testing.assert_array_equal(part.angle, full.angle[rows])

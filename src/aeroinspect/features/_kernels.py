@@ -1,45 +1,8 @@
-"""Numba kernels for the extractor's loops: the two-pass FAST selection, the intensity-centroid
-orientation (a loop over a disc per keypoint) and the stereo SAD refinement."""
+"""Numba kernels for the extractor's loops: the intensity-centroid orientation (a loop over a
+disc per keypoint) and the stereo SAD refinement."""
 
 import numba as nb
 import numpy as np
-
-@nb.njit(cache=True, nogil=True)
-def two_pass_select(
-    xs: np.ndarray, ys: np.ndarray, score: np.ndarray,
-    ini: int, low: int, nx: int, ny: int, w: int, h: int,
-) -> tuple[np.ndarray, np.ndarray, int]:  # fmt: skip
-    """ORB-SLAM's two FAST passes from the corners of one run at ``min(ini, low)``.
-
-    First-pass corners score ≥ ``ini``; second-pass corners score ≥ ``low`` and lie in a
-    cell of the nx × ny grid that holds no first-pass corner. Returns the indices of both,
-    first-pass ones first and each in input order, their second-pass flags, and the number
-    of empty cells."""
-    n = xs.size
-    empty = np.ones(nx * ny, np.bool_)
-    cell = np.empty(n, np.int64)
-    n_first = 0
-    for i in range(n):
-        cell[i] = (ys[i] * ny // h) * nx + xs[i] * nx // w
-        if score[i] >= ini:
-            empty[cell[i]] = False
-            n_first += 1
-    n_second = 0
-    for i in range(n):
-        if score[i] < ini and score[i] >= low and empty[cell[i]]:
-            n_second += 1
-    order = np.empty(n_first + n_second, np.int64)
-    second = np.zeros(n_first + n_second, np.bool_)
-    a, b = 0, n_first
-    for i in range(n):
-        if score[i] >= ini:
-            order[a] = i
-            a += 1
-        elif score[i] >= low and empty[cell[i]]:
-            order[b] = i
-            second[b] = True
-            b += 1
-    return order, second, int(empty.sum())
 
 
 def disc_half_widths(radius: int) -> np.ndarray:

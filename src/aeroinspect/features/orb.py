@@ -5,10 +5,11 @@ Per pyramid level (8 levels, scale 1.2, a geometric per-level budget):
 1. FAST at θ_ini over the whole level, with non-maximum suppression. The level is divided
    into cells of about ``cell_size`` px; running FAST over the whole level evaluates every
    pixel of every cell, which is what ORB-SLAM's 3 px cell overlap exists for.
-2. FAST at θ_min in the cells where step 1 found nothing, run on each horizontal run of
-   such cells with a 4 px margin, so that it gives exactly what a whole-level run masked
-   to those cells would (OpenCV's masked FAST scores and builds every corner of the
-   level, which costs more than the first pass).
+2. FAST at θ_min in the cells where step 1 found nothing. It runs on a copy of the level
+   blanked more than 4 px away from those cells, which gives exactly the corners a
+   masked whole-level run would, at a fraction of its cost (OpenCV's masked FAST scores
+   the whole level and filters afterwards, and at a low threshold most of the level's
+   pixels need scoring).
 3. Quadtree distribution down to the level's budget, strongest corner per node
    (:mod:`aeroinspect.features.quadtree`).
 4. Orientation by intensity centroid over a radius-15 disc.
@@ -19,7 +20,6 @@ same 7×7, σ = 2 smoothing of each level as ORB-SLAM; computing level by level 
 same bytes as one call on the full image, which would rebuild the pyramid.
 """
 
-from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -31,13 +31,13 @@ from aeroinspect.errors import ConfigError
 from aeroinspect.features._kernels import (
     centroid_angles,
     disc_half_widths,
-    two_pass_select,
 )
 from aeroinspect.features.quadtree import distribute_points
 from aeroinspect.features.thresholds import POLICIES, fast_thresholds
 
 PATCH_SIZE = 31
 HALF_PATCH = 15
+FAST_REACH = 4  # a FAST score reads 3 px around its pixel, suppression 1 px further
 
 
 @dataclass(frozen=True)
@@ -126,15 +126,49 @@ def two_pass_corners(
     image: np.ndarray, ini: int, low: int, nx: int, ny: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """FAST corners (after suppression) at ``ini`` over the image plus those at ``low`` in
-    the cells of an nx × ny grid (cell of (x, y): ⌊y·ny/h⌋, ⌊x·nx/w⌋) that held none,
-    from one FAST run (see the module notes). Returns xs, ys ``(N,) int32`` (the first
-    pass's corners, then the second's, each in row order, as two runs would give them),
-    their scores, which came from the second pass, and the number of empty cells."""
+    the cells of an nx × ny grid (cell of (x, y): ⌊y·ny/h⌋, ⌊x·nx/w⌋) that held none
+    (see the module notes). Returns xs, ys ``(N,) int32`` (the first pass's corners, then
+    the second's, each in row order), their FAST scores, the second-pass flags and the
+    number of empty cells."""
     h, w = image.shape
-    xy, response = _fast(image, min(ini, low))
-    xs, ys = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-    order, second, empty = two_pass_select(xs, ys, response, ini, low, nx, ny, w, h)
-    return xs[order], ys[order], response[order], second, empty
+    first, first_score = _fast(image, ini)
+    empty = np.ones((ny, nx), bool)
+    empty[first[:, 1] * ny // h, first[:, 0] * nx // w] = False
+    n_empty = int(empty.sum())
+    if n_empty == 0:
+        second, second_score = first[:0], first_score[:0]
+    else:
+        blanked = image if n_empty == nx * ny else _blank_outside(image, empty)
+        second, second_score = _fast(blanked, low)
+        cell = empty[second[:, 1] * ny // h, second[:, 0] * nx // w]
+        keep = cell & (second_score >= low) & (second_score < ini)
+        second, second_score = second[keep], second_score[keep]
+    xy = np.concatenate([first, second])
+    is_second = np.arange(len(xy)) >= len(first)
+    return (
+        np.ascontiguousarray(xy[:, 0]),
+        np.ascontiguousarray(xy[:, 1]),
+        np.concatenate([first_score, second_score]),
+        is_second,
+        n_empty,
+    )
+
+
+def _blank_outside(image: np.ndarray, empty: np.ndarray) -> np.ndarray:
+    """``image`` with every pixel farther than ``FAST_REACH`` px (Chebyshev) from the cells
+    flagged in ``empty`` set to 0. FAST's score of a pixel reads its radius-3 circle, and
+    suppression compares it with its 8 neighbours, so every corner of those cells comes
+    out of the blanked image exactly as out of the original; the blanked rest costs FAST
+    almost nothing."""
+    h, w = image.shape
+    ny, nx = empty.shape
+    col_width = np.diff(-(-np.arange(nx + 1) * w // nx))  # cell c starts at ⌈c·w/nx⌉
+    row_height = np.diff(-(-np.arange(ny + 1) * h // ny))
+    mask = np.repeat(np.repeat(empty.view(np.uint8) * 255, row_height, 0), col_width, 1)
+    return cv2.bitwise_and(image, cv2.dilate(mask, _REACH))
+
+
+_REACH = np.ones((2 * FAST_REACH + 1,) * 2, np.uint8)
 
 
 @dataclass(frozen=True)
@@ -166,6 +200,17 @@ class ORBExtractor:
             size = (round(w / s), round(h / s))
             levels.append(cv2.resize(levels[-1], size, interpolation=cv2.INTER_LINEAR_EXACT))
         return levels
+
+    @staticmethod
+    def _keypoints(lv: "_Level", ids: range | None) -> list[cv2.KeyPoint]:
+        """One level's keypoints as ``cv2.KeyPoint`` (level pixels), with ``class_id``s if
+        given (building them with ``map`` is the cheapest way OpenCV's binding offers)."""
+        n = len(lv.xy)
+        args = [lv.xy[:, 0].tolist(), lv.xy[:, 1].tolist(), [float(PATCH_SIZE)] * n]
+        args.append(lv.angle.tolist())
+        if ids is not None:
+            args += [[0.0] * n, [0] * n, ids]
+        return list(map(cv2.KeyPoint, *args))
 
     def _level(self, image: np.ndarray, budget: int, ini: int, low: int) -> _Level:
         h, w = image.shape
@@ -204,14 +249,18 @@ class ORBExtractor:
         idx, desc = [], []
         base = 0
         for lv, level in zip(levels, pyramid, strict=True):
-            kps = cv2.KeyPoint_convert(lv.xy.astype(np.float32), float(PATCH_SIZE), 0.0, 0)
-            for i, (kp, a) in enumerate(zip(kps, lv.angle.tolist(), strict=True)):
-                kp.angle, kp.class_id = a, base + i
+            n = len(lv.xy)
+            kps = self._keypoints(lv, None)
             kps_out, d = self._orb.compute(level, kps)
+            if len(kps_out) != n:  # compute dropped some: find which, by their ids
+                kps_out, d = self._orb.compute(level, self._keypoints(lv, range(n)))
+                kept = np.fromiter((k.class_id for k in kps_out), np.int64, len(kps_out))
+            else:  # OpenCV keeps the order of one level's keypoints
+                kept = np.arange(n)
             if d is not None and len(kps_out):
-                idx.append(np.fromiter((k.class_id for k in kps_out), np.int64, len(kps_out)))
+                idx.append(base + kept)
                 desc.append(d)
-            base += len(lv.xy)
+            base += n
         idx = np.concatenate(idx) if idx else np.zeros(0, np.int64)
         return Features(
             xy=xy[idx],

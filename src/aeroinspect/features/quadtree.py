@@ -12,6 +12,8 @@ of the code and cells are contiguous runs, so the whole distribution is a sort a
 linear scans (numba).
 """
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -27,10 +29,8 @@ def _spread(v: int) -> int:
 
 
 @nb.njit(cache=True, nogil=True)
-def _distribute(
-    x: np.ndarray, y: np.ndarray, response: np.ndarray,
-    x0: float, y0: float, x1: float, y1: float, wanted: int,
-) -> np.ndarray:  # fmt: skip
+def _codes(x: np.ndarray, y: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    """Morton codes of the points: root index above 2·DEPTH bits of interleaved x, y."""
     n = x.size
     n_roots = max(1, round((x1 - x0) / (y1 - y0)))
     root_w = (x1 - x0) / n_roots
@@ -42,17 +42,30 @@ def _distribute(
         qx = min(max(int((fx - root) * side), 0), side - 1)
         qy = min(max(int((y[i] - y0) / (y1 - y0) * side), 0), side - 1)
         codes[i] = (root << (2 * DEPTH)) | _spread(qx) | (_spread(qy) << 1)
-    order = np.argsort(codes, kind="mergesort")
-    c = codes[order]
+    return codes
+
+
+def _stable_argsort(keys: np.ndarray) -> np.ndarray:
+    """``np.argsort(keys, kind="stable")`` for non-negative int64 keys, faster: the index is
+    packed below the key so that NumPy's unstable sort of plain integers gives it."""
+    bits = max(int(keys.size - 1).bit_length(), 1)
+    if keys.size == 0 or int(keys.max()) >= 1 << (62 - bits):
+        return np.argsort(keys, kind="stable")
+    return np.sort((keys << bits) | np.arange(keys.size)) & ((1 << bits) - 1)
+
+
+@nb.njit(cache=True, nogil=True)
+def _nodes(c: np.ndarray, wanted: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """From sorted codes: each point's node after the full rounds (``parent``), whether it
+    starts a child of its node, and each node's point and child counts."""
+    n = c.size
     # cells at depth d = 1 + number of neighbours that separate at depth ≤ d
     per_depth = np.zeros(DEPTH + 2, np.int64)
     for i in range(n - 1):
         xor = c[i] ^ c[i + 1]
         if xor == 0:
             continue
-        msb = 63
-        while (xor >> msb) & 1 == 0:
-            msb -= 1
+        msb = math.frexp(float(xor))[1] - 1  # exact: codes stay below 2^53
         per_depth[max(min(DEPTH - msb // 2, DEPTH), 0)] += 1
     depth, cells = 0, 1 + per_depth[0]
     while depth < DEPTH and cells + per_depth[depth + 1] < wanted:
@@ -76,15 +89,24 @@ def _distribute(
     for i in range(n):
         counts[parent[i]] += 1
         children[parent[i]] += child_start[i]
-    # last round: split the most populated nodes first until `wanted` nodes exist
-    split = np.zeros(n_parents, np.bool_)
-    total = n_parents
-    for p in np.argsort(-counts, kind="mergesort"):
+    return parent, child_start, counts, children
+
+
+@nb.njit(cache=True, nogil=True)
+def _strongest(
+    order: np.ndarray, parent: np.ndarray, child_start: np.ndarray,
+    children: np.ndarray, by_count: np.ndarray, response: np.ndarray, wanted: int,
+) -> np.ndarray:  # fmt: skip
+    """The last round (split the most populated nodes first until ``wanted`` nodes exist),
+    then the strongest point of each final node (runs of the sorted order)."""
+    n = order.size
+    split = np.zeros(children.size, np.bool_)
+    total = children.size
+    for p in by_count:
         if total >= wanted:
             break
         split[p] = True
         total += children[p] - 1
-    # the strongest keypoint of each final node (runs of the sorted order)
     best = np.empty(n, np.int64)
     m = 0
     for i in range(n):
@@ -94,9 +116,20 @@ def _distribute(
             m += 1
         elif response[order[i]] > response[best[m - 1]]:
             best[m - 1] = order[i]
-    keep = best[:m]
-    if m > wanted:
-        keep = keep[np.argsort(-response[keep], kind="mergesort")[:wanted]]
+    return best[:m]
+
+
+def _distribute(
+    x: np.ndarray, y: np.ndarray, response: np.ndarray,
+    x0: float, y0: float, x1: float, y1: float, wanted: int,
+) -> np.ndarray:  # fmt: skip
+    codes = _codes(x, y, x0, y0, x1, y1)
+    order = _stable_argsort(codes)
+    parent, child_start, counts, children = _nodes(codes[order], wanted)
+    by_count = _stable_argsort(counts.max() - counts)  # most populated first
+    keep = _strongest(order, parent, child_start, children, by_count, response, wanted)
+    if keep.size > wanted:
+        keep = keep[np.argsort(-response[keep], kind="stable")[:wanted]]
     return np.sort(keep)
 
 
