@@ -7,7 +7,9 @@ YOLOv8n runs in its own virtualenv (Ultralytics replaces opencv-python-headless)
 from ``yolov8n.yaml`` with no pretrained weights; create it with ``make bench-detect-env``.
 
 Datasets: NEU-DET (../shared/data/neu_det_steel; a fixed stratified 80/20 split of our own,
-seed 0) and rust_yolo_100 (its own train/val). Gates (issue 6): AMCD's mean mAP ≥
+seed 0) and rust_yolo_100 (its own train/val). AMCD's anchors come from k-means on each
+dataset's train boxes (``--anchors auto``, the default; YOLOv8n is anchor-free), or are
+SPEC's nine (``--anchors default``). Gates (issue 6): AMCD's mean mAP ≥
 YOLOv8n's on NEU-DET, ≥ 2× its FPS without NMS, and an ONNX model ≤ 6.1 MB.
 """
 
@@ -126,10 +128,13 @@ def yolo_nms(out: np.ndarray) -> None:
     postprocess(decoded, conf=0.25)
 
 
-def run_amcd(spec_yaml: Path, work: Path, seed: int, budget: float) -> dict:
+def run_amcd(
+    spec_yaml: Path, work: Path, seed: int, budget: float, anchors: str = "auto", threads: int = 2
+) -> dict:
     spec = load_dataset(spec_yaml)
-    out = work / f"amcd_{spec_yaml.stem}_{seed}"
-    cfg = TrainConfig(epochs=10_000, batch=16, seed=seed, time_budget_s=budget)
+    out = work / f"amcd_{spec_yaml.stem}_{seed}_{anchors}"
+    cfg = TrainConfig(epochs=10_000, batch=16, seed=seed, time_budget_s=budget, anchors=anchors,
+                      threads=threads)  # fmt: skip
     summary = train(spec, out, cfg)
     model = load_model(out / "best.pt")
     result = evaluate(model, Loader(spec.split("val"), spec.names, 320), spec.names)
@@ -196,6 +201,12 @@ def main() -> None:
         "--budget", type=float, default=600.0, help="training seconds per model and seed"
     )
     p.add_argument("--seeds", default="0,1")
+    p.add_argument(
+        "--anchors",
+        default="auto",
+        choices=["auto", "default"],
+        help="AMCD's anchors: k-means on the train boxes (auto) or SPEC's nine",
+    )
     p.add_argument("--datasets", default="neu,rust")
     p.add_argument(
         "--yolo-python", type=Path, default=ROOT / "benchmarks" / ".venv-yolo" / "bin" / "python"
@@ -214,7 +225,9 @@ def main() -> None:
                 spec_yaml = rust_yaml(args.data / "rust_yolo_100", work)
                 ul_yaml, val_list = spec_yaml, work / "rust_val_images.txt"
             for seed in seeds:
-                rows.append({"dataset": name, **run_amcd(spec_yaml, work, seed, args.budget)})
+                rows.append(
+                    {"dataset": name, **run_amcd(spec_yaml, work, seed, args.budget, args.anchors)}
+                )
                 if args.yolo_python.is_file():
                     rows.append(
                         {

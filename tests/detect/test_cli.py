@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 
@@ -70,11 +71,21 @@ def test_the_whole_grammar(run, tmp_path: Path) -> None:
     assert len(list((tmp_path / "pred").glob("*.png"))) == 4
     anchors = run("detect", "anchors", data / "data.yaml", "--imgsz", "160")
     assert anchors.code == 0 and len(json.loads(anchors.out)) == 9
+    fitted = tmp_path / "fitted"
+    result = run("detect", "train", data / "data.yaml", "-o", fitted, "--epochs", "1",
+                 "--batch", "4", "--imgsz", "160", "--anchors", anchors.out.strip())  # fmt: skip
+    assert result.code == 0, result.err
+    from aeroinspect.detect.train import load_model
+
+    got = load_model(fitted / "best.pt").config.anchors
+    assert np.allclose(got, json.loads(anchors.out), atol=0.01)
 
 
 def test_bad_input(run, tmp_path: Path) -> None:
     missing = run("detect", "train", tmp_path / "nope.yaml", "-o", tmp_path / "r")
     assert missing.code == 2 and "no such dataset" in missing.err
+    junk = run("detect", "train", tmp_path / "nope.yaml", "-o", tmp_path / "r", "--anchors", "[1,")
+    assert junk.code == 2 and "--anchors" in junk.err and not (tmp_path / "r").exists()
     bad = tmp_path / "d.yaml"
     bad.write_text("train: images\nnames: []\n")
     result = run("detect", "train", bad, "-o", tmp_path / "r")

@@ -12,7 +12,14 @@ from aeroinspect.detect.deploy import export_onnx, gflops
 from aeroinspect.detect.loss import amcd_loss, assign, decode, focal_bce
 from aeroinspect.detect.model import AMCD, CBAM, AMCDConfig, DSConv, ImprovedSPP, parameter_count
 from aeroinspect.detect.synth import write_synth
-from aeroinspect.detect.train import Loader, TrainConfig, evaluate, load_model, train
+from aeroinspect.detect.train import (
+    Loader,
+    TrainConfig,
+    evaluate,
+    load_model,
+    model_config,
+    train,
+)
 
 
 def test_block_shapes() -> None:
@@ -150,3 +157,21 @@ def test_learning_rate_warms_up_then_decays_by_steps_or_by_the_time_budget() -> 
     timed = TrainConfig(lr0=0.01, lr_final=0.01, epochs=10_000, time_budget_s=100.0)
     assert _lr(20, 10**6, 10, timed, elapsed=50.0) == pytest.approx(0.01 * (0.01 + 0.99 * 0.5))
     assert _lr(20, 10**6, 10, timed, elapsed=100.0) == pytest.approx(0.0001)
+
+
+def test_anchors_default_auto_or_given(tiny: Path) -> None:
+    from aeroinspect.detect.data import kmeans_anchors
+    from aeroinspect.detect.model import DEFAULT_ANCHORS
+    from aeroinspect.errors import ConfigError
+
+    spec = load_dataset(tiny)
+    assert model_config(spec, TrainConfig(input_size=160)).anchors == DEFAULT_ANCHORS
+    auto = model_config(spec, TrainConfig(input_size=160, anchors="auto"))
+    fitted = kmeans_anchors(spec, 160)
+    assert auto.anchor_size == 160 and np.allclose(auto.anchors, fitted, atol=0.01)
+    assert np.allclose(auto.scaled_anchors().view(-1, 2).numpy(), fitted, atol=0.01)
+    given = [(40.0 - i, 30.0 - i) for i in range(9)]  # largest first: sorted by area
+    assert model_config(spec, TrainConfig(anchors=tuple(given))).anchors == tuple(given[::-1])
+    for bad in ("kmeans", ((1.0, 2.0),) * 8, ((1.0, -2.0),) * 9):
+        with pytest.raises(ConfigError):
+            model_config(spec, TrainConfig(anchors=bad))

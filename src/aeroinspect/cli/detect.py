@@ -44,6 +44,19 @@ def synth_command(
     console.print(f"wrote {train} + {val} images and {output / 'data.yaml'}")
 
 
+def _anchors(text: str) -> str | tuple[tuple[float, float], ...]:
+    """``--anchors``: a keyword, or a JSON list of nine [w, h] pairs."""
+    if text in ("default", "auto"):
+        return text
+    try:
+        pairs = json.loads(text)
+        return tuple((float(w), float(h)) for w, h in pairs)
+    except (json.JSONDecodeError, TypeError, ValueError):
+        raise ConfigError(
+            f"--anchors must be default, auto or a JSON list of [w, h] pairs, got {text!r}"
+        ) from None
+
+
 @app.command("train")
 def train_command(
     data: Annotated[Path, typer.Argument(help="Dataset YAML.")],
@@ -57,6 +70,13 @@ def train_command(
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
     mosaic: Annotated[float, typer.Option(help="Mosaic probability.")] = 0.0,
     budget: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
+    anchors: Annotated[
+        str,
+        typer.Option(
+            help="default (SPEC's nine), auto (k-means on the train boxes) or a JSON list of "
+            "nine [w, h] pairs at --imgsz."
+        ),
+    ] = "default",
     resume: Annotated[Path | None, typer.Option(help="Resume from last.pt.")] = None,
 ) -> None:
     """Train AMCD; writes best.pt, last.pt, log.csv and loss.png into OUTPUT."""
@@ -69,10 +89,11 @@ def train_command(
         raise ConfigError("--imgsz must be a multiple of 32; --epochs and --batch ≥ 1")
     if resume is not None and not resume.is_file():
         raise InputError(f"{resume}: no such checkpoint")
+    fitted = _anchors(anchors)
     spec = _dataset(data)
     cfg = TrainConfig(epochs=epochs, batch=batch, lr0=lr, momentum=momentum, input_size=imgsz,
                       width=width, seed=seed, augment=replace(Augment(), mosaic=mosaic),
-                      time_budget_s=budget)  # fmt: skip
+                      time_budget_s=budget, anchors=fitted)  # fmt: skip
     with progress_bar() as bar:
         task = bar.add_task("train", total=epochs)
 
@@ -235,7 +256,7 @@ def anchors_command(
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
 ) -> None:
     """Nine k-means anchors (1 − IoU distance) for a dataset at the input size."""
-    from aeroinspect.detect.predict import kmeans_anchors
+    from aeroinspect.detect.data import kmeans_anchors
 
     anchors = kmeans_anchors(_dataset(data), imgsz, seed=seed)
     console.print(json.dumps([[round(float(w), 1), round(float(h), 1)] for w, h in anchors]))

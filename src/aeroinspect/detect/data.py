@@ -282,3 +282,31 @@ def mosaic(items: list[tuple[np.ndarray, np.ndarray]], size: int) -> tuple[np.nd
         b[:, 1:5] = b[:, 1:5] / 2 + [ox, oy, ox, oy]
         rows.append(b)
     return out, np.vstack(rows) if rows else np.zeros((0, 5))
+
+
+def kmeans_anchors(
+    spec: DatasetSpec, size: int, k: int = 9, seed: int = 0, iters: int = 100
+) -> np.ndarray:
+    """``(k, 2)`` anchors (w, h in pixels at input ``size``, sorted by area) by k-means on
+    the letterboxed train boxes with 1 − IoU as the distance (YOLOv2's)."""
+    wh = []
+    for sample in spec.split("train"):
+        image, boxes = load_sample(sample, spec.names)
+        r = size / max(image.shape[:2])
+        wh.append((boxes[:, 3:5] - boxes[:, 1:3]) * r)
+    wh = np.vstack(wh)
+    if len(wh) < k:
+        raise InputError(f"{spec.root}: only {len(wh)} boxes for {k} anchors")
+    rng = np.random.default_rng(seed)
+    centres = wh[rng.choice(len(wh), k, replace=False)]
+    for _ in range(iters):
+        inter = np.minimum(wh[:, None], centres[None]).prod(-1)
+        iou = inter / (wh.prod(-1)[:, None] + centres.prod(-1)[None] - inter)
+        assign = iou.argmax(1)
+        new = np.array(
+            [np.median(wh[assign == j], 0) if np.any(assign == j) else centres[j] for j in range(k)]
+        )
+        if np.allclose(new, centres):
+            break
+        centres = new
+    return centres[np.argsort(centres.prod(-1))]

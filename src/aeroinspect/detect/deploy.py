@@ -35,8 +35,10 @@ class Decoded(nn.Module):
 def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     """Write ``path`` (opset 18, the torch.export-based exporter, batch 1; the class names
     and input size in its metadata) and return the largest difference between ONNX
-    Runtime and PyTorch on a random input, absolute for values under 1 and relative above
-    (box corners are in pixels, up to the input size), checked ≤ 1e-4 when ``check``."""
+    Runtime and PyTorch on a random input, checked ≤ 1e-4 when ``check``: absolute for the
+    scores, and for the box corners (pixels) as a fraction of the input size. (Relative
+    to the corner itself would be meaningless near 0, where a corner is the difference of
+    a centre and a half-size of hundreds of pixels.)"""
     model = model.eval()
     size = model.config.input_size
     x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0))
@@ -51,7 +53,9 @@ def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     with torch.no_grad():
         ref = wrapped(x).numpy()
     got = session(path).run(None, {"images": x.numpy()})[0]
-    diff = float((np.abs(got - ref) / np.maximum(1.0, np.abs(ref))).max())
+    scale = np.ones(ref.shape[-1], np.float32)
+    scale[:4] = size  # box corners in pixels: compare them as fractions of the input
+    diff = float((np.abs(got - ref) / scale).max())
     if check and diff > 1e-4:
         raise InputError(f"{path}: ONNX Runtime differs from PyTorch by {diff:.2e} (> 1e-4)")
     return diff

@@ -5,13 +5,12 @@ import cv2
 import numpy as np
 import torch
 
-from aeroinspect.detect.data import DatasetSpec, letterbox, load_sample
+from aeroinspect.detect.data import letterbox
 from aeroinspect.detect.deploy import unletterbox
 from aeroinspect.detect.evaluate import postprocess
 from aeroinspect.detect.loss import decode
 from aeroinspect.detect.model import AMCD
 from aeroinspect.detect.train import to_tensor
-from aeroinspect.errors import InputError
 
 COLOURS = ((0, 200, 255), (0, 255, 0), (255, 128, 0), (255, 0, 255), (0, 0, 255), (255, 255, 0))
 
@@ -35,31 +34,3 @@ def draw(image: np.ndarray, detections: np.ndarray, names: tuple[str, ...]) -> n
         cv2.putText(out, label, (int(x1), max(int(y1) - 4, 10)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                     colour, 1, cv2.LINE_AA)  # fmt: skip
     return out
-
-
-def kmeans_anchors(
-    spec: DatasetSpec, size: int, k: int = 9, seed: int = 0, iters: int = 100
-) -> np.ndarray:
-    """``(k, 2)`` anchors (w, h in pixels at input ``size``, sorted by area) by k-means on
-    the letterboxed train boxes with 1 − IoU as the distance (YOLOv2's)."""
-    wh = []
-    for sample in spec.split("train"):
-        image, boxes = load_sample(sample, spec.names)
-        r = size / max(image.shape[:2])
-        wh.append((boxes[:, 3:5] - boxes[:, 1:3]) * r)
-    wh = np.vstack(wh)
-    if len(wh) < k:
-        raise InputError(f"{spec.root}: only {len(wh)} boxes for {k} anchors")
-    rng = np.random.default_rng(seed)
-    centres = wh[rng.choice(len(wh), k, replace=False)]
-    for _ in range(iters):
-        inter = np.minimum(wh[:, None], centres[None]).prod(-1)
-        iou = inter / (wh.prod(-1)[:, None] + centres.prod(-1)[None] - inter)
-        assign = iou.argmax(1)
-        new = np.array(
-            [np.median(wh[assign == j], 0) if np.any(assign == j) else centres[j] for j in range(k)]
-        )
-        if np.allclose(new, centres):
-            break
-        centres = new
-    return centres[np.argsort(centres.prod(-1))]

@@ -7,7 +7,7 @@ import math
 import pickle
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -19,6 +19,7 @@ from aeroinspect.detect.data import (
     DatasetSpec,
     Sample,
     augment,
+    kmeans_anchors,
     letterbox,
     load_sample,
     mosaic,
@@ -26,7 +27,7 @@ from aeroinspect.detect.data import (
 from aeroinspect.detect.evaluate import EvalResult, Evaluator, postprocess
 from aeroinspect.detect.loss import LossConfig, amcd_loss, decode
 from aeroinspect.detect.model import AMCD, AMCDConfig
-from aeroinspect.errors import InputError
+from aeroinspect.errors import ConfigError, InputError
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,9 @@ class TrainConfig:
     threads: int = 2
     augment: Augment = field(default_factory=Augment)
     time_budget_s: float | None = None  # stop after this many seconds of training
+    # "default" (SPEC.md's nine), "auto" (k-means on the train boxes at input_size, as
+    # YOLOv5's autoanchor does for a new dataset) or nine (w, h) pairs at input_size
+    anchors: str | tuple[tuple[float, float], ...] = "default"
 
 
 def to_tensor(images: list[np.ndarray]) -> torch.Tensor:
@@ -132,6 +136,26 @@ def load_model(path: Path) -> AMCD:
     return model.eval()
 
 
+def model_config(spec: DatasetSpec, cfg: TrainConfig) -> AMCDConfig:
+    """The network's config for a dataset: its classes, and the anchors ``cfg`` asks for."""
+    base = AMCDConfig(len(spec.names), cfg.width, cfg.input_size, names=spec.names)
+    if cfg.anchors == "default":
+        return base
+    if cfg.anchors == "auto":
+        wh = kmeans_anchors(spec, cfg.input_size, seed=cfg.seed)
+    elif isinstance(cfg.anchors, str):
+        raise ConfigError(
+            f"anchors must be 'default', 'auto' or nine (w, h) pairs, got {cfg.anchors!r}"
+        )
+    else:
+        wh = np.asarray(cfg.anchors, np.float64)
+        if wh.shape != (9, 2) or not np.all(np.isfinite(wh)) or np.any(wh <= 0):
+            raise ConfigError(f"anchors must be nine positive (w, h) pairs, got {cfg.anchors!r}")
+        wh = wh[np.argsort(wh.prod(1), kind="stable")]
+    anchors = tuple((round(float(w), 2), round(float(h), 2)) for w, h in wh)
+    return replace(base, anchors=anchors, anchor_size=cfg.input_size)
+
+
 def train(
     spec: DatasetSpec,
     out: Path,
@@ -146,7 +170,7 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     train_loader = Loader(spec.split("train"), spec.names, cfg.input_size)
     val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names, cfg.input_size)
-    model = AMCD(AMCDConfig(len(spec.names), cfg.width, cfg.input_size, names=spec.names))
+    model = AMCD(model_config(spec, cfg))
     decay, no_decay = [], []
     for name, p in model.named_parameters():
         (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
