@@ -53,9 +53,10 @@ def positions(kps) -> np.ndarray:
 
 
 @pytest.mark.parametrize("gain", [1.0, 0.3, 0.05])
-def test_one_fast_run_equals_the_two_passes(real_frames, gain: float) -> None:
-    """The single θ_min run gives exactly ORB-SLAM's two passes: FAST at θ_ini, then FAST
-    at θ_min masked to the cells the first left empty (both with suppression)."""
+def test_the_blanked_second_pass_equals_a_masked_whole_level_run(real_frames, gain: float) -> None:
+    """The second pass on the blanked level gives exactly ORB-SLAM's two passes: FAST at
+    θ_ini, then FAST at θ_min masked to the cells the first left empty (both with
+    suppression), on bright, dim and dark noisy frames."""
     rng = np.random.default_rng(0)
     for image in real_frames.values():
         noisy = image * gain + rng.normal(0, 2.0 if gain < 1 else 0.0, image.shape)
