@@ -139,13 +139,14 @@ def run_amcd(
     model = load_model(out / "best.pt")
     result = evaluate(model, Loader(spec.split("val"), spec.names, 320), spec.names)
     onnx = out / "amcd.onnx"
-    export_onnx(model, onnx)
+    onnx_diff = export_onnx(model, onnx, check=False)  # reported: a trained net, not a gate
     sess = session(onnx)
     feed = {"images": np.random.default_rng(0).random((1, 3, 320, 320), np.float32)}
     return {"model": "AMCD", "seed": seed, "map50": result.map50, "epochs": summary["epochs"],
             "seconds": summary["seconds"], "size_mb": onnx.stat().st_size / 1e6,
             "params": sum(p.numel() for p in model.parameters()),
-            "fps": fps(sess, feed), "fps_nms": fps(sess, feed, amcd_nms)}  # fmt: skip
+            "fps": fps(sess, feed), "fps_nms": fps(sess, feed, amcd_nms),
+            "onnx_diff": onnx_diff}  # fmt: skip
 
 
 def run_yolo(
@@ -211,12 +212,14 @@ def main() -> None:
     p.add_argument(
         "--yolo-python", type=Path, default=ROOT / "benchmarks" / ".venv-yolo" / "bin" / "python"
     )
-    p.add_argument("--json", type=Path)
+    p.add_argument("--json", type=Path, help="write the rows (after every run, too)")
+    p.add_argument("--work", type=Path, help="keep the runs here (default: a temporary folder)")
     args = p.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
+        work = args.work or Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
         for name in args.datasets.split(","):
             if name == "neu":
                 spec_yaml = neu_split(args.data / "neu_det_steel", work)
@@ -228,21 +231,15 @@ def main() -> None:
                 rows.append(
                     {"dataset": name, **run_amcd(spec_yaml, work, seed, args.budget, args.anchors)}
                 )
+                if args.json:
+                    args.json.write_text(json.dumps(rows, indent=2))
                 if args.yolo_python.is_file():
-                    rows.append(
-                        {
-                            "dataset": name,
-                            **run_yolo(
-                                spec_yaml,
-                                ul_yaml,
-                                val_list,
-                                work,
-                                seed,
-                                args.budget,
-                                args.yolo_python,
-                            ),
-                        }
+                    yolo = run_yolo(
+                        spec_yaml, ul_yaml, val_list, work, seed, args.budget, args.yolo_python
                     )
+                    rows.append({"dataset": name, **yolo})
+                    if args.json:
+                        args.json.write_text(json.dumps(rows, indent=2))
                 else:
                     console.print(
                         f"[yellow]no Ultralytics virtualenv at {args.yolo_python}: YOLOv8n skipped"
