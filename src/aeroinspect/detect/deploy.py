@@ -36,9 +36,11 @@ def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     """Write ``path`` (opset 18, the torch.export-based exporter, batch 1; the class names
     and input size in its metadata) and return the largest difference between ONNX
     Runtime and PyTorch on a random input, checked ≤ 1e-4 when ``check``: absolute for the
-    scores, and for the box corners (pixels) as a fraction of the input size. (Relative
-    to the corner itself would be meaningless near 0, where a corner is the difference of
-    a centre and a half-size of hundreds of pixels.)"""
+    scores; for the box corners (pixels) relative to the input size, or to the corner
+    itself where it lies farther out (relative to the corner alone would be meaningless
+    near 0, where a corner is the difference of a centre and a half-size of hundreds of
+    pixels; a far-out corner comes from an unbounded exp(t) of the size and is only as
+    exact as float32 is at its magnitude)."""
     model = model.eval()
     size = model.config.input_size
     x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0))
@@ -53,8 +55,8 @@ def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     with torch.no_grad():
         ref = wrapped(x).numpy()
     got = session(path).run(None, {"images": x.numpy()})[0]
-    scale = np.ones(ref.shape[-1], np.float32)
-    scale[:4] = size  # box corners in pixels: compare them as fractions of the input
+    scale = np.ones_like(ref)
+    scale[..., :4] = np.maximum(size, np.abs(ref[..., :4]))  # corners, in pixels
     diff = float((np.abs(got - ref) / scale).max())
     if check and diff > 1e-4:
         raise InputError(f"{path}: ONNX Runtime differs from PyTorch by {diff:.2e} (> 1e-4)")
