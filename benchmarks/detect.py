@@ -199,7 +199,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", type=Path, default=DATA)
     p.add_argument(
-        "--budget", type=float, default=600.0, help="training seconds per model and seed"
+        "--budget", type=float, default=800.0, help="training seconds per model and seed"
     )
     p.add_argument("--seeds", default="0,1")
     p.add_argument(
