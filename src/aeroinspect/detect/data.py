@@ -294,9 +294,16 @@ def kmeans_anchors(
         image, boxes = load_sample(sample, spec.names)
         r = size / max(image.shape[:2])
         wh.append((boxes[:, 3:5] - boxes[:, 1:3]) * r)
-    wh = np.vstack(wh)
+    return fit_anchors(np.vstack(wh), spec.root, k, seed, iters)
+
+
+def fit_anchors(
+    wh: np.ndarray, source: Path, k: int = 9, seed: int = 0, iters: int = 100
+) -> np.ndarray:
+    """:func:`kmeans_anchors` on box sizes ``wh`` ``(N, 2)`` already at the input size
+    (``source`` names the data in the error for too few boxes)."""
     if len(wh) < k:
-        raise InputError(f"{spec.root}: only {len(wh)} boxes for {k} anchors")
+        raise InputError(f"{source}: only {len(wh)} boxes for {k} anchors")
     rng = np.random.default_rng(seed)
     centres = wh[rng.choice(len(wh), k, replace=False)]
     for _ in range(iters):

@@ -19,6 +19,7 @@ from aeroinspect.detect.data import (
     DatasetSpec,
     Sample,
     augment,
+    fit_anchors,
     kmeans_anchors,
     letterbox,
     load_sample,
@@ -136,12 +137,17 @@ def load_model(path: Path) -> AMCD:
     return model.eval()
 
 
-def model_config(spec: DatasetSpec, cfg: TrainConfig) -> AMCDConfig:
-    """The network's config for a dataset: its classes, and the anchors ``cfg`` asks for."""
+def model_config(spec: DatasetSpec, cfg: TrainConfig, loader: "Loader | None" = None) -> AMCDConfig:
+    """The network's config for a dataset: its classes, and the anchors ``cfg`` asks for
+    (``auto`` fits them to ``loader``'s letterboxed boxes when given, so that the train
+    images are not read again)."""
     base = AMCDConfig(len(spec.names), cfg.width, cfg.input_size, names=spec.names)
     if cfg.anchors == "default":
         return base
-    if cfg.anchors == "auto":
+    if cfg.anchors == "auto" and loader is not None:
+        boxes = np.vstack([b for _, b in loader.items])
+        wh = fit_anchors(boxes[:, 3:5] - boxes[:, 1:3], spec.root, seed=cfg.seed)
+    elif cfg.anchors == "auto":
         wh = kmeans_anchors(spec, cfg.input_size, seed=cfg.seed)
     elif isinstance(cfg.anchors, str):
         raise ConfigError(
@@ -170,7 +176,7 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     train_loader = Loader(spec.split("train"), spec.names, cfg.input_size)
     val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names, cfg.input_size)
-    model = AMCD(model_config(spec, cfg))
+    model = AMCD(model_config(spec, cfg, train_loader))
     decay, no_decay = [], []
     for name, p in model.named_parameters():
         (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
