@@ -24,6 +24,7 @@ from aeroinspect.features.learned import (
     parameters,
     sample_descriptors,
 )
+from aeroinspect.features.learned.model import LightConfig
 
 
 def test_ours_is_under_a_quarter_of_superpoints_flops_and_a_million_parameters() -> None:
@@ -184,6 +185,49 @@ def test_training_loss_falls_and_the_student_beats_chance(tmp_path: Path) -> Non
     base = np.linalg.norm(chance[:, None] - labels[0][None], axis=2).min(axis=1) < 3
     assert hit.mean() > 2 * base.mean()
     assert kp.descriptors.shape == (60, 256)
+
+
+def test_the_contrastive_loss_rewards_descriptors_that_pick_their_partner() -> None:
+    """Distinct cell vectors matched to themselves under a shift of whole cells score
+    near 0; the same maps with b's cells shuffled, or constant maps, score high."""
+    from aeroinspect.features.learned.train import TrainConfig, contrastive_loss
+
+    config = TrainConfig(desc_loss="nce", temperature=0.05)
+    gen = torch.Generator().manual_seed(0)
+    da = torch.nn.functional.normalize(torch.randn(1, 64, 8, 10, generator=gen), dim=1)
+    db = torch.roll(da, shifts=(-1, -1), dims=(2, 3))  # b = a moved up-left by one cell
+    H = torch.tensor([[[1.0, 0, -8], [0, 1, -8], [0, 0, 1]]])
+    xy = np.stack(np.meshgrid(np.arange(2, 7) * 8 + 3.5, np.arange(2, 6) * 8 + 3.5), -1)
+    points = [xy.reshape(-1, 2)]
+    good = contrastive_loss(da, db, points, H, config, gen)
+    shuffled = db.reshape(1, 64, -1)[:, :, torch.randperm(80, generator=gen)].reshape(db.shape)
+    bad = contrastive_loss(da, shuffled, points, H, config, gen)
+    flat = contrastive_loss(torch.ones_like(da), torch.ones_like(db), points, H, config, gen)
+    assert good < 0.01 and bad > 1.0
+    assert flat == pytest.approx(np.log(len(points[0])), rel=1e-4)  # chance: log N
+    lone = contrastive_loss(da, db, [np.array([[300.0, 300.0]])], H, config, gen)
+    assert lone == 0.0  # no keypoint lands inside b: nothing to learn from
+
+
+def test_nce_training_starts_from_a_checkpoint_and_its_descriptor_loss_falls(
+    tmp_path: Path,
+) -> None:
+    from aeroinspect.datasets.synthetic import inspection_scene
+    from aeroinspect.features.learned.train import TrainConfig, train
+
+    images = [inspection_scene(96, 128, seed=s) for s in range(3)]
+    fast = cv2.FastFeatureDetector_create(40)
+    labels = [np.array([k.pt for k in fast.detect(im)][:60], np.float32) for im in images]
+    first = TrainConfig(steps=2, batch=2, crop=None)
+    small = LightConfig(widths=(8, 8, 16, 16), head=32, descriptor=32)
+    train(images, labels, tmp_path / "a", first, small)
+    config = TrainConfig(steps=60, batch=4, lr=3e-3, crop=None, desc_loss="nce", log_every=5)
+    rows = train(images, labels, tmp_path / "b", config, init=tmp_path / "a" / "last.pt")
+    assert np.mean([r["descriptor"] for r in rows[-3:]]) < 0.6 * rows[0]["descriptor"]
+    saved = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
+    assert saved["config"]["descriptor"] == 32  # the checkpoint's shape, not the default
+    with pytest.raises(InputError, match="desc_loss"):
+        train(images, labels, tmp_path / "c", TrainConfig(steps=1, desc_loss="triplet"))
 
 
 def test_homography_round_trip_and_labels(teacher) -> None:

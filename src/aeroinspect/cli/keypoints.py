@@ -102,6 +102,11 @@ def train_command(
     desc_weight: Annotated[
         float, typer.Option(help="Weight of the descriptor term (mean over cell pairs).")
     ] = 1.0,
+    desc_loss: Annotated[
+        str, typer.Option(help="hinge (Eq. 6.8-6.9) or nce (sparse contrastive, faster).")
+    ] = "hinge",
+    temperature: Annotated[float, typer.Option(help="Softmax temperature of nce.")] = 0.1,
+    init: Annotated[Path | None, typer.Option(help="Start from this last.pt.")] = None,
     crop: Annotated[str, typer.Option(help="Training crop WxH, or 'none'.")] = "160x128",
     seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of warps and augmentation.")] = 0,
@@ -120,14 +125,15 @@ def train_command(
         points += more_points
     window = None if crop == "none" else _size(crop, "--crop")[::-1]
     config = TrainConfig(steps=steps, batch=batch, lr=lr, desc_weight=desc_weight,
-                         crop=window, seconds=seconds, seed=seed)  # fmt: skip
+                         desc_loss=desc_loss, temperature=temperature, crop=window,
+                         seconds=seconds, seed=seed)  # fmt: skip
     with progress_bar() as bar:
         task = bar.add_task("training", total=steps)
 
         def show(step: int, row: dict) -> None:
             bar.update(task, completed=step, description=f"training, loss {row['loss']:.3f}")
 
-        rows = train(images, points, output, config, progress=show)
+        rows = train(images, points, output, config, progress=show, init=init)
     console.print(f"{rows[-1]['step']} steps, loss {rows[0]['loss']:.3f} → {rows[-1]['loss']:.3f};"
                   f" wrote {output / 'last.pt'}")  # fmt: skip
 

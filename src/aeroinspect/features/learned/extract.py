@@ -50,18 +50,25 @@ def select(
     return xy, scores[order].numpy()
 
 
+def sample_map(desc: torch.Tensor, xy: torch.Tensor, cell: int = 8) -> torch.Tensor:
+    """Descriptors at pixel positions ``xy (B, N, 2)`` from a ``(B, D, H/cell, W/cell)``
+    map, bilinearly interpolated (cell centres at ``cell/2 − 0.5``), L2-normalised:
+    ``(B, N, D)``. Differentiable; training samples exactly as extraction does."""
+    _, _, hc, wc = desc.shape
+    gx = (xy[..., 0] - (cell / 2 - 0.5)) / (wc * cell - cell) * 2 - 1
+    gy = (xy[..., 1] - (cell / 2 - 0.5)) / (hc * cell - cell) * 2 - 1
+    grid = torch.stack([gx, gy], -1)[:, None]
+    d = functional.grid_sample(desc, grid, mode="bilinear", align_corners=True)[:, :, 0]
+    return functional.normalize(d.transpose(1, 2), dim=2)
+
+
 def sample_descriptors(desc: torch.Tensor, xy: np.ndarray, cell: int = 8) -> np.ndarray:
-    """Descriptors at pixel positions ``xy (N, 2)`` from a ``(1, D, H/cell, W/cell)`` map,
-    bilinearly interpolated (cell centres at ``cell/2 − 0.5``), L2-normalised."""
+    """:func:`sample_map` for one image: ``(1, D, Hc, Wc)`` and ``xy (N, 2)`` → ``(N, D)``
+    float32."""
     if len(xy) == 0:
         return np.zeros((0, desc.shape[1]), np.float32)
-    _, _, hc, wc = desc.shape
-    p = torch.from_numpy(xy).float()
-    gx = (p[:, 0] - (cell / 2 - 0.5)) / (wc * cell - cell) * 2 - 1
-    gy = (p[:, 1] - (cell / 2 - 0.5)) / (hc * cell - cell) * 2 - 1
-    grid = torch.stack([gx, gy], 1)[None, None]
-    d = functional.grid_sample(desc, grid, mode="bilinear", align_corners=True)[0, :, 0].T
-    return functional.normalize(d, dim=1).numpy().astype(np.float32)
+    p = torch.from_numpy(xy).float()[None]
+    return sample_map(desc, p, cell)[0].numpy().astype(np.float32)
 
 
 @dataclass(frozen=True)

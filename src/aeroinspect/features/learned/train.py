@@ -1,9 +1,9 @@
 """Training the lightweight network on pseudo ground truth (SPEC §4): image pairs under
 random homographies with photometric augmentation, the cell-wise cross-entropy detector
 loss on both images (Eq. 6.7) and the descriptor hinge loss over cell correspondences
-(Eq. 6.8–6.9), joined as in Eq. 6.10; Adam with a cosine decay on random crops of the
-labelled 240×320 images (see :class:`TrainConfig` for where and why this departs from
-SuperPoint's recipe)."""
+(Eq. 6.8–6.9) or, as an option, a sparse contrastive loss at the keypoints, joined as in
+Eq. 6.10; Adam with a cosine decay on random crops of the labelled 240×320 images (see
+:class:`TrainConfig` for where and why this departs from SuperPoint's recipe)."""
 
 import csv
 import logging
@@ -18,6 +18,7 @@ import torch
 from torch.nn import functional
 
 from aeroinspect.errors import InputError
+from aeroinspect.features.learned.extract import sample_map
 from aeroinspect.features.learned.homography import (
     inside,
     random_homography,
@@ -45,7 +46,16 @@ class TrainConfig:
     whole image). A 128×160 crop is about 5× cheaper per step than 240×320, at the same
     pixel scale; the network is fully convolutional and runs on 240×320 afterwards.
     ``lr`` decays by a cosine to ``lr × lr_floor`` over the run (``steps`` or ``seconds``,
-    whichever ends first). ``seconds``: a wall-clock budget (None: run all ``steps``)."""
+    whichever ends first). ``seconds``: a wall-clock budget (None: run all ``steps``).
+
+    ``desc_loss``: ``"hinge"`` is Eq. 6.8–6.9 (SPEC's form, the default). ``"nce"`` is a
+    departure, offered because the dense hinge converges too slowly on a CPU (3556 steps
+    left nearest-neighbour matching correct for 1–9 % of keypoints and the homography
+    accuracy at 3 px at 0): the descriptors of image a's pseudo ground-truth keypoints
+    and of their warped positions in b are sampled exactly as extraction samples them,
+    and each must pick its partner among the others by a softmax at ``temperature``
+    (InfoNCE, both directions; partners closer than ``nce_radius`` px to the true one are
+    not counted as negatives). At most ``nce_points`` keypoints per pair."""
 
     steps: int = 2000
     batch: int = 8
@@ -54,6 +64,10 @@ class TrainConfig:
     m_n: float = 0.2
     lambda_d: float = 250.0
     desc_weight: float = 1.0
+    desc_loss: str = "hinge"
+    temperature: float = 0.1
+    nce_radius: float = 4.0
+    nce_points: int = 128
     crop: tuple[int, int] | None = (128, 160)
     lr_floor: float = 0.05
     seconds: float | None = None
@@ -107,6 +121,45 @@ def descriptor_loss(
     loss = c.lambda_d * s * (c.m_p - dot).clamp(min=0) + (1 - s) * (dot - c.m_n).clamp(min=0)
     mask = valid_b.reshape(b, 1, -1).float()
     return (loss * mask).sum() / (mask.sum() * hc * wc).clamp(min=1)
+
+
+def contrastive_loss(
+    da: torch.Tensor,
+    db: torch.Tensor,
+    points: list[np.ndarray],
+    H: torch.Tensor,
+    c: TrainConfig,
+    generator: torch.Generator,
+) -> torch.Tensor:
+    """The ``"nce"`` descriptor loss (see :class:`TrainConfig`): ``da, db (B, D, Hc, Wc)``,
+    ``points`` the keypoints of each image a, ``H (B, 3, 3)`` mapping a into b. Pairs
+    with fewer than two keypoints landing inside b add nothing."""
+    h, w = da.shape[2] * 8, da.shape[3] * 8
+    losses = []
+    for i, xy in enumerate(points):
+        xa = torch.from_numpy(np.asarray(xy, np.float32).reshape(-1, 2))
+        xb = torch.cat([xa, torch.ones(len(xa), 1)], 1) @ H[i].T
+        xb = xb[:, :2] / xb[:, 2:3]
+        keep = (xb[:, 0] >= 0) & (xb[:, 0] <= w - 1) & (xb[:, 1] >= 0) & (xb[:, 1] <= h - 1)
+        xa, xb = xa[keep], xb[keep]
+        if len(xa) > c.nce_points:
+            pick = torch.randperm(len(xa), generator=generator)[: c.nce_points]
+            xa, xb = xa[pick], xb[pick]
+        if len(xa) < 2:
+            continue
+        fa = sample_map(da[i : i + 1], xa[None])[0]
+        fb = sample_map(db[i : i + 1], xb[None])[0]
+        logits = fa @ fb.T / c.temperature
+        target = torch.arange(len(xa))
+        eye = torch.eye(len(xa), dtype=torch.bool)
+        near_b = (torch.cdist(xb, xb) < c.nce_radius) & ~eye
+        near_a = (torch.cdist(xa, xa) < c.nce_radius) & ~eye
+        ab = functional.cross_entropy(logits.masked_fill(near_b, -torch.inf), target)
+        ba = functional.cross_entropy(logits.T.masked_fill(near_a, -torch.inf), target)
+        losses.append((ab + ba) / 2)
+    if not losses:
+        return da.sum() * 0.0
+    return torch.stack(losses).mean()
 
 
 def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -186,7 +239,7 @@ def _batch(images, labels, rng, n, generator, crop):
     valid = tensor([p[5] for p in pairs])
     valid_cells = functional.max_pool2d(-valid[:, None], 8)[:, 0] * -1  # all pixels valid
     H = tensor([p[4] for p in pairs])
-    return ia, ib, la, lb, valid_cells, H
+    return ia, ib, la, lb, valid_cells, H, [p[1] for p in pairs]
 
 
 def train(
@@ -196,10 +249,12 @@ def train(
     config: TrainConfig = TrainConfig(),
     model_config: LightConfig = LightConfig(),
     progress: Callable[[int, dict], None] | None = None,
+    init: Path | None = None,
 ) -> list[dict]:
     """Train on grey uint8 images (all one size, multiples of 8) with their pseudo ground
     truth keypoints; writes ``out/last.pt`` (weights and config), ``log.csv`` and
-    ``loss.png``. Returns the log rows."""
+    ``loss.png``. ``init``: a ``last.pt`` to start from (its network shape replaces
+    ``model_config``). Returns the log rows."""
     if not images or len(images) != len(labels):
         raise InputError("training needs images, each with its keypoints")
     shape = images[0].shape
@@ -207,6 +262,8 @@ def train(
         raise InputError(f"training images must share one size, multiples of 8 (got {shape})")
     if config.save_every < 1 or config.log_every < 1:
         raise InputError("save_every and log_every must be at least 1")
+    if config.desc_loss not in ("hinge", "nce"):
+        raise InputError(f"desc_loss {config.desc_loss!r}: expected 'hinge' or 'nce'")
     crop = config.crop
     if crop is not None and (
         crop[0] % 8 or crop[1] % 8 or crop[0] > shape[0] or crop[1] > shape[1]
@@ -218,7 +275,11 @@ def train(
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
-    model = LightKeypointNet(model_config).train()
+    if init is None:
+        model = LightKeypointNet(model_config).train()
+    else:
+        model = load_keypoint_model(init).train()
+        model_config = model.config
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
@@ -226,13 +287,17 @@ def train(
     for step in range(1, config.steps + 1):
         lr = cosine_lr(opt, config.lr, config.lr_floor, step, config.steps, config.seconds,
                        time.perf_counter() - began)  # fmt: skip
-        ia, ib, la, lb, valid_b, H = _batch(images, labels, rng, config.batch, generator, crop)
+        ia, ib, la, lb, valid_b, H, pts = _batch(images, labels, rng, config.batch, generator,
+                                                 crop)  # fmt: skip
         semi_a, desc_a = model(ia)
         semi_b, desc_b = model(ib)
         det = detector_loss(semi_a, la, torch.ones_like(valid_b)) + detector_loss(
             semi_b, lb, valid_b
         )
-        desc = descriptor_loss(desc_a, desc_b, H, valid_b, config)
+        if config.desc_loss == "nce":
+            desc = contrastive_loss(desc_a, desc_b, pts, H, config, generator)
+        else:
+            desc = descriptor_loss(desc_a, desc_b, H, valid_b, config)
         loss = det + config.desc_weight * desc
         opt.zero_grad()
         loss.backward()
