@@ -8,7 +8,8 @@ lies within 2 px of a reference left keypoint and its disparity is within 1 px o
 match's. Reported: total good matches per front end and the ratio to ``orb``.
 
 Gate (issue 3): at k = 0.05, ``afe`` ≥ 3× ``orb``. k = 0.15 is reported whatever it is.
-``--check`` exits 1 when the gate fails.
+``--check`` exits 1 when the gate fails. ``--noise-factor 0`` runs the adaptive thresholds
+of Eq. 5.18–5.19 without our noise floor (``th`` and ``afe``; the fixed ones ignore it).
 """
 
 import argparse
@@ -23,7 +24,7 @@ from rich.table import Table
 from scipy.spatial import cKDTree
 
 from aeroinspect.datasets.euroc import EurocStereo
-from aeroinspect.features import FRONTENDS, FrontEndRunner, stereo_match
+from aeroinspect.features import FRONTENDS, FrontEndRunner, ORBConfig, stereo_match
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 console = Console(width=120)
@@ -55,12 +56,14 @@ def main() -> int:
     parser.add_argument("--frontends", default="orb,th,ie,afe,agcwd,iagc")
     parser.add_argument("--levels", default="0.05,0.15")
     parser.add_argument("--step", type=int, default=1, help="use every step-th pair")
+    parser.add_argument("--noise-factor", type=float, default=ORBConfig().noise_factor)
     parser.add_argument("--json", type=Path)
     parser.add_argument("--check", action="store_true")
     args = parser.parse_args()
     pairs = EurocStereo.open(args.data / "euroc_v101_micro")
     names = args.frontends.split(",")
-    runners = {name: FrontEndRunner(FRONTENDS[name]) for name in names}
+    config = ORBConfig(noise_factor=args.noise_factor)
+    runners = {name: FrontEndRunner(FRONTENDS[name], config) for name in names}
     plain = FrontEndRunner(FRONTENDS["orb"])
     levels = [float(k) for k in args.levels.split(",")]
     totals = {k: dict.fromkeys(names, 0) for k in levels}
@@ -80,7 +83,7 @@ def main() -> int:
                 matched[k][name] += len(matches)
     table = Table(
         title=f"good stereo matches on darkened EuRoC pairs ({reference_count} "
-        "reference matches in the undarkened pairs)"
+        f"reference matches in the undarkened pairs; noise factor {args.noise_factor})"
     )
     table.add_column("front end")
     for k in levels:

@@ -24,9 +24,16 @@ Threshold = Annotated[str | None, typer.Option(help=f"FAST thresholds: {', '.joi
 Enhance = Annotated[str | None, typer.Option(help=f"Enhancement: {', '.join(METHODS)}.")]
 FrontEndName = Annotated[str, typer.Option("--frontend", help=f"Preset: {', '.join(FRONTENDS)}.")]
 Count = Annotated[int, typer.Option("--features", "-n", help="Features per image.")]
+NoiseFactor = Annotated[
+    float,
+    typer.Option(help="Adaptive thresholds never below k × the noise estimate (0: Eq. 5.18-5.19 "
+                 "exactly)."),
+]  # fmt: skip
 
 
-def _runner(frontend: str, threshold: str | None, enhance: str | None, n: int) -> Runner:
+def _runner(
+    frontend: str, threshold: str | None, enhance: str | None, n: int, noise_factor: float = 2.0
+) -> Runner:
     if frontend not in FRONTENDS:
         raise InputError(f"unknown front end {frontend!r}; choose one of: {', '.join(FRONTENDS)}")
     base = FRONTENDS[frontend]
@@ -42,7 +49,7 @@ def _runner(frontend: str, threshold: str | None, enhance: str | None, n: int) -
         raise InputError(
             f"unknown enhancement {chosen.enhancer!r}; choose one of: {', '.join(METHODS)}"
         )
-    return make_runner(chosen, replace(ORBConfig(), n_features=n))
+    return make_runner(chosen, replace(ORBConfig(), n_features=n, noise_factor=noise_factor))
 
 
 def _read_grey(path: Path) -> np.ndarray:
@@ -68,13 +75,14 @@ def extract_command(
     threshold: Threshold = None,
     enhance: Enhance = None,
     n: Count = 1000,
+    noise_factor: NoiseFactor = 2.0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the counts.")] = None,
 ) -> None:
     """Extract ORB features; draw them and print counts per image.
 
     Example: aeroinspect features extract frames/ -o out/ --frontend afe
     """
-    runner = _runner(frontend, threshold, enhance, n)
+    runner = _runner(frontend, threshold, enhance, n, noise_factor)
     sources = resolve_inputs(inputs)
     if any(src.kind == "video" for src in sources):
         raise InputError("features extract takes images and folders of images, not videos")
@@ -133,13 +141,14 @@ def stereo_command(
     enhance: Enhance = None,
     n: Count = 1000,
     max_disparity: Annotated[float, typer.Option(help="Largest disparity searched (px).")] = 128.0,
+    noise_factor: NoiseFactor = 2.0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the counts.")] = None,
 ) -> None:
     """Match a rectified stereo pair along rows: left points, right points, good matches.
 
     Example: aeroinspect features stereo left.png right.png --frontend afe -o matches.png
     """
-    runner = _runner(frontend, threshold, enhance, n)
+    runner = _runner(frontend, threshold, enhance, n, noise_factor)
     images = [_read_grey(left), _read_grey(right)]
     if images[0].shape != images[1].shape:
         raise InputError(

@@ -33,7 +33,7 @@ from aeroinspect.features._kernels import (
     disc_half_widths,
 )
 from aeroinspect.features.quadtree import distribute_points
-from aeroinspect.features.thresholds import POLICIES, fast_thresholds
+from aeroinspect.features.thresholds import POLICIES, fast_thresholds, noise_sigma
 
 PATCH_SIZE = 31
 HALF_PATCH = 15
@@ -43,6 +43,10 @@ FAST_REACH = 4  # a FAST score reads 3 px around its pixel, suppression 1 px fur
 @dataclass(frozen=True)
 class ORBConfig:
     """Extractor settings. ``threshold``: ``fixed`` (ini/min) or ``adaptive`` (Eq. 5.18–5.19).
+
+    ``noise_factor`` k: the adaptive thresholds never fall below k·σ̂, σ̂ the noise estimate
+    of the image being processed (see :mod:`aeroinspect.features.thresholds`; 0: off, the
+    thesis' formulas exactly). The fixed policy ignores it.
 
     ``threads`` > 1 processes pyramid levels concurrently (OpenCV and the kernels release
     the GIL); results are identical to ``threads=1``.
@@ -56,6 +60,7 @@ class ORBConfig:
     ini_threshold: int = 20
     min_threshold: int = 7
     omega: float = 128.0
+    noise_factor: float = 2.0
     threads: int = 1
 
     def __post_init__(self) -> None:
@@ -65,6 +70,8 @@ class ORBConfig:
             raise ConfigError("n_features and n_levels must be >= 1 and cell_size >= 8")
         if self.threads < 1:
             raise ConfigError(f"threads must be >= 1, got {self.threads}")
+        if self.noise_factor < 0:
+            raise ConfigError(f"noise_factor must be >= 0, got {self.noise_factor}")
         if self.scale_factor <= 1.0:
             raise ConfigError(f"scale_factor must be > 1, got {self.scale_factor}")
 
@@ -233,9 +240,12 @@ class ORBExtractor:
         if lam is None:  # only the adaptive policy reads it
             lam = contrast(histogram(grey)) if self.config.threshold == "adaptive" else 0.0
         cfg = self.config
+        adaptive = cfg.threshold == "adaptive" and cfg.noise_factor > 0
+        noise = noise_sigma(grey) if adaptive else 0.0
         ini, low = fast_thresholds(
-            cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega
-        )
+            cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega, noise,
+            cfg.noise_factor,
+        )  # fmt: skip
         pyramid = self.pyramid(grey)
         work = zip(pyramid, self.budgets, strict=True)
         if self._pool is None:
