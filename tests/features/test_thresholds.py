@@ -40,12 +40,13 @@ def test_bad_arguments(policy: str, lam: float) -> None:
 
 
 def test_the_noise_floor_raises_both_thresholds_and_zero_turns_it_off() -> None:
-    # λ 0.01 gives (21, 1); σ̂ 9.5 with k 2 → θ_min ≥ 19, θ_ini ≥ 38
-    assert fast_thresholds("adaptive", 0.01, noise=9.5, noise_factor=2.0) == (38, 19)
+    # λ 0.01 gives (21, 1); σ̂ 9.5 with k 1 → θ_ini ≥ 38, θ_min ≥ 9.5 → 10 (half to even)
+    assert fast_thresholds("adaptive", 0.01, noise=9.5, noise_factor=1.0) == (38, 10)
+    assert fast_thresholds("adaptive", 0.01, noise=9.5, noise_factor=2.0) == (76, 19)
     assert fast_thresholds("adaptive", 0.01, noise=9.5, noise_factor=0.0) == (21, 1)
     # a well-lit frame: the formulas already lie above the floor
-    assert fast_thresholds("adaptive", 0.214, noise=1.75, noise_factor=2.0) == (47, 14)
-    assert fast_thresholds("fixed", 0.01, noise=9.5, noise_factor=2.0) == (20, 7)
+    assert fast_thresholds("adaptive", 0.214, noise=1.75, noise_factor=1.0) == (47, 14)
+    assert fast_thresholds("fixed", 0.01, noise=9.5, noise_factor=1.0) == (20, 7)
     with pytest.raises(ConfigError, match="noise"):
         fast_thresholds("adaptive", 0.1, noise=-1.0, noise_factor=2.0)
 
@@ -64,8 +65,8 @@ def test_noise_sigma_of_flat_and_tiny_images_is_zero() -> None:
 
 
 def test_the_extractor_raises_its_thresholds_on_a_noisy_dark_frame(real_frames) -> None:
-    """A real frame darkened ×0.05 with noise σ 2 and AFE-enhanced: the floor lifts θ_min
-    from the formula's 1 to about 2σ̂, and more of the keypoints sit where the undarkened
+    """A real frame darkened ×0.05 with noise σ 2 and AFE-enhanced: the floor lifts θ_ini
+    from the formula's 21 to about 4σ̂ and θ_min from 1 to about σ̂, and more of the keypoints sit where the undarkened
     frame has one (fewer noise corners); on the undarkened frame the thresholds are the
     formulas'."""
     from aeroinspect.enhance import afe, contrast, histogram
@@ -81,7 +82,7 @@ def test_the_extractor_raises_its_thresholds_on_a_noisy_dark_frame(real_frames) 
     assert literal.thresholds == fast_thresholds("adaptive", lam)
     sigma = noise_sigma(enhanced)
     assert sigma > 5.0
-    assert floored.thresholds == (round(4 * sigma), round(2 * sigma))
+    assert floored.thresholds == (round(4 * sigma), round(sigma))
     truth = ORBExtractor().extract(frame).xy
 
     def on_real_corners(xy: np.ndarray) -> float:

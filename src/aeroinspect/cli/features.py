@@ -26,13 +26,13 @@ FrontEndName = Annotated[str, typer.Option("--frontend", help=f"Preset: {', '.jo
 Count = Annotated[int, typer.Option("--features", "-n", help="Features per image.")]
 NoiseFactor = Annotated[
     float,
-    typer.Option(help="Adaptive thresholds never below k × the noise estimate (0: Eq. 5.18-5.19 "
-                 "exactly)."),
+    typer.Option(help="Adaptive thresholds never below 4k and k × the noise estimate (0: Eq. "
+                 "5.18-5.19 exactly)."),
 ]  # fmt: skip
 
 
 def _runner(
-    frontend: str, threshold: str | None, enhance: str | None, n: int, noise_factor: float = 2.0
+    frontend: str, threshold: str | None, enhance: str | None, n: int, noise_factor: float = 1.0
 ) -> Runner:
     if frontend not in FRONTENDS:
         raise InputError(f"unknown front end {frontend!r}; choose one of: {', '.join(FRONTENDS)}")
@@ -75,7 +75,7 @@ def extract_command(
     threshold: Threshold = None,
     enhance: Enhance = None,
     n: Count = 1000,
-    noise_factor: NoiseFactor = 2.0,
+    noise_factor: NoiseFactor = 1.0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the counts.")] = None,
 ) -> None:
     """Extract ORB features; draw them and print counts per image.
@@ -141,7 +141,7 @@ def stereo_command(
     enhance: Enhance = None,
     n: Count = 1000,
     max_disparity: Annotated[float, typer.Option(help="Largest disparity searched (px).")] = 128.0,
-    noise_factor: NoiseFactor = 2.0,
+    noise_factor: NoiseFactor = 1.0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the counts.")] = None,
 ) -> None:
     """Match a rectified stereo pair along rows: left points, right points, good matches.

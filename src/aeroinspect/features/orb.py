@@ -44,8 +44,8 @@ FAST_REACH = 4  # a FAST score reads 3 px around its pixel, suppression 1 px fur
 class ORBConfig:
     """Extractor settings. ``threshold``: ``fixed`` (ini/min) or ``adaptive`` (Eq. 5.18–5.19).
 
-    ``noise_factor`` k: the adaptive thresholds never fall below k·σ̂, σ̂ the noise estimate
-    of the image being processed (see :mod:`aeroinspect.features.thresholds`; 0: off, the
+    ``noise_factor`` k: the adaptive thresholds never fall below (4k·σ̂, k·σ̂), σ̂ the noise
+    estimate of the image being processed (see :mod:`aeroinspect.features.thresholds`; 0: off, the
     thesis' formulas exactly). The fixed policy ignores it.
 
     ``threads`` > 1 processes pyramid levels concurrently (OpenCV and the kernels release
@@ -60,7 +60,7 @@ class ORBConfig:
     ini_threshold: int = 20
     min_threshold: int = 7
     omega: float = 128.0
-    noise_factor: float = 2.0
+    noise_factor: float = 1.0
     threads: int = 1
 
     def __post_init__(self) -> None:

@@ -4,12 +4,14 @@ Adaptive (Eq. 5.18–5.19), with λ the normalised contrast std/255 of the frame
 
     θ_ini = round(ω·λ + 20),   θ_min = max(1, round(ω·λ / 2)),   ω = 128
 
-and, our addition, both never below ``k·σ̂`` (rounded), σ̂ the sensor-noise estimate of
-the image FAST runs on (:func:`noise_sigma`). The thesis lowers θ on dark, low-contrast
-frames; on a real dark frame the enhancement has multiplied the sensor noise (σ 2 grey
-levels becomes σ̂ ≈ 9.5 after AFE at intensity × 0.05), and a θ_min of 1 then fills every
-empty cell with noise corners. On well-lit frames k·σ̂ lies below both formulas and
-changes nothing; ``k = 0`` gives the thesis' formulas exactly.
+and, our addition, a noise floor: θ_ini ≥ 4k·σ̂ and θ_min ≥ k·σ̂ (rounded), σ̂ the
+sensor-noise estimate of the image FAST runs on (:func:`noise_sigma`). The thesis lowers θ
+on dark, low-contrast frames; on a real dark frame the enhancement has multiplied the
+sensor noise (σ 2 grey levels becomes σ̂ ≈ 9.5 after AFE at intensity × 0.05), and
+θ_ini ≈ 21 then lets noise corners crowd out the real ones. With the floor the first
+pass keeps corners that stand clear of the noise, and the second still takes anything
+above it in the cells left empty. On well-lit frames the floor lies below both formulas
+and changes nothing; ``k = 0`` gives the thesis' formulas exactly.
 """
 
 import cv2
@@ -43,7 +45,8 @@ def fast_thresholds(
     noise_factor: float = 0.0,
 ) -> tuple[int, int]:
     """``(θ_ini, θ_min)`` for ``policy`` ``"fixed"`` or ``"adaptive"`` at contrast λ ∈ [0, 1].
-    The adaptive pair is raised to at least ``noise_factor × noise`` (σ̂, grey levels)."""
+    The adaptive pair is raised to at least (4k·σ̂, k·σ̂), k = ``noise_factor`` and
+    σ̂ = ``noise`` (grey levels)."""
     if policy == "fixed":
         return fixed
     if policy != "adaptive":
@@ -55,4 +58,4 @@ def fast_thresholds(
     floor = noise_factor * noise
     ini = round(omega * contrast + 20.0)
     low = max(1, round(omega * contrast / 2.0))
-    return max(ini, round(2.0 * floor)), max(low, round(floor))
+    return max(ini, round(4.0 * floor)), max(low, round(floor))
