@@ -66,9 +66,9 @@ def test_noise_sigma_of_flat_and_tiny_images_is_zero() -> None:
 
 def test_the_extractor_raises_its_thresholds_on_a_noisy_dark_frame(real_frames) -> None:
     """A real frame darkened ×0.05 with noise σ 2 and AFE-enhanced: the floor lifts θ_ini
-    from the formula's 21 to about 4σ̂ and θ_min from 1 to about σ̂, and more of the keypoints sit where the undarkened
-    frame has one (fewer noise corners); on the undarkened frame the thresholds are the
-    formulas'."""
+    from the formula's 21 to about 4σ̂ and θ_min from 1 to about σ̂, and more of the
+    keypoints sit where the undarkened frame has one (fewer noise corners); on the
+    undarkened frame the thresholds are the formulas'."""
     from aeroinspect.enhance import afe, contrast, histogram
     from aeroinspect.features import ORBConfig, ORBExtractor
 
