@@ -228,6 +228,8 @@ def test_nce_training_starts_from_a_checkpoint_and_its_descriptor_loss_falls(
     assert saved["config"]["descriptor"] == 32  # the checkpoint's shape, not the default
     with pytest.raises(InputError, match="desc_loss"):
         train(images, labels, tmp_path / "c", TrainConfig(steps=1, desc_loss="triplet"))
+    with pytest.raises(InputError, match="temperature"):
+        train(images, labels, tmp_path / "c", TrainConfig(steps=1, temperature=0.0))
 
 
 def test_homography_round_trip_and_labels(teacher) -> None:

@@ -264,6 +264,8 @@ def train(
         raise InputError("save_every and log_every must be at least 1")
     if config.desc_loss not in ("hinge", "nce"):
         raise InputError(f"desc_loss {config.desc_loss!r}: expected 'hinge' or 'nce'")
+    if config.temperature <= 0 or config.nce_points < 2:
+        raise InputError("temperature must be > 0 and nce_points at least 2")
     crop = config.crop
     if crop is not None and (
         crop[0] % 8 or crop[1] % 8 or crop[0] > shape[0] or crop[1] > shape[1]
