@@ -32,7 +32,11 @@ NoiseFactor = Annotated[
 
 
 def _runner(
-    frontend: str, threshold: str | None, enhance: str | None, n: int, noise_factor: float = 1.0
+    frontend: str,
+    threshold: str | None,
+    enhance: str | None,
+    n: int,
+    noise_factor: float = ORBConfig.noise_factor,
 ) -> Runner:
     if frontend not in FRONTENDS:
         raise InputError(f"unknown front end {frontend!r}; choose one of: {', '.join(FRONTENDS)}")
@@ -75,7 +79,7 @@ def extract_command(
     threshold: Threshold = None,
     enhance: Enhance = None,
     n: Count = 1000,
-    noise_factor: NoiseFactor = 1.0,
+    noise_factor: NoiseFactor = ORBConfig.noise_factor,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the counts.")] = None,
 ) -> None:
     """Extract ORB features; draw them and print counts per image.
@@ -141,7 +145,7 @@ def stereo_command(
     enhance: Enhance = None,
     n: Count = 1000,
     max_disparity: Annotated[float, typer.Option(help="Largest disparity searched (px).")] = 128.0,
-    noise_factor: NoiseFactor = 1.0,
+    noise_factor: NoiseFactor = ORBConfig.noise_factor,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the counts.")] = None,
 ) -> None:
     """Match a rectified stereo pair along rows: left points, right points, good matches.
