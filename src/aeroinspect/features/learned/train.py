@@ -137,11 +137,11 @@ def contrastive_loss(
     h, w = da.shape[2] * 8, da.shape[3] * 8
     losses = []
     for i, xy in enumerate(points):
-        xa = torch.from_numpy(np.asarray(xy, np.float32).reshape(-1, 2))
-        xb = torch.cat([xa, torch.ones(len(xa), 1)], 1) @ H[i].T
-        xb = xb[:, :2] / xb[:, 2:3]
-        keep = (xb[:, 0] >= 0) & (xb[:, 0] <= w - 1) & (xb[:, 1] >= 0) & (xb[:, 1] <= h - 1)
-        xa, xb = xa[keep], xb[keep]
+        xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        warped = warp_points(xy, H[i].double().numpy())
+        keep = inside(warped, (w, h))
+        xa = torch.from_numpy(xy[keep]).float()
+        xb = torch.from_numpy(warped[keep]).float()
         if len(xa) > c.nce_points:
             pick = torch.randperm(len(xa), generator=generator)[: c.nce_points]
             xa, xb = xa[pick], xb[pick]
