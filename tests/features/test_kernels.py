@@ -2,8 +2,9 @@
 
 import cv2
 import numpy as np
+import pytest
 
-from aeroinspect.features._kernels import centroid_angles, disc_half_widths
+from aeroinspect.features._kernels import centroid_angles, disc_half_widths, fast_scores
 
 
 def test_disc_is_symmetric() -> None:
@@ -31,3 +32,13 @@ def test_angle_of_a_bright_right_half_is_zero() -> None:
         padded, 15, np.array([20], np.int32), np.array([20], np.int32), disc_half_widths(15)
     )
     assert abs(angle[0]) < 1e-3 or abs(angle[0] - 360) < 1e-3
+
+
+@pytest.mark.parametrize("threshold", [5, 20, 60])
+def test_fast_scores_equal_opencvs_responses(real_frames, threshold: int) -> None:
+    for image in real_frames.values():
+        kps = cv2.FastFeatureDetector_create(threshold, True).detect(image)
+        xy = np.asarray(cv2.KeyPoint_convert(kps)).astype(np.int32)
+        got = fast_scores(image, xy[:, 0].copy(), xy[:, 1].copy())
+        assert len(kps) > 50
+        np.testing.assert_array_equal(got, [k.response for k in kps])

@@ -1,5 +1,6 @@
-"""Numba kernels for the extractor's loops: the intensity-centroid orientation (a loop over a
-disc per keypoint) and the stereo SAD refinement."""
+"""Numba kernels for the extractor's loops: FAST scores of detected corners, the grid-cell
+bookkeeping of the two FAST passes, the intensity-centroid orientation (a loop over a disc
+per keypoint) and the stereo SAD refinement."""
 
 import numba as nb
 import numpy as np
@@ -20,6 +21,64 @@ def disc_half_widths(radius: int) -> np.ndarray:
         umax[v] = v0
         v0 += 1
     return umax
+
+
+# FAST's 16-pixel Bresenham circle of radius 3, in order (OpenCV's offsets for pattern 16)
+CIRCLE_DX = (0, 1, 2, 3, 3, 3, 2, 1, 0, -1, -2, -3, -3, -3, -2, -1)
+CIRCLE_DY = (3, 3, 2, 1, 0, -1, -2, -3, -3, -3, -2, -1, 0, 1, 2, 3)
+
+
+@nb.njit(cache=True, nogil=True)
+def fast_scores(image: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """FAST-9 scores ``(N,) int32`` of corners at (xs, ys) (≥ 3 px inside the image): the
+    largest t such that 9 contiguous circle pixels are all brighter than the centre by more
+    than t, or all darker, minus 1 — OpenCV's ``KeyPoint.response`` for a corner it
+    detected, whatever its threshold, without building a Python object per corner."""
+    out = np.empty(xs.size, np.int32)
+    d = np.empty(25, np.int32)
+    for i in range(xs.size):
+        x = xs[i]
+        y = ys[i]
+        centre = np.int32(image[y, x])
+        for k in range(16):
+            d[k] = centre - np.int32(image[y + CIRCLE_DY[k], x + CIRCLE_DX[k]])
+        for k in range(9):
+            d[16 + k] = d[k]
+        darker = 0  # best arc of pixels darker than the centre: max over arcs of min d
+        brighter = 0  # best arc of brighter pixels, negated: min over arcs of max d
+        for k in range(0, 16, 2):  # arcs k..k+8 and k+1..k+9 share d[k+1..k+8]
+            lo = d[k + 1]
+            hi = d[k + 1]
+            for j in range(k + 2, k + 9):
+                lo = min(lo, d[j])
+                hi = max(hi, d[j])
+            darker = max(darker, min(lo, d[k]), min(lo, d[k + 9]))
+            brighter = min(brighter, max(hi, d[k]), max(hi, d[k + 9]))
+        out[i] = max(darker, -brighter) - 1
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def empty_cells(xy: np.ndarray, nx: int, ny: int, w: int, h: int) -> np.ndarray:
+    """``(ny, nx)`` flags of the grid cells of a w × h image that hold none of the points
+    ``xy (N, 2)``; cell of (x, y): (⌊y·ny/h⌋, ⌊x·nx/w⌋)."""
+    empty = np.ones((ny, nx), np.bool_)
+    for i in range(xy.shape[0]):
+        empty[xy[i, 1] * ny // h, xy[i, 0] * nx // w] = False
+    return empty
+
+
+@nb.njit(cache=True, nogil=True)
+def in_flagged_cells(
+    xy: np.ndarray, score: np.ndarray, flagged: np.ndarray, w: int, h: int, below: int
+) -> np.ndarray:
+    """Mask of the points ``xy (N, 2)`` that lie in a flagged cell (grid as in
+    :func:`empty_cells`) and score below ``below``."""
+    ny, nx = flagged.shape
+    keep = np.empty(xy.shape[0], np.bool_)
+    for i in range(xy.shape[0]):
+        keep[i] = score[i] < below and flagged[xy[i, 1] * ny // h, xy[i, 0] * nx // w]
+    return keep
 
 
 @nb.njit(cache=True, nogil=True)

@@ -31,6 +31,9 @@ from aeroinspect.errors import ConfigError
 from aeroinspect.features._kernels import (
     centroid_angles,
     disc_half_widths,
+    empty_cells,
+    fast_scores,
+    in_flagged_cells,
 )
 from aeroinspect.features.quadtree import distribute_points
 from aeroinspect.features.thresholds import POLICIES, fast_thresholds, noise_sigma
@@ -126,7 +129,7 @@ def _fast(image: np.ndarray, threshold: int) -> tuple[np.ndarray, np.ndarray]:
     if not kps:
         return np.zeros((0, 2), np.int32), np.zeros(0, np.int32)
     xy = np.asarray(cv2.KeyPoint_convert(kps), np.float32).reshape(-1, 2).astype(np.int32)
-    return xy, np.fromiter((k.response for k in kps), np.float32, len(kps)).astype(np.int32)
+    return xy, fast_scores(image, xy[:, 0], xy[:, 1])
 
 
 def two_pass_corners(
@@ -139,16 +142,14 @@ def two_pass_corners(
     number of empty cells."""
     h, w = image.shape
     first, first_score = _fast(image, ini)
-    empty = np.ones((ny, nx), bool)
-    empty[first[:, 1] * ny // h, first[:, 0] * nx // w] = False
+    empty = empty_cells(first, nx, ny, w, h)
     n_empty = int(empty.sum())
     if n_empty == 0:
         second, second_score = first[:0], first_score[:0]
     else:
         blanked = image if n_empty == nx * ny else _blank_outside(image, empty)
         second, second_score = _fast(blanked, low)
-        cell = empty[second[:, 1] * ny // h, second[:, 0] * nx // w]
-        keep = cell & (second_score >= low) & (second_score < ini)
+        keep = in_flagged_cells(second, second_score, empty, w, h, ini)  # FAST: score ≥ low
         second, second_score = second[keep], second_score[keep]
     xy = np.concatenate([first, second])
     is_second = np.arange(len(xy)) >= len(first)
