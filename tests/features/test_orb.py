@@ -39,13 +39,28 @@ def test_second_pass_only_in_cells_the_first_left_empty(real_frames) -> None:
     feats = extractor.extract(image)
     assert feats.second_pass.any() and (~feats.second_pass).any()
     for octave, level in enumerate(extractor.pyramid(image)):
-        h, w = level.shape
+        region = level[16:-16, 16:-16]  # the 19 px edge threshold, less FAST's 3 px
+        h, w = region.shape
         nx, ny = round(w / 30), round(h / 30)
-        first = cv2.KeyPoint_convert(cv2.FastFeatureDetector_create(20, True).detect(level))
+        first = cv2.KeyPoint_convert(cv2.FastFeatureDetector_create(20, True).detect(region))
         occupied = {(int(y) * ny // h, int(x) * nx // w) for x, y in first}
         sel = (feats.octave == octave) & feats.second_pass
-        for x, y in feats.xy[sel] / extractor.scales[octave]:
+        for x, y in feats.xy[sel] / extractor.scales[octave] - 16:
             assert (round(y) * ny // h, round(x) * nx // w) not in occupied
+
+
+@pytest.mark.parametrize("edge", [16, 19, 31])
+def test_keypoints_keep_the_edge_threshold_from_every_level_border(real_frames, edge) -> None:
+    extractor = ORBExtractor(ORBConfig(edge_threshold=edge))
+    image = real_frames["euroc"]
+    feats = extractor.extract(image)
+    shapes = [level.shape for level in extractor.pyramid(image)]
+    level_xy = np.rint(feats.xy / feats.scale[:, None])
+    h, w = np.array(shapes)[feats.octave].T
+    assert len(feats) > 500
+    assert level_xy.min() >= edge
+    assert np.all(level_xy[:, 0] < w - edge) and np.all(level_xy[:, 1] < h - edge)
+    assert level_xy.min() <= edge + 2  # and comes close to it
 
 
 def positions(kps) -> np.ndarray:
@@ -128,7 +143,14 @@ def test_bad_images(image) -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"threshold": "mean"}, {"n_features": 0}, {"scale_factor": 1.0}, {"cell_size": 4}]
+    "kwargs",
+    [
+        {"threshold": "mean"},
+        {"n_features": 0},
+        {"scale_factor": 1.0},
+        {"cell_size": 4},
+        {"edge_threshold": 10},
+    ],
 )
 def test_bad_config(kwargs: dict) -> None:
     with pytest.raises(ConfigError):

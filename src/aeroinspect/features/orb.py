@@ -2,9 +2,10 @@
 
 Per pyramid level (8 levels, scale 1.2, a geometric per-level budget):
 
-1. FAST at θ_ini over the whole level, with non-maximum suppression. The level is divided
-   into cells of about ``cell_size`` px; running FAST over the whole level evaluates every
-   pixel of every cell, which is what ORB-SLAM's 3 px cell overlap exists for.
+1. FAST at θ_ini, with non-maximum suppression, over the level less an ``edge_threshold``
+   border (19 px, ORB-SLAM3's). That region is divided into cells of about ``cell_size``
+   px; running FAST over the whole region evaluates every pixel of every cell, which is
+   what ORB-SLAM's 3 px cell overlap exists for.
 2. FAST at θ_min in the cells where step 1 found nothing. It runs on a copy of the level
    blanked more than 4 px away from those cells, which gives exactly the corners a
    masked whole-level run would, at a fraction of its cost (OpenCV's masked FAST scores
@@ -51,6 +52,10 @@ class ORBConfig:
     estimate of the image being processed (see :mod:`aeroinspect.features.thresholds`; 0: off, the
     thesis' formulas exactly). The fixed policy ignores it.
 
+    ``edge_threshold``: keypoints keep this many px from each level's border (ORB-SLAM3's
+    EDGE_THRESHOLD, 19: FAST runs from 16 px in and reads 3 px around); at least 16, so
+    that the orientation disc and the descriptor patch lie inside the level.
+
     ``threads`` > 1 processes pyramid levels concurrently (OpenCV and the kernels release
     the GIL); results are identical to ``threads=1``.
     """
@@ -59,6 +64,7 @@ class ORBConfig:
     scale_factor: float = 1.2
     n_levels: int = 8
     cell_size: int = 30
+    edge_threshold: int = 19
     threshold: str = "fixed"
     ini_threshold: int = 20
     min_threshold: int = 7
@@ -71,6 +77,8 @@ class ORBConfig:
             raise ConfigError(f"threshold must be one of {POLICIES}, got {self.threshold!r}")
         if self.n_features < 1 or self.n_levels < 1 or self.cell_size < 8:
             raise ConfigError("n_features and n_levels must be >= 1 and cell_size >= 8")
+        if self.edge_threshold < HALF_PATCH + 1:
+            raise ConfigError(f"edge_threshold must be >= 16, got {self.edge_threshold}")
         if self.threads < 1:
             raise ConfigError(f"threads must be >= 1, got {self.threads}")
         if self.noise_factor < 0:
@@ -222,13 +230,19 @@ class ORBExtractor:
 
     def _level(self, image: np.ndarray, budget: int, ini: int, low: int) -> _Level:
         h, w = image.shape
-        nx, ny = max(1, round(w / self.config.cell_size)), max(1, round(h / self.config.cell_size))
-        xs, ys, response, second, empty = two_pass_corners(image, ini, low, nx, ny)
-        keep = distribute_points(xs, ys, response, w, h, budget)
-        padded = cv2.copyMakeBorder(image, *(HALF_PATCH,) * 4, cv2.BORDER_REFLECT_101)
-        angle = centroid_angles(padded, HALF_PATCH, xs[keep], ys[keep], UMAX)
-        kept = np.column_stack([xs[keep], ys[keep]])
-        return _Level(kept, response[keep], angle, second[keep], empty)
+        inset = self.config.edge_threshold - 3  # FAST skips 3 more px of the region's edge
+        region = image[inset : h - inset, inset : w - inset]
+        rh, rw = region.shape
+        if rh < 7 or rw < 7:  # no pixel ≥ edge_threshold px from the border
+            z = np.zeros(0, np.int32)
+            return _Level(np.zeros((0, 2), np.int32), z, np.zeros(0, np.float32), z > 0, 0)
+        cell = self.config.cell_size
+        nx, ny = max(1, round(rw / cell)), max(1, round(rh / cell))
+        xs, ys, response, second, empty = two_pass_corners(region, ini, low, nx, ny)
+        keep = distribute_points(xs, ys, response, rw, rh, budget)
+        xs, ys = xs[keep] + inset, ys[keep] + inset
+        angle = centroid_angles(image, 0, xs, ys, UMAX)
+        return _Level(np.column_stack([xs, ys]), response[keep], angle, second[keep], empty)
 
     def extract(self, image: np.ndarray, contrast_value: float | None = None) -> Features:
         """Keypoints and descriptors of an ``(H, W)`` or ``(H, W, 3)`` uint8 image.

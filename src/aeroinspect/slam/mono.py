@@ -18,7 +18,14 @@ from aeroinspect.features import (
     rotation_consistent,
 )
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
-from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project, refine_pose
+from aeroinspect.slam.geometry import (
+    CHI2_2DOF,
+    from_rvec,
+    invert,
+    per_frame_motion,
+    project,
+    refine_pose,
+)
 from aeroinspect.slam.initializer import initialise
 from aeroinspect.slam.map import KeyFrame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig, TrackResult
@@ -54,7 +61,9 @@ def _matches(a: StereoFrame, b: StereoFrame, ratio: float = 0.9) -> np.ndarray:
 
 class MonoTracker(StereoTracker):
     """``min_parallax_deg`` of the initial pair: 2° (ORB-SLAM uses 1°; on TUM fr2/desk at
-    10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE)."""
+    10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE). ``min_points`` triangulated
+    for the initial map: 75 (ORB-SLAM3 takes 50; on KITTI_sequence_1 with `afe` a 57-point
+    map from frames 0–1 lost track at the next frame)."""
 
     fixed_keyframes = 2  # monocular: two held keyframes fix the gauge and the scale
     min_observers = 3  # keyframes, as ORB-SLAM asks of monocular points
@@ -66,9 +75,10 @@ class MonoTracker(StereoTracker):
         min_matches: int = 100,
         max_wait: int = 30,
         min_parallax_deg: float = 2.0,
+        min_points: int = 75,
     ) -> None:
         super().__init__(camera, config)
-        self.min_matches, self.max_wait = min_matches, max_wait
+        self.min_matches, self.max_wait, self.min_points = min_matches, max_wait, min_points
         self.min_parallax_deg = min_parallax_deg
         self._reference: StereoFrame | None = None
         self._waiting: list[StereoFrame] = []
@@ -88,7 +98,7 @@ class MonoTracker(StereoTracker):
             p1,
             p2,
             self.K,
-            min_points=self.config.min_init_points // 2,
+            min_points=self.min_points,
             min_parallax_deg=self.min_parallax_deg,
         )
         if init is None:
@@ -102,7 +112,7 @@ class MonoTracker(StereoTracker):
         T21[:3, :3], T21[:3, 3] = init.R, init.t
         self._T_cw = T21
         self._insert_plain(frame, kept[:, 1], ids)
-        self._velocity = np.eye(4)
+        self._velocity = per_frame_motion(T21, frame.index - ref.index)
         self._ref_inliers = len(ids)
         self.state = State.TRACKING
         backfill = [(ref.index, np.eye(4))]
