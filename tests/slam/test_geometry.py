@@ -1,13 +1,10 @@
 """Pose helpers and the robust pose-only optimisation."""
 
-import cv2
 import numpy as np
-import pytest
 
 from aeroinspect.slam.geometry import (
     from_rvec,
     invert,
-    per_frame_motion,
     project,
     refine_pose,
     to_rvec,
@@ -43,12 +40,3 @@ def test_refine_recovers_the_pose_despite_outliers(rng: np.random.Generator) -> 
     refined, inlier = refine_pose(start, points, noisy, np.ones(300), K)
     assert np.abs(refined[:3, 3] - T[:3, 3]).max() < 0.01
     assert not inlier[:40].any() and inlier[40:].mean() > 0.9
-
-
-@pytest.mark.parametrize("frames", [1, 2, 5])
-def test_per_frame_motion_composes_back(rng: np.random.Generator, frames: int) -> None:
-    T = from_rvec(rng.normal(0, 0.3, 3), rng.normal(0, 1.0, 3))
-    step = per_frame_motion(T, frames)
-    np.testing.assert_allclose(np.linalg.matrix_power(step, frames), T, atol=1e-12)
-    angle = np.linalg.norm(cv2.Rodrigues(step[:3, :3])[0])
-    assert np.isclose(angle * frames, np.linalg.norm(cv2.Rodrigues(T[:3, :3])[0]))

@@ -2,7 +2,6 @@
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 CHI2_2DOF = 5.991  # 95 % of χ² with 2 degrees of freedom, ORB-SLAM's reprojection gate
 
@@ -67,19 +66,3 @@ def refine_pose(
         err2 = np.sum((uv - pixels) ** 2, axis=1) / sigma**2
         inlier = (z > 0) & (err2 < gate * CHI2_2DOF)
     return from_rvec(rvec, tvec), inlier
-
-
-def per_frame_motion(T: np.ndarray, frames: int) -> np.ndarray:
-    """The constant per-frame motion ``S`` (4×4) with ``S^frames = T``: the rotation's
-    axis-angle divided by ``frames``, and t_s solving (I + R_s + … + R_s^(n−1))·t_s = t.
-    It seeds the constant-velocity model after initialisation, which would otherwise
-    predict no motion for the first tracked frame."""
-    step = Rotation.from_rotvec(Rotation.from_matrix(T[:3, :3]).as_rotvec() / frames).as_matrix()
-    powers = np.zeros((3, 3))
-    power = np.eye(3)
-    for _ in range(frames):
-        powers += power
-        power = step @ power
-    out = np.eye(4)
-    out[:3, :3], out[:3, 3] = step, np.linalg.solve(powers, T[:3, 3])
-    return out

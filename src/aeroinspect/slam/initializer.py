@@ -12,8 +12,7 @@ with rotation errors up to 2.2°; USAC_ACCURATE at most 0.73°. For H, the motio
 best of ``cv2.decomposeHomographyMat``'s solutions. The inliers are triangulated, and
 points are kept when they lie in front of both cameras, reproject within 2 px and subtend
 at least ``min_parallax_deg``. The scale is normalised so that the median depth in the
-first camera is 1 (monocular scale is arbitrary). The first tracked frame's motion model
-starts from the initial motion spread evenly over the frames between the pair.
+first camera is 1 (monocular scale is arbitrary).
 """
 
 from dataclasses import dataclass

@@ -18,14 +18,7 @@ from aeroinspect.features import (
     rotation_consistent,
 )
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
-from aeroinspect.slam.geometry import (
-    CHI2_2DOF,
-    from_rvec,
-    invert,
-    per_frame_motion,
-    project,
-    refine_pose,
-)
+from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project, refine_pose
 from aeroinspect.slam.initializer import initialise
 from aeroinspect.slam.map import KeyFrame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig, TrackResult
@@ -112,7 +105,7 @@ class MonoTracker(StereoTracker):
         T21[:3, :3], T21[:3, 3] = init.R, init.t
         self._T_cw = T21
         self._insert_plain(frame, kept[:, 1], ids)
-        self._velocity = per_frame_motion(T21, frame.index - ref.index)
+        self._velocity = np.eye(4)
         self._ref_inliers = len(ids)
         self.state = State.TRACKING
         backfill = [(ref.index, np.eye(4))]
