@@ -2,13 +2,7 @@
 
 import numpy as np
 
-from aeroinspect.slam.geometry import (
-    from_rvec,
-    invert,
-    project,
-    refine_pose,
-    to_rvec,
-)
+from aeroinspect.slam.geometry import from_rvec, invert, project, refine_pose, to_rvec
 
 K = np.array([[376.0, 0, 376.0], [0, 376.0, 240.0], [0, 0, 1.0]])
 
