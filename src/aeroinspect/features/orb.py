@@ -234,8 +234,8 @@ class ORBExtractor:
         region = image[inset : h - inset, inset : w - inset]
         rh, rw = region.shape
         if rh < 7 or rw < 7:  # no pixel ≥ edge_threshold px from the border
-            z = np.zeros(0, np.int32)
-            return _Level(np.zeros((0, 2), np.int32), z, np.zeros(0, np.float32), z > 0, 0)
+            none = np.zeros(0, np.int32)
+            return _Level(none.reshape(0, 2), none, none.astype(np.float32), none.astype(bool), 0)
         cell = self.config.cell_size
         nx, ny = max(1, round(rw / cell)), max(1, round(rh / cell))
         xs, ys, response, second, empty = two_pass_corners(region, ini, low, nx, ny)
