@@ -39,13 +39,14 @@ def test_second_pass_only_in_cells_the_first_left_empty(real_frames) -> None:
     feats = extractor.extract(image)
     assert feats.second_pass.any() and (~feats.second_pass).any()
     for octave, level in enumerate(extractor.pyramid(image)):
-        region = level[16:-16, 16:-16]  # the 19 px edge threshold, less FAST's 3 px
+        inset = ORBConfig().edge_threshold - 3  # FAST reads 3 px around its pixel
+        region = level[inset:-inset, inset:-inset]
         h, w = region.shape
         nx, ny = round(w / 30), round(h / 30)
         first = cv2.KeyPoint_convert(cv2.FastFeatureDetector_create(20, True).detect(region))
         occupied = {(int(y) * ny // h, int(x) * nx // w) for x, y in first}
         sel = (feats.octave == octave) & feats.second_pass
-        for x, y in feats.xy[sel] / extractor.scales[octave] - 16:
+        for x, y in feats.xy[sel] / extractor.scales[octave] - inset:
             assert (round(y) * ny // h, round(x) * nx // w) not in occupied
 
 

@@ -58,13 +58,19 @@ def fast_scores(image: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def _cell(xy: np.ndarray, i: int, nx: int, ny: int, w: int, h: int) -> tuple[int, int]:
+    """Grid cell (row, column) of point i of a w × h image: (⌊y·ny/h⌋, ⌊x·nx/w⌋)."""
+    return xy[i, 1] * ny // h, xy[i, 0] * nx // w
+
+
 @nb.njit(cache=True, nogil=True)
 def empty_cells(xy: np.ndarray, nx: int, ny: int, w: int, h: int) -> np.ndarray:
     """``(ny, nx)`` flags of the grid cells of a w × h image that hold none of the points
-    ``xy (N, 2)``; cell of (x, y): (⌊y·ny/h⌋, ⌊x·nx/w⌋)."""
+    ``xy (N, 2)``."""
     empty = np.ones((ny, nx), np.bool_)
     for i in range(xy.shape[0]):
-        empty[xy[i, 1] * ny // h, xy[i, 0] * nx // w] = False
+        empty[_cell(xy, i, nx, ny, w, h)] = False
     return empty
 
 
@@ -77,7 +83,7 @@ def in_flagged_cells(
     ny, nx = flagged.shape
     keep = np.empty(xy.shape[0], np.bool_)
     for i in range(xy.shape[0]):
-        keep[i] = score[i] < below and flagged[xy[i, 1] * ny // h, xy[i, 0] * nx // w]
+        keep[i] = score[i] < below and flagged[_cell(xy, i, nx, ny, w, h)]
     return keep
 
 

@@ -78,7 +78,9 @@ class ORBConfig:
         if self.n_features < 1 or self.n_levels < 1 or self.cell_size < 8:
             raise ConfigError("n_features and n_levels must be >= 1 and cell_size >= 8")
         if self.edge_threshold < HALF_PATCH + 1:
-            raise ConfigError(f"edge_threshold must be >= 16, got {self.edge_threshold}")
+            raise ConfigError(
+                f"edge_threshold must be >= {HALF_PATCH + 1}, got {self.edge_threshold}"
+            )
         if self.threads < 1:
             raise ConfigError(f"threads must be >= 1, got {self.threads}")
         if self.noise_factor < 0:
