@@ -64,3 +64,20 @@ def test_eval_table(run, tmp_path: Path) -> None:
     assert 0 < table["results"]["ORB"]["repeatability"] <= 1
     r = run("keypoints", "eval", "--images", folder, "--pairs", folder)
     assert r.code == 2 and "exactly one" in r.err
+
+
+def test_images_writes_project_made_training_images(run, tmp_path: Path) -> None:
+    out = tmp_path / "leaves"
+    r = run("keypoints", "images", "-o", out, "--kind", "leaves", "-n", "3", "--seed", "7")
+    assert r.code == 0, r.err
+    files = sorted(out.glob("*.png"))
+    assert [f.name for f in files] == [f"leaves_{i:05d}.png" for i in range(3)]
+    from aeroinspect.features.learned.data import dead_leaves
+
+    np.testing.assert_array_equal(cv2.imread(str(files[1]), cv2.IMREAD_GRAYSCALE), dead_leaves(8))
+    r = run("keypoints", "images", "-o", out, "-n", "2")
+    assert r.code == 2 and "not an empty folder" in r.err and len(list(out.iterdir())) == 3
+    r = run("keypoints", "images", "-o", tmp_path / "x", "--kind", "clouds")
+    assert r.code == 2 and "--kind" in r.err and not (tmp_path / "x").exists()
+    r = run("keypoints", "images", "-o", tmp_path / "y", "--kind", "shapes", "--size", "100x80")
+    assert r.code == 2 and not (tmp_path / "y").exists()

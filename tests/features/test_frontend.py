@@ -2,12 +2,13 @@
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from aeroinspect.datasets.synthetic import inspection_scene
-from aeroinspect.errors import InputError
+from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features import (
     FRONTENDS,
     FrontEndRunner,
@@ -41,7 +42,9 @@ def test_the_names_pick_the_runner(untrained: Path) -> None:
 
 
 def test_learned_features_have_one_scale_and_unit_descriptors(untrained: Path) -> None:
-    runner = LearnedFrontEndRunner(FRONTENDS["learned"], untrained, top_k=300, threshold=0.0)
+    runner = LearnedFrontEndRunner(
+        FRONTENDS["learned"], untrained, top_k=300, threshold=0.0, scale=1.0
+    )
     image = inspection_scene(240, 320, seed=2)
     enhanced, f = runner(image)
     assert enhanced.shape == image.shape and len(f) == 300
@@ -50,6 +53,24 @@ def test_learned_features_have_one_scale_and_unit_descriptors(untrained: Path) -
     np.testing.assert_allclose(np.linalg.norm(f.descriptors, axis=1), 1.0, atol=1e-5)
     assert (f.xy >= 8).all() and (f.xy[:, 0] < 320 - 8).all() and (f.xy[:, 1] < 240 - 8).all()
     assert np.all(np.diff(f.response) <= 0)  # strongest first
+
+
+def test_at_half_scale_the_keypoints_come_back_in_frame_pixels(untrained: Path) -> None:
+    """At scale 0.5 the network sees the area-averaged half frame; its keypoints, mapped
+    back with pixel centres aligned, are the full-scale run's on that half frame."""
+    frame = inspection_scene(240, 320, seed=3)
+    half = cv2.resize(frame, (160, 120), interpolation=cv2.INTER_AREA)
+    at_half = LearnedFrontEndRunner(FRONTENDS["learned"], untrained, top_k=200, threshold=0.0)
+    whole = LearnedFrontEndRunner(
+        FRONTENDS["learned"], untrained, top_k=200, threshold=0.0, scale=1.0
+    )
+    enhanced, f = at_half(frame)
+    _, g = whole(half)
+    assert enhanced.shape == frame.shape and len(f) == len(g) > 50
+    np.testing.assert_allclose(f.xy, (g.xy + 0.5) * 2 - 0.5, atol=1e-4)
+    np.testing.assert_array_equal(f.descriptors, g.descriptors)
+    with pytest.raises(ConfigError, match="scale"):
+        LearnedFrontEndRunner(FRONTENDS["learned"], untrained, scale=1.5)
 
 
 def test_learned_stereo_matching_recovers_a_known_disparity() -> None:

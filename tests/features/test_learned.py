@@ -24,6 +24,7 @@ from aeroinspect.features.learned import (
     parameters,
     sample_descriptors,
 )
+from aeroinspect.features.learned.extract import select
 from aeroinspect.features.learned.model import LightConfig
 
 
@@ -121,6 +122,19 @@ def test_nms_keeps_only_local_maxima() -> None:
     heat[0, 5, 5], heat[0, 5, 7], heat[0, 15, 15] = 0.9, 0.5, 0.4
     kept = nms(heat, radius=4)[0]
     assert kept[5, 5] == 0.9 and kept[5, 7] == 0 and kept[15, 15] == 0.4
+
+
+def test_subpixel_refinement_finds_a_peak_between_pixels() -> None:
+    """A smooth peak at (12.3, 7.8): whole pixels give (12, 8); the parabolas move it
+    within 0.1 px of the truth; without ``subpixel`` nothing moves."""
+    ys, xs = torch.meshgrid(torch.arange(20.0), torch.arange(30.0), indexing="ij")
+    heat = torch.exp(-((xs - 12.3) ** 2 + (ys - 7.8) ** 2) / (2 * 1.5**2))
+    whole, _ = select(heat, 0.1, 4, 2, None)
+    fine, scores = select(heat, 0.1, 4, 2, None, subpixel=True)
+    np.testing.assert_array_equal(whole, [[12, 8]])
+    assert np.abs(fine - [12.3, 7.8]).max() < 0.1 and scores[0] == heat[8, 12]
+    with pytest.raises(InputError, match="border"):
+        KeypointExtractor(LightKeypointNet(), ExtractConfig(border=0, subpixel=True))
 
 
 def test_descriptors_at_cell_centres_are_the_cells_vectors() -> None:
@@ -297,6 +311,40 @@ def test_synthetic_shapes_are_seeded_and_their_corners_lie_on_corners() -> None:
         found += [near[int(round(y)), int(round(x))] for x, y in pts]
         random += [near[y, x] for x, y in rng.integers((0, 0), (320, 240), (50, 2))]
     assert np.mean(found) > 0.8 and np.mean(found) > 2 * np.mean(random)
+
+
+def test_dead_leaves_are_seeded_covered_and_full_of_corners() -> None:
+    """Dead leaves: one image per seed, many grey levels, and more Shi–Tomasi corners
+    than the synthetic shapes give."""
+    from aeroinspect.features.learned.data import dead_leaves, synthetic_shapes
+
+    a, b = dead_leaves(seed=3), dead_leaves(seed=3)
+    assert a.shape == (240, 320) and a.dtype == np.uint8
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, dead_leaves(seed=4))
+    assert dead_leaves(seed=0, size=(160, 96)).shape == (96, 160)
+
+    def corners(image: np.ndarray) -> int:
+        found = cv2.goodFeaturesToTrack(image, 1000, 0.05, 4)
+        return 0 if found is None else len(found)
+
+    leaves = [corners(dead_leaves(seed=s)) for s in range(5)]
+    shapes = [corners(synthetic_shapes(seed=s)[0]) for s in range(5)]
+    assert min(leaves) > 100 and np.median(leaves) > 2 * np.median(shapes)
+    # many leaves of many greys: the commonest grey level (often a leaf saturated at 0 or
+    # 255, as a camera would clip it) covers under a fifth of most images
+    commonest = [np.bincount(dead_leaves(seed=s).ravel()).max() / (240 * 320) for s in range(5)]
+    assert np.median(commonest) < 0.2
+
+
+def test_darkening_reaches_the_dimmest_frames_in_whole_grey_levels() -> None:
+    from aeroinspect.features.learned.train import DARKEST, photometric
+
+    rng = np.random.default_rng(0)
+    image = np.full((32, 32), 200, np.uint8)
+    means = np.array([photometric(image, rng).mean() for _ in range(400)])
+    assert means.min() < 200 * DARKEST * 2 and means.max() > 150
+    assert (means < 20).mean() > 0.1  # darker than the old floor (×0.15) for many pairs
 
 
 def test_a_teacher_trains_on_synthetic_shapes_and_loads(tmp_path: Path) -> None:

@@ -45,6 +45,50 @@ def _images(paths: list[Path], size: tuple[int, int]) -> list[tuple[Path, np.nda
             for f in files]  # fmt: skip
 
 
+IMAGE_KINDS = ("vessel", "shapes", "leaves")
+
+
+@app.command("images")
+def images_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Folder for the PNGs (new).")],
+    kind: Annotated[
+        str, typer.Option(help="vessel (simulator views), shapes or leaves (dead leaves).")
+    ] = "leaves",
+    n: Annotated[int, typer.Option("-n", help="How many images.")] = 100,
+    size: Size = "320x240",
+    seed: Annotated[int, typer.Option(help="Seed of the images.")] = 0,
+) -> None:
+    """Training images the project makes itself (a network trained on them may ship):
+    random views of the simulated vessel, synthetic shapes, or dead-leaves images; label
+    them with `keypoints label`.
+
+    Example: aeroinspect keypoints images -o data/leaves --kind leaves -n 480
+    """
+    from aeroinspect.features.learned import data
+
+    if kind not in IMAGE_KINDS:
+        raise InputError(f"--kind {kind!r}: expected one of {', '.join(IMAGE_KINDS)}")
+    if n < 1:
+        raise InputError(f"-n {n}: at least one image")
+    if output.exists() and (not output.is_dir() or any(output.iterdir())):
+        raise InputError(f"{output}: exists and is not an empty folder")
+    wh = _size(size)
+    if kind == "vessel":
+        made = data.vessel_views(n, seed, wh)
+    elif kind == "shapes":
+        made = (data.synthetic_shapes(seed + i, wh)[0] for i in range(n))
+    else:
+        made = (data.dead_leaves(seed + i, wh) for i in range(n))
+    with staged_output(output) as staging, progress_bar() as bar:
+        folder = staging.path_for(output)
+        folder.mkdir()
+        task = bar.add_task(f"{kind} images", total=n)
+        for i, image in enumerate(made):
+            write_image(folder / f"{kind}_{i:05d}.png", image)
+            bar.advance(task)
+    console.print(f"wrote {n} {kind} images ({wh[0]}x{wh[1]}) to {output}")
+
+
 @app.command("label")
 def label_command(
     inputs: Annotated[list[Path], typer.Argument(help="Images or folders of images.")],

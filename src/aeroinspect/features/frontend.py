@@ -7,6 +7,7 @@ thresholds. ``learned`` runs the lightweight keypoint network of SPEC §4.
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from aeroinspect.enhance import contrast, enhance, histogram, to_grey
@@ -76,7 +77,13 @@ class LearnedFrontEndRunner:
     the matchers compare by angle on the Hamming scale. ``model``: an exported ``.onnx`` or
     a ``keypoints train`` checkpoint (exported on the way in); None: the shipped network.
     ``extractor`` is a one-level ORB extractor whose pyramid (the image itself) the stereo
-    matcher refines on."""
+    matcher refines on.
+
+    ``scale``: the network sees the frame resized by this factor (area averaging; sides
+    rounded down to multiples of 8), and the keypoints, refined to sub-pixel on its
+    heatmap, are mapped back to the frame. The shipped network learned on 320×240
+    images, so 0.5 puts a 752×480 frame near the pixel scale it was trained at; the
+    averaging also halves the sensor noise the detector sees."""
 
     def __init__(
         self,
@@ -84,19 +91,22 @@ class LearnedFrontEndRunner:
         model: Path | None = None,
         top_k: int = 1000,
         threshold: float = 0.005,
+        scale: float = 0.5,
     ) -> None:
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
         from aeroinspect.features.learned.deploy import open_network
 
+        if not 0 < scale <= 1:
+            raise ConfigError(f"learned front end scale {scale}: expected 0 < scale ≤ 1")
         path = DEFAULT_KEYPOINT_MODEL if model is None else model
         if not path.is_file():
             raise InputError(
                 f"{path}: no trained keypoint network; train one with `aeroinspect keypoints"
                 " train` and give it with --keypoint-model"
             )
-        self.frontend = frontend
+        self.frontend, self.scale = frontend, scale
         self.extractor = ORBExtractor(ORBConfig(n_levels=1))
-        config = ExtractConfig(threshold=threshold, nms_radius=4, border=8, top_k=top_k)
+        config = ExtractConfig(threshold, nms_radius=4, border=8, top_k=top_k, subpixel=True)
         network = open_network(path)
         if "desc" not in network.outputs:
             raise InputError(f"{path}: a detector without descriptors cannot track")
@@ -105,10 +115,20 @@ class LearnedFrontEndRunner:
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""
         enhanced = enhance(to_grey(image), self.frontend.enhancer)
-        kp = self.network(enhanced)
+        h, w = enhanced.shape
+        small = enhanced
+        if self.scale != 1:
+            size = (int(w * self.scale) // 8 * 8, int(h * self.scale) // 8 * 8)
+            if min(size) < 16:
+                raise InputError(f"a {w}x{h} frame is too small for the network at {self.scale}")
+            small = cv2.resize(enhanced, size, interpolation=cv2.INTER_AREA)
+        kp = self.network(small)
         n = len(kp)
+        # pixel centres: x_frame + 0.5 = (x_small + 0.5) · w / w_small
+        sx, sy = w / small.shape[1], h / small.shape[0]
+        xy = (kp.xy + 0.5) * np.array([sx, sy], np.float32) - 0.5
         features = Features(
-            xy=kp.xy.astype(np.float32),
+            xy=xy.astype(np.float32),
             octave=np.zeros(n, np.int32),
             scale=np.ones(n, np.float32),
             angle=np.zeros(n, np.float32),

@@ -158,3 +158,80 @@ def _covered(changed: np.ndarray, p: np.ndarray) -> bool:
         and 0 <= y < h
         and bool(changed[max(y - 1, 0) : y + 2, max(x - 1, 0) : x + 2].all())
     )
+
+
+def _leaf_texture(rng: np.random.Generator, h: int, w: int, mean: float) -> np.ndarray:
+    """The surface of one leaf: flat, a linear ramp, stripes or smooth noise about
+    ``mean`` grey."""
+    kind = int(rng.integers(0, 4))
+    if kind == 0:
+        return np.full((h, w), mean, np.float32)
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    a = rng.uniform(0, np.pi)
+    along = xs * np.cos(a) + ys * np.sin(a)
+    if kind == 1:
+        return (mean + rng.uniform(-1.5, 1.5) * (along - along.mean())).astype(np.float32)
+    if kind == 2:
+        period = rng.uniform(4, 24)
+        amp = rng.uniform(15, 60)
+        return (mean + amp * np.sign(np.sin(2 * np.pi * along / period))).astype(np.float32)
+    small = rng.normal(0, rng.uniform(10, 40), (max(h // 6, 2), max(w // 6, 2)))
+    return (mean + cv2.resize(small.astype(np.float32), (w, h))).astype(np.float32)
+
+
+def _leaf_mask(rng: np.random.Generator, shape: tuple[int, int], c, r: float) -> np.ndarray:
+    """A disk, an ellipse, a rotated square or a random polygon of radius ``r`` about
+    ``c`` in a ``shape`` window, as a bool mask."""
+    mask = np.zeros(shape, np.uint8)
+    centre = (int(round(c[0])), int(round(c[1])))
+    kind = int(rng.integers(0, 4))
+    if kind == 0:
+        cv2.circle(mask, centre, int(round(r)), 1, -1)
+    elif kind == 1:
+        axes = (int(round(r)), int(round(r * rng.uniform(0.3, 1.0))))
+        cv2.ellipse(mask, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    else:
+        n = 4 if kind == 2 else int(rng.integers(3, 7))
+        steps = np.arange(n) if kind == 2 else np.arange(n) + rng.uniform(-0.3, 0.3, n)
+        angles = rng.uniform(0, 2 * np.pi) + steps * 2 * np.pi / n
+        radii = r if kind == 2 else r * rng.uniform(0.5, 1.0, n)
+        pts = np.c_[c[0] + radii * np.cos(angles), c[1] + radii * np.sin(angles)]
+        cv2.fillPoly(mask, [np.rint(pts).astype(np.int32)], 1)
+    return mask.astype(bool)
+
+
+def dead_leaves(seed: int = 0, size: tuple[int, int] = (320, 240)) -> np.ndarray:
+    """One grey ``(H, W) uint8`` dead-leaves image: random disks, ellipses, squares and
+    polygons with a power-law size law (radius density ∝ r⁻³, the scale invariance of
+    natural images), each flat, ramped, striped or smoothly textured, laid front to back
+    (each leaf shows only where no nearer leaf lies) until the image is covered; then a
+    slight blur and sensor noise. Occlusion junctions and corners appear at every scale,
+    so these look more like real scenes than the shapes do, and the project makes them
+    itself."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    image = np.zeros((h, w), np.float32)
+    covered = np.zeros((h, w), bool)
+    r_min, r_max = float(rng.uniform(5, 14)), float(rng.uniform(0.25, 0.6)) * min(w, h)
+    tone, spread = float(rng.uniform(40, 215)), float(rng.uniform(30, 110))
+    for leaf in range(5000):
+        u = rng.random()  # inverse CDF of p(r) ∝ r⁻³ on [r_min, r_max]
+        r = (r_min**-2 - u * (r_min**-2 - r_max**-2)) ** -0.5
+        cx, cy = rng.uniform(-r, w + r), rng.uniform(-r, h + r)
+        x0, y0 = int(max(cx - 1.5 * r, 0)), int(max(cy - 1.5 * r, 0))
+        x1, y1 = int(min(cx + 1.5 * r + 1, w)), int(min(cy + 1.5 * r + 1, h))
+        if x1 <= x0 or y1 <= y0:
+            continue
+        on = _leaf_mask(rng, (y1 - y0, x1 - x0), (cx - x0, cy - y0), r)
+        on &= ~covered[y0:y1, x0:x1]
+        if not on.any():
+            continue
+        texture = _leaf_texture(rng, y1 - y0, x1 - x0, float(rng.normal(tone, spread)))
+        image[y0:y1, x0:x1][on] = texture[on]
+        covered[y0:y1, x0:x1] |= on
+        if leaf % 64 == 0 and covered.all():
+            break
+    image[~covered] = tone
+    image = cv2.GaussianBlur(image, (0, 0), float(rng.uniform(0.5, 1.2)))
+    image += rng.normal(0, float(rng.uniform(0, 4)), image.shape).astype(np.float32)
+    return np.clip(image, 0, 255).astype(np.uint8)

@@ -34,11 +34,18 @@ def nms(heat: torch.Tensor, radius: int = 4) -> torch.Tensor:
 
 
 def select(
-    heat: torch.Tensor, threshold: float, radius: int, border: int, top_k: int | None
+    heat: torch.Tensor,
+    threshold: float,
+    radius: int,
+    border: int,
+    top_k: int | None,
+    subpixel: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Keypoints of one ``(H, W)`` heatmap: local maxima above ``threshold``, at least
-    ``border`` px inside the image, the ``top_k`` strongest. Returns ``xy``, ``scores``."""
-    h = nms(heat[None], radius)[0] if radius > 0 else heat
+    ``border`` px inside the image, the ``top_k`` strongest. Returns ``xy``, ``scores``.
+    ``subpixel``: each maximum moves to the peak of the parabola through it and its two
+    neighbours, along x and along y (at most half a pixel)."""
+    h = nms(heat[None], radius)[0] if radius > 0 else heat.clone()
     if border > 0:
         h[:border], h[-border:], h[:, :border], h[:, -border:] = 0, 0, 0, 0
     ys, xs = torch.nonzero(h > threshold, as_tuple=True)
@@ -47,7 +54,22 @@ def select(
     if top_k is not None:
         order = order[:top_k]
     xy = torch.stack([xs[order], ys[order]], 1).float().numpy()
+    if subpixel and len(xy):
+        xy = xy + _parabola_offsets(heat.numpy(), xy.astype(np.int64))
     return xy, scores[order].numpy()
+
+
+def _parabola_offsets(heat: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Sub-pixel offsets ``(N, 2)`` of integer maxima ``xy`` (at least 1 px inside)."""
+    x, y = xy[:, 0], xy[:, 1]
+    centre = heat[y, x]
+    offsets = []
+    for before, after in ((heat[y, x - 1], heat[y, x + 1]), (heat[y - 1, x], heat[y + 1, x])):
+        curve = before - 2 * centre + after  # ≤ 0 at a maximum
+        peaked = curve < -1e-12
+        step = np.where(peaked, 0.5 * (before - after) / np.where(peaked, curve, -1.0), 0.0)
+        offsets.append(np.clip(step, -0.5, 0.5))
+    return np.stack(offsets, 1).astype(np.float32)
 
 
 def sample_map(desc: torch.Tensor, xy: torch.Tensor, cell: int = 8) -> torch.Tensor:
@@ -74,12 +96,14 @@ def sample_descriptors(desc: torch.Tensor, xy: np.ndarray, cell: int = 8) -> np.
 @dataclass(frozen=True)
 class ExtractConfig:
     """``threshold`` on the heatmap (SuperPoint: 0.015; 1/65 is the uniform level),
-    NMS radius, border, top-k (None: all)."""
+    NMS radius, border (≥ 1 with ``subpixel``), top-k (None: all), and ``subpixel``
+    refinement (see :func:`select`; SuperPoint's protocol keeps whole pixels)."""
 
     threshold: float = 0.015
     nms_radius: int = 4
     border: int = 4
     top_k: int | None = 1000
+    subpixel: bool = False
 
 
 class KeypointExtractor:
@@ -87,6 +111,8 @@ class KeypointExtractor:
     the network's cells)."""
 
     def __init__(self, model: nn.Module, config: ExtractConfig = ExtractConfig()) -> None:
+        if config.subpixel and config.border < 1:
+            raise InputError("sub-pixel refinement needs a border of at least 1 px")
         self.model, self.config = model.eval(), config
 
     def __call__(self, image: np.ndarray) -> Keypoints:
@@ -98,6 +124,7 @@ class KeypointExtractor:
             out = self.model(x)
         semi, desc = out if isinstance(out, tuple) else (out, None)
         c = self.config
-        xy, scores = select(heatmap(semi)[0], c.threshold, c.nms_radius, c.border, c.top_k)
+        xy, scores = select(heatmap(semi)[0], c.threshold, c.nms_radius, c.border, c.top_k,
+                            c.subpixel)  # fmt: skip
         d = sample_descriptors(desc, xy) if desc is not None else np.zeros((len(xy), 0), np.float32)
         return Keypoints(xy, scores, d)

@@ -162,13 +162,19 @@ def contrastive_loss(
     return torch.stack(losses).mean()
 
 
+DARKEST = 0.03
+
+
 def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Random contrast, darkening, motion blur and noise (each often, not always)."""
+    """Random contrast, darkening, motion blur and noise (each often, not always). The
+    darkening gain is log-uniform in [``DARKEST``, 1], so the network sees frames as dark
+    as the dimmest the vessel camera gives (a mean grey of a few levels, where each
+    grey level counts), each quantised to whole grey levels as a camera would."""
     x = image.astype(np.float32)
     if rng.random() < 0.7:
         x = (x - x.mean()) * rng.uniform(0.5, 1.5) + x.mean()
     if rng.random() < 0.5:
-        x *= rng.uniform(0.15, 1.0)
+        x = np.rint(x * np.exp(rng.uniform(np.log(DARKEST), 0.0)))
     if rng.random() < 0.5:
         k = int(rng.choice([3, 5, 7]))
         kernel = np.zeros((k, k), np.float32)
