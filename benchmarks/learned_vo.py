@@ -5,7 +5,9 @@ the vessel and 0.05 m/s across it, 4°/s of yaw, 20 Hz, rendered open loop, so e
 end sees the same frames) at a light level, a plate contrast (``texture`` below 1: low
 texture) and a sensor noise. For each front end: frames tracked before the first loss
 (or that tracking never initialised), ATE (SE(3), m) over those frames, and frames per
-second. ``--keypoint-model`` picks the network (default: the shipped one).
+second, and the length of the estimated path against the true one (a pose that sticks
+to random matches shows up as a path far too short). ``--keypoint-model`` picks the
+network (default: the shipped one).
 """
 
 import argparse
@@ -13,6 +15,7 @@ import json
 import tempfile
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -23,26 +26,36 @@ from aeroinspect.sim.render import ImageEffects
 from aeroinspect.sim.world import VesselConfig
 from aeroinspect.slam.system import run_stereo
 
-CASES = {  # name: (light, texture, noise σ)
+CASES = {  # name: (light, texture, noise σ); a number after the name is the light level
     "dark": (1.0, 1.0, 2.0),
     "darker": (0.5, 1.0, 2.0),
     "dark low-texture": (1.0, 0.35, 2.0),
+    "dark low-texture 0.75": (0.75, 0.35, 2.0),
+    "dark low-texture 0.6": (0.6, 0.35, 2.0),
     "darker low-texture": (0.5, 0.35, 2.0),
 }
+
+
+def path_length(positions: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
 
 
 def run_case(root: Path, frontends: list[str], keypoint_model: Path | None) -> list[dict]:
     seq = open_dataset(root)
     rows = []
     for name in frontends:
-        result = run_stereo(seq, name, keypoint_model=keypoint_model)
+        model = keypoint_model if name == "learned" else None  # the ORB ones take none
+        result = run_stereo(seq, name, keypoint_model=model)
         tracked = len(result.trajectory)
-        ate = None
+        ate = path = None
         if tracked >= 3:
             stats, *_ = ape(seq.groundtruth, result.trajectory, Alignment.SE3)
             ate = stats.rmse
+            path = path_length(result.trajectory.positions)
+        truth = path_length(seq.groundtruth.positions[:tracked])
         rows.append({"frontend": name, "tracked": tracked, "frames": len(seq),
-                     "lost_at": result.lost_at, "ate_m": ate,
+                     "lost_at": result.lost_at, "ate_m": ate, "path_m": path,
+                     "true_path_m": truth,
                      "fps": result.frames / max(result.seconds, 1e-9)})  # fmt: skip
     return rows
 
@@ -58,7 +71,7 @@ def main() -> None:
     frontends = [f.strip() for f in args.frontends.split(",")]
     out: dict[str, list[dict]] = {}
     table = Table(title=f"stereo VO on {args.frames}-frame glides through the vessel")
-    for col in ("case", "front end", "tracked", "first loss", "ATE (m)", "fps"):
+    for col in ("case", "front end", "tracked", "first loss", "ATE (m)", "path / true (m)", "fps"):
         table.add_column(col, justify="left" if col in ("case", "front end") else "right")
     cases = [c.strip() for c in args.cases.split(",")]
     unknown = [c for c in cases if c not in CASES]
@@ -77,9 +90,10 @@ def main() -> None:
                 lost = "—" if r["lost_at"] is None else str(r["lost_at"])
                 if r["tracked"] == 0:
                     lost = "never initialised"
+                path = "—" if r["path_m"] is None else f"{r['path_m']:.2f} / {r['true_path_m']:.2f}"
                 table.add_row(case, r["frontend"], f"{r['tracked']}/{r['frames']}", lost, ate,
-                              f"{r['fps']:.1f}")  # fmt: skip
-    Console(width=120).print(table)
+                              path, f"{r['fps']:.1f}")  # fmt: skip
+    Console(width=150).print(table)
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))
 
