@@ -178,7 +178,9 @@ def test_bad_teacher_files(tmp_path: Path) -> None:
 
 
 def test_training_loss_falls_and_the_student_beats_chance(tmp_path: Path) -> None:
-    """Seconds of training on three generated 96×128 scenes labelled by FAST."""
+    """Seconds of training on three generated 96×128 scenes labelled by FAST, without the
+    darkening (``darkest=1``): this checks that the student learns; a few hundred steps
+    are too few to learn frames darkened to ×0.03 as well."""
     from aeroinspect.datasets.synthetic import inspection_scene
     from aeroinspect.features.learned.train import TrainConfig, load_keypoint_model, train
 
@@ -186,7 +188,7 @@ def test_training_loss_falls_and_the_student_beats_chance(tmp_path: Path) -> Non
     fast = cv2.FastFeatureDetector_create(40)
     labels = [np.array([k.pt for k in sorted(fast.detect(im), key=lambda k: -k.response)][:60],
                        np.float32) for im in images]  # fmt: skip
-    config = TrainConfig(steps=60, batch=4, lr=3e-3, crop=(64, 96), log_every=10)
+    config = TrainConfig(steps=150, batch=4, lr=3e-3, crop=(64, 96), log_every=10, darkest=1.0)
     rows = train(images, labels, tmp_path, config)
     assert rows[-1]["loss"] < 0.4 * rows[0]["loss"]
     assert (tmp_path / "log.csv").is_file() and (tmp_path / "loss.png").is_file()
@@ -244,6 +246,8 @@ def test_nce_training_starts_from_a_checkpoint_and_its_descriptor_loss_falls(
         train(images, labels, tmp_path / "c", TrainConfig(steps=1, desc_loss="triplet"))
     with pytest.raises(InputError, match="temperature"):
         train(images, labels, tmp_path / "c", TrainConfig(steps=1, temperature=0.0))
+    with pytest.raises(InputError, match="darkest"):
+        train(images, labels, tmp_path / "c", TrainConfig(steps=1, darkest=0.0))
 
 
 def test_homography_round_trip_and_labels(teacher) -> None:
@@ -338,12 +342,13 @@ def test_dead_leaves_are_seeded_covered_and_full_of_corners() -> None:
 
 
 def test_darkening_reaches_the_dimmest_frames_in_whole_grey_levels() -> None:
-    from aeroinspect.features.learned.train import DARKEST, photometric
+    from aeroinspect.features.learned.train import TrainConfig, photometric
 
     rng = np.random.default_rng(0)
     image = np.full((32, 32), 200, np.uint8)
-    means = np.array([photometric(image, rng).mean() for _ in range(400)])
-    assert means.min() < 200 * DARKEST * 2 and means.max() > 150
+    darkest = TrainConfig().darkest
+    means = np.array([photometric(image, rng, darkest).mean() for _ in range(400)])
+    assert means.min() < 200 * darkest * 2 and means.max() > 150
     assert (means < 20).mean() > 0.1  # darker than the old floor (×0.15) for many pairs
 
 

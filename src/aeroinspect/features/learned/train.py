@@ -55,7 +55,11 @@ class TrainConfig:
     and of their warped positions in b are sampled exactly as extraction samples them,
     and each must pick its partner among the others by a softmax at ``temperature``
     (InfoNCE, both directions; partners closer than ``nce_radius`` px to the true one are
-    not counted as negatives). At most ``nce_points`` keypoints per pair."""
+    not counted as negatives). At most ``nce_points`` keypoints per pair.
+
+    ``darkest``: the lowest gain of the darkening augmentation (see :func:`photometric`).
+    The default, 0.03, reaches the dimmest frames of the vessel; the networks shipped
+    before stage 3 (README) trained with 0.15."""
 
     steps: int = 2000
     batch: int = 8
@@ -72,6 +76,7 @@ class TrainConfig:
     lr_floor: float = 0.05
     seconds: float | None = None
     seed: int = 0
+    darkest: float = 0.03
     log_every: int = 10
     save_every: int = 500
 
@@ -162,19 +167,16 @@ def contrastive_loss(
     return torch.stack(losses).mean()
 
 
-DARKEST = 0.03
-
-
-def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def photometric(image: np.ndarray, rng: np.random.Generator, darkest: float = 0.03) -> np.ndarray:
     """Random contrast, darkening, motion blur and noise (each often, not always). The
-    darkening gain is log-uniform in [``DARKEST``, 1], so the network sees frames as dark
-    as the dimmest the vessel camera gives (a mean grey of a few levels, where each
-    grey level counts), each quantised to whole grey levels as a camera would."""
+    darkening gain is log-uniform in [``darkest``, 1]; at 0.03 the network sees frames as
+    dark as the dimmest the vessel camera gives (a mean grey of a few levels), quantised
+    to whole grey levels as a camera would."""
     x = image.astype(np.float32)
     if rng.random() < 0.7:
         x = (x - x.mean()) * rng.uniform(0.5, 1.5) + x.mean()
     if rng.random() < 0.5:
-        x = np.rint(x * np.exp(rng.uniform(np.log(DARKEST), 0.0)))
+        x = np.rint(x * np.exp(rng.uniform(np.log(darkest), 0.0)))
     if rng.random() < 0.5:
         k = int(rng.choice([3, 5, 7]))
         kernel = np.zeros((k, k), np.float32)
@@ -187,7 +189,7 @@ def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip(x, 0, 255).astype(np.uint8)
 
 
-def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator):
+def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator, darkest: float):
     """One training pair: (image a, keypoints a, image b = a warped, keypoints b, H, the
     valid mask of b)."""
     h, w = image.shape
@@ -196,7 +198,7 @@ def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator):
     valid = warp_image(np.ones((h, w), np.float32), H, (w, h)) > 0.999
     xyb = warp_points(xy, H)
     xyb = xyb[inside(xyb, (w, h))]
-    return photometric(image, rng), xy, photometric(b, rng), xyb, H, valid
+    return photometric(image, rng, darkest), xy, photometric(b, rng, darkest), xyb, H, valid
 
 
 def cosine_lr(
@@ -230,9 +232,9 @@ def random_crop(image: np.ndarray, xy: np.ndarray, size: tuple[int, int] | None,
     return image[y0 : y0 + h, x0 : x0 + w], shifted[keep]
 
 
-def _batch(images, labels, rng, n, generator, crop):
+def _batch(images, labels, rng, n, generator, crop, darkest):
     idx = rng.integers(0, len(images), n)
-    pairs = [make_pair(*random_crop(images[i], labels[i], crop, rng), rng) for i in idx]
+    pairs = [make_pair(*random_crop(images[i], labels[i], crop, rng), rng, darkest) for i in idx]
     h, w = pairs[0][0].shape
 
     def tensor(arrs):
@@ -272,6 +274,8 @@ def train(
         raise InputError(f"desc_loss {config.desc_loss!r}: expected 'hinge' or 'nce'")
     if config.temperature <= 0 or config.nce_points < 2:
         raise InputError("temperature must be > 0 and nce_points at least 2")
+    if not 0 < config.darkest <= 1:
+        raise InputError(f"darkest {config.darkest}: expected a gain in (0, 1]")
     crop = config.crop
     if crop is not None and (
         crop[0] % 8 or crop[1] % 8 or crop[0] > shape[0] or crop[1] > shape[1]
@@ -296,7 +300,7 @@ def train(
         lr = cosine_lr(opt, config.lr, config.lr_floor, step, config.steps, config.seconds,
                        time.perf_counter() - began)  # fmt: skip
         ia, ib, la, lb, valid_b, H, pts = _batch(images, labels, rng, config.batch, generator,
-                                                 crop)  # fmt: skip
+                                                 crop, config.darkest)  # fmt: skip
         semi_a, desc_a = model(ia)
         semi_b, desc_b = model(ib)
         det = detector_loss(semi_a, la, torch.ones_like(valid_b)) + detector_loss(
