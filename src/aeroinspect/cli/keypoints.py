@@ -154,6 +154,9 @@ def train_command(
     crop: Annotated[str, typer.Option(help="Training crop WxH, or 'none'.")] = "160x128",
     seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of warps and augmentation.")] = 0,
+    darkest: Annotated[
+        float, typer.Option(help="Lowest gain of the darkening augmentation (log-uniform to 1).")
+    ] = 0.03,
 ) -> None:
     """Train the lightweight network on image pairs under random homographies with
     photometric augmentation; writes last.pt, log.csv and loss.png.
@@ -170,7 +173,7 @@ def train_command(
     window = None if crop == "none" else _size(crop, "--crop")[::-1]
     config = TrainConfig(steps=steps, batch=batch, lr=lr, desc_weight=desc_weight,
                          desc_loss=desc_loss, temperature=temperature, crop=window,
-                         seconds=seconds, seed=seed)  # fmt: skip
+                         seconds=seconds, seed=seed, darkest=darkest)  # fmt: skip
     with progress_bar() as bar:
         task = bar.add_task("training", total=steps)
 

@@ -167,7 +167,9 @@ def contrastive_loss(
     return torch.stack(losses).mean()
 
 
-def photometric(image: np.ndarray, rng: np.random.Generator, darkest: float = 0.03) -> np.ndarray:
+def photometric(
+    image: np.ndarray, rng: np.random.Generator, darkest: float = TrainConfig.darkest
+) -> np.ndarray:
     """Random contrast, darkening, motion blur and noise (each often, not always). The
     darkening gain is log-uniform in [``darkest``, 1]; at 0.03 the network sees frames as
     dark as the dimmest the vessel camera gives (a mean grey of a few levels), quantised
