@@ -15,7 +15,6 @@ import json
 import tempfile
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -36,10 +35,6 @@ CASES = {  # name: (light, texture, noise σ); a number after the name is the li
 }
 
 
-def path_length(positions: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
-
-
 def run_case(root: Path, frontends: list[str], keypoint_model: Path | None) -> list[dict]:
     seq = open_dataset(root)
     rows = []
@@ -47,12 +42,12 @@ def run_case(root: Path, frontends: list[str], keypoint_model: Path | None) -> l
         model = keypoint_model if name == "learned" else None  # the ORB ones take none
         result = run_stereo(seq, name, keypoint_model=model)
         tracked = len(result.trajectory)
-        ate = path = None
+        ate = path = truth = None
         if tracked >= 3:
-            stats, *_ = ape(seq.groundtruth, result.trajectory, Alignment.SE3)
-            ate = stats.rmse
-            path = path_length(result.trajectory.positions)
-        truth = path_length(seq.groundtruth.positions[:tracked])
+            est = result.trajectory
+            stats, *_ = ape(seq.groundtruth, est, Alignment.SE3)
+            ate, path = stats.rmse, est.path_length()
+            truth = seq.groundtruth.between(est.timestamps[0], est.timestamps[-1]).path_length()
         rows.append({"frontend": name, "tracked": tracked, "frames": len(seq),
                      "lost_at": result.lost_at, "ate_m": ate, "path_m": path,
                      "true_path_m": truth,

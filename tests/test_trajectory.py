@@ -93,3 +93,16 @@ def test_bad_kitti_files(tmp_path: Path) -> None:
         read_kitti(tmp_path / "q.txt", tmp_path / "times.txt")
     with pytest.raises(InputError, match="no such file"):
         read_kitti(tmp_path / "missing.txt")
+
+
+def test_path_length_and_a_time_window() -> None:
+    from aeroinspect.trajectory import Trajectory
+
+    t = np.arange(5, dtype=float)
+    pos = np.c_[[0, 1, 1, 1, 4], [0, 0, 2, 2, 2], np.zeros(5)].astype(float)
+    quats = np.tile([0.0, 0.0, 0.0, 1.0], (5, 1))
+    traj = Trajectory(t, pos, quats)
+    assert traj.path_length() == 6.0
+    window = traj.between(1.0, 3.0)
+    np.testing.assert_array_equal(window.timestamps, [1, 2, 3])
+    assert window.path_length() == 2.0

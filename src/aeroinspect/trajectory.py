@@ -50,6 +50,15 @@ class Trajectory:
         out[:, :3, 3] = self.positions
         return out
 
+    def path_length(self) -> float:
+        """Metres travelled: the sum of the steps between consecutive positions."""
+        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
+
+    def between(self, start: float, end: float) -> "Trajectory":
+        """The poses with timestamps in [start, end]."""
+        keep = (self.timestamps >= start) & (self.timestamps <= end)
+        return Trajectory(self.timestamps[keep], self.positions[keep], self.quaternions[keep])
+
 
 def _rows(
     path: Path, columns: tuple[int, ...], delimiter: str | None

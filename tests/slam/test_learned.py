@@ -39,10 +39,9 @@ def test_learned_tracks_the_dark_low_texture_glide(dark_low_texture: Path) -> No
     seq = open_dataset(dark_low_texture)
     result = run_stereo(seq, "learned")
     assert result.lost_at is None and len(result.trajectory) >= len(seq) - 1
-    n = len(result.trajectory)
-    true = seq.groundtruth.positions[len(seq) - n :]
-    length = np.linalg.norm(np.diff(result.trajectory.positions, axis=0), axis=1).sum()
-    true_length = np.linalg.norm(np.diff(true, axis=0), axis=1).sum()
+    est = result.trajectory
+    length = est.path_length()
+    true_length = seq.groundtruth.between(est.timestamps[0], est.timestamps[-1]).path_length()
     assert abs(length / true_length - 1) < 0.15
     stats, *_ = ape(seq.groundtruth, result.trajectory, Alignment.SE3)
     assert stats.rmse < 0.1 * true_length
