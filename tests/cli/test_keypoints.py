@@ -26,6 +26,16 @@ def test_label_train_extract(run, shared_data: Path, tmp_path: Path) -> None:
     r = run("keypoints", "train", labels, labels, "-o", tmp_path / "run", "--steps", "3",
             "--batch", "2", "--crop", "96x64")  # fmt: skip
     assert r.code == 0 and "3 steps" in r.out
+    r = run("keypoints", "train", labels, "-o", tmp_path / "kd", "--steps", "3", "--batch", "2",
+            "--crop", "96x64", "--distill", teacher, "--distill-weight", "0.5")  # fmt: skip
+    assert r.code == 0 and "3 steps" in r.out, r.err
+    assert "distill" in (tmp_path / "kd/log.csv").read_text().splitlines()[0]
+    r = run("keypoints", "train", labels, "-o", tmp_path / "kd2", "--steps", "3",
+            "--crop", "96x64", "--distill", tmp_path / "none.pth")  # fmt: skip
+    assert r.code == 2 and "none.pth" in r.err and not (tmp_path / "kd2").exists()
+    r = run("keypoints", "train", labels, "-o", tmp_path / "kd2", "--steps", "3",
+            "--crop", "96x64", "--distill-weight", "-1")  # fmt: skip
+    assert r.code == 2 and "--distill-weight" in r.err and not (tmp_path / "kd2").exists()
     out = tmp_path / "kp"
     r = run("keypoints", "extract", folder, "-o", out, "--model", tmp_path / "run/last.pt",
             "--top-k", "50")  # fmt: skip

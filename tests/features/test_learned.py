@@ -250,6 +250,69 @@ def test_nce_training_starts_from_a_checkpoint_and_its_descriptor_loss_falls(
         train(images, labels, tmp_path / "c", TrainConfig(steps=1, darkest=0.0))
 
 
+def test_soft_targets_of_a_heatmap_are_the_softmax_it_came_from() -> None:
+    from aeroinspect.features.learned.train import distill_loss, soft_cell_targets
+
+    gen = torch.Generator().manual_seed(2)
+    semi = torch.randn(2, 65, 4, 5, generator=gen) * 3
+    q = soft_cell_targets(heatmap(semi))
+    assert torch.allclose(q, torch.softmax(semi, 1), atol=1e-6)
+    ones = torch.ones(2, 4, 5)
+    assert distill_loss(semi, q, ones) == pytest.approx(0.0, abs=1e-5)
+    other = torch.randn(2, 65, 4, 5, generator=gen)
+    assert distill_loss(other, q, ones) > 0.5
+    # only valid cells count: a wrong prediction in masked-out cells costs nothing
+    mixed, valid = semi.clone(), ones.clone()
+    mixed[:, :, :, 0], valid[:, :, 0] = other[:, :, :, 0], 0
+    assert distill_loss(mixed, q, valid) == pytest.approx(0.0, abs=1e-5)
+    # a heatmap whose cell sums exceed 1 (a crop across cells) still gives distributions
+    q2 = soft_cell_targets(torch.full((1, 8, 8), 0.05))
+    assert torch.allclose(q2.sum(1), torch.ones(1, 1, 1)) and q2[0, 64].item() == 0.0
+
+
+def test_distillation_pulls_the_student_toward_the_teachers_heatmap(tmp_path: Path) -> None:
+    """With the teacher's heatmaps given, the soft term is logged and falls, and the
+    student ends nearer the teacher's distribution than the same run without it."""
+    from aeroinspect.datasets.synthetic import inspection_scene
+    from aeroinspect.features.learned.train import (
+        TrainConfig,
+        distill_loss,
+        load_keypoint_model,
+        soft_cell_targets,
+        train,
+    )
+
+    images = [inspection_scene(96, 128, seed=s) for s in range(3)]
+    fast = cv2.FastFeatureDetector_create(40)
+    labels = [np.array([k.pt for k in fast.detect(im)][:60], np.float32) for im in images]
+    # a stand-in teacher heatmap with graded peaks at the FAST corners
+    heats = []
+    for im, xy in zip(images, labels, strict=True):
+        h = np.zeros(im.shape, np.float32)
+        p = np.rint(xy).astype(int)
+        h[p[:, 1], p[:, 0]] = np.linspace(0.3, 0.02, len(p))
+        heats.append(h)
+    small = LightConfig(widths=(8, 8, 16, 16), head=32, descriptor=32)
+    config = TrainConfig(steps=80, batch=4, lr=3e-3, crop=None, log_every=5, darkest=1.0,
+                         desc_loss="nce", seed=1, distill_weight=4.0)  # fmt: skip
+    rows = train(images, labels, tmp_path / "kd", config, small, heats=heats)
+    assert "distill" in rows[0]
+    assert np.mean([r["distill"] for r in rows[-3:]]) < 0.5 * rows[0]["distill"]
+    train(images, labels, tmp_path / "hard", config, small)
+
+    def gap(run: str) -> float:
+        net = load_keypoint_model(tmp_path / run / "last.pt")
+        x = torch.from_numpy(np.stack(images)).float()[:, None] / 255
+        with torch.no_grad():
+            semi = net(x)[0]
+        target = soft_cell_targets(torch.from_numpy(np.stack(heats)))
+        return distill_loss(semi, target, torch.ones(semi.shape[0], *semi.shape[2:])).item()
+
+    assert gap("kd") < 0.8 * gap("hard")  # 1.30 against 1.91 when written
+    with pytest.raises(InputError, match="heatmap"):
+        train(images, labels, tmp_path / "c", TrainConfig(steps=1), heats=heats[:2])
+
+
 def test_homography_round_trip_and_labels(teacher) -> None:
     from aeroinspect.datasets.synthetic import inspection_scene
     from aeroinspect.features.learned.adaptation import adapted_heatmap, teacher_heatmap
@@ -272,16 +335,17 @@ def test_random_crop_keeps_and_shifts_the_keypoints_inside() -> None:
     image = np.arange(96 * 128, dtype=np.int64).reshape(96, 128)
     gx, gy = np.meshgrid(np.arange(2.0, 128, 7), np.arange(3.0, 96, 7))
     xy = np.column_stack([gx.ravel(), gy.ravel()])
-    crop, kept = random_crop(image, xy, (32, 64), np.random.default_rng(3))
+    crop, kept, heat = random_crop(image, xy, (32, 64), np.random.default_rng(3), image * 2)
     assert crop.shape == (32, 64) and 20 <= len(kept) < len(xy)
+    assert np.array_equal(heat, crop * 2)  # the heatmap is cut by the same window
     ky, kx = np.rint(kept[:, 1]).astype(int), np.rint(kept[:, 0]).astype(int)
     # each kept point sits on the crop pixel that holds the image pixel it came from
     original = {(int(x), int(y)) for x, y in xy}
     for value in crop[ky, kx]:
         y, x = divmod(int(value), 128)
         assert (x, y) in original
-    same, all_kept = random_crop(image, xy, None, np.random.default_rng(3))
-    assert same is image and all_kept is xy
+    same, all_kept, no_heat = random_crop(image, xy, None, np.random.default_rng(3))
+    assert same is image and all_kept is xy and no_heat is None
 
 
 def test_a_crop_that_does_not_fit_is_refused(tmp_path: Path) -> None:

@@ -157,6 +157,11 @@ def train_command(
     darkest: Annotated[
         float, typer.Option(help="Lowest gain of the darkening augmentation (log-uniform to 1).")
     ] = 0.03,
+    distill: Annotated[
+        Path | None,
+        typer.Option(help="A teacher whose heatmaps the network also learns (soft targets)."),
+    ] = None,
+    distill_weight: Annotated[float, typer.Option(help="Weight of the soft term.")] = 1.0,
 ) -> None:
     """Train the lightweight network on image pairs under random homographies with
     photometric augmentation; writes last.pt, log.csv and loss.png.
@@ -171,18 +176,37 @@ def train_command(
         images += more_images
         points += more_points
     window = None if crop == "none" else _size(crop, "--crop")[::-1]
+    if distill_weight < 0:
+        raise InputError(f"--distill-weight {distill_weight}: expected at least 0")
     config = TrainConfig(steps=steps, batch=batch, lr=lr, desc_weight=desc_weight,
                          desc_loss=desc_loss, temperature=temperature, crop=window,
-                         seconds=seconds, seed=seed, darkest=darkest)  # fmt: skip
+                         seconds=seconds, seed=seed, darkest=darkest,
+                         distill_weight=distill_weight)  # fmt: skip
+    heats = None if distill is None else _teacher_heatmaps(distill, images)
     with progress_bar() as bar:
         task = bar.add_task("training", total=steps)
 
         def show(step: int, row: dict) -> None:
             bar.update(task, completed=step, description=f"training, loss {row['loss']:.3f}")
 
-        rows = train(images, points, output, config, progress=show, init=init)
+        rows = train(images, points, output, config, progress=show, init=init, heats=heats)
     console.print(f"{rows[-1]['step']} steps, loss {rows[0]['loss']:.3f} → {rows[-1]['loss']:.3f};"
                   f" wrote {output / 'last.pt'}")  # fmt: skip
+
+
+def _teacher_heatmaps(path: Path, images: list[np.ndarray]) -> list[np.ndarray]:
+    """The teacher's heatmap of each training image, one forward pass each."""
+    from aeroinspect.features.learned.adaptation import teacher_heatmap
+    from aeroinspect.features.learned.teacher import load_teacher
+
+    net = load_teacher(path)
+    heats = []
+    with progress_bar() as bar:
+        task = bar.add_task("teacher heatmaps", total=len(images))
+        for image in images:
+            heats.append(teacher_heatmap(net, image))
+            bar.advance(task)
+    return heats
 
 
 @app.command("train-teacher")

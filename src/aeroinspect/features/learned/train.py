@@ -59,7 +59,12 @@ class TrainConfig:
 
     ``darkest``: the lowest gain of the darkening augmentation (see :func:`photometric`).
     The default, 0.03, reaches the dimmest frames of the vessel; the networks shipped
-    before stage 3 (README) trained with 0.15."""
+    before stage 3 (README) trained with 0.15.
+
+    ``distill_weight``: the weight of the soft detector term (:func:`distill_loss`), used
+    when :func:`train` is given the teacher's heatmaps: besides the hard pseudo labels,
+    the network learns the teacher's whole 65-bin distribution per cell, so it inherits
+    the teacher's ordering of weak corners and not only which cells hold the strongest."""
 
     steps: int = 2000
     batch: int = 8
@@ -77,6 +82,7 @@ class TrainConfig:
     seconds: float | None = None
     seed: int = 0
     darkest: float = 0.03
+    distill_weight: float = 1.0
     log_every: int = 10
     save_every: int = 500
 
@@ -104,6 +110,25 @@ def detector_loss(semi: torch.Tensor, labels: torch.Tensor, valid: torch.Tensor)
     """Eq. 6.7: cross-entropy over the 65 bins, averaged over the ``valid`` cells."""
     ce = functional.cross_entropy(semi, labels, reduction="none")
     return (ce * valid).sum() / valid.sum().clamp(min=1)
+
+
+def soft_cell_targets(heat: torch.Tensor) -> torch.Tensor:
+    """``(B, H, W)`` keypoint probabilities (a teacher's :func:`heatmap`, cropped or
+    warped) → ``(B, 65, H/8, W/8)`` distributions: the 64 pixel probabilities of each cell
+    and the rest, at least 0, in the "no keypoint" bin, normalised to sum to 1. For an
+    unwarped heatmap on the teacher's own cell grid this is the teacher's softmax."""
+    cells = functional.pixel_unshuffle(heat[:, None].clamp(min=0), 8)
+    dust = (1 - cells.sum(1, keepdim=True)).clamp(min=0)
+    q = torch.cat([cells, dust], 1)
+    return q / q.sum(1, keepdim=True).clamp(min=1e-8)
+
+
+def distill_loss(semi: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """KL divergence from the ``target`` distributions (:func:`soft_cell_targets`) to the
+    network's softmax, per cell, averaged over the ``valid`` cells (0 when they match)."""
+    log_p = functional.log_softmax(semi, 1)
+    kl = (target * (torch.log(target.clamp(min=1e-8)) - log_p)).sum(1)
+    return (kl * valid).sum() / valid.sum().clamp(min=1)
 
 
 def descriptor_loss(
@@ -191,16 +216,25 @@ def photometric(
     return np.clip(x, 0, 255).astype(np.uint8)
 
 
-def make_pair(image: np.ndarray, xy: np.ndarray, rng: np.random.Generator, darkest: float):
+def make_pair(
+    image: np.ndarray,
+    xy: np.ndarray,
+    rng: np.random.Generator,
+    darkest: float,
+    heat: np.ndarray | None = None,
+):
     """One training pair: (image a, keypoints a, image b = a warped, keypoints b, H, the
-    valid mask of b)."""
+    valid mask of b, the teacher's heatmaps of a and b or None). The heatmap of b is a's
+    warped by the same ``H``: the target is covariant with the warp by construction."""
     h, w = image.shape
     H = random_homography(rng, (w, h))
     b = warp_image(image, H)
     valid = warp_image(np.ones((h, w), np.float32), H, (w, h)) > 0.999
     xyb = warp_points(xy, H)
     xyb = xyb[inside(xyb, (w, h))]
-    return photometric(image, rng, darkest), xy, photometric(b, rng, darkest), xyb, H, valid
+    heats = None if heat is None else (heat, warp_image(heat, H))
+    a_img, b_img = photometric(image, rng, darkest), photometric(b, rng, darkest)
+    return a_img, xy, b_img, xyb, H, valid, heats
 
 
 def cosine_lr(
@@ -221,22 +255,34 @@ def cosine_lr(
     return lr
 
 
-def random_crop(image: np.ndarray, xy: np.ndarray, size: tuple[int, int] | None, rng):
-    """A random ``size`` (H, W) window of ``image`` and the keypoints inside it, shifted."""
+def random_crop(
+    image: np.ndarray,
+    xy: np.ndarray,
+    size: tuple[int, int] | None,
+    rng,
+    heat: np.ndarray | None = None,
+):
+    """A random ``size`` (H, W) window of ``image``, the keypoints inside it, shifted, and
+    the same window of ``heat`` (None stays None)."""
     if size is None:
-        return image, xy
+        return image, xy, heat
     h, w = size
     y0 = int(rng.integers(0, image.shape[0] - h + 1))
     x0 = int(rng.integers(0, image.shape[1] - w + 1))
     shifted = xy - (x0, y0)
     keep = (shifted[:, 0] > -0.5) & (shifted[:, 0] < w - 0.5)
     keep &= (shifted[:, 1] > -0.5) & (shifted[:, 1] < h - 0.5)
-    return image[y0 : y0 + h, x0 : x0 + w], shifted[keep]
+    window = (slice(y0, y0 + h), slice(x0, x0 + w))
+    return image[window], shifted[keep], None if heat is None else heat[window]
 
 
-def _batch(images, labels, rng, n, generator, crop, darkest):
+def _batch(images, labels, rng, n, generator, crop, darkest, heats=None):
     idx = rng.integers(0, len(images), n)
-    pairs = [make_pair(*random_crop(images[i], labels[i], crop, rng), rng, darkest) for i in idx]
+    pairs = []
+    for i in idx:
+        im, xy, heat = random_crop(images[i], labels[i], crop, rng,
+                                   None if heats is None else heats[i])  # fmt: skip
+        pairs.append(make_pair(im, xy, rng, darkest, heat))
     h, w = pairs[0][0].shape
 
     def tensor(arrs):
@@ -249,7 +295,10 @@ def _batch(images, labels, rng, n, generator, crop, darkest):
     valid = tensor([p[5] for p in pairs])
     valid_cells = functional.max_pool2d(-valid[:, None], 8)[:, 0] * -1  # all pixels valid
     H = tensor([p[4] for p in pairs])
-    return ia, ib, la, lb, valid_cells, H, [p[1] for p in pairs]
+    soft = None
+    if heats is not None:
+        soft = tuple(soft_cell_targets(tensor([p[6][k] for p in pairs])) for k in (0, 1))
+    return ia, ib, la, lb, valid_cells, H, [p[1] for p in pairs], soft
 
 
 def train(
@@ -260,13 +309,21 @@ def train(
     model_config: LightConfig = LightConfig(),
     progress: Callable[[int, dict], None] | None = None,
     init: Path | None = None,
+    heats: list[np.ndarray] | None = None,
 ) -> list[dict]:
     """Train on grey uint8 images (all one size, multiples of 8) with their pseudo ground
     truth keypoints; writes ``out/last.pt`` (weights and config), ``log.csv`` and
     ``loss.png``. ``init``: a ``last.pt`` to start from (its network shape replaces
-    ``model_config``). Returns the log rows."""
+    ``model_config``). ``heats``: the teacher's heatmap of each image
+    (:func:`~aeroinspect.features.learned.adaptation.teacher_heatmap`), which adds the
+    soft detector term at ``config.distill_weight``. Returns the log rows."""
     if not images or len(images) != len(labels):
         raise InputError("training needs images, each with its keypoints")
+    if heats is not None and (
+        len(heats) != len(images)
+        or any(h.shape != im.shape for h, im in zip(heats, images, strict=False))
+    ):
+        raise InputError("training needs one teacher heatmap per image, of the image's size")
     shape = images[0].shape
     if any(im.shape != shape for im in images) or shape[0] % 8 or shape[1] % 8:
         raise InputError(f"training images must share one size, multiples of 8 (got {shape})")
@@ -301,18 +358,26 @@ def train(
     for step in range(1, config.steps + 1):
         lr = cosine_lr(opt, config.lr, config.lr_floor, step, config.steps, config.seconds,
                        time.perf_counter() - began)  # fmt: skip
-        ia, ib, la, lb, valid_b, H, pts = _batch(images, labels, rng, config.batch, generator,
-                                                 crop, config.darkest)  # fmt: skip
+        ia, ib, la, lb, valid_b, H, pts, soft = _batch(images, labels, rng, config.batch,
+                                                       generator, crop, config.darkest,
+                                                       heats)  # fmt: skip
         semi_a, desc_a = model(ia)
         semi_b, desc_b = model(ib)
         det = detector_loss(semi_a, la, torch.ones_like(valid_b)) + detector_loss(
             semi_b, lb, valid_b
         )
+        kl = None
+        if soft is not None:
+            kl = distill_loss(semi_a, soft[0], torch.ones_like(valid_b)) + distill_loss(
+                semi_b, soft[1], valid_b
+            )
         if config.desc_loss == "nce":
             desc = contrastive_loss(desc_a, desc_b, pts, H, config, generator)
         else:
             desc = descriptor_loss(desc_a, desc_b, H, valid_b, config)
         loss = det + config.desc_weight * desc
+        if kl is not None:
+            loss = loss + config.distill_weight * kl
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -326,6 +391,8 @@ def train(
                 "descriptor": desc.item(),
                 "lr": lr,
             }
+            if kl is not None:
+                row["distill"] = kl.item()
             rows.append(row)
             if progress is not None:
                 progress(step, row)
@@ -356,7 +423,9 @@ def write_log(out: Path, rows: list[dict]) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     steps = [r["step"] for r in rows]
-    for key in ("loss", "detector", "descriptor"):  # lr is in log.csv
+    for key in ("loss", "detector", "descriptor", "distill"):  # lr is in log.csv
+        if key not in rows[0]:
+            continue
         ax.plot(steps, [r[key] for r in rows], label=key)
     ax.set_yscale("log")
     ax.set_xlabel("step")
