@@ -311,6 +311,8 @@ def test_distillation_pulls_the_student_toward_the_teachers_heatmap(tmp_path: Pa
     assert gap("kd") < 0.8 * gap("hard")  # 1.30 against 1.91 when written
     with pytest.raises(InputError, match="heatmap"):
         train(images, labels, tmp_path / "c", TrainConfig(steps=1), heats=heats[:2])
+    with pytest.raises(InputError, match="distill_weight"):
+        train(images, labels, tmp_path / "c", TrainConfig(steps=1, distill_weight=-1.0))
 
 
 def test_homography_round_trip_and_labels(teacher) -> None:

@@ -335,6 +335,8 @@ def train(
         raise InputError("temperature must be > 0 and nce_points at least 2")
     if not 0 < config.darkest <= 1:
         raise InputError(f"darkest {config.darkest}: expected a gain in (0, 1]")
+    if config.distill_weight < 0:
+        raise InputError(f"distill_weight {config.distill_weight}: expected at least 0")
     crop = config.crop
     if crop is not None and (
         crop[0] % 8 or crop[1] % 8 or crop[0] > shape[0] or crop[1] > shape[1]
