@@ -35,7 +35,10 @@ def test_label_train_extract(run, shared_data: Path, tmp_path: Path) -> None:
     assert r.code == 2 and "none.pth" in r.err and not (tmp_path / "kd2").exists()
     r = run("keypoints", "train", labels, "-o", tmp_path / "kd2", "--steps", "3",
             "--crop", "96x64", "--distill-weight", "-1")  # fmt: skip
-    assert r.code == 2 and "--distill-weight" in r.err and not (tmp_path / "kd2").exists()
+    assert r.code == 2 and "distill_weight" in r.err and not (tmp_path / "kd2").exists()
+    r = run("keypoints", "train", labels, "-o", tmp_path / "kd2", "--steps", "3",
+            "--distill", teacher)  # fmt: skip
+    assert r.code == 2 and "crop 160x128" in r.err  # refused before the teacher runs
     out = tmp_path / "kp"
     r = run("keypoints", "extract", folder, "-o", out, "--model", tmp_path / "run/last.pt",
             "--top-k", "50")  # fmt: skip

@@ -168,7 +168,7 @@ def train_command(
 
     Example: aeroinspect keypoints train labels.npz -o runs/kp --seconds 1800
     """
-    from aeroinspect.features.learned.train import TrainConfig, train
+    from aeroinspect.features.learned.train import TrainConfig, check_training, train
 
     images, points = [], []
     for path in labels:
@@ -176,12 +176,11 @@ def train_command(
         images += more_images
         points += more_points
     window = None if crop == "none" else _size(crop, "--crop")[::-1]
-    if distill_weight < 0:
-        raise InputError(f"--distill-weight {distill_weight}: expected at least 0")
     config = TrainConfig(steps=steps, batch=batch, lr=lr, desc_weight=desc_weight,
                          desc_loss=desc_loss, temperature=temperature, crop=window,
                          seconds=seconds, seed=seed, darkest=darkest,
                          distill_weight=distill_weight)  # fmt: skip
+    check_training(images, points, config)
     heats = None if distill is None else _teacher_heatmaps(distill, images)
     with progress_bar() as bar:
         task = bar.add_task("training", total=steps)

@@ -301,22 +301,14 @@ def _batch(images, labels, rng, n, generator, crop, darkest, heats=None):
     return ia, ib, la, lb, valid_cells, H, [p[1] for p in pairs], soft
 
 
-def train(
+def check_training(
     images: list[np.ndarray],
     labels: list[np.ndarray],
-    out: Path,
-    config: TrainConfig = TrainConfig(),
-    model_config: LightConfig = LightConfig(),
-    progress: Callable[[int, dict], None] | None = None,
-    init: Path | None = None,
+    config: TrainConfig,
     heats: list[np.ndarray] | None = None,
-) -> list[dict]:
-    """Train on grey uint8 images (all one size, multiples of 8) with their pseudo ground
-    truth keypoints; writes ``out/last.pt`` (weights and config), ``log.csv`` and
-    ``loss.png``. ``init``: a ``last.pt`` to start from (its network shape replaces
-    ``model_config``). ``heats``: the teacher's heatmap of each image
-    (:func:`~aeroinspect.features.learned.adaptation.teacher_heatmap`), which adds the
-    soft detector term at ``config.distill_weight``. Returns the log rows."""
+) -> None:
+    """Raise :class:`InputError` for training input :func:`train` cannot use (called by
+    it, and by the CLI before it spends minutes on the teacher's heatmaps)."""
     if not images or len(images) != len(labels):
         raise InputError("training needs images, each with its keypoints")
     if heats is not None and (
@@ -345,6 +337,26 @@ def train(
             f"crop {crop[1]}x{crop[0]} must be multiples of 8 within the {shape[1]}x{shape[0]}"
             " images"
         )
+
+
+def train(
+    images: list[np.ndarray],
+    labels: list[np.ndarray],
+    out: Path,
+    config: TrainConfig = TrainConfig(),
+    model_config: LightConfig = LightConfig(),
+    progress: Callable[[int, dict], None] | None = None,
+    init: Path | None = None,
+    heats: list[np.ndarray] | None = None,
+) -> list[dict]:
+    """Train on grey uint8 images (all one size, multiples of 8) with their pseudo ground
+    truth keypoints; writes ``out/last.pt`` (weights and config), ``log.csv`` and
+    ``loss.png``. ``init``: a ``last.pt`` to start from (its network shape replaces
+    ``model_config``). ``heats``: the teacher's heatmap of each image
+    (:func:`~aeroinspect.features.learned.adaptation.teacher_heatmap`), which adds the
+    soft detector term at ``config.distill_weight``. Returns the log rows."""
+    check_training(images, labels, config, heats)
+    crop = config.crop
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
