@@ -126,8 +126,7 @@ def soft_cell_targets(heat: torch.Tensor) -> torch.Tensor:
 def distill_loss(semi: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """KL divergence from the ``target`` distributions (:func:`soft_cell_targets`) to the
     network's softmax, per cell, averaged over the ``valid`` cells (0 when they match)."""
-    log_p = functional.log_softmax(semi, 1)
-    kl = (target * (torch.log(target.clamp(min=1e-8)) - log_p)).sum(1)
+    kl = functional.kl_div(functional.log_softmax(semi, 1), target, reduction="none").sum(1)
     return (kl * valid).sum() / valid.sum().clamp(min=1)
 
 
@@ -276,13 +275,12 @@ def random_crop(
     return image[window], shifted[keep], None if heat is None else heat[window]
 
 
-def _batch(images, labels, rng, n, generator, crop, darkest, heats=None):
-    idx = rng.integers(0, len(images), n)
+def _batch(images, labels, heats, rng, generator, c: TrainConfig):
     pairs = []
-    for i in idx:
-        im, xy, heat = random_crop(images[i], labels[i], crop, rng,
+    for i in rng.integers(0, len(images), c.batch):
+        im, xy, heat = random_crop(images[i], labels[i], c.crop, rng,
                                    None if heats is None else heats[i])  # fmt: skip
-        pairs.append(make_pair(im, xy, rng, darkest, heat))
+        pairs.append(make_pair(im, xy, rng, c.darkest, heat))
     h, w = pairs[0][0].shape
 
     def tensor(arrs):
@@ -356,7 +354,6 @@ def train(
     (:func:`~aeroinspect.features.learned.adaptation.teacher_heatmap`), which adds the
     soft detector term at ``config.distill_weight``. Returns the log rows."""
     check_training(images, labels, config, heats)
-    crop = config.crop
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
@@ -372,25 +369,20 @@ def train(
     for step in range(1, config.steps + 1):
         lr = cosine_lr(opt, config.lr, config.lr_floor, step, config.steps, config.seconds,
                        time.perf_counter() - began)  # fmt: skip
-        ia, ib, la, lb, valid_b, H, pts, soft = _batch(images, labels, rng, config.batch,
-                                                       generator, crop, config.darkest,
-                                                       heats)  # fmt: skip
+        ia, ib, la, lb, valid_b, H, pts, soft = _batch(images, labels, heats, rng, generator,
+                                                       config)  # fmt: skip
         semi_a, desc_a = model(ia)
         semi_b, desc_b = model(ib)
-        det = detector_loss(semi_a, la, torch.ones_like(valid_b)) + detector_loss(
-            semi_b, lb, valid_b
-        )
-        kl = None
-        if soft is not None:
-            kl = distill_loss(semi_a, soft[0], torch.ones_like(valid_b)) + distill_loss(
-                semi_b, soft[1], valid_b
-            )
+        every = torch.ones_like(valid_b)
+        det = detector_loss(semi_a, la, every) + detector_loss(semi_b, lb, valid_b)
         if config.desc_loss == "nce":
             desc = contrastive_loss(desc_a, desc_b, pts, H, config, generator)
         else:
             desc = descriptor_loss(desc_a, desc_b, H, valid_b, config)
         loss = det + config.desc_weight * desc
-        if kl is not None:
+        kl = None
+        if soft is not None:
+            kl = distill_loss(semi_a, soft[0], every) + distill_loss(semi_b, soft[1], valid_b)
             loss = loss + config.distill_weight * kl
         opt.zero_grad()
         loss.backward()
