@@ -45,13 +45,33 @@ def test_down_camera_moving_up_the_image_flies_north() -> None:
     assert np.allclose(out.position, [1, 0, 0])
 
 
-def test_covariance_is_the_upper_triangle_of_a_diagonal() -> None:
-    cov = covariance(100, sigma_position=0.02, sigma_angle=0.01)
-    assert len(cov) == 21
+def test_covariance_is_carried_into_ned_and_euler_angles() -> None:
+    from scipy.spatial.transform import Rotation
+
+    cov = np.diag([1e-4, 4e-4, 9e-4, 1e-6, 4e-6, 9e-6])  # camera x y z, world-frame rotation
+    out = covariance(cov, pose(), CAMERA_TO_BODY["forward"])
+    assert len(out) == 21
     diagonal = [0, 6, 11, 15, 18, 20]
-    assert np.allclose([cov[i] for i in diagonal], [4e-4] * 3 + [1e-4] * 3)
-    assert all(cov[i] == 0 for i in range(21) if i not in diagonal)
-    assert np.isclose(covariance(25)[0], 4 * cov[0])  # a quarter of the inliers: σ doubles
+    # forward camera: NED x = camera z, y = camera x, z = camera y; at a level pose the
+    # ZYX angles are the rotations about those same axes
+    assert np.allclose([out[i] for i in diagonal], [9e-4, 1e-4, 4e-4, 9e-6, 1e-6, 4e-6])
+    assert np.isclose(covariance(cov, pose(), scale=2.0)[0], 4 * 9e-4)
+    # at a yawed pose the world-frame rotation spreads over the angles: compare with a
+    # Monte Carlo draw of perturbed rotations
+    T = pose()
+    T[:3, :3] = Rotation.from_euler("y", 0.5).as_matrix()  # camera yawed about its y (down)
+    rng = np.random.default_rng(0)
+    R_bc = CAMERA_TO_BODY["forward"]
+    draws = rng.multivariate_normal(np.zeros(3), cov[3:, 3:], 20000)
+    angles = [
+        camera_to_ned(np.block([[Rotation.from_rotvec(w).as_matrix() @ T[:3, :3], np.zeros((3, 1))],
+                                [np.zeros((1, 3)), np.ones((1, 1))]]), R_bc).rpy
+        for w in draws
+    ]  # fmt: skip
+    full = np.zeros((6, 6))
+    full[np.triu_indices(6)] = covariance(cov, T, R_bc)
+    assert np.allclose(np.diag(full)[3:], np.var(angles, axis=0), rtol=0.05)
+    assert np.isnan(covariance(np.full((6, 6), np.inf), T)[0])
 
 
 def test_udp_text_is_x_z_minus_y() -> None:

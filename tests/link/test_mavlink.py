@@ -37,7 +37,8 @@ def test_pose_and_heartbeat_reach_the_autopilot_and_its_heartbeat_comes_back() -
         assert beat.get_srcComponent() == mavutil.mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
         T = np.eye(4)
         T[:3, 3] = (0.5, -0.2, 2.0)  # camera: right 0.5, up 0.2, forward 2
-        link.send_pose(1_700_000_000_123_456, T, inliers=100, reset_counter=3)
+        cov = np.diag([0.02**2] * 3 + [0.01**2] * 3)
+        link.send_pose(1_700_000_000_123_456, T, cov, reset_counter=3)
         msg = receive(autopilot, "VISION_POSITION_ESTIMATE")
         assert msg is not None and msg.get_msgbuf()[0] == 0xFD  # a MAVLink 2 frame
         assert msg.usec == 1_700_000_000_123_456 and msg.reset_counter == 3
@@ -62,7 +63,7 @@ def test_an_absent_peer_never_blocks() -> None:
     try:
         start = time.monotonic()
         for i in range(200):
-            link.send_pose(i, np.eye(4), 50, 0)
+            link.send_pose(i, np.eye(4), np.eye(6) * 1e-4, 0)
             text.send_pose(np.eye(4))
         assert time.monotonic() - start < 1.0 and link.sent_poses == 200
         assert text.sent + text.failed == 200

@@ -141,12 +141,13 @@ def test_monocular_kitti(shared_data: Path, frontend: str) -> None:
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
 def test_monocular_tum(shared_data: Path, frontend: str) -> None:
-    """Acceptance: ≥ 18 of 20 frames tracked (keypoints undistorted), Sim(3) ATE ≤ 3 cm."""
+    """Acceptance (issue 20): ≥ 18 of 20 frames tracked (keypoints undistorted), Sim(3)
+    ATE ≤ 10 mm (measured 7.5 mm `orb`, 8.3 mm `afe`; the camera moves 0.47 m)."""
     sequence = open_dataset(shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f")
     result = run_mono(sequence, frontend)
     assert len(result.trajectory) >= 18
     stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SIM3, max_diff=0.02)
-    assert stats.rmse <= 0.03
+    assert stats.rmse <= 0.010
 
 
 def test_slam_run_mono_cli(run, shared_data: Path, tmp_path: Path) -> None:
@@ -210,3 +211,101 @@ def test_frames_of_the_wrong_size_are_one_line_errors(run, tmp_path: Path, wall_
     result = run("slam", "run", seq, "-o", out, "--frontend", "orb")
     assert result.code == 2 and "frame 2 is (600, 400), the camera is 640×480" in result.err
     assert len(result.err.strip().splitlines()) == 1 and not out.exists()
+
+
+def _kitti_vo(shared_data: Path):
+    from aeroinspect.slam.system import VisualOdometry
+
+    sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
+    return sequence, VisualOdometry(sequence.rig, "orb", where=str(sequence.path))
+
+
+def _pose_error(
+    T_wc: np.ndarray, truth: np.ndarray, T_ref: np.ndarray, truth_ref: np.ndarray
+) -> tuple[float, float]:
+    """Metres and degrees between the estimated and true motion from a reference frame
+    (the drift accumulated before it does not count)."""
+    from scipy.spatial.transform import Rotation
+
+    est, true = np.linalg.inv(T_ref) @ T_wc, np.linalg.inv(truth_ref) @ truth
+    dR = Rotation.from_matrix(true[:3, :3].T @ est[:3, :3]).magnitude()
+    return float(np.linalg.norm(est[:3, 3] - true[:3, 3])), float(np.degrees(dR))
+
+
+def test_shuffled_descriptors_are_lost_the_real_ones_tracked(shared_data: Path) -> None:
+    """Negative and positive control: the same frame, its descriptors shuffled among its
+    keypoints, must be lost; unshuffled it must be tracked."""
+    import copy
+    from dataclasses import replace
+
+    from aeroinspect.slam.tracking import State
+
+    sequence, vo = _kitti_vo(shared_data)
+    for i in range(6):
+        step = vo.process(sequence.frame(i))
+        assert step.state is State.TRACKING
+    frame, *_ = vo._prepare(sequence.frame(6))
+    perm = np.random.default_rng(0).permutation(len(frame.features))
+    shuffled = replace(
+        frame, features=replace(frame.features, descriptors=frame.features.descriptors[perm])
+    )
+    other = copy.deepcopy(vo.tracker)
+    lost = other.track(shuffled)
+    assert lost.state is State.LOST and lost.T_wc is None and "relocalisation" in lost.how
+    tracked = vo.tracker.track(frame)
+    assert tracked.state is State.TRACKING and tracked.inliers >= 100
+    truth = sequence.groundtruth.matrices()
+    metres, degrees = _pose_error(tracked.T_wc, truth[6], step.T_wc, truth[5])
+    assert metres < 0.1 and degrees < 1.0
+
+
+def _after_jump(shared_data: Path, teleport: bool) -> list[tuple[str, float, float]]:
+    """Track frames 0–14, then 19–24: a jump of five frames (about 5 m of road). With
+    ``teleport`` the frames after the jump carry the timestamps of 15–20, as if no time had
+    passed, so the motion model predicts the wrong place. Per frame after the jump: the
+    state, and the error (m, °) of the motion since frame 14 against the truth's."""
+    from aeroinspect.slam.tracking import State
+
+    sequence, vo = _kitti_vo(shared_data)
+    truth = sequence.groundtruth.matrices()
+    for i in range(15):
+        last = vo.process(sequence.frame(i))
+        assert last.state is State.TRACKING
+    out = []
+    for n, i in enumerate(range(19, 25)):
+        frame = sequence.frame(i)
+        if teleport:
+            frame = replace_time(frame, sequence.frame(15 + n).timestamp)
+        step = vo.process(frame)
+        if step.state is State.TRACKING:
+            out.append(("tracking", *_pose_error(step.T_wc, truth[i], last.T_wc, truth[14])))
+        else:
+            assert step.T_wc is None and step.row["how"]  # the reason is in the stats row
+            out.append((step.state.value, np.nan, np.nan))
+    return out
+
+
+def test_a_jump_of_five_frames_is_tracked_within_3_frames(shared_data: Path) -> None:
+    """With the true timestamps the motion model, scaled by the time step, spans the gap:
+    the first pose after it within 0.1 m and 1° of the truth, none wrong after it (0.2 m:
+    the ~1 % drift of the frames that follow)."""
+    steps = _after_jump(shared_data, teleport=False)
+    tracked = [k for k, (state, *_) in enumerate(steps) if state == "tracking"]
+    assert tracked and tracked[0] < 3 and tracked == list(range(tracked[0], len(steps)))
+    _, metres, degrees = steps[tracked[0]]
+    assert metres <= 0.1 and degrees <= 1.0
+    assert all(m <= 0.2 and d <= 1.0 for _, m, d in steps[tracked[0] :])
+
+
+def test_a_teleport_never_gives_a_wrong_pose(shared_data: Path) -> None:
+    """Frames that arrive as if no time had passed but 5 m further on: the guards refuse
+    the motion model's wrong prediction; a frame is either lost or right."""
+    steps = _after_jump(shared_data, teleport=True)
+    assert steps[0][0] == "lost"
+    assert all(state == "lost" or (m <= 0.2 and d <= 1.0) for state, m, d in steps)
+
+
+def replace_time(frame, timestamp: float):
+    from dataclasses import replace
+
+    return replace(frame, timestamp=timestamp)

@@ -52,15 +52,51 @@ def camera_to_ned(T_wc: np.ndarray, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]
     return PoseOutput(R_bc @ T_wc[:3, 3], np.array([roll, pitch, yaw]))
 
 
+def _rpy(R: np.ndarray) -> np.ndarray:
+    return np.array(
+        [
+            np.arctan2(R[2, 1], R[2, 2]),
+            -np.arcsin(np.clip(R[2, 0], -1.0, 1.0)),
+            np.arctan2(R[1, 0], R[0, 0]),
+        ]
+    )
+
+
 def covariance(
-    inliers: int, sigma_position: float = 0.02, sigma_angle: float = 0.01, reference: int = 100
+    cov: np.ndarray,
+    T_wc: np.ndarray,
+    R_bc: np.ndarray = CAMERA_TO_BODY["forward"],
+    scale: float = 1.0,
 ) -> list[float]:
-    """MAVLink's 21-value upper triangle (row-major) of a diagonal 6×6 pose covariance
-    (x y z roll pitch yaw). The standard deviations are ``sigma_*`` at ``reference``
-    inliers and grow as 1/√inliers below and above it, as a least-squares pose's would."""
-    scale = reference / max(inliers, 1)
-    diag = [sigma_position**2 * scale] * 3 + [sigma_angle**2 * scale] * 3
-    return [diag[i] if i == j else 0.0 for i in range(6) for j in range(i, 6)]
+    """MAVLink's 21-value upper triangle (row-major) of the pose covariance in local NED
+    (x y z roll pitch yaw), from the odometry's 6×6 ``cov`` of (camera centre, world-frame
+    rotation) at pose ``T_wc``: the position block rotated by ``R_bc`` and scaled by
+    ``scale``², the rotation block carried to roll, pitch and yaw through the Jacobian of
+    the ZYX angles (by central differences), cross terms included. Non-finite input (a
+    pose without a covariance) gives MAVLink's "unknown": NaN in the first value."""
+    cov = np.asarray(cov, np.float64)
+    if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
+        return [float("nan")] + [0.0] * 20
+    R = R_bc @ T_wc[:3, :3] @ R_bc.T
+    J_rot = np.zeros((3, 3))
+    h = 1e-6
+    for k in range(3):
+        w = np.zeros(3)
+        w[k] = h
+        J_rot[:, k] = (_rpy(_exp(w) @ R) - _rpy(_exp(-w) @ R)) / (2 * h)
+    J = np.zeros((6, 6))
+    J[:3, :3] = scale * R_bc
+    J[3:, 3:] = J_rot @ R_bc
+    out = J @ cov @ J.T
+    return [float(out[i, j]) for i in range(6) for j in range(i, 6)]
+
+
+def _exp(w: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(w))
+    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    if theta < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K @ K
 
 
 def udp_text(T_wc: np.ndarray, scale: float = 1.0) -> str:

@@ -61,13 +61,22 @@ class MavlinkLink:
         self._thread = threading.Thread(target=self._service, name="mavlink", daemon=True)
         self._thread.start()
 
-    def send_pose(self, usec: int, T_wc: np.ndarray, inliers: int, reset_counter: int) -> None:
+    def send_pose(
+        self,
+        usec: int,
+        T_wc: np.ndarray,
+        cov: np.ndarray,
+        reset_counter: int,
+        scale: float = 1.0,
+    ) -> None:
         """One ``VISION_POSITION_ESTIMATE``: the body pose in local NED at ``usec`` (the
-        capture time), covariance from the inlier count, the odometry's reset count."""
+        capture time) of the metric camera pose ``T_wc``, the covariance from the VO's pose
+        optimisation (``cov``, 6×6; position scaled by ``scale`` as the pose was), the
+        odometry's reset count."""
         pose = camera_to_ned(T_wc, self.R_bc)
         x, y, z = (float(v) for v in pose.position)
         roll, pitch, yaw = (float(v) for v in pose.rpy)
-        cov = covariance(inliers)
+        cov = covariance(cov, T_wc, self.R_bc, scale)
         with self._lock:
             self.conn.mav.vision_position_estimate_send(
                 usec, x, y, z, roll, pitch, yaw, cov, reset_counter % 256

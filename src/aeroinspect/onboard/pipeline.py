@@ -148,7 +148,8 @@ class Onboard:
         T[:3, 3] *= self.config.scale or 1.0
         if self.mavlink is not None:
             usec = round(cap.frame.timestamp * 1e6)
-            self.mavlink.send_pose(usec, T, int(step.row["inliers"]), self.vo.resets)
+            scale = self.config.scale or 1.0
+            self.mavlink.send_pose(usec, T, step.covariance, self.vo.resets, scale)
         if self.udp is not None:
             self.udp.send_pose(T)
         return True

@@ -1,4 +1,4 @@
-"""Small pose helpers: 4×4 rigid transforms, projection, robust PnP refinement."""
+"""Small pose helpers: 4×4 rigid transforms and projection."""
 
 import cv2
 import numpy as np
@@ -33,36 +33,3 @@ def project(T_cw: np.ndarray, points_w: np.ndarray, K: np.ndarray) -> tuple[np.n
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = np.stack([K[0, 0] * pc[:, 0] / z + K[0, 2], K[1, 1] * pc[:, 1] / z + K[1, 2]], 1)
     return uv, z
-
-
-def refine_pose(
-    T_cw: np.ndarray,
-    points_w: np.ndarray,
-    pixels: np.ndarray,
-    sigma: np.ndarray,
-    K: np.ndarray,
-    rounds: int = 4,
-) -> tuple[np.ndarray, np.ndarray]:
-    """ORB-SLAM-style pose-only optimisation: Levenberg–Marquardt (OpenCV) on the inliers,
-    re-classified after each round by a χ² test on the scale-normalised reprojection error.
-    The gate starts 16× wider and tightens to 95 % χ²(2) (a stand-in for the Huber loss of
-    the first rounds), so gross outliers cannot drag the first solution.
-    Returns the pose and the inlier mask."""
-    inlier = np.ones(len(points_w), dtype=bool)
-    rvec, tvec = to_rvec(T_cw)
-    gates = [16.0, 4.0] + [1.0] * max(rounds - 2, 1)
-    for gate in gates:
-        if inlier.sum() < 6:
-            break
-        rvec, tvec = cv2.solvePnPRefineLM(
-            points_w[inlier].astype(np.float64),
-            pixels[inlier].astype(np.float64),
-            K,
-            None,
-            rvec,
-            tvec,
-        )
-        uv, z = project(from_rvec(rvec, tvec), points_w, K)
-        err2 = np.sum((uv - pixels) ** 2, axis=1) / sigma**2
-        inlier = (z > 0) & (err2 < gate * CHI2_2DOF)
-    return from_rvec(rvec, tvec), inlier

@@ -62,9 +62,16 @@ class Map:
         self.bad = np.concatenate([self.bad, np.zeros(n, bool)])
         return np.arange(start, start + n)
 
-    def local_points(self, window: int) -> np.ndarray:
-        """Ids of the good points observed by the last ``window`` keyframes."""
-        ids = [kf.point_ids[kf.point_ids >= 0] for kf in self.keyframes[-window:]]
+    def local_points(self, window: int, around: int | None = None) -> np.ndarray:
+        """Ids of the good points observed by the last ``window`` keyframes, or with
+        ``around`` by the ``window`` keyframes nearest in order to keyframe number
+        ``around`` (a relocalisation's candidate)."""
+        if around is None:
+            kfs = self.keyframes[-window:]
+        else:
+            lo = max(0, min(around - window // 2, len(self.keyframes) - window))
+            kfs = self.keyframes[lo : lo + window]
+        ids = [kf.point_ids[kf.point_ids >= 0] for kf in kfs]
         if not ids:
             return np.zeros(0, np.int64)
         ids = np.unique(np.concatenate(ids))

@@ -18,7 +18,7 @@ from aeroinspect.features import (
     rotation_consistent,
 )
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
-from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project, refine_pose
+from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project
 from aeroinspect.slam.initializer import initialise
 from aeroinspect.slam.map import KeyFrame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig, TrackResult
@@ -58,6 +58,7 @@ class MonoTracker(StereoTracker):
     for the initial map: 75 (ORB-SLAM3 takes 50; on KITTI_sequence_1 with `afe` a 57-point
     map from frames 0–1 lost track at the next frame)."""
 
+    mono = True
     fixed_keyframes = 2  # monocular: two held keyframes fix the gauge and the scale
     min_observers = 3  # keyframes, as ORB-SLAM asks of monocular points
 
@@ -105,7 +106,7 @@ class MonoTracker(StereoTracker):
         T21[:3, :3], T21[:3, 3] = init.R, init.t
         self._T_cw = T21
         self._insert_plain(frame, kept[:, 1], ids)
-        self._velocity = np.eye(4)
+        self._motion, self._time = None, frame.timestamp
         self._ref_inliers = len(ids)
         self.state = State.TRACKING
         backfill = [(ref.index, np.eye(4))]
@@ -114,7 +115,9 @@ class MonoTracker(StereoTracker):
             if pose is not None:
                 backfill.append((waiting.index, pose))
         self._reference, self._waiting = None, []
-        return MonoResult(State.TRACKING, invert(T21), len(pairs), len(ids), True, tuple(backfill))
+        return MonoResult(
+            State.TRACKING, invert(T21), len(pairs), len(ids), True, "init", None, tuple(backfill)
+        )
 
     def _insert_plain(self, frame: StereoFrame, kp: np.ndarray, ids: np.ndarray) -> None:
         """A keyframe without new points or bundle adjustment (the initial pair)."""
@@ -136,9 +139,8 @@ class MonoTracker(StereoTracker):
         )
         if not ok:
             return None
-        sigma = frame.features.scale[pairs[:, 1]].astype(np.float64)
-        T_cw, inlier = refine_pose(from_rvec(rvec, tvec), X, uv, sigma, self.K)
-        return invert(T_cw) if inlier.sum() >= self.config.min_inliers else None
+        est = self._pose(frame, from_rvec(rvec, tvec), pairs[:, 0], pairs[:, 1])
+        return invert(est.T_cw) if est.inliers >= self.config.min_inliers else None
 
     def _epipolar_pairs(
         self, prev: KeyFrame, kf: KeyFrame, free_old: np.ndarray, free_new: np.ndarray

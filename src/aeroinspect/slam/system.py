@@ -24,8 +24,11 @@ from aeroinspect.trajectory import Trajectory
 class Step:
     """What one frame gave: its stats ``row``, the tracking ``state``, the world pose
     ``T_wc`` (None unless tracked), poses given afterwards to earlier frames
-    (``backfill``: monocular initialisation), the tracking frame (features, stereo depth)
-    and the grey image its features came from (rectified for stereo)."""
+    (``backfill``: monocular initialisation), the tracking frame (features, stereo depth),
+    the grey image its features came from (rectified for stereo) and the pose's 6×6
+    covariance (camera centre, world-frame rotation; m², rad²) from the pose optimisation.
+    ``row["how"]`` names the tracking step that gave the pose, or why each step failed;
+    ``row["quality"]`` is 0–100 (0 when not tracked)."""
 
     row: dict
     state: State
@@ -33,13 +36,19 @@ class Step:
     frame: StereoFrame
     image: np.ndarray
     backfill: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    covariance: np.ndarray | None = None
+
+
+RESET_KEYFRAMES = 5  # ORB-SLAM resets a lost map this small rather than relocalise in it
 
 
 class VisualOdometry:
     """Frame-by-frame odometry for a rig: rectify (stereo), extract with the named front
-    end, track. After a loss every later frame is LOST, or with ``reinit`` a new map starts
-    whose world frame is placed at the last tracked pose (so that a stereo trajectory stays
-    roughly continuous). :attr:`losses` lists the frames where tracking was lost;
+    end, track. After a loss every later frame tries relocalisation in the map. With
+    ``reinit`` a map of at most ``RESET_KEYFRAMES`` keyframes, or one not relocalised in
+    within the tracker's ``reloc_window`` seconds, is replaced by a new map whose world
+    frame is placed at the last tracked pose (so that a stereo trajectory stays roughly
+    continuous). :attr:`losses` lists the frames where tracking was lost;
     :attr:`resets` counts the new maps. ``seed`` seeds OpenCV's RANSAC; ``where`` names
     the source in error messages."""
 
@@ -78,6 +87,7 @@ class VisualOdometry:
             self._rectify, self._rectify_points = rect.rectify, rect.rectify_points
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
+        self._resets, self._lost_since = 0, 0.0
         self._anchor = self._last = np.eye(4)
 
     def to_tracking_pixels(self, xy: np.ndarray) -> np.ndarray:
@@ -95,7 +105,8 @@ class VisualOdometry:
 
     @property
     def resets(self) -> int:
-        return len(self.losses) if self.reinit else 0
+        """New maps started after losses (the autopilot's reset counter)."""
+        return self._resets
 
     def _prepare(self, frame: Frame) -> tuple[StereoFrame, np.ndarray, dict, dict]:
         grey = to_grey(frame.image)
@@ -132,7 +143,7 @@ class VisualOdometry:
             "frame": frame.index,
             "timestamp": frame.timestamp,
             "state": result.state.value,
-            "map": len(self.losses),
+            "map": self._resets,
             "features": len(tf.features),
             **counts,
             "matches": result.matches,
@@ -140,16 +151,26 @@ class VisualOdometry:
             "keyframe": result.keyframe,
             "map_points": len(self.tracker.map),
             **timings,
+            "quality": result.quality,
+            "how": result.how,
         }
         T_wc = None
         if result.state is State.LOST:
             if not was_lost:
                 self.losses.append(frame.index)
-            if self.reinit:
+                self._lost_since = frame.timestamp
+            small = len(self.tracker.map.keyframes) <= RESET_KEYFRAMES
+            waited = frame.timestamp - self._lost_since >= self.config.reloc_window
+            if self.reinit and (small or waited):
                 self.tracker, self._anchor = self._new_tracker(), self._last
+                self._resets += 1
         elif result.T_wc is not None:
             T_wc = self._last = self._anchor @ result.T_wc
-        return Step(row, result.state, T_wc, tf, image, backfill)
+        cov = result.covariance
+        if cov is not None and T_wc is not None:  # into the anchored world frame
+            A = np.kron(np.eye(2), self._anchor[:3, :3])
+            cov = A @ cov @ A.T
+        return Step(row, result.state, T_wc, tf, image, backfill, cov)
 
 
 @dataclass

@@ -1,31 +1,60 @@
-"""Stereo tracking: motion model → projection search → robust pose; keyframes and points.
+"""Stereo tracking: ORB-SLAM's cascade with guards that refuse a wrong pose.
 
-Per frame (ORB-SLAM's Tracking, stereo case):
+Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on:
 
-1. Predict the pose with a constant-velocity model and project the local map (points of
-   the last ``local_window`` keyframes) into the frame.
-2. Match each projected point to the keypoint of least Hamming distance within
-   ``search_radius``·scale px (≤ ``max_hamming``, unique per keypoint); widen the radius
-   once, then fall back to descriptor matching against the reference keyframe with
-   PnP-RANSAC when the prediction finds too few.
-3. Pose-only optimisation: Levenberg–Marquardt with χ²-gated inliers (4 rounds).
-4. Lost when fewer than ``min_inliers`` remain — reported, never hidden.
-5. A keyframe when the inliers fall under ``keyframe_ratio`` of the reference keyframe's,
-   or every ``max_keyframe_gap`` frames; it adds the unmatched stereo points to the map.
+1. **Motion model**: predict the pose from the last velocity, scaled by the real time step
+   (frames may be dropped), project the local map (points of the last ``local_window``
+   keyframes) and match each point to the keypoint of least Hamming distance within
+   ``search_radius``·scale px (≤ ``max_hamming`` and, as ORB-SLAM asks, under
+   ``search_ratio`` × the second best when that is at the same octave; unique per
+   keypoint; the radius widened once). Skipped when there is no velocity: right after
+   initialisation or relocalisation a zero-motion prediction is not trusted.
+2. **Reference keyframe**: descriptor matching against the newest keyframe's map points
+   (ratio ``reference_ratio``), PnP-RANSAC (at most ``pnp_iterations``: under repetitive
+   texture two-thirds of the matches may be outliers) and the local map; where the guards
+   refuse that, a search by projection within ``wide_radius`` of the predicted (or last)
+   pose through PnP-RANSAC and the local map.
+3. **Relocalisation** against every keyframe (:meth:`StereoTracker._relocalise`):
+   candidates by how many of their points match, PnP-RANSAC (≥ ``min_pnp_inliers``, as
+   ORB-SLAM's 10), pose refinement, a search by projection around the candidate, ≥
+   ``reloc_min_inliers``.
+
+A pose from any step passes through pose-only optimisation (:func:`optimise_pose`: close
+stereo points as 3-D constraints, far ones as bearings, a 6×6 covariance) and is kept only
+when it has ≥ ``min_inliers`` inliers (a relocalisation ``reloc_min_inliers``, the frames
+of the ``reloc_window`` seconds after it twice ``min_inliers``: ORB-SLAM's 50 and 30 ask
+for more on the 1000–2000 keypoints of its frames than a dark frame has), ≥ ``min_inlier_ratio`` of the step's candidate matches,
+≥ ``min_strong_share`` of the inliers confident (Hamming ≤ ``strong_hamming``, ORB-SLAM's
+TH_LOW; about half of true matches are, almost no look-alikes are: a prediction alone can
+make weak look-alikes near the projections consistent), and a
+plausible motion: the change of velocity since the last frame within
+``max_acceleration``·Δt (m/s) and of angular velocity within
+``max_angular_acceleration``·Δt (rad/s) — rig settings; skipped where there is no velocity.
+Otherwise the next step is tried; when none gives a pose the frame is LOST (the reason is
+reported) and every later frame tries relocalisation.
+
+A keyframe is made when the inliers fall under ``keyframe_ratio`` of the reference
+keyframe's, or every ``max_keyframe_gap`` frames; it adds the unmatched stereo points to
+the map. Stereo points closer than ``close_depth_baselines`` are observed in three
+coordinates (pose optimisation and bundle adjustment); farther ones, up to
+``max_depth_baselines``, as bearings (ORB-SLAM's close/far split), so a long-baseline
+outdoor rig and a 5 cm indoor rig use the same settings.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from aeroinspect.features import descriptor_matches, row_distances
 from aeroinspect.slam.ba import local_bundle_adjustment
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
-from aeroinspect.slam.geometry import from_rvec, invert, project, refine_pose
+from aeroinspect.slam.geometry import from_rvec, invert, project
 from aeroinspect.slam.map import KeyFrame, Map
+from aeroinspect.slam.pose import PoseEstimate, optimise_pose
 
 
 class State(Enum):
@@ -37,18 +66,29 @@ class State(Enum):
 @dataclass(frozen=True)
 class TrackerConfig:
     """Tracking settings. ``max_depth_baselines``: stereo points farther than this many
-    baselines are not used (ORB-SLAM's 40 leaves too few points for a 5 cm baseline in a
-    room a few metres wide; at 80 the depth of a 0.2 px-accurate match is still within
-    ~5 % at the limit). ``culling``: ORB-SLAM's map-point and keyframe culling
-    (:meth:`Map.cull_points`, :meth:`Map.cull_keyframes`); off by default because on our
-    test sequences it cost accuracy and time (see the README's results)."""
+    baselines are not used (at 80 the depth of a 0.2 px-accurate match is still within
+    ~5 % at the limit); ``close_depth_baselines``: closer points constrain depth (ORB-SLAM's
+    40). ``culling``: ORB-SLAM's map-point and keyframe culling (:meth:`Map.cull_points`,
+    :meth:`Map.cull_keyframes`); off by default because on our test sequences it cost
+    accuracy and time (see the README's results). The guards (the module's docstring):
+    ``min_inliers``, ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers``
+    (ORB-SLAM's 50), ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
+    multirotor's manoeuvre) and ``max_angular_acceleration`` (rad/s²)."""
 
     min_init_points: int = 100
     min_inliers: int = 15
+    min_inlier_ratio: float = 0.2
     search_radius: float = 7.0
+    local_radius: float = 4.0
+    wide_radius: float = 15.0
     max_hamming: int = 100
+    search_ratio: float = 0.8
+    strong_hamming: int = 50
+    min_strong_share: float = 0.2
+    reference_ratio: float = 0.7
     local_window: int = 5
     max_depth_baselines: float = 80.0
+    close_depth_baselines: float = 40.0
     local_ba: bool = True
     ba_iterations: int = 10
     keyframe_ratio: float = 0.75
@@ -56,63 +96,307 @@ class TrackerConfig:
     culling: bool = False
     min_found_ratio: float = 0.25
     keyframe_redundancy: float = 0.9
+    reloc_min_inliers: int = 50
+    min_pnp_inliers: int = 10
+    pnp_iterations: int = 2000
+    reloc_window: float = 1.0
+    reloc_candidates: int = 3
+    max_acceleration: float = 20.0
+    max_angular_acceleration: float = 20.0
 
 
 @dataclass(frozen=True)
 class TrackResult:
+    """``how``: the step that gave the pose (``init``, ``motion``, ``reference``,
+    ``relocalised``; why the steps before it failed, in brackets) or, when LOST, why each
+    step failed. ``covariance``: 6×6 of (camera
+    centre, world-frame rotation) from the pose optimisation (None until tracked)."""
+
     state: State
     T_wc: np.ndarray | None
     matches: int
     inliers: int
     keyframe: bool
+    how: str = ""
+    covariance: np.ndarray | None = None
+
+    @property
+    def quality(self) -> int:
+        """0–100: the inlier share of the candidate matches, times min(1, inliers/100)."""
+        if self.state is not State.TRACKING or self.matches == 0:
+            return 0
+        share = self.inliers / self.matches
+        return int(round(100 * min(share, 1.0) * min(1.0, self.inliers / 100)))
+
+
+@dataclass
+class _Motion:
+    """World-frame angular (rad/s) and linear (m/s) velocity of the camera."""
+
+    omega: np.ndarray
+    v: np.ndarray
+
+
+@dataclass
+class _Candidate:
+    ids: np.ndarray
+    kp: np.ndarray
+    estimate: PoseEstimate
+    how: str
+    considered: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def _centre(T_cw: np.ndarray) -> np.ndarray:
+    return -T_cw[:3, :3].T @ T_cw[:3, 3]
 
 
 class StereoTracker:
+    mono = False
+
     def __init__(self, camera: StereoCamera, config: TrackerConfig = TrackerConfig()) -> None:
         self.camera, self.config = camera, config
         self.K = camera.K
         self.map = Map()
         self.state = State.INITIALISING
         self._T_cw: np.ndarray | None = None
-        self._velocity = np.eye(4)
+        self._motion: _Motion | None = None
+        self._time = 0.0
+        self._reloc_time = -np.inf
         self._ref_inliers = 0
 
     def track(self, frame: StereoFrame) -> TrackResult:
-        if self.state is State.LOST:
-            return TrackResult(State.LOST, None, 0, 0, False)
         if self.state is State.INITIALISING:
             return self._initialise(frame)
-        predicted = self._velocity @ self._T_cw
+        dt = frame.timestamp - self._time
+        steps = (self._by_motion, self._by_reference, self._relocalise)
+        if self.state is State.LOST:
+            steps = (self._relocalise,)
+        failures, best = [], (0, 0)
+        for step in steps:
+            found, why = step(frame, dt)
+            if found is not None:
+                why = self._refusal(frame, found, dt)
+                best = max(best, (found.estimate.inliers, found.considered))
+                if why is None:
+                    return self._accept(frame, found, dt, failures)
+            failures.append(why)
+        self.state = State.LOST
+        return TrackResult(State.LOST, None, best[1], best[0], False, "; ".join(failures))
+
+    # -- the cascade -------------------------------------------------------------------
+
+    def _predict(self, dt: float) -> np.ndarray:
+        m = self._motion
+        R_wc = Rotation.from_rotvec(m.omega * dt).as_matrix() @ self._T_cw[:3, :3].T
+        c = _centre(self._T_cw) + m.v * dt
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R_wc.T, -R_wc.T @ c
+        return T
+
+    def _by_motion(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
+        if self._motion is None:
+            return None, "motion model: no velocity"
+        predicted = self._predict(dt)
         ids, kp, in_view = self._search(frame, predicted, self.config.search_radius)
         if len(ids) < 2 * self.config.min_inliers:
             ids, kp, in_view = self._search(frame, predicted, 2 * self.config.search_radius)
         self.map.visible[in_view] += 1
-        T_cw, inlier = self._pose(frame, predicted, ids, kp)
-        if inlier.sum() < self.config.min_inliers:
-            ids, kp, T_cw, inlier = self._relocalise_on_reference(frame)
-        n_in = int(inlier.sum())
-        if n_in < self.config.min_inliers:
-            self.state = State.LOST
-            return TrackResult(State.LOST, None, len(ids), n_in, False)
+        if len(ids) < self.config.min_inliers:
+            return None, f"motion model: {len(ids)} matches"
+        return _Candidate(ids, kp, self._pose(frame, predicted, ids, kp), "motion", len(ids)), ""
+
+    def _by_reference(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
+        """Descriptor matches to the newest keyframe through PnP-RANSAC and the local map;
+        where that gives no pose the guards keep, a search by projection within
+        ``wide_radius`` of the predicted (or last) pose, whose many outliers PnP-RANSAC
+        sorts out."""
+        ref = self.map.keyframes[-1]
+        found = self._against_keyframes(frame, [ref], self.config.reference_ratio)
+        if not isinstance(found, str):
+            found = self._local_refine(frame, found, "reference")
+            if self._refusal(frame, found, dt) is None:
+                return found, ""
+        guess = self._T_cw if self._motion is None else self._predict(dt)
+        ids, kp, _ = self._search(frame, guess, self.config.wide_radius)
+        wide = self._pnp(frame, ids, kp)
+        if isinstance(wide, str):
+            if isinstance(found, str):
+                return None, f"reference keyframe: {found}; wide search: {wide}"
+            return found, ""
+        wide = self._local_refine(frame, wide, "reference")
+        if isinstance(found, str) or wide.estimate.inliers > found.estimate.inliers:
+            return wide, ""
+        return found, ""
+
+    def _relocalise(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
+        """Candidates: the keyframes whose points got the most ratio-test matches."""
+        kfs = self.map.keyframes
+        owner = np.concatenate([np.full((kf.point_ids >= 0).sum(), k) for k, kf in enumerate(kfs)])
+        pids = np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in kfs])
+        good = ~self.map.bad[pids]
+        owner, pids = owner[good], pids[good]
+        unique, inverse = np.unique(pids, return_inverse=True)
+        pairs, _ = descriptor_matches(
+            self.map.descriptors[unique], frame.features.descriptors, 0.75, self.config.max_hamming
+        )
+        if len(pairs) < self.config.min_inliers:
+            return None, f"relocalisation: {len(pairs)} matches in the map"
+        matched = np.zeros(len(unique), bool)
+        matched[pairs[:, 0]] = True
+        votes = np.bincount(owner[matched[inverse]], minlength=len(kfs))
+        order = np.argsort(-votes, kind="stable")[: self.config.reloc_candidates]
+        best, why = None, "relocalisation: no candidate"
+        for k in order:
+            if votes[k] < self.config.min_pnp_inliers:
+                break
+            near = kfs[max(0, k - 1) : k + 2]  # the candidate and its neighbours in time
+            found = self._against_keyframes(frame, near, 0.75)
+            if isinstance(found, str):
+                why = f"relocalisation: {found}"
+                continue
+            found = self._local_refine(frame, found, "relocalised", around=int(k))
+            if best is None or found.estimate.inliers > best.estimate.inliers:
+                best = found
+        if best is None:
+            return None, why
+        if best.estimate.inliers < self.config.reloc_min_inliers:
+            return None, f"relocalisation: {best.estimate.inliers} inliers"
+        return best, ""
+
+    def _against_keyframes(
+        self, frame: StereoFrame, kfs: list[KeyFrame], ratio: float
+    ) -> _Candidate | str:
+        """Descriptor matches of the frame to the points of ``kfs`` (ratio test),
+        PnP-RANSAC and pose optimisation; a reason when it fails."""
+        ids_all = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in kfs]))
+        ids_all = ids_all[~self.map.bad[ids_all]]
+        pairs, _ = descriptor_matches(
+            self.map.descriptors[ids_all],
+            frame.features.descriptors,
+            ratio=ratio,
+            max_distance=self.config.max_hamming,
+        )
+        if len(pairs) < self.config.min_inliers:
+            return f"{len(pairs)} matches"
+        return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1])
+
+    def _pnp(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> _Candidate | str:
+        if len(ids) < self.config.min_inliers:
+            return f"{len(ids)} matches"
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            self.map.positions[ids],
+            frame.features.xy[kp].astype(np.float64),
+            self.K,
+            None,
+            reprojectionError=3.0,
+            iterationsCount=self.config.pnp_iterations,
+            confidence=0.999,
+            flags=cv2.SOLVEPNP_EPNP,
+        )
+        if not ok or inl is None or len(inl) < self.config.min_pnp_inliers:
+            return f"PnP-RANSAC failed on {len(ids)} matches"
+        est = self._pose(frame, from_rvec(rvec, tvec), ids, kp)
+        return _Candidate(ids, kp, est, "", len(ids))
+
+    def _local_refine(
+        self, frame: StereoFrame, found: _Candidate, how: str, around: int | None = None
+    ) -> _Candidate:
+        """The local map searched by projection at a step's pose (``search_radius``,
+        then ``local_radius``), optimised after each search; the step's own matches are
+        kept when that finds fewer inliers."""
+        best = _Candidate(found.ids, found.kp, found.estimate, how, found.considered)
+        for radius in (self.config.search_radius, self.config.local_radius):
+            T_cw = best.estimate.T_cw
+            ids, kp, _ = self._search(frame, T_cw, radius, around)
+            if len(ids) >= self.config.min_inliers:
+                est = self._pose(frame, T_cw, ids, kp)
+                if est.inliers >= best.estimate.inliers:
+                    best = _Candidate(ids, kp, est, how, len(ids))
+        return best
+
+    # -- guards and acceptance ---------------------------------------------------------
+
+    def _refusal(self, frame: StereoFrame, found: _Candidate, dt: float) -> str | None:
+        """Why a step's pose is refused (None: kept)."""
+        cfg, est = self.config, found.estimate
+        n, now = est.inliers, frame.timestamp
+        minimum = (
+            cfg.reloc_min_inliers if now - self._reloc_time < cfg.reloc_window else cfg.min_inliers
+        )
+        if found.how == "relocalised":
+            minimum = cfg.reloc_min_inliers
+        if n < minimum:
+            return f"{found.how}: {n} inliers < {minimum}"
+        if n < cfg.min_inlier_ratio * found.considered:
+            return f"{found.how}: {n}/{found.considered} inliers < {cfg.min_inlier_ratio:.0%}"
+        inl = est.inlier
+        dist = row_distances(
+            self.map.descriptors[found.ids[inl]], frame.features.descriptors[found.kp[inl]]
+        )
+        strong = int(np.sum(dist <= cfg.strong_hamming))
+        if strong < cfg.min_strong_share * n:
+            return (
+                f"{found.how}: {strong}/{n} inliers within Hamming {cfg.strong_hamming}"
+                f" < {cfg.min_strong_share:.0%}"
+            )
+        if self._motion is None or found.how == "relocalised" or dt <= 0:
+            return None
+        omega, v = self._velocities(est.T_cw, dt)
+        dw = float(np.linalg.norm(omega - self._motion.omega))
+        if dw > cfg.max_angular_acceleration * dt:
+            return f"{found.how}: angular velocity jumped {dw:.2f} rad/s in {dt:.3f} s"
+        if not self.mono:
+            dv = float(np.linalg.norm(v - self._motion.v))
+            if dv > cfg.max_acceleration * dt:
+                return f"{found.how}: velocity jumped {dv:.2f} m/s in {dt:.3f} s"
+        return None
+
+    def _velocities(self, T_cw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        dR = T_cw[:3, :3].T @ self._T_cw[:3, :3]  # R_wc(new) · R_wc(old)^T
+        omega = Rotation.from_matrix(dR).as_rotvec() / dt
+        return omega, (_centre(T_cw) - _centre(self._T_cw)) / dt
+
+    def _accept(
+        self, frame: StereoFrame, found: _Candidate, dt: float, failures: list[str]
+    ) -> TrackResult:
+        est = found.estimate
+        inlier = est.inlier
+        ids, kp = found.ids, found.kp
         self.map.found[ids[inlier]] += 1
-        self._velocity = T_cw @ invert(self._T_cw)
-        self._T_cw = T_cw
+        if found.how == "relocalised" or self.state is State.LOST or dt <= 0:
+            self._motion = None
+            if found.how == "relocalised":
+                self._reloc_time = frame.timestamp
+        else:
+            self._motion = _Motion(*self._velocities(est.T_cw, dt))
+        self.state = State.TRACKING
+        self._T_cw, self._time = est.T_cw, frame.timestamp
+        n_in = est.inliers
         keyframe = (
             n_in < self.config.keyframe_ratio * self._ref_inliers
             or frame.index - self.map.keyframes[-1].frame >= self.config.max_keyframe_gap
         )
         if keyframe:
             self._insert_keyframe(frame, ids[inlier], kp[inlier])
-        return TrackResult(State.TRACKING, invert(T_cw), len(ids), n_in, keyframe)
+        return TrackResult(
+            State.TRACKING,
+            invert(self._T_cw),
+            found.considered,
+            n_in,
+            keyframe,
+            found.how + (f" ({'; '.join(failures)})" if failures else ""),
+            est.covariance,
+        )
 
     def _initialise(self, frame: StereoFrame) -> TrackResult:
         if frame.has_depth.sum() < self.config.min_init_points:
             return TrackResult(State.INITIALISING, None, 0, 0, False)
-        self._T_cw = np.eye(4)
+        self._T_cw, self._time, self._motion = np.eye(4), frame.timestamp, None
         self._insert_keyframe(frame, np.zeros(0, np.int64), np.zeros(0, np.int64))
         self.state = State.TRACKING
         n = int(frame.has_depth.sum())
-        return TrackResult(State.TRACKING, np.eye(4), n, n, True)
+        return TrackResult(State.TRACKING, np.eye(4), n, n, True, "init", np.zeros((6, 6)))
 
     fixed_keyframes = 1  # stereo: the oldest keyframe of the window fixes the gauge
     min_observers = 2  # keyframes; ORB-SLAM counts a stereo observation twice and asks > 3
@@ -123,8 +407,7 @@ class StereoTracker:
         point_ids = np.full(len(frame.features), -1, np.int64)
         point_ids[kp] = ids
         feats = frame.features
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u_right = feats.xy[:, 0] - self.camera.fx * self.camera.baseline / frame.points_c[:, 2]
+        u_right = self._u_right(frame)
         self.map.next_keyframe_id += 1
         return KeyFrame(
             self.map.next_keyframe_id - 1,
@@ -164,10 +447,21 @@ class StereoTracker:
         world = frame.points_c[new] @ kf.T_wc[:3, :3].T + kf.T_wc[:3, 3]
         kf.point_ids[new] = self.map.add_points(world, frame.features.descriptors[new], kf.id)
 
-    def _search(self, frame: StereoFrame, T_cw: np.ndarray, radius: float):
+    def _u_right(self, frame: StereoFrame) -> np.ndarray:
+        """Right-image column of each keypoint with a close stereo match (NaN elsewhere)."""
+        cam = self.camera
+        z = frame.points_c[:, 2]
+        close = np.isfinite(z) & (z < self.config.close_depth_baselines * cam.baseline)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(close, frame.features.xy[:, 0] - cam.fx * cam.baseline / z, np.nan)
+
+    def _search(
+        self, frame: StereoFrame, T_cw: np.ndarray, radius: float, around: int | None = None
+    ):
         """Map point ids and the keypoint index each matched, by projection; and the ids
-        of every local point predicted in view."""
-        ids = self.map.local_points(self.config.local_window)
+        of every local point predicted in view. The local map: the last ``local_window``
+        keyframes, or those around keyframe number ``around`` (after relocalisation)."""
+        ids = self.map.local_points(self.config.local_window, around)
         uv, z = project(T_cw, self.map.positions[ids], self.K)
         cam = self.camera
         ok = (
@@ -191,47 +485,29 @@ class StereoTracker:
         near = np.linalg.norm(feats.xy[ki] - uv[pi], axis=1) <= radius * feats.scale[ki]
         pi, ki = pi[near], ki[near]
         dist = row_distances(self.map.descriptors[ids[pi]], feats.descriptors[ki])
-        good = dist <= self.config.max_hamming
-        pi, ki, dist = pi[good], ki[good], dist[good]
         order = np.lexsort((dist, pi))  # best candidate per point first
-        first = np.ones(len(order), bool)
-        first[1:] = pi[order][1:] != pi[order][:-1]
-        pi, ki, dist = pi[order][first], ki[order][first], dist[order][first]
+        pi, ki, dist = pi[order], ki[order], dist[order]
+        first = np.ones(len(pi), bool)
+        first[1:] = pi[1:] != pi[:-1]
+        starts = np.flatnonzero(first)
+        second = np.full(len(starts), np.inf)
+        nxt = np.minimum(starts + 1, len(pi) - 1)
+        octave = feats.octave
+        has_second = (starts + 1 < len(pi)) & ~first[nxt] & (octave[ki[nxt]] == octave[ki[starts]])
+        second[has_second] = dist[nxt[has_second]]
+        pi, ki, dist = pi[starts], ki[starts], dist[starts]
+        good = (dist <= self.config.max_hamming) & (dist < self.config.search_ratio * second)
+        pi, ki, dist = pi[good], ki[good], dist[good]
         order = np.lexsort((dist, ki))  # then one point per keypoint
         first = np.ones(len(order), bool)
         first[1:] = ki[order][1:] != ki[order][:-1]
         return ids[pi[order][first]], ki[order][first], ids
 
-    def _pose(self, frame: StereoFrame, T_cw: np.ndarray, ids: np.ndarray, kp: np.ndarray):
-        if len(ids) < self.config.min_inliers:
-            return T_cw, np.zeros(len(ids), bool)
+    def _pose(
+        self, frame: StereoFrame, T_cw: np.ndarray, ids: np.ndarray, kp: np.ndarray
+    ) -> PoseEstimate:
         sigma = frame.features.scale[kp].astype(np.float64)
-        return refine_pose(T_cw, self.map.positions[ids], frame.features.xy[kp], sigma, self.K)
-
-    def _relocalise_on_reference(self, frame: StereoFrame):
-        ref = self.map.keyframes[-1]
-        have = np.flatnonzero(ref.point_ids >= 0)
-        ids_ref = ref.point_ids[have]
-        pairs, _ = descriptor_matches(
-            self.map.descriptors[ids_ref],
-            frame.features.descriptors,
-            ratio=0.8,
-            max_distance=self.config.max_hamming,
-        )
-        empty = (np.zeros(0, np.int64),) * 2
-        if len(pairs) < self.config.min_inliers:
-            return *empty, self._T_cw, np.zeros(0, bool)
-        ids, kp = ids_ref[pairs[:, 0]], pairs[:, 1]
-        ok, rvec, tvec, _ = cv2.solvePnPRansac(
-            self.map.positions[ids],
-            frame.features.xy[kp].astype(np.float64),
-            self.K,
-            None,
-            reprojectionError=3.0,
-            iterationsCount=200,
-            flags=cv2.SOLVEPNP_EPNP,
-        )
-        if not ok:
-            return ids, kp, self._T_cw, np.zeros(len(ids), bool)
-        T_cw, inlier = self._pose(frame, from_rvec(rvec, tvec), ids, kp)
-        return ids, kp, T_cw, inlier
+        u_right = None if self.mono else self._u_right(frame)[kp]
+        bf = self.camera.fx * self.camera.baseline
+        xy = frame.features.xy[kp]
+        return optimise_pose(T_cw, self.map.positions[ids], xy, sigma, self.K, u_right, bf)

@@ -1,0 +1,73 @@
+"""Pose-only optimisation: recovery of a known pose, outliers, stereo, covariance."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from aeroinspect.slam.geometry import invert, project
+from aeroinspect.slam.pose import optimise_pose
+
+K = np.array([[400.0, 0, 320], [0, 400.0, 240], [0, 0, 1]])
+BF = 400.0 * 0.12
+
+
+def scene(rng: np.random.Generator, n: int = 200):
+    T_wc = np.eye(4)
+    T_wc[:3, :3] = Rotation.from_rotvec([0.05, -0.1, 0.02]).as_matrix()
+    T_wc[:3, 3] = [0.3, -0.1, 0.5]
+    pc = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(2, 8, n)])
+    X = pc @ T_wc[:3, :3].T + T_wc[:3, 3]
+    T_cw = invert(T_wc)
+    uv, z = project(T_cw, X, K)
+    return T_cw, X, uv, z
+
+
+def perturbed(T_cw: np.ndarray) -> np.ndarray:
+    D = np.eye(4)
+    D[:3, :3] = Rotation.from_rotvec([0.02, 0.01, -0.015]).as_matrix()
+    D[:3, 3] = [0.08, -0.05, 0.1]
+    return D @ T_cw
+
+
+def test_recovers_the_pose_and_rejects_outliers(rng: np.random.Generator) -> None:
+    T_cw, X, uv, _ = scene(rng)
+    noisy = uv + rng.normal(0, 0.5, uv.shape)
+    bad = rng.choice(len(X), 40, replace=False)
+    noisy[bad] += rng.uniform(20, 60, (40, 2)) * rng.choice([-1, 1], (40, 2))
+    est = optimise_pose(perturbed(T_cw), X, noisy, np.ones(len(X)), K)
+    assert np.linalg.norm(est.T_cw[:3, 3] - T_cw[:3, 3]) < 0.02
+    assert not est.inlier[bad].any() and est.inliers >= 150
+    assert np.all(np.isfinite(est.covariance)) and np.all(np.linalg.eigvalsh(est.covariance) > 0)
+
+
+def test_stereo_tightens_the_position(rng: np.random.Generator) -> None:
+    T_cw, X, uv, z = scene(rng)
+    noise = rng.normal(0, 0.5, (len(X), 3))
+    pix = uv + noise[:, :2]
+    u_right = uv[:, 0] - BF / z + noise[:, 2]
+    mono = optimise_pose(perturbed(T_cw), X, pix, np.ones(len(X)), K)
+    stereo = optimise_pose(perturbed(T_cw), X, pix, np.ones(len(X)), K, u_right, BF)
+    assert np.trace(stereo.covariance[:3, :3]) < 0.8 * np.trace(mono.covariance[:3, :3])
+    assert np.linalg.norm(stereo.T_cw[:3, 3] - T_cw[:3, 3]) < 0.02
+
+
+def test_covariance_matches_the_spread_of_estimates() -> None:
+    """Over many noise draws, the spread of the estimated camera centre matches the
+    predicted covariance (within 30 %)."""
+    rng = np.random.default_rng(3)
+    T_cw, X, uv, _ = scene(rng, 120)
+    centres, covs = [], []
+    for _ in range(60):
+        pix = uv + rng.normal(0, 1.0, uv.shape)
+        est = optimise_pose(T_cw, X, pix, np.ones(len(X)), K)
+        centres.append(invert(est.T_cw)[:3, 3])
+        covs.append(est.covariance[:3, :3])
+    measured = np.trace(np.cov(np.array(centres).T))
+    predicted = np.trace(np.mean(covs, axis=0))
+    assert measured == pytest.approx(predicted, rel=0.3)
+
+
+def test_too_few_matches_give_an_infinite_covariance(rng: np.random.Generator) -> None:
+    T_cw, X, uv, _ = scene(rng, 5)
+    est = optimise_pose(T_cw, X, uv, np.ones(5), K)
+    assert np.all(np.isinf(est.covariance))
