@@ -23,11 +23,12 @@ A pose from any step passes through pose-only optimisation (:func:`optimise_pose
 stereo points as 3-D constraints, far ones as bearings, a 6×6 covariance) and is kept only
 when it has ≥ ``min_inliers`` inliers (a relocalisation ``reloc_min_inliers``, the frames
 of the ``reloc_window`` seconds after it twice ``min_inliers``: ORB-SLAM's 50 and 30 ask
-for more on the 1000–2000 keypoints of its frames than a dark frame has), ≥ ``min_inlier_ratio`` of the step's candidate matches,
-≥ ``min_strong_share`` of the inliers confident (Hamming ≤ ``strong_hamming``, ORB-SLAM's
-TH_LOW; about half of true matches are, almost no look-alikes are: a prediction alone can
-make weak look-alikes near the projections consistent), and a
-plausible motion: the change of velocity since the last frame within
+for more on the 1000–2000 keypoints of its frames than a dark frame has), ≥
+``min_inlier_ratio`` of the step's candidate matches, ≥ ``min_strong_share`` of the
+inliers confident (Hamming ≤ ``strong_hamming``, ORB-SLAM's TH_LOW; about half of true
+matches are, almost no look-alikes are: a prediction alone can make weak look-alikes near
+the projections consistent), and a plausible motion: the change of velocity since the
+last frame within
 ``max_acceleration``·Δt (m/s) and of angular velocity within
 ``max_angular_acceleration``·Δt (rad/s) — rig settings; skipped where there is no velocity.
 Otherwise the next step is tried; when none gives a pose the frame is LOST (the reason is
