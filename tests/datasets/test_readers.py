@@ -52,7 +52,8 @@ def test_kitti_calib_without_keys_and_assumed_times(shared_data: Path) -> None:
     info = open_dataset(path).info()
     assert info["format"] == "kitti" and info["frames"] == 51
     assert info["timestamps"] == "assumed from 10 Hz" and info["duration_s"] == pytest.approx(5.0)
-    assert info["camera"]["fx"] == pytest.approx(707.0912) and info["stereo"]  # image_r: real stereo since issue 20
+    # image_r joined the shared data with issue 20: the snippet is real stereo now
+    assert info["camera"]["fx"] == pytest.approx(707.0912) and info["stereo"]
     assert open_dataset(path, fps=20).info()["duration_s"] == pytest.approx(2.5)
 
 
