@@ -71,7 +71,8 @@ class TrackerConfig:
     ~5 % at the limit); ``close_depth_baselines``: closer points constrain depth
     (ORB-SLAM's 40; here 80, every stereo point used: at 40 the 5 cm rig's dark room went
     18 → 102 mm, KITTI stereo 0.053/0.033 → 0.040/0.023 m). ``culling``: ORB-SLAM's
-    map-point and keyframe culling (:meth:`Map.cull_points`, :meth:`Map.cull_keyframes`); off by default because on our test sequences it cost
+    map-point and keyframe culling (:meth:`Map.cull_points`, :meth:`Map.cull_keyframes`);
+    off by default because on our test sequences it cost
     accuracy and time (see the README's results). The guards (the module's docstring):
     ``min_inliers``, ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers``
     (ORB-SLAM's 50), ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
