@@ -26,6 +26,7 @@ from aeroinspect.evaluation.vo_accuracy import (
     QUICK,
     SEEDS,
     judge,
+    metres,
     read_table,
     run_case,
     write_table,
@@ -35,10 +36,6 @@ HERE = Path(__file__).resolve().parent
 DEFAULT_DATA = HERE.parents[1] / "shared" / "data"
 BASELINE = HERE / "accuracy_baseline.json"
 console = Console(width=140)
-
-
-def _fmt_m(v: float | None) -> str:
-    return "—" if v is None else (f"{1e3 * v:.1f} mm" if v < 0.1 else f"{v:.3f} m")
 
 
 def _fmt_pct(v: float | None) -> str:
@@ -53,7 +50,7 @@ def markdown(rows: list[dict]) -> str:
     for r in rows:
         firsts = sorted({run["first"] for run in r["runs"] if run["first"] is not None})
         lines.append(
-            f"| {r['key']} | {r['tracked']}/{r['frames']} | {_fmt_m(r['ate'])} | "
+            f"| {r['key']} | {r['tracked']}/{r['frames']} | {metres(r['ate'])} | "
             f"{_fmt_pct(r['ate_pct'])} | {', '.join(map(str, firsts)) or '—'} |"
         )
     return "\n".join(lines)
@@ -96,7 +93,7 @@ def main() -> int:
             rows.append(run_case(known[key], args.data, seeds))
             if not console.is_terminal:
                 r = rows[-1]
-                print(f"{key}: tracked {r.tracked}/{r.frames}, ATE {_fmt_m(r.ate)}", flush=True)
+                print(f"{key}: tracked {r.tracked}/{r.frames}, ATE {metres(r.ate)}", flush=True)
             progress.advance(task)
     table = Table(title=f"VO accuracy, median of seeds {' '.join(map(str, seeds))}")
     for col in ("case", "tracked", "baseline", "RMS ATE", "baseline", "% path", "verdict"):
@@ -111,8 +108,8 @@ def main() -> int:
             row.key,
             f"{row.tracked}/{row.frames}",
             "—" if base is None else f"{base['tracked']}/{base['frames']}",
-            _fmt_m(row.ate),
-            "—" if base is None else _fmt_m(base["ate"]),
+            metres(row.ate),
+            "—" if base is None else metres(base["ate"]),
             _fmt_pct(row.ate_pct),
             f"{v.status} {v.reason}".strip(),
         )

@@ -1,17 +1,19 @@
 """Stereo tracking: the still EuRoC drone, a rendered room with known poses, and loss."""
 
+import copy
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
-from aeroinspect.camera import PinholeCamera
 from aeroinspect.datasets.detect import open_dataset
-from aeroinspect.datasets.room import Room, RoomSequence, loop_path
+from aeroinspect.datasets.room import photo_room
 from aeroinspect.evaluation.trajectory import Alignment, ape
-from aeroinspect.slam.system import run_mono, run_stereo
-from aeroinspect.slam.tracking import TrackerConfig
+from aeroinspect.slam.system import VisualOdometry, run_mono, run_stereo
+from aeroinspect.slam.tracking import State, TrackerConfig
 
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
@@ -34,46 +36,23 @@ def test_culling_keeps_tracking_with_a_smaller_map(shared_data: Path) -> None:
     assert culled.stats[-1]["map_points"] < plain.stats[-1]["map_points"]
 
 
-def textures(shared_data: Path) -> list[np.ndarray]:
-    files = [
-        *sorted((shared_data / "lowlight_lime_real/images").glob("*.png"))[:2],
-        sorted((shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f/rgb").glob("*.png"))[0],
-        sorted((shared_data / "kitti_odom_snippets/KITTI_sequence_1/image_l").glob("*.png"))[0],
-        sorted((shared_data / "euroc_v101_micro/mav0/cam0/data").glob("*.png"))[0],
-    ]
-    return [cv2.equalizeHist(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)) for f in files]
-
-
-@pytest.fixture(scope="module")
-def room_path() -> tuple[np.ndarray, np.ndarray, float]:
-    """300 frames at 20 Hz, 180° of yaw, 5.3 m."""
-    t, poses = loop_path(frames=300, rate=20.0, yaw_total=np.pi)
-    length = float(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum())
-    assert length >= 5.0
-    return t, poses, length
-
-
-def room(shared_data: Path, room_path, gain: float = 1.0, noise: float = 0.0) -> RoomSequence:
-    t, poses, _ = room_path
-    camera = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
-    return RoomSequence(Room(textures(shared_data)), camera, 0.05, t, poses, gain, noise)
-
-
 @pytest.mark.slow
-def test_rendered_room_ate_under_one_percent(shared_data: Path, room_path) -> None:
+def test_rendered_room_ate_under_one_percent(shared_data: Path) -> None:
     """Acceptance: stereo RMS ATE under 1 % of the path in a room papered with photographs."""
-    sequence = room(shared_data, room_path)
+    sequence = photo_room(shared_data)
+    length = sequence.groundtruth.path_length()
+    assert length >= 5.0
     result = run_stereo(sequence, "orb")
     assert result.lost_at is None and len(result.trajectory) == 300
     stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SE3)
-    assert stats.rmse < 0.01 * room_path[2]
+    assert stats.rmse < 0.01 * length
 
 
 @pytest.mark.slow
-def test_dark_room_orb_fails_afe_tracks(shared_data: Path, room_path) -> None:
+def test_dark_room_orb_fails_afe_tracks(shared_data: Path) -> None:
     """Acceptance: at intensity × 0.05 + noise σ = 2, ``orb`` loses track or never starts,
     ``afe`` tracks ≥ 95 % of the frames."""
-    sequence = room(shared_data, room_path, gain=0.05, noise=2.0)
+    sequence = photo_room(shared_data, gain=0.05, noise=2.0)
     plain = run_stereo(sequence, "orb")
     assert plain.lost_at is not None or len(plain.trajectory) == 0
     ours = run_stereo(sequence, "afe")
@@ -214,8 +193,6 @@ def test_frames_of_the_wrong_size_are_one_line_errors(run, tmp_path: Path, wall_
 
 
 def _kitti_vo(shared_data: Path):
-    from aeroinspect.slam.system import VisualOdometry
-
     sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
     return sequence, VisualOdometry(sequence.rig, "orb", where=str(sequence.path))
 
@@ -225,8 +202,6 @@ def _pose_error(
 ) -> tuple[float, float]:
     """Metres and degrees between the estimated and true motion from a reference frame
     (the drift accumulated before it does not count)."""
-    from scipy.spatial.transform import Rotation
-
     est, true = np.linalg.inv(T_ref) @ T_wc, np.linalg.inv(truth_ref) @ truth
     dR = Rotation.from_matrix(true[:3, :3].T @ est[:3, :3]).magnitude()
     return float(np.linalg.norm(est[:3, 3] - true[:3, 3])), float(np.degrees(dR))
@@ -235,11 +210,6 @@ def _pose_error(
 def test_shuffled_descriptors_are_lost_the_real_ones_tracked(shared_data: Path) -> None:
     """Negative and positive control: the same frame, its descriptors shuffled among its
     keypoints, must be lost; unshuffled it must be tracked."""
-    import copy
-    from dataclasses import replace
-
-    from aeroinspect.slam.tracking import State
-
     sequence, vo = _kitti_vo(shared_data)
     for i in range(6):
         step = vo.process(sequence.frame(i))
@@ -264,8 +234,6 @@ def _after_jump(shared_data: Path, teleport: bool) -> list[tuple[str, float, flo
     ``teleport`` the frames after the jump carry the timestamps of 15–20, as if no time had
     passed, so the motion model predicts the wrong place. Per frame after the jump: the
     state, and the error (m, °) of the motion since frame 14 against the truth's."""
-    from aeroinspect.slam.tracking import State
-
     sequence, vo = _kitti_vo(shared_data)
     truth = sequence.groundtruth.matrices()
     for i in range(15):
@@ -275,7 +243,7 @@ def _after_jump(shared_data: Path, teleport: bool) -> list[tuple[str, float, flo
     for n, i in enumerate(range(19, 25)):
         frame = sequence.frame(i)
         if teleport:
-            frame = replace_time(frame, sequence.frame(15 + n).timestamp)
+            frame = replace(frame, timestamp=sequence.frame(15 + n).timestamp)
         step = vo.process(frame)
         if step.state is State.TRACKING:
             out.append(("tracking", *_pose_error(step.T_wc, truth[i], last.T_wc, truth[14])))
@@ -303,9 +271,3 @@ def test_a_teleport_never_gives_a_wrong_pose(shared_data: Path) -> None:
     steps = _after_jump(shared_data, teleport=True)
     assert steps[0][0] == "lost"
     assert all(state == "lost" or (m <= 0.2 and d <= 1.0) for state, m, d in steps)
-
-
-def replace_time(frame, timestamp: float):
-    from dataclasses import replace
-
-    return replace(frame, timestamp=timestamp)

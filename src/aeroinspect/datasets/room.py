@@ -155,3 +155,12 @@ def default_textures(data: Path) -> list[np.ndarray]:
     if not files:
         raise InputError(f"{data}: none of the photographs used as wall textures were found")
     return [cv2.equalizeHist(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)) for f in files]
+
+
+def photo_room(data: Path, gain: float = 1.0, noise: float = 0.0) -> RoomSequence:
+    """The rendered room of the VO tests and the accuracy benchmark: papered with
+    :func:`default_textures`, 300 frames at 20 Hz along :func:`loop_path` (180° of yaw,
+    5.3 m), 752×480 at f = 376 px, 5 cm baseline; ``gain``/``noise`` darken it."""
+    t, poses = loop_path(frames=300, rate=20.0, yaw_total=np.pi)
+    camera = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
+    return RoomSequence(Room(default_textures(data)), camera, 0.05, t, poses, gain, noise)

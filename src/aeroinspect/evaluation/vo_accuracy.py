@@ -12,17 +12,15 @@ the still EuRoC drone's ATE is a few tenths of a millimetre, where 25 % is noise
 """
 
 import json
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from aeroinspect.camera import PinholeCamera
 from aeroinspect.datasets.base import Sequence
 from aeroinspect.datasets.detect import open_dataset
-from aeroinspect.datasets.room import Room, RoomSequence, default_textures, loop_path
+from aeroinspect.datasets.room import photo_room
 from aeroinspect.errors import InputError
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.slam.system import run_mono, run_stereo
@@ -43,13 +41,6 @@ class Case:
         return f"{self.sequence}/{self.mode}/{self.frontend}"
 
 
-def _room(data: Path, gain: float = 1.0, noise: float = 0.0) -> RoomSequence:
-    """300 frames at 20 Hz in a room papered with photographs, 180° of yaw, 5.3 m."""
-    t, poses = loop_path(frames=300, rate=20.0, yaw_total=np.pi)
-    camera = PinholeCamera(376.0, 376.0, 376.0, 240.0, (752, 480))
-    return RoomSequence(Room(default_textures(data)), camera, 0.05, t, poses, gain, noise)
-
-
 # sequence name → (opener, ATE association tolerance in seconds)
 SEQUENCES: dict[str, tuple[Callable[[Path], Sequence], float]] = {
     "euroc_v101_still": (
@@ -61,8 +52,8 @@ SEQUENCES: dict[str, tuple[Callable[[Path], Sequence], float]] = {
     ),
     "kitti_seq1": (lambda d: open_dataset(d / "kitti_odom_snippets/KITTI_sequence_1"), 0.01),
     "tum_fr2_desk": (lambda d: open_dataset(d / "tum_rgbd_snippets/fr2_desk_10hz_20f"), 0.02),
-    "room": (lambda d: _room(d), 0.01),
-    "dark_room": (lambda d: _room(d, gain=0.05, noise=2.0), 0.01),
+    "room": (lambda d: photo_room(d), 0.01),
+    "dark_room": (lambda d: photo_room(d, gain=0.05, noise=2.0), 0.01),
 }
 
 CASES: tuple[Case, ...] = tuple(
@@ -98,19 +89,21 @@ class Row:
     frames: int
     runs: list[dict] = field(default_factory=list)
 
+    def _median(self, key: str) -> float | None:
+        values = [r[key] for r in self.runs]
+        return None if None in values else float(np.median(values))
+
     @property
     def tracked(self) -> int:
-        return int(np.median([r["tracked"] for r in self.runs]))
+        return int(self._median("tracked"))
 
     @property
     def ate(self) -> float | None:
-        values = [r["ate"] for r in self.runs]
-        return None if None in values else float(np.median(values))
+        return self._median("ate")
 
     @property
     def ate_pct(self) -> float | None:
-        values = [r["ate_pct"] for r in self.runs]
-        return None if None in values else float(np.median(values))
+        return self._median("ate_pct")
 
     def as_dict(self) -> dict:
         return {
@@ -132,22 +125,17 @@ def run_case(case: Case, data: Path, seeds: tuple[int, ...] = SEEDS) -> Row:
     alignment = Alignment.SE3 if case.mode == "stereo" else Alignment.SIM3
     row = Row(case.key, len(sequence))
     for seed in seeds:
-        start = time.perf_counter()
         result = run(sequence, case.frontend, seed=seed)
-        seconds = time.perf_counter() - start
         traj = result.trajectory
+        first = next((r["frame"] for r in result.stats if r["state"] == "tracking"), None)
         record: dict = {
             "seed": seed,
             "tracked": len(traj),
             "lost_at": result.lost_at,
-            "first": int(
-                result.stats[[r["state"] for r in result.stats].index("tracking")]["frame"]
-            )
-            if any(r["state"] == "tracking" for r in result.stats)
-            else None,
+            "first": None if first is None else int(first),
             "ate": None,
             "ate_pct": None,
-            "seconds": round(seconds, 2),
+            "seconds": round(result.seconds, 2),
         }
         if len(traj) >= 3:
             stats, *_ = ape(sequence.groundtruth, traj, alignment, max_diff=max_diff)
@@ -205,7 +193,7 @@ def judge(row: dict, base: dict | None, tolerance: float = 0.25, floor_m: float 
             return Verdict(
                 key,
                 "worse",
-                f"ATE {_m(new['ate'])}, baseline {_m(old['ate'])}"
+                f"ATE {metres(new['ate'])}, baseline {metres(old['ate'])}"
                 f" (+{100 * tolerance:.0f} % allowed)",
             )
     better = all(
@@ -216,5 +204,8 @@ def judge(row: dict, base: dict | None, tolerance: float = 0.25, floor_m: float 
     return Verdict(key, "better" if better else "ok", "")
 
 
-def _m(value: float | None) -> str:
-    return "—" if value is None else f"{value:.4f} m"
+def metres(value: float | None) -> str:
+    """An ATE for a table: millimetres under 0.1 m, metres above, ``—`` for none."""
+    if value is None:
+        return "—"
+    return f"{1e3 * value:.1f} mm" if value < 0.1 else f"{value:.3f} m"

@@ -9,6 +9,7 @@ p_cam``); the camera is taken to sit at the body origin and the vehicle to start
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from aeroinspect.errors import ConfigError
 
@@ -43,16 +44,8 @@ class PoseOutput:
     rpy: np.ndarray
 
 
-def camera_to_ned(T_wc: np.ndarray, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]) -> PoseOutput:
-    """The body pose in local NED of a camera-to-world pose ``T_wc (4, 4)``."""
-    R = R_bc @ T_wc[:3, :3] @ R_bc.T
-    roll = np.arctan2(R[2, 1], R[2, 2])
-    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[1, 0], R[0, 0])
-    return PoseOutput(R_bc @ T_wc[:3, 3], np.array([roll, pitch, yaw]))
-
-
 def _rpy(R: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (ZYX) of a rotation."""
     return np.array(
         [
             np.arctan2(R[2, 1], R[2, 2]),
@@ -60,6 +53,11 @@ def _rpy(R: np.ndarray) -> np.ndarray:
             np.arctan2(R[1, 0], R[0, 0]),
         ]
     )
+
+
+def camera_to_ned(T_wc: np.ndarray, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]) -> PoseOutput:
+    """The body pose in local NED of a camera-to-world pose ``T_wc (4, 4)``."""
+    return PoseOutput(R_bc @ T_wc[:3, 3], _rpy(R_bc @ T_wc[:3, :3] @ R_bc.T))
 
 
 def covariance(
@@ -78,25 +76,14 @@ def covariance(
     if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
         return [float("nan")] + [0.0] * 20
     R = R_bc @ T_wc[:3, :3] @ R_bc.T
-    J_rot = np.zeros((3, 3))
     h = 1e-6
-    for k in range(3):
-        w = np.zeros(3)
-        w[k] = h
-        J_rot[:, k] = (_rpy(_exp(w) @ R) - _rpy(_exp(-w) @ R)) / (2 * h)
+    turns = Rotation.from_rotvec(h * np.eye(3)).as_matrix()  # about world x, y, z; .T undoes
+    J_rot = np.column_stack([(_rpy(D @ R) - _rpy(D.T @ R)) / (2 * h) for D in turns])
     J = np.zeros((6, 6))
     J[:3, :3] = scale * R_bc
     J[3:, 3:] = J_rot @ R_bc
     out = J @ cov @ J.T
     return [float(out[i, j]) for i in range(6) for j in range(i, 6)]
-
-
-def _exp(w: np.ndarray) -> np.ndarray:
-    theta = float(np.linalg.norm(w))
-    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-    if theta < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K @ K
 
 
 def udp_text(T_wc: np.ndarray, scale: float = 1.0) -> str:

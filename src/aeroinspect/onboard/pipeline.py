@@ -144,11 +144,11 @@ class Onboard:
         if time.monotonic() - cap.t_capture > self.config.max_age:
             self.counters.stale += 1
             return False
+        scale = self.config.scale or 1.0
         T = step.T_wc.copy()
-        T[:3, 3] *= self.config.scale or 1.0
+        T[:3, 3] *= scale
         if self.mavlink is not None:
             usec = round(cap.frame.timestamp * 1e6)
-            scale = self.config.scale or 1.0
             self.mavlink.send_pose(usec, T, step.covariance, self.vo.resets, scale)
         if self.udp is not None:
             self.udp.send_pose(T)

@@ -18,6 +18,7 @@ centre), so the inverse of the final normal matrix is directly the 6×6 covarian
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from aeroinspect.slam.geometry import CHI2_2DOF
 
@@ -46,14 +47,6 @@ def _skew(v: np.ndarray) -> np.ndarray:
     out[:, 1, 0], out[:, 1, 2] = v[:, 2], -v[:, 0]
     out[:, 2, 0], out[:, 2, 1] = -v[:, 1], v[:, 0]
     return out
-
-
-def _exp_so3(w: np.ndarray) -> np.ndarray:
-    theta = float(np.linalg.norm(w))
-    K = _skew(w[None])[0]
-    if theta < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K @ K
 
 
 def _residuals(
@@ -105,13 +98,12 @@ def optimise_pose(
     column ``u_right (N,)`` (NaN elsewhere) with ``bf`` = fx·baseline."""
     n = len(points_w)
     stereo = np.zeros(n, bool) if u_right is None else np.isfinite(u_right)
-    obs = np.column_stack([pixels, np.where(stereo, 0.0 if u_right is None else u_right, 0.0)])
-    obs = np.nan_to_num(obs)
+    right = np.zeros(n) if u_right is None else np.where(stereo, u_right, 0.0)
+    obs = np.column_stack([pixels, right])
     w_sigma = 1.0 / np.asarray(sigma, np.float64)
     gate = np.where(stereo, CHI2_3DOF, CHI2_2DOF)
     R_wc, c = T_cw[:3, :3].T.copy(), -T_cw[:3, :3].T @ T_cw[:3, 3]
     inlier = np.ones(n, bool)
-    H = np.eye(6)
     chi2 = np.zeros(n)
     for k in range(rounds):
         robust = k < 2
@@ -134,7 +126,7 @@ def optimise_pose(
                 step = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
             except np.linalg.LinAlgError:
                 break
-            R_wc = _exp_so3(step[:3]) @ R_wc
+            R_wc = Rotation.from_rotvec(step[:3]).as_matrix() @ R_wc
             c = c + step[3:]
             if np.linalg.norm(step) < 1e-8:
                 break
@@ -147,16 +139,15 @@ def optimise_pose(
     T[:3, :3], T[:3, 3] = R_wc.T, -R_wc.T @ c
     m = int(np.sum(np.where(stereo, 3, 2)[inlier]))
     total = float(chi2[inlier].sum())
-    cov = _covariance(R_wc, c, points_w, obs, stereo, K, bf, w_sigma, inlier, m, total)
+    cov = _covariance(J[inlier] * w_sigma[inlier, None, None], m, total)
     return PoseEstimate(T, inlier, cov, total)
 
 
-def _covariance(R_wc, c, X, obs, stereo, K, bf, w_sigma, inlier, m: int, chi2: float) -> np.ndarray:
-    """(c, θ)-ordered covariance; infinite where fewer than 6 inliers make it undefined."""
-    if inlier.sum() < 6 or m <= 6:
+def _covariance(J: np.ndarray, m: int, chi2: float) -> np.ndarray:
+    """(c, θ)-ordered covariance from the σ-weighted Jacobians ``(M, 3, 6)`` of the inliers
+    at the final pose; infinite where fewer than 6 inliers make it undefined."""
+    if len(J) < 6 or m <= 6:
         return np.full((6, 6), np.inf)
-    _, J, _ = _residuals(R_wc, c, X[inlier], obs[inlier], stereo[inlier], K, bf)
-    J = J * w_sigma[inlier, None, None]
     H = np.einsum("nij,nik->jk", J, J)
     try:
         cov = np.linalg.inv(H) * max(1.0, chi2 / (m - 6))

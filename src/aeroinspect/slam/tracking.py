@@ -21,16 +21,15 @@ Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on
 
 A pose from any step passes through pose-only optimisation (:func:`optimise_pose`: close
 stereo points as 3-D constraints, far ones as bearings, a 6×6 covariance) and is kept only
-when it has ≥ ``min_inliers`` inliers (a relocalisation ``reloc_min_inliers``, the frames
-of the ``reloc_window`` seconds after it twice ``min_inliers``: ORB-SLAM's 50 and 30 ask
-for more on the 1000–2000 keypoints of its frames than a dark frame has), ≥
+when it has ≥ ``min_inliers`` inliers (≥ ``reloc_min_inliers``, ORB-SLAM's 50, for a
+relocalisation and for the ``reloc_window`` seconds after it), ≥
 ``min_inlier_ratio`` of the step's candidate matches, ≥ ``min_strong_share`` of the
 inliers confident (Hamming ≤ ``strong_hamming``, ORB-SLAM's TH_LOW; about half of true
 matches are, almost no look-alikes are: a prediction alone can make weak look-alikes near
 the projections consistent), and a plausible motion: the change of velocity since the
-last frame within
-``max_acceleration``·Δt (m/s) and of angular velocity within
-``max_angular_acceleration``·Δt (rad/s) — rig settings; skipped where there is no velocity.
+last frame within ``max_acceleration``·Δt (m/s) and of angular velocity within
+``max_angular_acceleration``·Δt (rad/s) — rig settings; skipped where there is no
+velocity, and the linear one for monocular maps (their scale is arbitrary).
 Otherwise the next step is tried; when none gives a pose the frame is LOST (the reason is
 reported) and every later frame tries relocalisation.
 
@@ -38,11 +37,12 @@ A keyframe is made when the inliers fall under ``keyframe_ratio`` of the referen
 keyframe's, or every ``max_keyframe_gap`` frames; it adds the unmatched stereo points to
 the map. Stereo points closer than ``close_depth_baselines`` are observed in three
 coordinates (pose optimisation and bundle adjustment); farther ones, up to
-``max_depth_baselines``, as bearings (ORB-SLAM's close/far split), so a long-baseline
-outdoor rig and a 5 cm indoor rig use the same settings.
+``max_depth_baselines``, as bearings (ORB-SLAM's close/far split). By default the two
+limits are equal (80 baselines), so every stereo point is a 3-D constraint: at ORB-SLAM's
+40 the 5 cm rig's dark room lost accuracy threefold (see :class:`TrackerConfig`).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 
 import cv2
@@ -72,10 +72,10 @@ class TrackerConfig:
     (ORB-SLAM's 40; here 80, every stereo point used: at 40 the 5 cm rig's dark room went
     18 → 102 mm, KITTI stereo 0.053/0.033 → 0.040/0.023 m). ``culling``: ORB-SLAM's
     map-point and keyframe culling (:meth:`Map.cull_points`, :meth:`Map.cull_keyframes`);
-    off by default because on our test sequences it cost
-    accuracy and time (see the README's results). The guards (the module's docstring):
-    ``min_inliers``, ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers``
-    (ORB-SLAM's 50), ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
+    off by default because on our test sequences it cost accuracy and time (see the
+    README's results). The guards (the module's docstring): ``min_inliers``,
+    ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers`` (ORB-SLAM's 50),
+    ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
     multirotor's manoeuvre) and ``max_angular_acceleration`` (rad/s²)."""
 
     min_init_points: int = 100
@@ -112,8 +112,8 @@ class TrackerConfig:
 class TrackResult:
     """``how``: the step that gave the pose (``init``, ``motion``, ``reference``,
     ``relocalised``; why the steps before it failed, in brackets) or, when LOST, why each
-    step failed. ``covariance``: 6×6 of (camera
-    centre, world-frame rotation) from the pose optimisation (None until tracked)."""
+    step failed. ``covariance``: 6×6 of (camera centre, world-frame rotation) from the
+    pose optimisation (None until tracked)."""
 
     state: State
     T_wc: np.ndarray | None
@@ -147,7 +147,6 @@ class _Candidate:
     estimate: PoseEstimate
     how: str
     considered: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 def _centre(T_cw: np.ndarray) -> np.ndarray:
@@ -510,7 +509,7 @@ class StereoTracker:
         self, frame: StereoFrame, T_cw: np.ndarray, ids: np.ndarray, kp: np.ndarray
     ) -> PoseEstimate:
         sigma = frame.features.scale[kp].astype(np.float64)
-        u_right = None if self.mono else self._u_right(frame)[kp]
+        u_right = self._u_right(frame)[kp]  # all NaN for monocular frames
         bf = self.camera.fx * self.camera.baseline
         xy = frame.features.xy[kp]
         return optimise_pose(T_cw, self.map.positions[ids], xy, sigma, self.K, u_right, bf)
