@@ -66,9 +66,16 @@ def window_problem(
                 [np.full(len(i), k), np.zeros(len(i)), kf.xy[i], kf.u_right[i], kf.scale[i]]
             )
         )
-    point_ids, inverse = np.unique(np.concatenate(pids), return_inverse=True)
-    observations = np.vstack(rows)
-    observations[:, 1] = inverse
+    point_ids, inverse, counts = np.unique(
+        np.concatenate(pids), return_inverse=True, return_counts=True
+    )
+    # a point seen by one keyframe of the window is free to fit that view exactly: its
+    # observation says nothing about the poses, and only slows the solver down
+    shared = counts >= 2
+    remap = np.cumsum(shared) - 1
+    observations = np.vstack(rows)[shared[inverse]]
+    observations[:, 1] = remap[inverse[shared[inverse]]]
+    point_ids = point_ids[shared]
     return WindowProblem(
         np.array([kf.id for kf in keyframes]),
         np.array([kf.T_wc for kf in keyframes]),
@@ -100,14 +107,18 @@ def solve(problem: WindowProblem) -> WindowSolution:
         graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(problem.poses[k]), prior))
     for p, X_w in enumerate(problem.points):
         values.insert(L(p), gtsam.Point3(X_w))
+    noises: dict[tuple[float, int], gtsam.noiseModel.Base] = {}
     for k, p, u, v, ur, sigma in problem.observations:
         k, p = int(k), int(p)
-        if np.isfinite(ur):
-            noise = _robust(float(sigma), 3, HUBER_STEREO)
+        stereo = bool(np.isfinite(ur))
+        key = (float(sigma), 3 if stereo else 2)
+        if key not in noises:
+            noises[key] = _robust(key[0], key[1], HUBER_STEREO if stereo else HUBER_MONO)
+        noise = noises[key]
+        if stereo:
             measured = gtsam.StereoPoint2(u, ur, v)
             graph.add(gtsam.GenericStereoFactor3D(measured, noise, X(k), L(p), Ks))
         else:
-            noise = _robust(float(sigma), 2, HUBER_MONO)
             measured = gtsam.Point2(u, v)
             graph.add(gtsam.GenericProjectionFactorCal3_S2(measured, noise, X(k), L(p), K))
     params = gtsam.LevenbergMarquardtParams()

@@ -1,5 +1,6 @@
 """Pose-only optimisation with stereo constraints and a covariance (ORB-SLAM's
-Optimizer::PoseOptimization, written as a small Gauss–Newton in NumPy).
+Optimizer::PoseOptimization, written as a small Gauss–Newton whose
+normal equations a numba kernel accumulates).
 
 The camera pose is optimised over matches of map points to keypoints. A keypoint with a
 *close* stereo match (depth under the rig's close-depth limit, ORB-SLAM's 40 baselines)
@@ -17,6 +18,7 @@ centre), so the inverse of the final normal matrix is directly the 6×6 covarian
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -40,46 +42,81 @@ class PoseEstimate:
         return int(self.inlier.sum())
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    """``(N, 3)`` → ``(N, 3, 3)`` cross-product matrices."""
-    out = np.zeros((len(v), 3, 3))
-    out[:, 0, 1], out[:, 0, 2] = -v[:, 2], v[:, 1]
-    out[:, 1, 0], out[:, 1, 2] = v[:, 2], -v[:, 0]
-    out[:, 2, 0], out[:, 2, 1] = -v[:, 1], v[:, 0]
-    return out
-
-
-def _residuals(
+@nb.njit(cache=True, nogil=True)
+def _linearise(
     R_wc: np.ndarray,
     c: np.ndarray,
     X: np.ndarray,
     obs: np.ndarray,
     stereo: np.ndarray,
+    w_sigma: np.ndarray,
     K: np.ndarray,
     bf: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Residuals ``(N, 3)`` (third column 0 without stereo), Jacobians ``(N, 3, 6)`` in
-    (δθ, δc) and the depth of each point in the camera."""
+    use: np.ndarray,
+    huber: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The σ-weighted normal equations ``H (6, 6)``, ``g (6,)`` in (δθ, δc) over the
+    matches flagged ``use`` (Huber-weighted where ``huber`` > 0, its threshold), and for
+    every match its χ² (inf behind the camera) and depth; and how many matches entered.
+
+    With p = R_wcᵀ(X − c): ∂p/∂δθ = [p]ₓR_wcᵀ and ∂p/∂δc = −R_wcᵀ, so a row ``a`` of the
+    projection's Jacobian in p gives (R_wc(a × p), −R_wc a) in (δθ, δc)."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    d = X - c
-    pc = d @ R_wc  # R_wc^T (X - c), row-wise
-    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iz = 1.0 / z
-        pred = np.stack([fx * x * iz + cx, fy * y * iz + cy, fx * x * iz + cx - bf * iz], 1)
-        J_proj = np.zeros((len(X), 3, 3))
-        J_proj[:, 0, 0], J_proj[:, 0, 2] = fx * iz, -fx * x * iz**2
-        J_proj[:, 1, 1], J_proj[:, 1, 2] = fy * iz, -fy * y * iz**2
-        J_proj[:, 2, 0], J_proj[:, 2, 2] = fx * iz, -(fx * x - bf) * iz**2
-    r = obs - pred
-    r[~stereo, 2] = 0.0
-    J_proj[~stereo, 2] = 0.0
-    Rt = R_wc.T
-    J_pose = np.concatenate(
-        [np.einsum("ij,njk->nik", Rt, _skew(d)), np.broadcast_to(-Rt, (len(X), 3, 3))], axis=2
-    )
-    # residual = obs − pred, so its Jacobian is −∂pred
-    return r, -np.einsum("nij,njk->nik", J_proj, J_pose), z
+    n = X.shape[0]
+    H = np.zeros((6, 6))
+    g = np.zeros(6)
+    chi2 = np.empty(n)
+    depth = np.empty(n)
+    a = np.empty((3, 3))
+    r = np.empty(3)
+    row = np.empty(6)
+    used = 0
+    for i in range(n):
+        d0, d1, d2 = X[i, 0] - c[0], X[i, 1] - c[1], X[i, 2] - c[2]
+        px = R_wc[0, 0] * d0 + R_wc[1, 0] * d1 + R_wc[2, 0] * d2
+        py = R_wc[0, 1] * d0 + R_wc[1, 1] * d1 + R_wc[2, 1] * d2
+        pz = R_wc[0, 2] * d0 + R_wc[1, 2] * d1 + R_wc[2, 2] * d2
+        depth[i] = pz
+        if not pz > 0.0:
+            chi2[i] = np.inf
+            continue
+        iz = 1.0 / pz
+        u = fx * px * iz + cx
+        ws = w_sigma[i]
+        r[0] = (obs[i, 0] - u) * ws
+        r[1] = (obs[i, 1] - (fy * py * iz + cy)) * ws
+        m = 3 if stereo[i] else 2
+        r[2] = (obs[i, 2] - (u - bf * iz)) * ws if stereo[i] else 0.0
+        e2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+        chi2[i] = e2
+        if not use[i] or not np.isfinite(e2):
+            continue
+        used += 1
+        w = 1.0
+        if huber[i] > 0.0:
+            e = np.sqrt(e2)
+            if e > huber[i]:
+                w = huber[i] / e
+        a[0, 0], a[0, 1], a[0, 2] = fx * iz, 0.0, -fx * px * iz * iz
+        a[1, 0], a[1, 1], a[1, 2] = 0.0, fy * iz, -fy * py * iz * iz
+        a[2, 0], a[2, 1], a[2, 2] = fx * iz, 0.0, -(fx * px - bf) * iz * iz
+        for k in range(m):
+            # a × p, then rotated into the world; the residual's Jacobian is −ws·∂pred
+            q0 = a[k, 1] * pz - a[k, 2] * py
+            q1 = a[k, 2] * px - a[k, 0] * pz
+            q2 = a[k, 0] * py - a[k, 1] * px
+            for j in range(3):
+                ra = R_wc[j, 0] * a[k, 0] + R_wc[j, 1] * a[k, 1] + R_wc[j, 2] * a[k, 2]
+                row[j] = -ws * (R_wc[j, 0] * q0 + R_wc[j, 1] * q1 + R_wc[j, 2] * q2)
+                row[3 + j] = ws * ra
+            for j in range(6):
+                g[j] += w * row[j] * r[k]
+                for h in range(j, 6):
+                    H[j, h] += w * row[j] * row[h]
+    for j in range(6):
+        for h in range(j):
+            H[j, h] = H[h, j]
+    return H, g, chi2, depth, used
 
 
 def optimise_pose(
@@ -104,24 +141,15 @@ def optimise_pose(
     gate = np.where(stereo, CHI2_3DOF, CHI2_2DOF)
     R_wc, c = T_cw[:3, :3].T.copy(), -T_cw[:3, :3].T @ T_cw[:3, 3]
     inlier = np.ones(n, bool)
-    chi2 = np.zeros(n)
+    huber = np.sqrt(gate)
+    none = np.zeros(n)
+    args = (points_w, obs, stereo, w_sigma, K, float(bf))
     for k in range(rounds):
-        robust = k < 2
+        robust = huber if k < 2 else none
         for _ in range(iterations):
-            r, J, z = _residuals(R_wc, c, points_w, obs, stereo, K, bf)
-            r, J = r * w_sigma[:, None], J * w_sigma[:, None, None]
-            e2 = np.sum(r**2, axis=1)
-            use = inlier & (z > 0) & np.isfinite(e2)
-            if use.sum() < 6:
+            H, g, _, _, used = _linearise(R_wc, c, *args, inlier, robust)
+            if used < 6:
                 break
-            w = np.ones(n)
-            if robust:
-                delta = np.sqrt(gate)
-                e = np.sqrt(e2)
-                w = np.where(e > delta, delta / np.maximum(e, 1e-12), 1.0)
-            w = w * use
-            H = np.einsum("n,nij,nik->jk", w, J, J)
-            g = np.einsum("n,nij,ni->j", w, J, r)
             try:
                 step = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
             except np.linalg.LinAlgError:
@@ -130,8 +158,7 @@ def optimise_pose(
             c = c + step[3:]
             if np.linalg.norm(step) < 1e-8:
                 break
-        r, J, z = _residuals(R_wc, c, points_w, obs, stereo, K, bf)
-        chi2 = np.sum((r * w_sigma[:, None]) ** 2, axis=1)
+        _, _, chi2, z, _ = _linearise(R_wc, c, *args, np.zeros(n, bool), none)
         inlier = (z > 0) & np.isfinite(chi2) & (chi2 < gate)
         if inlier.sum() < 6:
             break
@@ -139,16 +166,16 @@ def optimise_pose(
     T[:3, :3], T[:3, 3] = R_wc.T, -R_wc.T @ c
     m = int(np.sum(np.where(stereo, 3, 2)[inlier]))
     total = float(chi2[inlier].sum())
-    cov = _covariance(J[inlier] * w_sigma[inlier, None, None], m, total)
-    return PoseEstimate(T, inlier, cov, total)
+    H, _, _, _, used = _linearise(R_wc, c, *args, inlier, none)
+    return PoseEstimate(T, inlier, _covariance(H, used, m, total), total)
 
 
-def _covariance(J: np.ndarray, m: int, chi2: float) -> np.ndarray:
-    """(c, θ)-ordered covariance from the σ-weighted Jacobians ``(M, 3, 6)`` of the inliers
-    at the final pose; infinite where fewer than 6 inliers make it undefined."""
-    if len(J) < 6 or m <= 6:
+def _covariance(H: np.ndarray, used: int, m: int, chi2: float) -> np.ndarray:
+    """(c, θ)-ordered covariance from the σ-weighted normal matrix of the ``used``
+    inliers at the final pose (``m`` residuals, their χ² sum); infinite where fewer than 6
+    inliers make it undefined."""
+    if used < 6 or m <= 6:
         return np.full((6, 6), np.inf)
-    H = np.einsum("nij,nik->jk", J, J)
     try:
         cov = np.linalg.inv(H) * max(1.0, chi2 / (m - 6))
     except np.linalg.LinAlgError:
