@@ -45,18 +45,28 @@ class MonoResult(TrackResult):
     backfill: tuple[tuple[int, np.ndarray], ...] = ()
 
 
-def _matches(a: StereoFrame, b: StereoFrame, ratio: float = 0.9) -> np.ndarray:
+def _matches(
+    a: StereoFrame, b: StereoFrame, ratio: float = 0.9, window: float = np.inf
+) -> np.ndarray:
+    """Initialisation matches (ORB-SLAM's SearchForInitialization): ratio test, keypoints
+    at most ``window`` px apart, orientations consistent."""
     pairs, _ = descriptor_matches(a.features.descriptors, b.features.descriptors, ratio=ratio)
     if len(pairs) == 0:
         return pairs
+    shift = np.linalg.norm(a.features.xy[pairs[:, 0]] - b.features.xy[pairs[:, 1]], axis=1)
+    pairs = pairs[shift <= window]
     return pairs[rotation_consistent(a.features.angle[pairs[:, 0]], b.features.angle[pairs[:, 1]])]
 
 
 class MonoTracker(StereoTracker):
     """``min_parallax_deg`` of the initial pair: 2° (ORB-SLAM uses 1°; on TUM fr2/desk at
-    10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE). ``min_points`` triangulated
-    for the initial map: 75 (ORB-SLAM3 takes 50; on KITTI_sequence_1 with `afe` a 57-point
-    map from frames 0–1 lost track at the next frame)."""
+        10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE). ``min_points`` triangulated
+        for the initial map: 75 (ORB-SLAM3 takes 50; on KITTI_sequence_1 with `afe` a 57-point
+        map from frames 0–1 lost track at the next frame). ``init_window``: initialisation matches
+    lie at most this many px apart (ORB-SLAM's search window of 100): without it, look-alikes
+    of repetitive texture far apart along an epipolar line triangulate close to the cameras
+    with a large spurious parallax, and on the rendered room two frames 1.4 cm apart (true
+    parallax near 0.5°) gave a map of 151 such points and 1.2 m ATE over 300 frames."""
 
     mono = True
     fixed_keyframes = 2  # monocular: two held keyframes fix the gauge and the scale
@@ -70,10 +80,11 @@ class MonoTracker(StereoTracker):
         max_wait: int = 30,
         min_parallax_deg: float = 2.0,
         min_points: int = 75,
+        init_window: float = 100.0,
     ) -> None:
         super().__init__(camera, config)
         self.min_matches, self.max_wait, self.min_points = min_matches, max_wait, min_points
-        self.min_parallax_deg = min_parallax_deg
+        self.min_parallax_deg, self.init_window = min_parallax_deg, init_window
         self._reference: StereoFrame | None = None
         self._waiting: list[StereoFrame] = []
 
@@ -82,7 +93,7 @@ class MonoTracker(StereoTracker):
         if ref is None or frame.index - ref.index > self.max_wait:
             self._reference, self._waiting = frame, []
             return MonoResult(State.INITIALISING, None, 0, 0, False)
-        pairs = _matches(ref, frame)
+        pairs = _matches(ref, frame, window=self.init_window)
         if len(pairs) < self.min_matches:
             self._reference, self._waiting = frame, []
             return MonoResult(State.INITIALISING, None, len(pairs), 0, False)
