@@ -184,8 +184,16 @@ class MonoTracker(StereoTracker):
         return np.stack([cand, best[cand]], axis=1)
 
     def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
-        """Triangulate unclaimed keypoints matched with the previous keyframe."""
-        prev = self.map.keyframes[-1]
+        """Triangulate unclaimed keypoints matched with each keyframe of the local window
+        (the last ``local_window``), newest first: ORB-SLAM's CreateNewMapPoints searches
+        the keyframe's neighbours in the covisibility graph. Against the previous keyframe
+        alone KITTI_sequence_1 gave 0.306 / 0.066 m Sim(3) ATE (`afe` / `orb`), against
+        the window's five 0.205 / 0.046 m."""
+        for prev in self.map.keyframes[-1 : -self.config.local_window - 1 : -1]:
+            self._triangulate_with(frame, kf, prev)
+
+    def _triangulate_with(self, frame: StereoFrame, kf: KeyFrame, prev: KeyFrame) -> None:
+        """Triangulate unclaimed keypoints of ``kf`` matched with keyframe ``prev``."""
         free_new = np.flatnonzero(kf.point_ids < 0)
         free_old = np.flatnonzero(prev.point_ids < 0)
         if len(free_new) < 8 or len(free_old) < 8:
