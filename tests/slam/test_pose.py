@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from aeroinspect.slam.geometry import invert, project
-from aeroinspect.slam.pose import optimise_pose
+from aeroinspect.slam.pose import _linearise, optimise_pose
 
 K = np.array([[400.0, 0, 320], [0, 400.0, 240], [0, 0, 1]])
 BF = 400.0 * 0.12
@@ -71,3 +71,27 @@ def test_too_few_matches_give_an_infinite_covariance(rng: np.random.Generator) -
     T_cw, X, uv, _ = scene(rng, 5)
     est = optimise_pose(T_cw, X, uv, np.ones(5), K)
     assert np.all(np.isinf(est.covariance))
+
+
+def test_kernel_gradient_matches_finite_differences(rng: np.random.Generator) -> None:
+    """The numba kernel's g = Jᵀr is the gradient of ½Σχ² in (δθ, δc), for bearing and
+    stereo matches, and H is symmetric positive definite."""
+    T_cw, X, uv, z = scene(rng, 60)
+    obs = np.column_stack([uv + rng.normal(0, 2.0, uv.shape), uv[:, 0] - BF / z])
+    stereo = np.arange(len(X)) % 2 == 0
+    w_sigma = 1.0 / rng.choice([1.0, 1.2, 1.44], len(X))
+    R_wc, c = T_cw[:3, :3].T.copy(), -T_cw[:3, :3].T @ T_cw[:3, 3]
+    use, none = np.ones(len(X), bool), np.zeros(len(X))
+
+    def cost(delta: np.ndarray) -> float:
+        R = Rotation.from_rotvec(delta[:3]).as_matrix() @ R_wc
+        chi2 = _linearise(R, c + delta[3:], X, obs, stereo, w_sigma, K, BF, use, none)[2]
+        return 0.5 * float(chi2.sum())
+
+    H, g, _, _, used = _linearise(R_wc, c, X, obs, stereo, w_sigma, K, BF, use, none)
+    eps = 1e-6
+    numeric = np.array([(cost(eps * e) - cost(-eps * e)) / (2 * eps) for e in np.eye(6)])
+    assert used == len(X)
+    np.testing.assert_allclose(g, numeric, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(H, H.T)
+    assert np.all(np.linalg.eigvalsh(H) > 0)

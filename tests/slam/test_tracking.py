@@ -109,19 +109,20 @@ def test_several_runs_write_numbered_files(run, tmp_path: Path, wall_sequence) -
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
 def test_monocular_kitti(shared_data: Path, frontend: str) -> None:
-    """Acceptance: all 51 frames tracked; Sim(3) RMS ATE under 1 % of the 60 m path."""
+    """Acceptance (issue 20): all 51 frames tracked; Sim(3) RMS ATE ≤ 0.5 % of the 60 m
+    path (measured 0.046 m `orb`, 0.205 m `afe`: 0.08 %, 0.34 %)."""
     sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
     result = run_mono(sequence, frontend)
     assert result.lost_at is None and len(result.trajectory) == 51
     path = np.linalg.norm(np.diff(sequence.groundtruth.positions, axis=0), axis=1).sum()
     stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SIM3)
-    assert path > 55 and stats.rmse < 0.01 * path
+    assert path > 55 and stats.rmse <= 0.005 * path
 
 
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
 def test_monocular_tum(shared_data: Path, frontend: str) -> None:
     """Acceptance (issue 20): ≥ 18 of 20 frames tracked (keypoints undistorted), Sim(3)
-    ATE ≤ 10 mm (measured 7.5 mm `orb`, 8.3 mm `afe`; the camera moves 0.47 m)."""
+    ATE ≤ 10 mm (measured 6.8 mm `orb`, 9.2 mm `afe`; the camera moves 0.47 m)."""
     sequence = open_dataset(shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f")
     result = run_mono(sequence, frontend)
     assert len(result.trajectory) >= 18
@@ -271,3 +272,18 @@ def test_a_teleport_never_gives_a_wrong_pose(shared_data: Path) -> None:
     steps = _after_jump(shared_data, teleport=True)
     assert steps[0][0] == "lost"
     assert all(state == "lost" or (m <= 0.2 and d <= 1.0) for state, m, d in steps)
+
+
+@pytest.mark.parametrize("window, initialised", [(100.0, False), (np.inf, True)])
+def test_monocular_initialisation_window(shared_data: Path, window: float, initialised) -> None:
+    """Frames 0 and 1 of the rendered room lie 1.4 cm apart (true parallax near 0.5°).
+    Inside ORB-SLAM's 100 px search window the pair is refused; without it, look-alikes of
+    the room's repeated texture far apart along epipolar lines triangulate close to the
+    cameras with a spurious parallax and make a map (the control): 1.2 m ATE over 300
+    frames before the window, 8 mm after."""
+    sequence = photo_room(shared_data)
+    vo = VisualOdometry(sequence.rig, "orb", mono=True)
+    vo.tracker.init_window = window
+    for frame, _ in zip(sequence, range(2), strict=False):
+        vo.process(frame)
+    assert (vo.tracker.state is State.TRACKING) is initialised
