@@ -1,7 +1,9 @@
 """Local bundle adjustment in GTSAM over a window of keyframes (ORB-SLAM's LocalMapping).
 
 Keyframes of the window and the points they observe are optimised together; the oldest
-keyframe(s) of the window are held fixed (a strong prior), which fixes the gauge. Stereo
+keyframe(s) of the window are held fixed (a strong prior), which fixes the gauge, and so
+are the keyframes just before the window, through their observations of the window's
+points (ORB-SLAM's fixed keyframes: they tie the window to the map it grew from). Stereo
 observations become stereo factors (left and right column, row), the others monocular
 projection factors; both use a Huber loss whose scale grows with the keypoint's octave.
 
@@ -50,16 +52,29 @@ class WindowSolution:
 
 
 def window_problem(
-    world: Map, camera: StereoCamera, window: int, iterations: int = 10, fixed: int = 1
+    world: Map,
+    camera: StereoCamera,
+    window: int,
+    iterations: int = 10,
+    fixed: int = 1,
+    outside: int = 0,
 ) -> WindowProblem | None:
-    """The last ``window`` keyframes and the points they observe; None when the window
-    has no free keyframe."""
-    keyframes = world.keyframes[-window:]
-    if len(keyframes) <= fixed:
+    """The last ``window`` keyframes and the points they observe, and (held fixed, with
+    their observations of those points only) up to ``outside`` keyframes before the
+    window: ORB-SLAM's fixed keyframes that see local points. None when the window has
+    no free keyframe."""
+    local = world.keyframes[-window:]
+    if len(local) <= fixed:
         return None
+    older = world.keyframes[max(0, len(world.keyframes) - window - outside) : -window]
+    older = older if outside > 0 else []
+    inside = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in local]))
+    keyframes, fixed = older + local, fixed + len(older)
     rows, pids = [], []
     for k, kf in enumerate(keyframes):
         i = np.flatnonzero(kf.point_ids >= 0)
+        if k < len(older):
+            i = i[np.isin(kf.point_ids[i], inside)]
         pids.append(kf.point_ids[i])
         rows.append(
             np.column_stack(
@@ -69,8 +84,8 @@ def window_problem(
     point_ids, inverse, counts = np.unique(
         np.concatenate(pids), return_inverse=True, return_counts=True
     )
-    # a point seen by one keyframe of the window is free to fit that view exactly: its
-    # observation says nothing about the poses, and only slows the solver down
+    # a point seen by one keyframe is free to fit that view exactly: its observation says
+    # nothing about the poses, and only slows the solver down
     shared = counts >= 2
     remap = np.cumsum(shared) - 1
     observations = np.vstack(rows)[shared[inverse]]
@@ -149,14 +164,20 @@ def apply(world: Map, solution: WindowSolution, fixed: int) -> np.ndarray | None
 
 
 def local_bundle_adjustment(
-    world: Map, camera: StereoCamera, window: int, iterations: int = 10, fixed: int = 1
+    world: Map,
+    camera: StereoCamera,
+    window: int,
+    iterations: int = 10,
+    fixed: int = 1,
+    outside: int = 0,
 ) -> float:
     """Optimise the last ``window`` keyframes and their points in place, the oldest
-    ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too);
-    returns the final graph error (for logging)."""
-    problem = window_problem(world, camera, window, iterations, fixed)
+    ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too), with
+    up to ``outside`` earlier keyframes held as well (:func:`window_problem`); returns the
+    final graph error (for logging)."""
+    problem = window_problem(world, camera, window, iterations, fixed, outside)
     if problem is None:
         return 0.0
     solution = solve(problem)
-    apply(world, solution, fixed)
+    apply(world, solution, problem.fixed)
     return solution.error

@@ -76,7 +76,11 @@ class TrackerConfig:
     README's results). The guards (the module's docstring): ``min_inliers``,
     ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers`` (ORB-SLAM's 50),
     ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
-    multirotor's manoeuvre) and ``max_angular_acceleration`` (rad/s²)."""
+    multirotor's manoeuvre) and ``max_angular_acceleration`` (rad/s²).
+    ``ba_fixed_neighbours``: keyframes before the local window that local BA holds fixed
+    with their observations of the window's points (ORB-SLAM's fixed keyframes; at 0,
+    rendered room stereo 18.4 / 19.1 mm, KITTI monocular `afe` 0.205 m, against 9.5 /
+    5.8 mm and 0.042 m at 5)."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -94,6 +98,7 @@ class TrackerConfig:
     close_depth_baselines: float = 80.0
     local_ba: bool = True
     ba_iterations: int = 10
+    ba_fixed_neighbours: int = 5
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
     culling: bool = False
@@ -440,6 +445,7 @@ class StereoTracker:
                 self.config.local_window,
                 self.config.ba_iterations,
                 self.fixed_keyframes,
+                self.config.ba_fixed_neighbours,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
 
