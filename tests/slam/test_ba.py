@@ -65,3 +65,32 @@ def test_a_window_without_a_free_keyframe_is_no_problem() -> None:
         )
     )
     assert window_problem(world, camera, window=5, fixed=1) is None
+
+
+def test_keyframes_before_the_window_are_held_and_single_views_left_out() -> None:
+    """With ``outside``, earlier keyframes join the problem fixed, with their observations
+    of the window's points only; a point one keyframe alone sees is left out."""
+    camera = StereoCamera(400.0, 400.0, 320.0, 240.0, 0.1, 640, 480)
+    world = Map()
+    world.add_points(np.tile([0.0, 0.0, 5.0], (6, 1)), np.zeros((6, 32), np.uint8), 0)
+    seen = ([0, 1, 5], [0, 1, 2], [1, 2, 3], [2, 3, 4])  # point ids per keyframe, oldest first
+    for k, ids in enumerate(seen):
+        world.keyframes.append(
+            KeyFrame(
+                k,
+                k,
+                0.1 * k,
+                np.eye(4),
+                np.array(ids),
+                np.full((3, 2), 320.0),
+                np.ones(3),
+                np.full(3, np.nan),
+                np.zeros((3, 32), np.uint8),
+            )
+        )
+    plain = window_problem(world, camera, window=2, fixed=1)
+    assert plain.fixed == 1 and plain.point_ids.tolist() == [2, 3]  # 1 and 4: one view
+    held = window_problem(world, camera, window=2, fixed=1, outside=1)
+    assert held.keyframe_ids.tolist() == [1, 2, 3] and held.fixed == 2
+    assert held.point_ids.tolist() == [1, 2, 3]  # keyframe 1's point 0 is not the window's
+    assert len(held.observations) == 7  # 2 + 3 + 3, less point 4
