@@ -110,7 +110,7 @@ def test_several_runs_write_numbered_files(run, tmp_path: Path, wall_sequence) -
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
 def test_monocular_kitti(shared_data: Path, frontend: str) -> None:
     """Acceptance (issue 20): all 51 frames tracked; Sim(3) RMS ATE ≤ 0.5 % of the 60 m
-    path (measured 0.046 m `orb`, 0.205 m `afe`: 0.08 %, 0.34 %)."""
+    path (measured 0.039 m `orb`, 0.042 m `afe`: 0.06 %, 0.07 %)."""
     sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
     result = run_mono(sequence, frontend)
     assert result.lost_at is None and len(result.trajectory) == 51
@@ -122,7 +122,7 @@ def test_monocular_kitti(shared_data: Path, frontend: str) -> None:
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
 def test_monocular_tum(shared_data: Path, frontend: str) -> None:
     """Acceptance (issue 20): ≥ 18 of 20 frames tracked (keypoints undistorted), Sim(3)
-    ATE ≤ 10 mm (measured 6.8 mm `orb`, 9.2 mm `afe`; the camera moves 0.47 m)."""
+    ATE ≤ 10 mm (measured 4.0 mm `orb`, 3.9 mm `afe`; the camera moves 0.47 m)."""
     sequence = open_dataset(shared_data / "tum_rgbd_snippets/fr2_desk_10hz_20f")
     result = run_mono(sequence, frontend)
     assert len(result.trajectory) >= 18

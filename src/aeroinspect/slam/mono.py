@@ -188,7 +188,7 @@ class MonoTracker(StereoTracker):
         (the last ``local_window``), newest first: ORB-SLAM's CreateNewMapPoints searches
         the keyframe's neighbours in the covisibility graph. Against the previous keyframe
         alone KITTI_sequence_1 gave 0.306 / 0.066 m Sim(3) ATE (`afe` / `orb`), against
-        the window's five 0.205 / 0.046 m."""
+        the window's five 0.205 / 0.046 m (before local BA held the earlier keyframes)."""
         for prev in self.map.keyframes[-1 : -self.config.local_window - 1 : -1]:
             self._triangulate_with(frame, kf, prev)
 
