@@ -13,6 +13,7 @@ It runs inline, at each keyframe: solving it in a worker process while tracking 
 was measured slower and less accurate on 2 cores (see the README).
 """
 
+import math
 from dataclasses import dataclass
 
 import gtsam
@@ -120,22 +121,24 @@ def solve(problem: WindowProblem) -> WindowSolution:
     prior = gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)
     for k in range(problem.fixed):
         graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(problem.poses[k]), prior))
-    for p, X_w in enumerate(problem.points):
-        values.insert(L(p), gtsam.Point3(X_w))
+    landmarks = [L(p) for p in range(len(problem.points))]
+    for key, X_w in zip(landmarks, problem.points, strict=True):
+        values.insert(key, gtsam.Point3(X_w))
+    poses = [X(k) for k in range(len(problem.poses))]
     noises: dict[tuple[float, int], gtsam.noiseModel.Base] = {}
-    for k, p, u, v, ur, sigma in problem.observations:
-        k, p = int(k), int(p)
-        stereo = bool(np.isfinite(ur))
-        key = (float(sigma), 3 if stereo else 2)
+    # plain Python floats: iterating the array's rows costs more than building the graph
+    for k, p, u, v, ur, sigma in problem.observations.tolist():
+        stereo = math.isfinite(ur)
+        key = (sigma, 3 if stereo else 2)
         if key not in noises:
-            noises[key] = _robust(key[0], key[1], HUBER_STEREO if stereo else HUBER_MONO)
-        noise = noises[key]
+            noises[key] = _robust(sigma, key[1], HUBER_STEREO if stereo else HUBER_MONO)
+        noise, pose, point = noises[key], poses[int(k)], landmarks[int(p)]
         if stereo:
             measured = gtsam.StereoPoint2(u, ur, v)
-            graph.add(gtsam.GenericStereoFactor3D(measured, noise, X(k), L(p), Ks))
+            graph.add(gtsam.GenericStereoFactor3D(measured, noise, pose, point, Ks))
         else:
             measured = gtsam.Point2(u, v)
-            graph.add(gtsam.GenericProjectionFactorCal3_S2(measured, noise, X(k), L(p), K))
+            graph.add(gtsam.GenericProjectionFactorCal3_S2(measured, noise, pose, point, K))
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(problem.iterations)
     result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
