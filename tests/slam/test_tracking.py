@@ -38,25 +38,29 @@ def test_culling_keeps_tracking_with_a_smaller_map(shared_data: Path) -> None:
 
 @pytest.mark.slow
 def test_rendered_room_ate_under_one_percent(shared_data: Path) -> None:
-    """Acceptance: stereo RMS ATE under 1 % of the path in a room papered with photographs."""
+    """Acceptance: stereo RMS ATE under 1 % of the path in a room papered with photographs,
+    and (issue 20) no worse than the baseline's 18.2 mm (measured 9.5 mm)."""
     sequence = photo_room(shared_data)
     length = sequence.groundtruth.path_length()
     assert length >= 5.0
     result = run_stereo(sequence, "orb")
     assert result.lost_at is None and len(result.trajectory) == 300
     stats, *_ = ape(sequence.groundtruth, result.trajectory, Alignment.SE3)
-    assert stats.rmse < 0.01 * length
+    assert stats.rmse < 0.01 * length and stats.rmse <= 0.0182
 
 
 @pytest.mark.slow
 def test_dark_room_orb_fails_afe_tracks(shared_data: Path) -> None:
     """Acceptance: at intensity × 0.05 + noise σ = 2, ``orb`` loses track or never starts,
-    ``afe`` tracks ≥ 95 % of the frames."""
+    ``afe`` tracks ≥ 95 % of the frames, with an SE(3) RMS ATE no worse than the
+    baseline's 34.8 mm (issue 20; measured 17.1 mm)."""
     sequence = photo_room(shared_data, gain=0.05, noise=2.0)
     plain = run_stereo(sequence, "orb")
     assert plain.lost_at is not None or len(plain.trajectory) == 0
     ours = run_stereo(sequence, "afe")
     assert len(ours.trajectory) >= 0.95 * len(sequence)
+    stats, *_ = ape(sequence.groundtruth, ours.trajectory, Alignment.SE3)
+    assert stats.rmse <= 0.0348
 
 
 def rows(path: Path) -> list[str]:
