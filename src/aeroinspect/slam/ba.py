@@ -68,7 +68,6 @@ def window_problem(
     if len(local) <= fixed:
         return None
     older = world.keyframes[max(0, len(world.keyframes) - window - outside) : -window]
-    older = older if outside > 0 else []
     inside = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in local]))
     keyframes, fixed = older + local, fixed + len(older)
     rows, pids = [], []
