@@ -60,13 +60,14 @@ def _matches(
 
 class MonoTracker(StereoTracker):
     """``min_parallax_deg`` of the initial pair: 2° (ORB-SLAM uses 1°; on TUM fr2/desk at
-        10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE). ``min_points`` triangulated
-        for the initial map: 75 (ORB-SLAM3 takes 50; on KITTI_sequence_1 with `afe` a 57-point
-        map from frames 0–1 lost track at the next frame). ``init_window``: initialisation matches
-    lie at most this many px apart (ORB-SLAM's search window of 100): without it, look-alikes
-    of repetitive texture far apart along an epipolar line triangulate close to the cameras
-    with a large spurious parallax, and on the rendered room two frames 1.4 cm apart (true
-    parallax near 0.5°) gave a map of 151 such points and 1.2 m ATE over 300 frames."""
+    10 Hz 1° starts from a weak map, 7 mm against 35 mm ATE). ``min_points`` triangulated
+    for the initial map: 75 (ORB-SLAM3 takes 50; on KITTI_sequence_1 with `afe` a 57-point
+    map from frames 0–1 lost track at the next frame). ``init_window``: initialisation
+    matches lie at most this many px apart (ORB-SLAM's search window of 100): without it,
+    look-alikes of repetitive texture far apart along an epipolar line triangulate close
+    to the cameras with a large spurious parallax, and on the rendered room two frames
+    1.4 cm apart (true parallax near 0.5°) gave a map of 151 such points and 1.2 m ATE
+    over 300 frames."""
 
     mono = True
     fixed_keyframes = 2  # monocular: two held keyframes fix the gauge and the scale
