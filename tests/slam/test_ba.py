@@ -1,6 +1,10 @@
 """Local bundle adjustment: a perturbed window converges back to the true poses."""
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
 
 from aeroinspect.slam.ba import apply, solve, window_problem
 from aeroinspect.slam.frame import StereoCamera
@@ -94,3 +98,64 @@ def test_keyframes_before_the_window_are_held_and_single_views_left_out() -> Non
     assert held.keyframe_ids.tolist() == [1, 2, 3] and held.fixed == 2
     assert held.point_ids.tolist() == [1, 2, 3]  # keyframe 1's point 0 is not the window's
     assert len(held.observations) == 7  # 2 + 3 + 3, less point 4
+
+
+def _random_window(rng: np.random.Generator) -> tuple[Map, StereoCamera]:
+    """Six keyframes along a curve seeing 150 points, stereo and monocular observations
+    mixed, 10 % of them gross outliers (so Huber's loss is active), poses and points
+    perturbed."""
+    camera = StereoCamera(400.0, 400.0, 320.0, 240.0, 0.1, 640, 480)
+    points = rng.uniform([-2, -1.5, 3], [2, 1.5, 9], (150, 3))
+    world = Map()
+    world.add_points(points, np.zeros((150, 32), np.uint8), 0)
+    for k in range(6):
+        T_wc = np.eye(4)
+        T_wc[:3, :3] = Rotation.from_rotvec([0.0, 0.05 * k, 0.02 * k]).as_matrix()
+        T_wc[:3, 3] = [0.25 * k, 0.05 * np.sin(k), 0.1 * k]
+        seen = np.flatnonzero(rng.random(150) < 0.7)
+        uv, z = project(invert(T_wc), points[seen], camera.K)
+        uv += rng.normal(0, 0.5, uv.shape)
+        bad = rng.random(len(seen)) < 0.1
+        uv[bad] += rng.normal(0, 30, (bad.sum(), 2))
+        u_right = uv[:, 0] - camera.fx * camera.baseline / z
+        u_right[rng.random(len(seen)) < 0.4] = np.nan
+        scale = 1.2 ** rng.integers(0, 4, len(seen)).astype(float)
+        if k:
+            T_wc[:3, 3] += rng.normal(0, 0.02, 3)
+        world.keyframes.append(
+            KeyFrame(
+                k, k, 0.1 * k, T_wc, seen, uv, scale, u_right, np.zeros((len(seen), 32), np.uint8)
+            )
+        )
+    world.positions += rng.normal(0, 0.05, world.positions.shape)
+    return world, camera
+
+
+def test_the_schur_solver_reaches_gtsams_minimum(rng: np.random.Generator) -> None:
+    """The compiled Schur-complement solver and GTSAM on one problem (two held keyframes
+    before a window of four, one held in it): the same graph error, poses and points."""
+    world, camera = _random_window(rng)
+    problem = window_problem(world, camera, window=4, iterations=100, fixed=1, outside=2)
+    assert problem is not None and problem.fixed == 3
+    ours, reference = solve(problem, "schur", 1e-12), solve(problem, "gtsam", 1e-12)
+    # GTSAM holds keyframes by a prior of σ 1e-6, ours exactly: its held poses move by
+    # ~1e-8 under the outliers' pull, which lowers its error by a few 1e-8 of it
+    assert ours.error == pytest.approx(reference.error, rel=1e-7)
+    assert np.allclose(ours.poses, reference.poses, atol=1e-6)
+    assert np.allclose(ours.points, reference.points, atol=1e-5)
+    assert not np.allclose(ours.poses, problem.poses, atol=1e-3)
+    assert np.allclose(ours.poses[:3], problem.poses[:3])  # the held ones did not move
+    start = solve(replace(problem, iterations=0), "schur")
+    assert start.error > 1.5 * ours.error  # it did optimise
+
+
+def test_the_schur_cost_is_gtsams_graph_error(rng: np.random.Generator) -> None:
+    """Before any step, the kernel's cost (Huber's ρ, whitened by the octave σ) equals
+    GTSAM's error of the same graph: both optimise one and the same function."""
+    world, camera = _random_window(rng)
+    problem = window_problem(world, camera, window=6, fixed=1)
+    assert solve(replace(problem, iterations=0), "schur").error == pytest.approx(
+        solve(replace(problem, iterations=0), "gtsam").error, rel=1e-9
+    )
+    with pytest.raises(ValueError, match="unknown BA solver"):
+        solve(problem, "ceres")

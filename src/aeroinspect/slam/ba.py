@@ -1,7 +1,7 @@
-"""Local bundle adjustment in GTSAM over a window of keyframes (ORB-SLAM's LocalMapping).
+"""Local bundle adjustment over a window of keyframes (ORB-SLAM's LocalMapping).
 
 Keyframes of the window and the points they observe are optimised together; the oldest
-keyframe(s) of the window are held fixed (a strong prior), which fixes the gauge, and so
+keyframe(s) of the window are held fixed, which fixes the gauge, and so
 are the keyframes just before the window, through their observations of the window's
 points (ORB-SLAM's fixed keyframes: they tie the window to the map it grew from). Stereo
 observations become stereo factors (left and right column, row), the others monocular
@@ -9,6 +9,9 @@ projection factors; both use a Huber loss whose scale grows with the keypoint's 
 
 The work is three steps: :func:`window_problem` copies what the optimiser needs out of
 the map (plain arrays), :func:`solve` optimises it, :func:`apply` writes the result back.
+The solver is a compiled Levenberg–Marquardt that eliminates the points (the Schur
+complement, as g2o and Ceres do for BA); the same problem as a GTSAM factor graph is the
+reference it is tested against, and a setting (``TrackerConfig.ba_solver``).
 It runs inline, at each keyframe: solving it in a worker process while tracking went on
 was measured slower and less accurate on 2 cores (see the README).
 """
@@ -17,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 import gtsam
+import numba as nb
 import numpy as np
 
 from aeroinspect.slam.frame import StereoCamera
@@ -103,13 +107,312 @@ def window_problem(
     )
 
 
+@nb.njit(cache=True, nogil=True)
+def _exp(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: the rotation matrix of the rotation vector ``w``."""
+    t = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if t < 1e-10:
+        return np.eye(3) + W
+    return np.eye(3) + (np.sin(t) / t) * W + ((1.0 - np.cos(t)) / (t * t)) * (W @ W)
+
+
+@nb.njit(cache=True, nogil=True)
+def _residual(R, c, X, meas, stereo, ws, K, bf, J, r, a):
+    """Whitened residual ``r`` (obs − prediction, /σ) of one observation and, in ``J``
+    (3, 9), its Jacobian in (δθ, δc, δX); returns the depth (≤ 0: behind the camera).
+    With p = Rᵀ(X − c): ∂p/∂δθ = [p]ₓRᵀ, ∂p/∂δc = −Rᵀ, ∂p/∂X = Rᵀ (the pose kernel's
+    convention, ``R ← Exp(δθ)·R``)."""
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    d0, d1, d2 = X[0] - c[0], X[1] - c[1], X[2] - c[2]
+    px = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
+    py = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
+    pz = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+    if not pz > 0.0:
+        return pz
+    iz = 1.0 / pz
+    u = fx * px * iz + cx
+    r[0] = (meas[0] - u) * ws
+    r[1] = (meas[1] - (fy * py * iz + cy)) * ws
+    r[2] = (meas[2] - (u - bf * iz)) * ws if stereo else 0.0
+    a[0, 0], a[0, 1], a[0, 2] = fx * iz, 0.0, -fx * px * iz * iz
+    a[1, 0], a[1, 1], a[1, 2] = 0.0, fy * iz, -fy * py * iz * iz
+    a[2, 0], a[2, 1], a[2, 2] = fx * iz, 0.0, -(fx * px - bf) * iz * iz
+    for k in range(3 if stereo else 2):
+        q0 = a[k, 1] * pz - a[k, 2] * py
+        q1 = a[k, 2] * px - a[k, 0] * pz
+        q2 = a[k, 0] * py - a[k, 1] * px
+        for j in range(3):
+            ra = R[j, 0] * a[k, 0] + R[j, 1] * a[k, 1] + R[j, 2] * a[k, 2]
+            J[k, j] = -ws * (R[j, 0] * q0 + R[j, 1] * q1 + R[j, 2] * q2)
+            J[k, 3 + j] = ws * ra
+            J[k, 6 + j] = -ws * ra
+    return pz
+
+
+@nb.njit(cache=True, nogil=True)
+def _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber):
+    """GTSAM's graph error: Σ ρ(‖r‖) with Huber's ρ(e) = e²/2 (e ≤ k), k·e − k²/2; an
+    observation behind its camera costs as a residual of 2·fx (GTSAM's projection factor)."""
+    J = np.empty((3, 9))
+    r = np.zeros(3)
+    a = np.empty((3, 3))
+    total = 0.0
+    for o in range(kf.shape[0]):
+        z = _residual(R[kf[o]], c[kf[o]], X[pt[o]], meas[o], stereo[o], ws[o], K, bf, J, r, a)
+        if not z > 0.0:
+            e = 2.0 * K[0, 0] * ws[o] * np.sqrt(2.0)
+        else:
+            e = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        k = huber[o]
+        total += 0.5 * e * e if e <= k else k * e - 0.5 * k * k
+    return total
+
+
+@nb.njit(cache=True, nogil=True)
+def _cholesky_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """x = A⁻¹b for a symmetric positive-definite A; False where A is not."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return b, False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x, True
+
+
+@nb.njit(cache=True, nogil=True)
+def _inv3(A: np.ndarray, out: np.ndarray) -> bool:
+    """out = A⁻¹ for a 3×3 A; False where A is (near) singular."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    scale = abs(A[0, 0]) + abs(A[1, 1]) + abs(A[2, 2])
+    if not abs(det) > 1e-12 * scale * scale * scale:
+        return False
+    out[0, 0], out[1, 0], out[2, 0] = c00 / det, c01 / det, c02 / det
+    out[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) / det
+    out[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) / det
+    out[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) / det
+    out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) / det
+    out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
+    out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
+def _schur_lm(R, c, X, kf, pt, start, meas, stereo, ws, free, K, bf, huber, iterations, tol):
+    """Levenberg–Marquardt on the window with the points eliminated (Schur complement):
+    each iteration builds the normal equations (IRLS weights of Huber's loss), reduces
+    them to the free poses' 6F×6F system, solves it by Cholesky and back-substitutes the
+    points; a step that does not lower the cost is retried with 10× the damping
+    (λ added to the diagonal, as GTSAM does). Observations are sorted by point,
+    ``start`` (N + 1) their offsets. Returns the poses, points, final cost and the
+    number of accepted steps."""
+    F = 0
+    for i in range(free.shape[0]):
+        F = max(F, free[i] + 1)
+    N, M = X.shape[0], kf.shape[0]
+    cost = _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber)
+    lam, accepted, decrease = 1e-5, 0, 0.0
+    J = np.empty((3, 9))
+    r = np.zeros(3)
+    sa = np.empty((3, 3))
+    for _ in range(iterations):
+        Hpp = np.zeros((6 * F, 6 * F))
+        gp = np.zeros(6 * F)
+        Hll = np.zeros((N, 3, 3))
+        gl = np.zeros((N, 3))
+        Hpl = np.zeros((M, 6, 3))
+        Wo = np.zeros((M, 6, 3))
+        for o in range(M):
+            i, j = kf[o], pt[o]
+            z = _residual(R[i], c[i], X[j], meas[o], stereo[o], ws[o], K, bf, J, r, sa)
+            if not z > 0.0:
+                continue
+            m = 3 if stereo[o] else 2
+            e = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+            w = 1.0 if e <= huber[o] else huber[o] / e
+            f = free[i]
+            for a in range(3):
+                for k in range(m):
+                    gl[j, a] += w * J[k, 6 + a] * r[k]
+                for b in range(3):
+                    s = 0.0
+                    for k in range(m):
+                        s += J[k, 6 + a] * J[k, 6 + b]
+                    Hll[j, a, b] += w * s
+            if f < 0:
+                continue
+            for a in range(6):
+                s = 0.0
+                for k in range(m):
+                    s += J[k, a] * r[k]
+                gp[6 * f + a] += w * s
+                for b in range(6):
+                    s = 0.0
+                    for k in range(m):
+                        s += J[k, a] * J[k, b]
+                    Hpp[6 * f + a, 6 * f + b] += w * s
+                for b in range(3):
+                    s = 0.0
+                    for k in range(m):
+                        s += J[k, a] * J[k, 6 + b]
+                    Hpl[o, a, b] = w * s
+        while True:
+            S = Hpp.copy()
+            for a in range(6 * F):
+                S[a, a] += lam
+            rhs = gp.copy()
+            Vinv = np.zeros((N, 3, 3))
+            ok = np.zeros(N, np.bool_)
+            D = np.empty((3, 3))
+            for j in range(N):
+                for a in range(3):
+                    for b in range(3):
+                        D[a, b] = Hll[j, a, b]
+                    D[a, a] += lam
+                ok[j] = _inv3(D, Vinv[j])
+                if not ok[j]:
+                    continue
+                for o in range(start[j], start[j + 1]):
+                    if free[kf[o]] < 0:
+                        continue
+                    fa = 6 * free[kf[o]]
+                    for a in range(6):
+                        for b in range(3):
+                            Wo[o, a, b] = (
+                                Hpl[o, a, 0] * Vinv[j, 0, b]
+                                + Hpl[o, a, 1] * Vinv[j, 1, b]
+                                + Hpl[o, a, 2] * Vinv[j, 2, b]
+                            )
+                        rhs[fa + a] -= (
+                            Wo[o, a, 0] * gl[j, 0] + Wo[o, a, 1] * gl[j, 1] + Wo[o, a, 2] * gl[j, 2]
+                        )
+                    for o2 in range(start[j], start[j + 1]):
+                        if free[kf[o2]] < 0:
+                            continue
+                        fb = 6 * free[kf[o2]]
+                        for a in range(6):
+                            for b in range(6):
+                                S[fa + a, fb + b] -= (
+                                    Wo[o, a, 0] * Hpl[o2, b, 0]
+                                    + Wo[o, a, 1] * Hpl[o2, b, 1]
+                                    + Wo[o, a, 2] * Hpl[o2, b, 2]
+                                )
+            dp, solved = _cholesky_solve(S, -rhs)
+            if solved:
+                R2, c2, X2 = R.copy(), c.copy(), X.copy()
+                for i in range(free.shape[0]):
+                    f = free[i]
+                    if f >= 0:
+                        R2[i] = _exp(dp[6 * f : 6 * f + 3]) @ R[i]
+                        c2[i] = c[i] + dp[6 * f + 3 : 6 * f + 6]
+                for j in range(N):
+                    if not ok[j]:
+                        continue
+                    v = -gl[j]
+                    for o in range(start[j], start[j + 1]):
+                        f = free[kf[o]]
+                        if f >= 0:
+                            for b in range(3):
+                                for a in range(6):
+                                    v[b] -= Hpl[o, a, b] * dp[6 * f + a]
+                    for b in range(3):
+                        X2[j, b] = (
+                            X[j, b]
+                            + Vinv[j, b, 0] * v[0]
+                            + Vinv[j, b, 1] * v[1]
+                            + Vinv[j, b, 2] * v[2]
+                        )
+                new = _cost(R2, c2, X2, kf, pt, meas, stereo, ws, K, bf, huber)
+                if new < cost:
+                    R, c, X = R2, c2, X2
+                    decrease = cost - new
+                    cost = new
+                    lam = max(lam / 10.0, 1e-12)
+                    accepted += 1
+                    break
+            lam *= 10.0
+            if lam > 1e8:
+                return R, c, X, cost, accepted
+        if decrease <= tol * cost or decrease <= tol:
+            break
+    return R, c, X, cost, accepted
+
+
 def _robust(sigma: float, dims: int, k: float) -> gtsam.noiseModel.Base:
     base = gtsam.noiseModel.Isotropic.Sigma(dims, sigma)
     return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
 
 
-def solve(problem: WindowProblem) -> WindowSolution:
-    """Levenberg–Marquardt on the problem's factor graph."""
+SOLVERS = ("schur", "gtsam")
+
+
+def solve(
+    problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5
+) -> WindowSolution:
+    """Levenberg–Marquardt on the problem: ``schur``, the compiled kernel above, or
+    ``gtsam``, the same graph in GTSAM (the reference the kernel is tested against:
+    the same minimum; on the rendered room's monocular windows, ~5500 observations, 8 ms
+    against 97 ms: GTSAM's generic elimination takes ~25 ms a linear solve, and the
+    Python loop that builds its graph ~28 ms). Both stop
+    when a step lowers the error by less than ``tolerance`` (relative, and absolute)."""
+    if solver == "gtsam":
+        return _solve_gtsam(problem, tolerance)
+    if solver != "schur":
+        raise ValueError(f"unknown BA solver {solver!r}: one of {', '.join(SOLVERS)}")
+    obs = problem.observations[np.argsort(problem.observations[:, 1], kind="stable")]
+    kf, pt = obs[:, 0].astype(np.int64), obs[:, 1].astype(np.int64)
+    stereo = np.isfinite(obs[:, 4])
+    meas = np.column_stack([obs[:, 2], obs[:, 3], np.where(stereo, obs[:, 4], 0.0)])
+    free = np.arange(len(problem.poses)) - problem.fixed
+    free[: problem.fixed] = -1
+    cam = problem.camera
+    R, c, X, cost, _ = _schur_lm(
+        np.ascontiguousarray(problem.poses[:, :3, :3]),
+        np.ascontiguousarray(problem.poses[:, :3, 3]),
+        np.ascontiguousarray(problem.points, dtype=np.float64),
+        kf,
+        pt,
+        np.searchsorted(pt, np.arange(len(problem.points) + 1)),
+        meas,
+        stereo,
+        1.0 / obs[:, 5],
+        free,
+        cam.K,
+        float(cam.fx * cam.baseline),
+        np.where(stereo, HUBER_STEREO, HUBER_MONO),
+        problem.iterations,
+        tolerance,
+    )
+    poses = np.tile(np.eye(4), (len(R), 1, 1))
+    poses[:, :3, :3], poses[:, :3, 3] = R, c
+    return WindowSolution(problem.keyframe_ids, poses, problem.point_ids, X, float(cost))
+
+
+def _solve_gtsam(problem: WindowProblem, tolerance: float) -> WindowSolution:
+    """Levenberg–Marquardt on the problem's factor graph in GTSAM."""
     cam = problem.camera
     K = gtsam.Cal3_S2(cam.fx, cam.fy, 0.0, cam.cx, cam.cy)
     Ks = gtsam.Cal3_S2Stereo(cam.fx, cam.fy, 0.0, cam.cx, cam.cy, cam.baseline)
@@ -140,6 +443,8 @@ def solve(problem: WindowProblem) -> WindowSolution:
             graph.add(gtsam.GenericProjectionFactorCal3_S2(measured, noise, pose, point, K))
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(problem.iterations)
+    params.setRelativeErrorTol(tolerance)
+    params.setAbsoluteErrorTol(tolerance)
     result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
     poses = np.array([result.atPose3(X(k)).matrix() for k in range(len(problem.poses))])
     points = np.array([result.atPoint3(L(p)) for p in range(len(problem.points))])
@@ -172,6 +477,7 @@ def local_bundle_adjustment(
     iterations: int = 10,
     fixed: int = 1,
     outside: int = 0,
+    solver: str = "schur",
 ) -> float:
     """Optimise the last ``window`` keyframes and their points in place, the oldest
     ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too), with
@@ -180,6 +486,6 @@ def local_bundle_adjustment(
     problem = window_problem(world, camera, window, iterations, fixed, outside)
     if problem is None:
         return 0.0
-    solution = solve(problem)
+    solution = solve(problem, solver)
     apply(world, solution, problem.fixed)
     return solution.error

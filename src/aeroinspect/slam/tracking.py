@@ -80,7 +80,8 @@ class TrackerConfig:
     ``ba_fixed_neighbours``: keyframes before the local window that local BA holds fixed
     with their observations of the window's points (ORB-SLAM's fixed keyframes; at 0,
     rendered room stereo 18.4 / 19.1 mm, KITTI monocular `afe` 0.205 m, against 9.5 /
-    5.8 mm and 0.042 m at 5)."""
+    5.8 mm and 0.042 m at 5). ``ba_solver``: ``schur``, the compiled Schur-complement
+    Levenberg–Marquardt, or ``gtsam``, the same problem in GTSAM (:func:`ba.solve`)."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -99,6 +100,7 @@ class TrackerConfig:
     local_ba: bool = True
     ba_iterations: int = 10
     ba_fixed_neighbours: int = 5
+    ba_solver: str = "schur"
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
     culling: bool = False
@@ -446,6 +448,7 @@ class StereoTracker:
                 self.config.ba_iterations,
                 self.fixed_keyframes,
                 self.config.ba_fixed_neighbours,
+                self.config.ba_solver,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
 
