@@ -369,9 +369,7 @@ def _robust(sigma: float, dims: int, k: float) -> gtsam.noiseModel.Base:
 SOLVERS = ("schur", "gtsam")
 
 
-def solve(
-    problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5
-) -> WindowSolution:
+def solve(problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5) -> WindowSolution:
     """Levenberg–Marquardt on the problem: ``schur``, the compiled kernel above, or
     ``gtsam``, the same graph in GTSAM (the reference the kernel is tested against:
     the same minimum; on the rendered room's monocular windows, ~5500 observations, 8 ms
