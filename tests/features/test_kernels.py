@@ -1,10 +1,18 @@
-"""The numba kernels: ORB's orientation as OpenCV computes it."""
+"""The numba kernels: ORB's orientation as OpenCV computes it; the projection search's
+neighbours and Hamming distances."""
 
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
-from aeroinspect.features._kernels import centroid_angles, disc_half_widths, fast_scores
+from aeroinspect.features._kernels import (
+    centroid_angles,
+    disc_half_widths,
+    fast_scores,
+    paired_hamming,
+    pairs_within,
+)
 
 
 def test_disc_is_symmetric() -> None:
@@ -42,3 +50,29 @@ def test_fast_scores_equal_opencvs_responses(real_frames, threshold: int) -> Non
         got = fast_scores(image, xy[:, 0].copy(), xy[:, 1].copy())
         assert len(kps) > 50
         np.testing.assert_array_equal(got, [k.response for k in kps])
+
+
+def test_pairs_within_is_a_ball_query_with_a_radius_per_point(rng: np.random.Generator) -> None:
+    """The grid search gives exactly the KD-tree's pairs (ball at the largest radius, then
+    each point's own radius), in the same order; centres off the points' box included."""
+    xy = rng.uniform(0, 700, (800, 2))
+    reach = 7.0 * 1.2 ** rng.integers(0, 8, 800)
+    centres = rng.uniform(-40, 740, (500, 2))
+    balls = cKDTree(xy).query_ball_point(centres, r=float(reach.max()))
+    pi = np.repeat(np.arange(len(centres)), [len(b) for b in balls])
+    ki = np.concatenate([np.array(b, np.int64) for b in balls])
+    near = np.linalg.norm(xy[ki] - centres[pi], axis=1) <= reach[ki]
+    got_i, got_k = pairs_within(centres, xy, reach, float(reach.max()))
+    assert len(got_i) > 300
+    assert np.array_equal(got_i, pi[near]) and np.array_equal(got_k, ki[near])
+    assert [len(a) for a in pairs_within(centres[:0], xy, reach, 30.0)] == [0, 0]
+
+
+def test_paired_hamming_counts_the_differing_bits(rng: np.random.Generator) -> None:
+    a = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+    b = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+    b[0] = a[0]
+    b[1] = ~a[1]
+    got = paired_hamming(a.view(np.uint64), b.view(np.uint64))
+    assert np.array_equal(got, np.unpackbits(a ^ b, axis=1).sum(axis=1))
+    assert got[0] == 0 and got[1] == 256

@@ -175,3 +175,66 @@ def sad_refine(
         best_sad[i] = costs[k]
         valid[i] = True
     return out, best_sad, valid
+
+
+@nb.njit(cache=True, nogil=True)
+def pairs_within(
+    centres: np.ndarray, xy: np.ndarray, radius: np.ndarray, cell: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every (centre i, point k) with ‖xy[k] − centres[i]‖ ≤ radius[k] (each point has a
+    radius of its own), sorted by i and then k: what a KD-tree's ball query at the
+    largest radius gives after the per-point radius check, from a grid of ``cell`` px
+    (≥ the largest radius) with one sort of the points into it."""
+    n, m = centres.shape[0], xy.shape[0]
+    if n == 0 or m == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    x0, y0 = xy[:, 0].min(), xy[:, 1].min()
+    nx = int((xy[:, 0].max() - x0) // cell) + 1
+    ny = int((xy[:, 1].max() - y0) // cell) + 1
+    key = np.empty(m, np.int64)
+    for k in range(m):
+        key[k] = int((xy[k, 1] - y0) // cell) * nx + int((xy[k, 0] - x0) // cell)
+    order = np.argsort(key, kind="mergesort")  # stable: k ascending within a cell
+    start = np.zeros(nx * ny + 1, np.int64)
+    for k in range(m):
+        start[key[k] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    pi, ki = [], []
+    found = np.empty(m, np.int64)
+    for i in range(n):
+        cx = int(np.floor((centres[i, 0] - x0) / cell))
+        cy = int(np.floor((centres[i, 1] - y0) / cell))
+        count = 0
+        for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                c = gy * nx + gx
+                for s in range(start[c], start[c + 1]):
+                    k = order[s]
+                    dx, dy = xy[k, 0] - centres[i, 0], xy[k, 1] - centres[i, 1]
+                    if dx * dx + dy * dy <= radius[k] * radius[k]:
+                        found[count] = k
+                        count += 1
+        sel = np.sort(found[:count])
+        for s in range(count):
+            pi.append(i)
+            ki.append(sel[s])
+    return np.array(pi, np.int64), np.array(ki, np.int64)
+
+
+@nb.njit(cache=True, nogil=True)
+def paired_hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamming distance of row i of ``a`` with row i of ``b`` (``(N, W) uint64`` words)."""
+    out = np.empty(a.shape[0], np.int64)
+    for i in range(a.shape[0]):
+        total = 0
+        for w in range(a.shape[1]):
+            v = a[i, w] ^ b[i, w]
+            v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
+            v = (v & np.uint64(0x3333333333333333)) + (
+                (v >> np.uint64(2)) & np.uint64(0x3333333333333333)
+            )
+            v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+            total += int((v * np.uint64(0x0101010101010101)) >> np.uint64(56))
+        out[i] = total
+    return out

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from aeroinspect.errors import ConfigError
-from aeroinspect.features._kernels import sad_refine
+from aeroinspect.features._kernels import paired_hamming, sad_refine
 from aeroinspect.features.orb import Features, ORBExtractor
 
 
@@ -53,6 +53,11 @@ def descriptor_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
 def row_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
     """Distances between paired rows (row i with row i), on the Hamming scale."""
     if _same_kind(desc1, desc2):
+        if desc1.shape[1] % 8 == 0:  # 64-bit words, counted by a compiled popcount
+            words = desc1.shape[1] // 8
+            a = np.ascontiguousarray(desc1).view(np.uint64).reshape(-1, words)
+            b = np.ascontiguousarray(desc2).view(np.uint64).reshape(-1, words)
+            return paired_hamming(a, b)
         return np.unpackbits(desc1 ^ desc2, axis=1).sum(axis=1)
     cos = np.clip(np.einsum("ij,ij->i", desc1, desc2), -1.0, 1.0)
     return (HAMMING_SCALE * np.arccos(cos)).astype(np.float32)

@@ -47,10 +47,10 @@ from enum import Enum
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from aeroinspect.features import descriptor_matches, row_distances
+from aeroinspect.features._kernels import pairs_within
 from aeroinspect.slam.ba import local_bundle_adjustment
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import from_rvec, invert, project
@@ -487,14 +487,10 @@ class StereoTracker:
         none = np.zeros(0, np.int64)
         if len(ids) == 0 or len(feats) == 0:
             return none, none, ids
-        tree = cKDTree(feats.xy)
-        neighbours = tree.query_ball_point(uv, r=radius * float(feats.scale.max()))
-        pi = np.repeat(np.arange(len(ids)), [len(n) for n in neighbours])
-        ki = np.fromiter((k for n in neighbours for k in n), np.int64, len(pi))
+        reach = radius * feats.scale.astype(np.float64)
+        pi, ki = pairs_within(uv, feats.xy.astype(np.float64), reach, float(reach.max()))
         if len(pi) == 0:
             return none, none, ids
-        near = np.linalg.norm(feats.xy[ki] - uv[pi], axis=1) <= radius * feats.scale[ki]
-        pi, ki = pi[near], ki[near]
         dist = row_distances(self.map.descriptors[ids[pi]], feats.descriptors[ki])
         order = np.lexsort((dist, pi))  # best candidate per point first
         pi, ki, dist = pi[order], ki[order], dist[order]
