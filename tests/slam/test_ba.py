@@ -159,3 +159,49 @@ def test_the_schur_cost_is_gtsams_graph_error(rng: np.random.Generator) -> None:
     )
     with pytest.raises(ValueError, match="unknown BA solver"):
         solve(problem, "ceres")
+
+
+def test_outlier_observations_are_left_out_and_erased(rng: np.random.Generator) -> None:
+    """ORB-SLAM's two passes: observations moved 40 px off are flagged after the Huber
+    pass, the second pass fits the rest (closer to the truth than Huber alone), and
+    ``apply`` erases them from their keyframes; the clean ones stay."""
+    camera = StereoCamera(400.0, 400.0, 320.0, 240.0, 0.1, 640, 480)
+    points = rng.uniform([-2, -1.5, 4], [2, 1.5, 8], (80, 3))
+    world = Map()
+    world.add_points(points, np.zeros((80, 32), np.uint8), 0)
+    truth, corrupted = [], []
+    for k in range(4):
+        T_wc = np.eye(4)
+        T_wc[0, 3] = 0.3 * k
+        truth.append(T_wc)
+        uv, z = project(invert(T_wc), points, camera.K)
+        uv += rng.normal(0, 0.3, uv.shape)
+        bad = rng.choice(80, 6, replace=False) if k else np.zeros(0, np.int64)
+        uv[bad] += 40.0
+        corrupted += [(k, int(b)) for b in bad]
+        kf = KeyFrame(
+            k, k, 0.1 * k, T_wc.copy(), np.arange(80), uv, np.ones(80),
+            np.full(80, np.nan), np.zeros((80, 32), np.uint8),
+        )  # fmt: skip
+        world.keyframes.append(kf)
+    for kf in world.keyframes[2:]:
+        kf.T_wc[:3, 3] += rng.normal(0, 0.02, 3)
+    problem = window_problem(world, camera, window=4, fixed=2)
+    robust = solve(problem)
+    clean = solve(problem, reject=True)
+    flagged = {
+        (int(problem.observations[o, 0]), int(problem.keypoints[o]))
+        for o in np.flatnonzero(clean.outlier)
+    }
+    # a point with two bad views of four may take a good one down with it: a few extra
+    assert set(corrupted) <= flagged and len(flagged) <= len(corrupted) + 10
+    assert not robust.outlier.any()
+
+    def pose_error(solution) -> float:
+        return max(np.abs(T[:3, 3] - t[:3, 3]).max() for T, t in zip(solution.poses, truth))
+
+    assert pose_error(clean) < pose_error(robust)
+    apply(world, clean, problem.fixed, problem)
+    for k, kp in corrupted:
+        assert world.keyframes[k].point_ids[kp] == -1
+    assert sum(int((kf.point_ids >= 0).sum()) for kf in world.keyframes) == 320 - len(flagged)

@@ -17,14 +17,16 @@ was measured slower and less accurate on 2 cores (see the README).
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gtsam
 import numba as nb
 import numpy as np
 
 from aeroinspect.slam.frame import StereoCamera
+from aeroinspect.slam.geometry import CHI2_2DOF
 from aeroinspect.slam.map import Map
+from aeroinspect.slam.pose import CHI2_3DOF
 
 HUBER_MONO = np.sqrt(5.991)
 HUBER_STEREO = np.sqrt(7.815)
@@ -45,15 +47,20 @@ class WindowProblem:
     observations: np.ndarray
     camera: StereoCamera
     iterations: int
+    keypoints: np.ndarray | None = None  # per observation: its keypoint in the keyframe
 
 
 @dataclass(frozen=True)
 class WindowSolution:
+    """Optimised poses and points; ``outlier (M,)``: the observations that the second pass
+    left out (all False without outlier rejection)."""
+
     keyframe_ids: np.ndarray
     poses: np.ndarray
     point_ids: np.ndarray
     points: np.ndarray
     error: float
+    outlier: np.ndarray | None = None
 
 
 def window_problem(
@@ -74,12 +81,13 @@ def window_problem(
     older = world.keyframes[max(0, len(world.keyframes) - window - outside) : -window]
     inside = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in local]))
     keyframes, fixed = older + local, fixed + len(older)
-    rows, pids = [], []
+    rows, pids, kps = [], [], []
     for k, kf in enumerate(keyframes):
         i = np.flatnonzero(kf.point_ids >= 0)
         if k < len(older):
             i = i[np.isin(kf.point_ids[i], inside)]
         pids.append(kf.point_ids[i])
+        kps.append(i)
         rows.append(
             np.column_stack(
                 [np.full(len(i), k), np.zeros(len(i)), kf.xy[i], kf.u_right[i], kf.scale[i]]
@@ -94,6 +102,7 @@ def window_problem(
     remap = np.cumsum(shared) - 1
     observations = np.vstack(rows)[shared[inverse]]
     observations[:, 1] = remap[inverse[shared[inverse]]]
+    keypoints = np.concatenate(kps)[shared[inverse]]
     point_ids = point_ids[shared]
     return WindowProblem(
         np.array([kf.id for kf in keyframes]),
@@ -104,6 +113,7 @@ def window_problem(
         observations,
         camera,
         iterations,
+        keypoints,
     )
 
 
@@ -167,6 +177,19 @@ def _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber):
         k = huber[o]
         total += 0.5 * e * e if e <= k else k * e - 0.5 * k * k
     return total
+
+
+@nb.njit(cache=True, nogil=True)
+def _chi2(R, c, X, kf, pt, meas, stereo, ws, K, bf):
+    """Whitened squared residual of every observation (inf behind its camera)."""
+    J = np.empty((3, 9))
+    r = np.zeros(3)
+    a = np.empty((3, 3))
+    out = np.empty(kf.shape[0])
+    for o in range(kf.shape[0]):
+        z = _residual(R[kf[o]], c[kf[o]], X[pt[o]], meas[o], stereo[o], ws[o], K, bf, J, r, a)
+        out[o] = r[0] * r[0] + r[1] * r[1] + r[2] * r[2] if z > 0.0 else np.inf
+    return out
 
 
 @nb.njit(cache=True, nogil=True)
@@ -369,24 +392,85 @@ def _robust(sigma: float, dims: int, k: float) -> gtsam.noiseModel.Base:
 SOLVERS = ("schur", "gtsam")
 
 
-def solve(problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5) -> WindowSolution:
+def _arrays(problem: WindowProblem) -> tuple:
+    """The observations as the kernels take them, in the problem's order."""
+    obs = problem.observations
+    stereo = np.isfinite(obs[:, 4])
+    meas = np.column_stack([obs[:, 2], obs[:, 3], np.where(stereo, obs[:, 4], 0.0)])
+    return obs[:, 0].astype(np.int64), obs[:, 1].astype(np.int64), meas, stereo, 1.0 / obs[:, 5]
+
+
+def solve(
+    problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5, reject: bool = False
+) -> WindowSolution:
     """Levenberg–Marquardt on the problem: ``schur``, the compiled kernel above, or
     ``gtsam``, the same graph in GTSAM (the reference the kernel is tested against:
     the same minimum; on the rendered room's monocular windows, ~5500 observations, 8 ms
     against 97 ms: GTSAM's generic elimination takes ~25 ms a linear solve, and the
-    Python loop that builds its graph ~28 ms). Both stop
-    when a step lowers the error by less than ``tolerance`` (relative, and absolute)."""
-    if solver == "gtsam":
-        return _solve_gtsam(problem, tolerance)
-    if solver != "schur":
+    Python loop that builds its graph ~28 ms). Both stop when a step lowers the error by
+    less than ``tolerance`` (relative, and absolute).
+
+    ``reject``: ORB-SLAM's LocalBundleAdjustment: after the Huber-weighted pass, every
+    observation whose χ² exceeds the 95 % gate (5.991 for two coordinates, 7.815 for
+    three), or that lies behind its camera, is left out, and a second pass without the
+    robust loss optimises the rest (points left with fewer than two observations keep
+    the first pass's position); the solution names the observations left out."""
+    if solver not in SOLVERS:
         raise ValueError(f"unknown BA solver {solver!r}: one of {', '.join(SOLVERS)}")
-    obs = problem.observations[np.argsort(problem.observations[:, 1], kind="stable")]
-    kf, pt = obs[:, 0].astype(np.int64), obs[:, 1].astype(np.int64)
-    stereo = np.isfinite(obs[:, 4])
-    meas = np.column_stack([obs[:, 2], obs[:, 3], np.where(stereo, obs[:, 4], 0.0)])
+    first = _solve_once(problem, solver, tolerance, robust=True)
+    none = np.zeros(len(problem.observations), bool)
+    if not reject or len(problem.observations) == 0:
+        return replace(first, outlier=none)
+    kf, pt, meas, stereo, ws = _arrays(problem)
+    cam = problem.camera
+    chi2 = _chi2(
+        np.ascontiguousarray(first.poses[:, :3, :3]),
+        np.ascontiguousarray(first.poses[:, :3, 3]),
+        np.ascontiguousarray(first.points),
+        kf,
+        pt,
+        meas,
+        stereo,
+        ws,
+        cam.K,
+        float(cam.fx * cam.baseline),
+    )
+    outlier = ~(chi2 <= np.where(stereo, CHI2_3DOF, CHI2_2DOF))
+    if not outlier.any():
+        return replace(first, outlier=none)
+    counts = np.bincount(pt[~outlier], minlength=len(problem.points))
+    keep_point = counts >= 2
+    keep = ~outlier & keep_point[pt]
+    remap = np.cumsum(keep_point) - 1
+    observations = problem.observations[keep].copy()
+    observations[:, 1] = remap[pt[keep]]
+    sub = replace(
+        problem,
+        poses=first.poses,
+        point_ids=problem.point_ids[keep_point],
+        points=first.points[keep_point],
+        observations=observations,
+        keypoints=None,
+    )
+    second = _solve_once(sub, solver, tolerance, robust=False)
+    points = first.points.copy()
+    points[keep_point] = second.points
+    return WindowSolution(
+        problem.keyframe_ids, second.poses, problem.point_ids, points, second.error, outlier
+    )
+
+
+def _solve_once(
+    problem: WindowProblem, solver: str, tolerance: float, robust: bool
+) -> WindowSolution:
+    if solver == "gtsam":
+        return _solve_gtsam(problem, tolerance, robust)
+    order = np.argsort(problem.observations[:, 1], kind="stable")
+    kf, pt, meas, stereo, ws = (a[order] for a in _arrays(problem))
     free = np.arange(len(problem.poses)) - problem.fixed
     free[: problem.fixed] = -1
     cam = problem.camera
+    huber = np.where(stereo, HUBER_STEREO, HUBER_MONO) if robust else np.full(len(kf), np.inf)
     R, c, X, cost, _ = _schur_lm(
         np.ascontiguousarray(problem.poses[:, :3, :3]),
         np.ascontiguousarray(problem.poses[:, :3, 3]),
@@ -396,11 +480,11 @@ def solve(problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5
         np.searchsorted(pt, np.arange(len(problem.points) + 1)),
         meas,
         stereo,
-        1.0 / obs[:, 5],
+        ws,
         free,
         cam.K,
         float(cam.fx * cam.baseline),
-        np.where(stereo, HUBER_STEREO, HUBER_MONO),
+        huber,
         problem.iterations,
         tolerance,
     )
@@ -409,7 +493,7 @@ def solve(problem: WindowProblem, solver: str = "schur", tolerance: float = 1e-5
     return WindowSolution(problem.keyframe_ids, poses, problem.point_ids, X, float(cost))
 
 
-def _solve_gtsam(problem: WindowProblem, tolerance: float) -> WindowSolution:
+def _solve_gtsam(problem: WindowProblem, tolerance: float, robust: bool) -> WindowSolution:
     """Levenberg–Marquardt on the problem's factor graph in GTSAM."""
     cam = problem.camera
     K = gtsam.Cal3_S2(cam.fx, cam.fy, 0.0, cam.cx, cam.cy)
@@ -431,7 +515,11 @@ def _solve_gtsam(problem: WindowProblem, tolerance: float) -> WindowSolution:
         stereo = math.isfinite(ur)
         key = (sigma, 3 if stereo else 2)
         if key not in noises:
-            noises[key] = _robust(sigma, key[1], HUBER_STEREO if stereo else HUBER_MONO)
+            noises[key] = (
+                _robust(sigma, key[1], HUBER_STEREO if stereo else HUBER_MONO)
+                if robust
+                else gtsam.noiseModel.Isotropic.Sigma(key[1], sigma)
+            )
         noise, pose, point = noises[key], poses[int(k)], landmarks[int(p)]
         if stereo:
             measured = gtsam.StereoPoint2(u, ur, v)
@@ -451,10 +539,14 @@ def _solve_gtsam(problem: WindowProblem, tolerance: float) -> WindowSolution:
     )
 
 
-def apply(world: Map, solution: WindowSolution, fixed: int) -> np.ndarray | None:
-    """Write the optimised poses (not the fixed ones) and points back into the map;
-    returns the correction T_new · T_old⁻¹ of the newest keyframe of the window (None
-    when that keyframe has been culled meanwhile)."""
+def apply(
+    world: Map, solution: WindowSolution, fixed: int, problem: WindowProblem | None = None
+) -> np.ndarray | None:
+    """Write the optimised poses (not the fixed ones) and points back into the map, and
+    with ``problem`` erase the observations the solution left out as outliers from their
+    keyframes (ORB-SLAM erases them from keyframe and point alike); returns the
+    correction T_new · T_old⁻¹ of the newest keyframe of the window (None when that
+    keyframe has been culled meanwhile)."""
     by_id = {kf.id: kf for kf in world.keyframes}
     correction = None
     for kid, T in zip(solution.keyframe_ids[fixed:], solution.poses[fixed:], strict=True):
@@ -465,6 +557,14 @@ def apply(world: Map, solution: WindowSolution, fixed: int) -> np.ndarray | None
             correction = T @ np.linalg.inv(kf.T_wc)
         kf.T_wc = T
     world.positions[solution.point_ids] = solution.points
+    if problem is not None and solution.outlier is not None and solution.outlier.any():
+        rows = np.flatnonzero(solution.outlier)
+        k_index = problem.observations[rows, 0].astype(np.int64)
+        pids = problem.point_ids[problem.observations[rows, 1].astype(np.int64)]
+        for k, kp, pid in zip(k_index, problem.keypoints[rows], pids, strict=True):
+            kf = by_id.get(int(problem.keyframe_ids[k]))
+            if kf is not None and kf.point_ids[kp] == pid:
+                kf.point_ids[kp] = -1
     return correction
 
 
@@ -476,6 +576,7 @@ def local_bundle_adjustment(
     fixed: int = 1,
     outside: int = 0,
     solver: str = "schur",
+    reject: bool = False,
 ) -> float:
     """Optimise the last ``window`` keyframes and their points in place, the oldest
     ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too), with
@@ -484,6 +585,6 @@ def local_bundle_adjustment(
     problem = window_problem(world, camera, window, iterations, fixed, outside)
     if problem is None:
         return 0.0
-    solution = solve(problem, solver)
-    apply(world, solution, problem.fixed)
+    solution = solve(problem, solver, reject=reject)
+    apply(world, solution, problem.fixed, problem)
     return solution.error

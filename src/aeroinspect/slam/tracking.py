@@ -81,7 +81,11 @@ class TrackerConfig:
     with their observations of the window's points (ORB-SLAM's fixed keyframes; at 0,
     rendered room stereo 18.4 / 19.1 mm, KITTI monocular `afe` 0.205 m, against 9.5 /
     5.8 mm and 0.042 m at 5). ``ba_solver``: ``schur``, the compiled Schur-complement
-    Levenberg–Marquardt, or ``gtsam``, the same problem in GTSAM (:func:`ba.solve`)."""
+    Levenberg–Marquardt, or ``gtsam``, the same problem in GTSAM (:func:`ba.solve`).
+    ``ba_reject``: ORB-SLAM's second local-BA pass without the observations that fail
+    the χ² gate, which are then erased from their keyframes; off by default: on the
+    default mission's frames with noise σ 2 it gave 5.04 / 4.10 cm ATE (seeds 0 / 1)
+    against 4.40 / 4.32 cm without it, and 0.74 against 0.72 cm without noise."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -101,6 +105,7 @@ class TrackerConfig:
     ba_iterations: int = 10
     ba_fixed_neighbours: int = 5
     ba_solver: str = "schur"
+    ba_reject: bool = False
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
     culling: bool = False
@@ -449,6 +454,7 @@ class StereoTracker:
                 self.fixed_keyframes,
                 self.config.ba_fixed_neighbours,
                 self.config.ba_solver,
+                self.config.ba_reject,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
 
