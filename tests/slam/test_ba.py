@@ -174,7 +174,7 @@ def test_outlier_observations_are_left_out_and_erased(rng: np.random.Generator) 
         T_wc = np.eye(4)
         T_wc[0, 3] = 0.3 * k
         truth.append(T_wc)
-        uv, z = project(invert(T_wc), points, camera.K)
+        uv, _ = project(invert(T_wc), points, camera.K)
         uv += rng.normal(0, 0.3, uv.shape)
         bad = rng.choice(80, 6, replace=False) if k else np.zeros(0, np.int64)
         uv[bad] += 40.0
@@ -198,7 +198,7 @@ def test_outlier_observations_are_left_out_and_erased(rng: np.random.Generator) 
     assert not robust.outlier.any()
 
     def pose_error(solution) -> float:
-        return max(np.abs(T[:3, 3] - t[:3, 3]).max() for T, t in zip(solution.poses, truth))
+        return max(np.abs(T[:3, 3] - t[:3, 3]).max() for T, t in zip(solution.poses, truth, strict=True))
 
     assert pose_error(clean) < pose_error(robust)
     apply(world, clean, problem.fixed, problem)
