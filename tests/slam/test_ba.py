@@ -198,7 +198,8 @@ def test_outlier_observations_are_left_out_and_erased(rng: np.random.Generator) 
     assert not robust.outlier.any()
 
     def pose_error(solution) -> float:
-        return max(np.abs(T[:3, 3] - t[:3, 3]).max() for T, t in zip(solution.poses, truth, strict=True))
+        pairs = zip(solution.poses, truth, strict=True)
+        return max(np.abs(T[:3, 3] - t[:3, 3]).max() for T, t in pairs)
 
     assert pose_error(clean) < pose_error(robust)
     apply(world, clean, problem.fixed, problem)
