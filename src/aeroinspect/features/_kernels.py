@@ -1,6 +1,7 @@
 """Numba kernels for the extractor's loops: FAST scores of detected corners, the grid-cell
 bookkeeping of the two FAST passes, the intensity-centroid orientation (a loop over a disc
-per keypoint) and the stereo SAD refinement."""
+per keypoint) and the stereo SAD refinement; and for the matchers: the neighbours of
+projected points (a grid query) and paired Hamming distances."""
 
 import numba as nb
 import numpy as np

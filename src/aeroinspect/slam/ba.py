@@ -26,7 +26,7 @@ import numpy as np
 from aeroinspect.slam.frame import StereoCamera
 from aeroinspect.slam.geometry import CHI2_2DOF
 from aeroinspect.slam.map import Map
-from aeroinspect.slam.pose import CHI2_3DOF
+from aeroinspect.slam.pose import CHI2_3DOF, residual_jacobian
 
 HUBER_MONO = np.sqrt(5.991)
 HUBER_STEREO = np.sqrt(7.815)
@@ -128,58 +128,6 @@ def _exp(w: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, nogil=True)
-def _residual(R, c, X, meas, stereo, ws, K, bf, J, r, a):
-    """Whitened residual ``r`` (obs − prediction, /σ) of one observation and, in ``J``
-    (3, 9), its Jacobian in (δθ, δc, δX); returns the depth (≤ 0: behind the camera).
-    With p = Rᵀ(X − c): ∂p/∂δθ = [p]ₓRᵀ, ∂p/∂δc = −Rᵀ, ∂p/∂X = Rᵀ (the pose kernel's
-    convention, ``R ← Exp(δθ)·R``)."""
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    d0, d1, d2 = X[0] - c[0], X[1] - c[1], X[2] - c[2]
-    px = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
-    py = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
-    pz = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
-    if not pz > 0.0:
-        return pz
-    iz = 1.0 / pz
-    u = fx * px * iz + cx
-    r[0] = (meas[0] - u) * ws
-    r[1] = (meas[1] - (fy * py * iz + cy)) * ws
-    r[2] = (meas[2] - (u - bf * iz)) * ws if stereo else 0.0
-    a[0, 0], a[0, 1], a[0, 2] = fx * iz, 0.0, -fx * px * iz * iz
-    a[1, 0], a[1, 1], a[1, 2] = 0.0, fy * iz, -fy * py * iz * iz
-    a[2, 0], a[2, 1], a[2, 2] = fx * iz, 0.0, -(fx * px - bf) * iz * iz
-    for k in range(3 if stereo else 2):
-        q0 = a[k, 1] * pz - a[k, 2] * py
-        q1 = a[k, 2] * px - a[k, 0] * pz
-        q2 = a[k, 0] * py - a[k, 1] * px
-        for j in range(3):
-            ra = R[j, 0] * a[k, 0] + R[j, 1] * a[k, 1] + R[j, 2] * a[k, 2]
-            J[k, j] = -ws * (R[j, 0] * q0 + R[j, 1] * q1 + R[j, 2] * q2)
-            J[k, 3 + j] = ws * ra
-            J[k, 6 + j] = -ws * ra
-    return pz
-
-
-@nb.njit(cache=True, nogil=True)
-def _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber):
-    """GTSAM's graph error: Σ ρ(‖r‖) with Huber's ρ(e) = e²/2 (e ≤ k), k·e − k²/2; an
-    observation behind its camera costs as a residual of 2·fx (GTSAM's projection factor)."""
-    J = np.empty((3, 9))
-    r = np.zeros(3)
-    a = np.empty((3, 3))
-    total = 0.0
-    for o in range(kf.shape[0]):
-        z = _residual(R[kf[o]], c[kf[o]], X[pt[o]], meas[o], stereo[o], ws[o], K, bf, J, r, a)
-        if not z > 0.0:
-            e = 2.0 * K[0, 0] * ws[o] * np.sqrt(2.0)
-        else:
-            e = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-        k = huber[o]
-        total += 0.5 * e * e if e <= k else k * e - 0.5 * k * k
-    return total
-
-
-@nb.njit(cache=True, nogil=True)
 def _chi2(R, c, X, kf, pt, meas, stereo, ws, K, bf):
     """Whitened squared residual of every observation (inf behind its camera)."""
     J = np.empty((3, 9))
@@ -187,9 +135,23 @@ def _chi2(R, c, X, kf, pt, meas, stereo, ws, K, bf):
     a = np.empty((3, 3))
     out = np.empty(kf.shape[0])
     for o in range(kf.shape[0]):
-        z = _residual(R[kf[o]], c[kf[o]], X[pt[o]], meas[o], stereo[o], ws[o], K, bf, J, r, a)
+        i, j = kf[o], pt[o]
+        z = residual_jacobian(R[i], c[i], X[j], meas[o], stereo[o], ws[o], K, bf, J, r, a, False)
         out[o] = r[0] * r[0] + r[1] * r[1] + r[2] * r[2] if z > 0.0 else np.inf
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber):
+    """GTSAM's graph error: Σ ρ(‖r‖) with Huber's ρ(e) = e²/2 (e ≤ k), k·e − k²/2; an
+    observation behind its camera costs as a residual of 2·fx (GTSAM's projection factor)."""
+    chi2 = _chi2(R, c, X, kf, pt, meas, stereo, ws, K, bf)
+    total = 0.0
+    for o in range(kf.shape[0]):
+        e = np.sqrt(chi2[o]) if np.isfinite(chi2[o]) else 2.0 * K[0, 0] * ws[o] * np.sqrt(2.0)
+        k = huber[o]
+        total += 0.5 * e * e if e <= k else k * e - 0.5 * k * k
+    return total
 
 
 @nb.njit(cache=True, nogil=True)
@@ -250,14 +212,13 @@ def _schur_lm(R, c, X, kf, pt, start, meas, stereo, ws, free, K, bf, huber, iter
     them to the free poses' 6F×6F system, solves it by Cholesky and back-substitutes the
     points; a step that does not lower the cost is retried with 10× the damping
     (λ added to the diagonal, as GTSAM does). Observations are sorted by point,
-    ``start`` (N + 1) their offsets. Returns the poses, points, final cost and the
-    number of accepted steps."""
+    ``start`` (N + 1) their offsets. Returns the poses, points and final cost."""
     F = 0
     for i in range(free.shape[0]):
         F = max(F, free[i] + 1)
     N, M = X.shape[0], kf.shape[0]
     cost = _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber)
-    lam, accepted, decrease = 1e-5, 0, 0.0
+    lam, decrease = 1e-5, 0.0
     J = np.empty((3, 9))
     r = np.zeros(3)
     sa = np.empty((3, 3))
@@ -270,7 +231,7 @@ def _schur_lm(R, c, X, kf, pt, start, meas, stereo, ws, free, K, bf, huber, iter
         Wo = np.zeros((M, 6, 3))
         for o in range(M):
             i, j = kf[o], pt[o]
-            z = _residual(R[i], c[i], X[j], meas[o], stereo[o], ws[o], K, bf, J, r, sa)
+            z = residual_jacobian(R[i], c[i], X[j], meas[o], stereo[o], ws[o], K, bf, J, r, sa)
             if not z > 0.0:
                 continue
             m = 3 if stereo[o] else 2
@@ -374,14 +335,13 @@ def _schur_lm(R, c, X, kf, pt, start, meas, stereo, ws, free, K, bf, huber, iter
                     decrease = cost - new
                     cost = new
                     lam = max(lam / 10.0, 1e-12)
-                    accepted += 1
                     break
             lam *= 10.0
             if lam > 1e8:
-                return R, c, X, cost, accepted
+                return R, c, X, cost
         if decrease <= tol * cost or decrease <= tol:
             break
-    return R, c, X, cost, accepted
+    return R, c, X, cost
 
 
 def _robust(sigma: float, dims: int, k: float) -> gtsam.noiseModel.Base:
@@ -471,7 +431,7 @@ def _solve_once(
     free[: problem.fixed] = -1
     cam = problem.camera
     huber = np.where(stereo, HUBER_STEREO, HUBER_MONO) if robust else np.full(len(kf), np.inf)
-    R, c, X, cost, _ = _schur_lm(
+    R, c, X, cost = _schur_lm(
         np.ascontiguousarray(problem.poses[:, :3, :3]),
         np.ascontiguousarray(problem.poses[:, :3, 3]),
         np.ascontiguousarray(problem.points, dtype=np.float64),

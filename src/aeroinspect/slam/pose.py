@@ -42,6 +42,45 @@ class PoseEstimate:
         return int(self.inlier.sum())
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def residual_jacobian(R, c, X, meas, stereo, ws, K, bf, J, r, a, jacobian=True):
+    """One observation of world point ``X`` by the camera (R = R_wc, centre c): its
+    σ-weighted residual ``r`` (observation − prediction, ×``ws``; u, v and, if
+    ``stereo``, the right column) and in ``J (3, 9)`` its Jacobian in (δθ, δc, δX);
+    returns the depth (≤ 0: behind the camera, ``r`` and ``J`` not written). ``a (3, 3)``
+    is scratch; ``jacobian`` False leaves ``J`` alone (the residual only). With
+    p = Rᵀ(X − c): ∂p/∂δθ = [p]ₓRᵀ, ∂p/∂δc = −Rᵀ and ∂p/∂X = Rᵀ, so a row ``a`` of the
+    projection's Jacobian in p gives (R(a × p), −R a, R a), and the residual's Jacobian
+    is −ws times that."""
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    d0, d1, d2 = X[0] - c[0], X[1] - c[1], X[2] - c[2]
+    px = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
+    py = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
+    pz = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+    if not pz > 0.0:
+        return pz
+    iz = 1.0 / pz
+    u = fx * px * iz + cx
+    r[0] = (meas[0] - u) * ws
+    r[1] = (meas[1] - (fy * py * iz + cy)) * ws
+    r[2] = (meas[2] - (u - bf * iz)) * ws if stereo else 0.0
+    if not jacobian:
+        return pz
+    a[0, 0], a[0, 1], a[0, 2] = fx * iz, 0.0, -fx * px * iz * iz
+    a[1, 0], a[1, 1], a[1, 2] = 0.0, fy * iz, -fy * py * iz * iz
+    a[2, 0], a[2, 1], a[2, 2] = fx * iz, 0.0, -(fx * px - bf) * iz * iz
+    for k in range(3 if stereo else 2):
+        q0 = a[k, 1] * pz - a[k, 2] * py
+        q1 = a[k, 2] * px - a[k, 0] * pz
+        q2 = a[k, 0] * py - a[k, 1] * px
+        for j in range(3):
+            ra = R[j, 0] * a[k, 0] + R[j, 1] * a[k, 1] + R[j, 2] * a[k, 2]
+            J[k, j] = -ws * (R[j, 0] * q0 + R[j, 1] * q1 + R[j, 2] * q2)
+            J[k, 3 + j] = ws * ra
+            J[k, 6 + j] = -ws * ra
+    return pz
+
+
 @nb.njit(cache=True, nogil=True)
 def _linearise(
     R_wc: np.ndarray,
@@ -57,36 +96,25 @@ def _linearise(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """The σ-weighted normal equations ``H (6, 6)``, ``g (6,)`` in (δθ, δc) over the
     matches flagged ``use`` (Huber-weighted where ``huber`` > 0, its threshold), and for
-    every match its χ² (inf behind the camera) and depth; and how many matches entered.
-
-    With p = R_wcᵀ(X − c): ∂p/∂δθ = [p]ₓR_wcᵀ and ∂p/∂δc = −R_wcᵀ, so a row ``a`` of the
-    projection's Jacobian in p gives (R_wc(a × p), −R_wc a) in (δθ, δc)."""
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    every match its χ² (inf behind the camera) and depth; and how many matches entered
+    (:func:`residual_jacobian` for each)."""
     n = X.shape[0]
     H = np.zeros((6, 6))
     g = np.zeros(6)
     chi2 = np.empty(n)
     depth = np.empty(n)
+    J = np.empty((3, 9))
+    r = np.zeros(3)
     a = np.empty((3, 3))
-    r = np.empty(3)
-    row = np.empty(6)
     used = 0
     for i in range(n):
-        d0, d1, d2 = X[i, 0] - c[0], X[i, 1] - c[1], X[i, 2] - c[2]
-        px = R_wc[0, 0] * d0 + R_wc[1, 0] * d1 + R_wc[2, 0] * d2
-        py = R_wc[0, 1] * d0 + R_wc[1, 1] * d1 + R_wc[2, 1] * d2
-        pz = R_wc[0, 2] * d0 + R_wc[1, 2] * d1 + R_wc[2, 2] * d2
+        pz = residual_jacobian(
+            R_wc, c, X[i], obs[i], stereo[i], w_sigma[i], K, bf, J, r, a, bool(use[i])
+        )
         depth[i] = pz
         if not pz > 0.0:
             chi2[i] = np.inf
             continue
-        iz = 1.0 / pz
-        u = fx * px * iz + cx
-        ws = w_sigma[i]
-        r[0] = (obs[i, 0] - u) * ws
-        r[1] = (obs[i, 1] - (fy * py * iz + cy)) * ws
-        m = 3 if stereo[i] else 2
-        r[2] = (obs[i, 2] - (u - bf * iz)) * ws if stereo[i] else 0.0
         e2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
         chi2[i] = e2
         if not use[i] or not np.isfinite(e2):
@@ -97,22 +125,11 @@ def _linearise(
             e = np.sqrt(e2)
             if e > huber[i]:
                 w = huber[i] / e
-        a[0, 0], a[0, 1], a[0, 2] = fx * iz, 0.0, -fx * px * iz * iz
-        a[1, 0], a[1, 1], a[1, 2] = 0.0, fy * iz, -fy * py * iz * iz
-        a[2, 0], a[2, 1], a[2, 2] = fx * iz, 0.0, -(fx * px - bf) * iz * iz
-        for k in range(m):
-            # a × p, then rotated into the world; the residual's Jacobian is −ws·∂pred
-            q0 = a[k, 1] * pz - a[k, 2] * py
-            q1 = a[k, 2] * px - a[k, 0] * pz
-            q2 = a[k, 0] * py - a[k, 1] * px
-            for j in range(3):
-                ra = R_wc[j, 0] * a[k, 0] + R_wc[j, 1] * a[k, 1] + R_wc[j, 2] * a[k, 2]
-                row[j] = -ws * (R_wc[j, 0] * q0 + R_wc[j, 1] * q1 + R_wc[j, 2] * q2)
-                row[3 + j] = ws * ra
+        for k in range(3 if stereo[i] else 2):
             for j in range(6):
-                g[j] += w * row[j] * r[k]
+                g[j] += w * J[k, j] * r[k]
                 for h in range(j, 6):
-                    H[j, h] += w * row[j] * row[h]
+                    H[j, h] += w * J[k, j] * J[k, h]
     for j in range(6):
         for h in range(j):
             H[j, h] = H[h, j]
