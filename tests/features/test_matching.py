@@ -86,6 +86,26 @@ def test_stereo_recovers_a_known_disparity() -> None:
     assert np.mean(np.abs(matches.disparity[inside] - shift) < 1.0) > 0.9
 
 
+def test_stereo_disparity_is_sub_pixel_at_every_octave() -> None:
+    """A keypoint found above octave 0 sits at a fractional full-resolution column; its
+    disparity is measured from the centre of the patch the SAD matched, not from that
+    column (which put up to ±0.5 px into every such disparity)."""
+    left = inspection_scene(240, 320, seed=4)
+    shift = 6  # whole pixels: the right image is exact, no interpolation blur
+    right = np.zeros_like(left)
+    right[:, :-shift] = left[:, shift:]
+    extractor = ORBExtractor()
+    fl, fr = extractor.extract(left), extractor.extract(right)
+    matches = stereo_match(fl, fr, left, right, extractor, max_disparity=40)
+    octave = fl.octave[matches.left]
+    inside = fl.xy[matches.left, 0] > 30
+    error = np.abs(matches.disparity - shift)
+    for level in range(1, 4):
+        chosen = inside & (octave == level)
+        assert chosen.sum() > 50
+        assert np.median(error[chosen]) < 0.1, level
+
+
 def test_stereo_refuses_mismatched_sizes() -> None:
     extractor = ORBExtractor()
     a, b = inspection_scene(100, 120), inspection_scene(100, 130)

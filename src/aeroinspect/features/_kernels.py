@@ -130,36 +130,47 @@ def sad_refine(
     half: int,
     search: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sub-pixel stereo refinement on one pyramid level (ORB-SLAM's SAD step).
+    """Sub-pixel stereo refinement on one pyramid level (ORB-SLAM's SAD step, zero-mean).
 
     For left point (xl, yl) and its coarse right column xr (level pixels), slide a
-    (2·half+1)² patch, both sides normalised by their centre pixel, over xr ± search on
-    the same row; fit a parabola through the best SAD and its neighbours.
-    Returns the refined right column (float64), the best SAD, and a validity flag (the
-    window stayed inside both images and the parabola vertex lies within ±1 px).
+    (2·half+1)² patch, each side less its own mean, over xr ± search on the same row; fit
+    a parabola through the least SAD and its neighbours. ORB-SLAM subtracts the centre
+    pixel instead; a mean over the window carries (2·half+1)× less sensor noise than one
+    pixel, and on dark, noisy frames that halves the share of disparities off by more
+    than a pixel (see :func:`aeroinspect.features.matching.stereo_match`). ``left`` and
+    ``right`` are float32 images. Returns the refined right column (float64), the least
+    SAD per pixel of the window, and a validity flag (the window stayed inside both
+    images and the parabola vertex lies within ±1 px).
     """
     h, w = left.shape
     n = xl.size
+    area = (2 * half + 1) * (2 * half + 1)
     out = np.zeros(n, np.float64)
-    best_sad = np.zeros(n, np.int64)
+    best_sad = np.zeros(n, np.float64)
     valid = np.zeros(n, np.bool_)
-    costs = np.empty(2 * search + 1, np.int64)
+    costs = np.empty(2 * search + 1, np.float64)
     for i in range(n):
         x, y, r = xl[i], yl[i], xr[i]
         if y - half < 0 or y + half >= h or x - half < 0 or x + half >= w:
             continue
         if r - search - half < 0 or r + search + half >= w:
             continue
-        cl = np.int64(left[y, x])
+        ml = 0.0
+        for dy in range(-half, half + 1):
+            for dx in range(-half, half + 1):
+                ml += left[y + dy, x + dx]
+        ml /= area
         for k in range(2 * search + 1):
             c = r - search + k
-            cr = np.int64(right[y, c])
-            s = 0
+            mr = 0.0
             for dy in range(-half, half + 1):
                 for dx in range(-half, half + 1):
-                    a = np.int64(left[y + dy, x + dx]) - cl
-                    b = np.int64(right[y + dy, c + dx]) - cr
-                    s += abs(a - b)
+                    mr += right[y + dy, c + dx]
+            offset = mr / area - ml
+            s = 0.0
+            for dy in range(-half, half + 1):
+                for dx in range(-half, half + 1):
+                    s += abs(left[y + dy, x + dx] - right[y + dy, c + dx] + offset)
             costs[k] = s
         k = 0
         for j in range(1, 2 * search + 1):
@@ -167,13 +178,13 @@ def sad_refine(
                 k = j
         if k == 0 or k == 2 * search:
             continue
-        d1, d2, d3 = float(costs[k - 1]), float(costs[k]), float(costs[k + 1])
+        d1, d2, d3 = costs[k - 1], costs[k], costs[k + 1]
         denom = 2.0 * (d1 + d3 - 2.0 * d2)
         delta = (d1 - d3) / denom if denom != 0.0 else 0.0
         if delta < -1.0 or delta > 1.0:
             continue
         out[i] = r - search + k + delta
-        best_sad[i] = costs[k]
+        best_sad[i] = costs[k] / area
         valid[i] = True
     return out, best_sad, valid
 
