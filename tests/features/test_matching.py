@@ -9,6 +9,7 @@ import pytest
 
 from aeroinspect.datasets.euroc import EurocStereo
 from aeroinspect.datasets.synthetic import inspection_scene
+from aeroinspect.enhance.registry import enhance
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import (
     ORBExtractor,
@@ -104,6 +105,32 @@ def test_stereo_disparity_is_sub_pixel_at_every_octave() -> None:
         chosen = inside & (octave == level)
         assert chosen.sum() > 50
         assert np.median(error[chosen]) < 0.1, level
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_stereo_holds_on_a_dark_noisy_pair(seed: int) -> None:
+    """A textured scene at 8 % contrast on a dark floor, shifted by a known sub-pixel
+    disparity (exactly, in the Fourier domain), sensor noise σ 2 grey levels added before
+    the AFE enhancement multiplies it. Zero-mean SAD on smoothed levels: 12–17 % of
+    disparities off by more than 1 px, median error 0.20–0.22 px; ORB-SLAM's
+    centre-pixel SAD gave 32–44 % and 0.59–0.68 px."""
+    rng = np.random.default_rng(seed)
+    scene = inspection_scene(240, 320, seed=seed).astype(np.float64)
+    shift = 6.3
+    spectrum = np.fft.fft2(scene) * np.exp(2j * np.pi * np.fft.fftfreq(320) * shift)[None, :]
+    dark = [8 + 0.08 * scene, 8 + 0.08 * np.real(np.fft.ifft2(spectrum))]
+    left, right = (
+        enhance(np.clip(np.rint(x + rng.normal(0, 2.0, x.shape)), 0, 255).astype(np.uint8), "afe")
+        for x in dark
+    )
+    extractor = ORBExtractor()
+    fl, fr = extractor.extract(left), extractor.extract(right)
+    matches = stereo_match(fl, fr, left, right, extractor, max_disparity=40)
+    x = fl.xy[matches.left, 0]
+    error = np.abs(matches.disparity - shift)[(x > 30) & (x < 290)]
+    assert len(error) > 150
+    assert np.mean(error > 1.0) <= 0.25
+    assert np.median(error) <= 0.3
 
 
 def test_stereo_refuses_mismatched_sizes() -> None:

@@ -63,19 +63,6 @@ class WindowSolution:
     outlier: np.ndarray | None = None
 
 
-def _sharing(world: Map, inside: np.ndarray, window: int, limit: int) -> list[int]:
-    """Indices (in order) of up to ``limit`` keyframes before the last ``window`` that
-    observe the most of the points ``inside``."""
-    before = world.keyframes[:-window]
-    mask = np.zeros(len(world.positions), bool)
-    mask[inside] = True
-    counts = np.array([int(mask[kf.point_ids[kf.point_ids >= 0]].sum()) for kf in before])
-    if len(counts) == 0:
-        return []
-    best = np.argsort(-counts, kind="stable")[:limit]
-    return sorted(int(k) for k in best if counts[k] > 0)
-
-
 def window_problem(
     world: Map,
     camera: StereoCamera,
@@ -83,7 +70,6 @@ def window_problem(
     iterations: int = 10,
     fixed: int = 1,
     outside: int = 0,
-    shared: bool = False,
 ) -> WindowProblem | None:
     """The last ``window`` keyframes and the points they observe, and (held fixed, with
     their observations of those points only) up to ``outside`` keyframes before the
@@ -92,11 +78,8 @@ def window_problem(
     local = world.keyframes[-window:]
     if len(local) <= fixed:
         return None
+    older = world.keyframes[max(0, len(world.keyframes) - window - outside) : -window]
     inside = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in local]))
-    if shared and outside:
-        older = [world.keyframes[k] for k in _sharing(world, inside, window, outside)]
-    else:
-        older = world.keyframes[max(0, len(world.keyframes) - window - outside) : -window]
     keyframes, fixed = older + local, fixed + len(older)
     rows, pids, kps = [], [], []
     for k, kf in enumerate(keyframes):
@@ -554,13 +537,12 @@ def local_bundle_adjustment(
     outside: int = 0,
     solver: str = "schur",
     reject: bool = False,
-    shared: bool = False,
 ) -> float:
     """Optimise the last ``window`` keyframes and their points in place, the oldest
     ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too), with
     up to ``outside`` earlier keyframes held as well (:func:`window_problem`); returns the
     final graph error (for logging)."""
-    problem = window_problem(world, camera, window, iterations, fixed, outside, shared)
+    problem = window_problem(world, camera, window, iterations, fixed, outside)
     if problem is None:
         return 0.0
     solution = solve(problem, solver, reject=reject)

@@ -62,22 +62,12 @@ class Map:
         self.bad = np.concatenate([self.bad, np.zeros(n, bool)])
         return np.arange(start, start + n)
 
-    def local_points(
-        self,
-        window: int,
-        around: int | None = None,
-        tracked: np.ndarray | None = None,
-        covisible: int = 0,
-    ) -> np.ndarray:
+    def local_points(self, window: int, around: int | None = None) -> np.ndarray:
         """Ids of the good points observed by the last ``window`` keyframes, or with
         ``around`` by the ``window`` keyframes nearest in order to keyframe number
-        ``around`` (a relocalisation's candidate). With ``tracked`` (the points the last
-        frame tracked) and ``covisible`` > 0, also those of up to ``covisible`` keyframes
-        that observe the most of them (ORB-SLAM's local keyframes)."""
+        ``around`` (a relocalisation's candidate)."""
         if around is None:
             kfs = self.keyframes[-window:]
-            if covisible and tracked is not None and len(tracked) and len(self.keyframes) > window:
-                kfs = self.covisible(tracked, covisible, exclude=window) + kfs
         else:
             lo = max(0, min(around - window // 2, len(self.keyframes) - window))
             kfs = self.keyframes[lo : lo + window]
@@ -86,16 +76,6 @@ class Map:
             return np.zeros(0, np.int64)
         ids = np.unique(np.concatenate(ids))
         return ids[~self.bad[ids]]
-
-    def covisible(self, tracked: np.ndarray, limit: int, exclude: int = 0) -> list[KeyFrame]:
-        """Up to ``limit`` keyframes (not the last ``exclude``) that observe any of the
-        points ``tracked``, most shared first."""
-        kfs = self.keyframes[: len(self.keyframes) - exclude]
-        mask = np.zeros(len(self.positions), bool)
-        mask[tracked] = True
-        shared = np.array([int(mask[kf.point_ids[kf.point_ids >= 0]].sum()) for kf in kfs])
-        order = np.argsort(-shared, kind="stable")[:limit]
-        return [kfs[k] for k in order if shared[k] > 0]
 
     def observations(self) -> np.ndarray:
         """For every point, the number of keyframes observing it."""

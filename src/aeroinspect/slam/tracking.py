@@ -99,7 +99,6 @@ class TrackerConfig:
     min_strong_share: float = 0.2
     reference_ratio: float = 0.7
     local_window: int = 5
-    covisible_keyframes: int = 0
     max_depth_baselines: float = 80.0
     close_depth_baselines: float = 80.0
     local_ba: bool = True
@@ -107,12 +106,7 @@ class TrackerConfig:
     ba_fixed_neighbours: int = 5
     ba_solver: str = "schur"
     ba_reject: bool = False
-    ba_shared: bool = False
     keyframe_ratio: float = 0.75
-    keyframe_rule: str = "inliers"
-    keyframe_min_observers: int = 3
-    close_tracked: int = 100
-    close_untracked: int = 70
     max_keyframe_gap: int = 20
     culling: bool = False
     min_found_ratio: float = 0.25
@@ -184,7 +178,6 @@ class StereoTracker:
         self._time = 0.0
         self._reloc_time = -np.inf
         self._ref_inliers = 0
-        self._tracked: np.ndarray | None = None
 
     def track(self, frame: StereoFrame) -> TrackResult:
         if self.state is State.INITIALISING:
@@ -385,7 +378,6 @@ class StereoTracker:
         inlier = est.inlier
         ids, kp = found.ids, found.kp
         self.map.found[ids[inlier]] += 1
-        self._tracked = ids[inlier]
         if found.how == "relocalised" or self.state is State.LOST or dt <= 0:
             self._motion = None
             if found.how == "relocalised":
@@ -396,7 +388,7 @@ class StereoTracker:
         self._T_cw, self._time = est.T_cw, frame.timestamp
         n_in = est.inliers
         keyframe = (
-            self._need_keyframe(frame, ids[inlier], kp[inlier])
+            n_in < self.config.keyframe_ratio * self._ref_inliers
             or frame.index - self.map.keyframes[-1].frame >= self.config.max_keyframe_gap
         )
         if keyframe:
@@ -410,27 +402,6 @@ class StereoTracker:
             found.how + (f" ({'; '.join(failures)})" if failures else ""),
             est.covariance,
         )
-
-    def _need_keyframe(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> bool:
-        cfg = self.config
-        if cfg.keyframe_rule != "orb" or self.mono:
-            return len(ids) < cfg.keyframe_ratio * self._ref_inliers
-        kfs = self.map.keyframes
-        ref = kfs[-1]
-        if cfg.covisible_keyframes and len(kfs) > 1:
-            ref = self.map.covisible(ids, 1)[0] if len(ids) else ref
-        minobs = cfg.keyframe_min_observers if len(kfs) > 2 else 2
-        pids = ref.point_ids[ref.point_ids >= 0]
-        pids = pids[~self.map.bad[pids]]
-        n_ref = int((self.map.observations()[pids] >= minobs).sum())
-        z = frame.points_c[:, 2]
-        close = np.isfinite(z) & (z < cfg.close_depth_baselines * self.camera.baseline)
-        tracked = np.zeros(len(z), bool)
-        tracked[kp] = True
-        need_close = (close & tracked).sum() < cfg.close_tracked and (
-            close & ~tracked
-        ).sum() > cfg.close_untracked
-        return (len(ids) < cfg.keyframe_ratio * n_ref or bool(need_close)) and len(ids) > 15
 
     def _initialise(self, frame: StereoFrame) -> TrackResult:
         if frame.has_depth.sum() < self.config.min_init_points:
@@ -484,7 +455,6 @@ class StereoTracker:
                 self.config.ba_fixed_neighbours,
                 self.config.ba_solver,
                 self.config.ba_reject,
-                self.config.ba_shared,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
 
@@ -508,9 +478,7 @@ class StereoTracker:
         """Map point ids and the keypoint index each matched, by projection; and the ids
         of every local point predicted in view. The local map: the last ``local_window``
         keyframes, or those around keyframe number ``around`` (after relocalisation)."""
-        ids = self.map.local_points(
-            self.config.local_window, around, self._tracked, self.config.covisible_keyframes
-        )
+        ids = self.map.local_points(self.config.local_window, around)
         uv, z = project(T_cw, self.map.positions[ids], self.K)
         cam = self.camera
         ok = (
