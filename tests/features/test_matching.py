@@ -12,14 +12,17 @@ from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.enhance.registry import enhance
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import (
+    FRONTENDS,
     ORBExtractor,
     descriptor_distances,
     descriptor_matches,
     hamming_matrix,
+    make_runner,
     rotation_consistent,
     row_distances,
     stereo_match,
 )
+from aeroinspect.features._kernels import nearest_per_row, stereo_row_pairs
 
 
 def test_hamming_matrix_is_exact(rng: np.random.Generator) -> None:
@@ -170,3 +173,47 @@ def test_euroc_disparities_agree_with_sgbm(shared_data: Path) -> None:
         valid += int(ok.sum())
     assert valid > 50 * 250
     assert agree / valid >= 0.90
+
+
+def _dense_row_match(left, right, min_d: float, max_d: float):
+    """The definition the compiled candidates must meet: every left × right pair, masked."""
+    dist = descriptor_distances(left.descriptors, right.descriptors).astype(np.float64)
+    dy = np.abs(left.xy[:, None, 1] - right.xy[None, :, 1])
+    disparity = left.xy[:, None, 0] - right.xy[None, :, 0]
+    allowed = (
+        (dy <= 2.0 * right.scale[None, :])
+        & (np.abs(left.octave[:, None].astype(int) - right.octave[None, :]) <= 1)
+        & (disparity >= np.float32(min_d))
+        & (disparity <= np.float32(max_d))
+    )
+    dist = np.where(allowed, dist, np.inf)
+    best = np.argmin(dist, axis=1)
+    return np.where(np.isfinite(dist.min(axis=1)), best, -1), dist.min(axis=1), allowed
+
+
+@pytest.mark.parametrize("frontend", ["orb", "afe", "learned"])
+def test_row_bucket_candidates_equal_the_dense_search(shared_data: Path, frontend) -> None:
+    """On EuRoC pairs (as taken, and darkened ×0.1) each left keypoint's compiled
+    candidates are exactly the allowed pairs of the dense definition, and its best right
+    keypoint the same (the lowest index on a tie)."""
+    pairs = EurocStereo.open(shared_data / "euroc_v101_micro")
+    runner = make_runner(FRONTENDS[frontend])
+    for i, gain in ((0, 1.0), (25, 0.1)):
+        left, right = (np.clip(im * gain, 0, 255).astype(np.uint8) for im in pairs.pair(i))
+        (_, fl), (_, fr) = runner(left), runner(right)
+        li, ri = stereo_row_pairs(
+            fl.xy[:, 0], fl.xy[:, 1], fl.octave.astype(np.int64),
+            fr.xy[:, 0], fr.xy[:, 1], fr.scale.astype(np.float32), fr.octave.astype(np.int64),
+            np.float32(0.0), np.float32(128.0),
+        )  # fmt: skip
+        want_best, want_dist, allowed = _dense_row_match(fl, fr, 0.0, 128.0)
+        assert len(li) > len(fl)  # a real test: more candidates than keypoints
+        assert np.array_equal(np.stack([li, ri], 1), np.argwhere(allowed))
+        dist = row_distances(fl.descriptors[li], fr.descriptors[ri]).astype(np.float64)
+        best, best_dist = nearest_per_row(li, ri, dist, len(fl))
+        tol = 0 if frontend != "learned" else 1e-3  # einsum against a BLAS product
+        finite = np.isfinite(want_dist)
+        assert (np.abs(best_dist[finite] - want_dist[finite]) <= tol).all()
+        assert (best[~finite] == -1).all() and np.isinf(best_dist[~finite]).all()
+        if frontend != "learned":
+            assert np.array_equal(best, want_best)

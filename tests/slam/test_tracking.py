@@ -292,3 +292,18 @@ def test_monocular_initialisation_window(shared_data: Path, window: float, initi
     for frame, _ in zip(sequence, range(2), strict=False):
         vo.process(frame)
     assert (vo.tracker.state is State.TRACKING) is initialised
+
+
+@pytest.mark.parametrize("frontend", ["afe", "learned"])
+def test_the_two_images_extracted_at_once_give_the_same_poses(shared_data: Path, frontend):
+    """``threads=2`` extracts the right image on a second thread: the features, stereo
+    depth and poses of 12 KITTI pairs are those of one thread, bit for bit."""
+    sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
+    vos = [VisualOdometry(sequence.rig, frontend, threads=n) for n in (1, 2)]
+    for i in range(12):
+        one, two = (vo.process(sequence.frame(i)) for vo in vos)
+        assert np.array_equal(one.frame.features.xy, two.frame.features.xy)
+        assert np.array_equal(one.frame.points_c, two.frame.points_c, equal_nan=True)
+        assert one.state is two.state is State.TRACKING
+        assert np.array_equal(one.T_wc, two.T_wc)
+    assert vos[1]._pool is not None and vos[0]._pool is None

@@ -250,3 +250,62 @@ def paired_hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             total += int((v * np.uint64(0x0101010101010101)) >> np.uint64(56))
         out[i] = total
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def stereo_row_pairs(
+    lx: np.ndarray,
+    ly: np.ndarray,
+    lo: np.ndarray,
+    rx: np.ndarray,
+    ry: np.ndarray,
+    rscale: np.ndarray,
+    ro: np.ndarray,
+    min_d: np.float32,
+    max_d: np.float32,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate pairs of stereo matching (ORB-SLAM's row buckets): every (left i,
+    right j) with |ly[i] − ry[j]| ≤ 2·rscale[j], octaves at most one apart and disparity
+    lx[i] − rx[j] in [min_d, max_d]; sorted by i, then j. The right keypoints are sorted
+    by row once; each left keypoint scans the rows within 2·max(rscale) of its own."""
+    n, m = lx.size, rx.size
+    if n == 0 or m == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    order = np.argsort(ry, kind="mergesort")
+    rows = ry[order]
+    reach = np.float32(2.0) * rscale.max()
+    li, ri = [], []
+    found = np.empty(m, np.int64)
+    for i in range(n):
+        start = np.searchsorted(rows, ly[i] - reach, side="left")
+        stop = np.searchsorted(rows, ly[i] + reach, side="right")
+        count = 0
+        for t in range(start, stop):
+            j = order[t]
+            if abs(ly[i] - ry[j]) > np.float32(2.0) * rscale[j] or abs(lo[i] - ro[j]) > 1:
+                continue
+            d = lx[i] - rx[j]
+            if d >= min_d and d <= max_d:
+                found[count] = j
+                count += 1
+        sel = np.sort(found[:count])
+        for s in range(count):
+            li.append(i)
+            ri.append(sel[s])
+    return np.array(li, np.int64), np.array(ri, np.int64)
+
+
+@nb.njit(cache=True, nogil=True)
+def nearest_per_row(
+    rows: np.ndarray, cols: np.ndarray, dist: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """For pairs sorted by row (and column within a row), each row's column of least
+    distance, the lowest column on a tie (−1 and ∞ for a row without pairs)."""
+    best = np.full(n, -1, np.int64)
+    best_d = np.full(n, np.inf)
+    for k in range(rows.size):
+        i = rows[k]
+        if dist[k] < best_d[i]:
+            best_d[i] = dist[k]
+            best[i] = cols[k]
+    return best, best_d

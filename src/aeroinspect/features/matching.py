@@ -8,7 +8,12 @@ import cv2
 import numpy as np
 
 from aeroinspect.errors import ConfigError
-from aeroinspect.features._kernels import paired_hamming, sad_refine
+from aeroinspect.features._kernels import (
+    nearest_per_row,
+    paired_hamming,
+    sad_refine,
+    stereo_row_pairs,
+)
 from aeroinspect.features.orb import Features, ORBExtractor
 
 
@@ -155,7 +160,9 @@ def stereo_match(
 
     ORB-SLAM's scheme: each left keypoint takes the right keypoint of least descriptor
     distance on the Hamming scale (≤ ``max_hamming``) on its row — within 2·scale rows of
-    the right keypoint, at an adjacent or equal octave, with disparity in [min, max] — then
+    the right keypoint, at an adjacent or equal octave, with disparity in [min, max]; the
+    candidates come from the right keypoints sorted by row (compiled,
+    :func:`~aeroinspect.features._kernels.stereo_row_pairs`), so only they are compared — then
     the SAD of an 11×11 window over ±``search`` px at the keypoint's octave gives a
     sub-pixel parabola fit. For keypoints above octave 0 a second SAD pass at full
     resolution, ±⌈scale⌉ px around that result, gives the sub-pixel disparity (an octave-k
@@ -178,18 +185,16 @@ def stereo_match(
     empty = StereoMatches(*(np.zeros(0, t) for t in kinds))
     if len(left) == 0 or len(right) == 0:
         return empty
-    dist = descriptor_distances(left.descriptors, right.descriptors)
-    dy = np.abs(left.xy[:, None, 1] - right.xy[None, :, 1])
-    disparity = left.xy[:, None, 0] - right.xy[None, :, 0]
-    allowed = (
-        (dy <= 2.0 * right.scale[None, :])
-        & (np.abs(left.octave[:, None] - right.octave[None, :]) <= 1)
-        & (disparity >= min_disparity)
-        & (disparity <= max_disparity)
-    )
-    dist = np.where(allowed, dist, np.inf)
-    best = np.argmin(dist, axis=1)
-    candidates = np.flatnonzero(dist[np.arange(len(left)), best] <= max_hamming)
+    lxy = np.ascontiguousarray(left.xy, np.float32)
+    rxy = np.ascontiguousarray(right.xy, np.float32)
+    pl, pr = stereo_row_pairs(
+        lxy[:, 0], lxy[:, 1], left.octave.astype(np.int64),
+        rxy[:, 0], rxy[:, 1], right.scale.astype(np.float32), right.octave.astype(np.int64),
+        np.float32(min_disparity), np.float32(max_disparity),
+    )  # fmt: skip
+    dist = row_distances(left.descriptors[pl], right.descriptors[pr]).astype(np.float64)
+    best, best_dist = nearest_per_row(pl, pr, dist, len(left))
+    candidates = np.flatnonzero(best_dist <= max_hamming)
     levels_l = _Smoothed(extractor.pyramid(left_image), prefilter)
     levels_r = _Smoothed(extractor.pyramid(right_image), prefilter)
     li, ri, disp, cost = [], [], [], []

@@ -10,6 +10,7 @@ within ``init_timeout``, on a collision, a tracking loss, or a timeout.
 
 import time
 from collections.abc import Callable
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,6 +111,7 @@ def fly(
     # before the renderer's EGL context exists: exporting a learned model imports Triton,
     # which crashes a process that holds one
     runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model)
+    pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")  # the pair's right image
     started = time.perf_counter()
     with Simulation(vessel, tuple(mission.start), config.effects) as sim:
         yaw = mission.start_yaw
@@ -141,8 +143,8 @@ def fly(
                 est.predict(accel, gyro, ATTITUDE_EVERY * dt)
             if step % camera_every == 0:
                 record, images = _camera_frame(
-                    sim, runner, camera, tracker, est, T_w_vo, T_bc, step // camera_every, t,
-                    manager.index,
+                    sim, runner, pool, camera, tracker, est, T_w_vo, T_bc, step // camera_every,
+                    t, manager.index,
                 )  # fmt: skip
                 result.frames.append(record)
                 if on_frame is not None:
@@ -190,6 +192,7 @@ def fly(
 def _camera_frame(
     sim: Simulation,
     runner: Runner,
+    pool: Executor,
     camera: VOCamera,
     tracker: StereoTracker,
     est: Estimator,
@@ -203,7 +206,7 @@ def _camera_frame(
     left, right, rgb = sim.camera.pair(sim.data)
     t1 = time.perf_counter()
     frame = make_stereo_frame(
-        runner, camera, left, right, index, t, TrackerConfig().max_depth_baselines
+        runner, camera, left, right, index, t, TrackerConfig().max_depth_baselines, pool
     )
     track = tracker.track(frame)
     t2 = time.perf_counter()

@@ -1,5 +1,6 @@
 """A stereo frame for tracking: left features with stereo depth where the pair matched."""
 
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,9 +48,18 @@ def make_stereo_frame(
     index: int,
     timestamp: float,
     max_depth_baselines: float = 40.0,
+    pool: Executor | None = None,
 ) -> StereoFrame:
-    """Extract both images with the front end and triangulate the stereo matches."""
-    (el, fl), (er, fr) = runner(left), runner(right)
+    """Extract both images with the front end and triangulate the stereo matches. With a
+    ``pool`` the right image is extracted on one of its threads while this one extracts
+    the left (the front ends are stateless, and OpenCV, ONNX Runtime and the compiled
+    kernels release the GIL); the result is the same."""
+    if pool is None:
+        (el, fl), (er, fr) = runner(left), runner(right)
+    else:
+        job = pool.submit(runner, right)
+        el, fl = runner(left)
+        er, fr = job.result()
     matches = stereo_match(
         fl, fr, el, er, runner.extractor, max_disparity=camera.fx * camera.baseline / 0.1
     )

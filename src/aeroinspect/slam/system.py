@@ -3,6 +3,7 @@ runs it over a dataset: trajectory, per-frame statistics, loss reporting."""
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,7 +51,8 @@ class VisualOdometry:
     frame is placed at the last tracked pose (so that a stereo trajectory stays roughly
     continuous). :attr:`losses` lists the frames where tracking was lost;
     :attr:`resets` counts the new maps. ``seed`` seeds OpenCV's RANSAC; ``where`` names
-    the source in error messages."""
+    the source in error messages. ``threads``: 2 extracts a stereo pair's two images at
+    the same time (on two cores), 1 one after the other; the poses are the same."""
 
     def __init__(
         self,
@@ -63,6 +65,7 @@ class VisualOdometry:
         seed: int = 0,
         where: str = "camera",
         keypoint_model: Path | None = None,
+        threads: int = 2,
     ) -> None:
         if frontend not in FRONTENDS:
             raise InputError(
@@ -85,6 +88,11 @@ class VisualOdometry:
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
             self._rectify, self._rectify_points = rect.rectify, rect.rectify_points
+        if threads not in (1, 2):
+            raise InputError(f"threads must be 1 or 2, got {threads}")
+        self._pool = None
+        if threads == 2 and not mono:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
         self._resets, self._lost_since = 0, 0.0
@@ -120,7 +128,7 @@ class VisualOdometry:
         t1 = time.perf_counter()
         sf = make_stereo_frame(
             self.runner, self.camera, left, right, frame.index, frame.timestamp,
-            self.config.max_depth_baselines,
+            self.config.max_depth_baselines, self._pool,
         )  # fmt: skip
         timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (time.perf_counter() - t1)}
         return sf, left, {"stereo": int(sf.has_depth.sum())}, timings
