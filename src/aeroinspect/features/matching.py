@@ -127,12 +127,20 @@ class StereoMatches:
         return len(self.left)
 
 
-class _Smoothed:
-    """Pyramid levels as float32, smoothed by a Gaussian of σ ``sigma`` px, made on first
-    use (a frame's keypoints touch few of the levels)."""
+class SmoothedPyramid:
+    """The levels stereo matching compares: an image's pyramid as float32, smoothed by a
+    Gaussian of σ ``sigma`` px, each made on first use; :meth:`prepare` makes some ahead
+    (on the thread that extracted the image, while the other image is extracted)."""
 
-    def __init__(self, levels: list[np.ndarray], sigma: float) -> None:
-        self.levels, self.sigma, self.done = levels, sigma, {}
+    def __init__(self, extractor: ORBExtractor, image: np.ndarray, sigma: float = 1.0) -> None:
+        self.levels, self.sigma, self.done = extractor.pyramid(image), sigma, {}
+        self.image = image
+
+    def prepare(self, octaves: np.ndarray) -> "SmoothedPyramid":
+        for k in np.unique(octaves):
+            if 0 <= k < len(self.levels):
+                self[int(k)]
+        return self
 
     def __getitem__(self, k: int) -> np.ndarray:
         if k not in self.done:
@@ -155,6 +163,7 @@ def stereo_match(
     half_window: int = 5,
     search: int = 5,
     prefilter: float = 1.0,
+    levels: tuple[SmoothedPyramid, SmoothedPyramid] | None = None,
 ) -> StereoMatches:
     """Match keypoints of a rectified pair along rows, refine with SAD, reject outliers.
 
@@ -175,7 +184,8 @@ def stereo_match(
     sub-pixel disparities, with sensor noise σ 2 grey levels before enhancement, the share
     of disparities off by more than 1 px fell from 22.5 % (centre pixel) to 6.5 %
     (zero-mean) and 2.2 % (zero-mean, σ 1); without noise the median error fell from
-    0.19 to 0.11 px.
+    0.19 to 0.11 px. ``levels``: the two images' smoothed pyramids when the caller made
+    them already (:class:`SmoothedPyramid` of these images with σ ``prefilter``).
     """
     if left_image.shape != right_image.shape:
         raise ConfigError(
@@ -195,8 +205,14 @@ def stereo_match(
     dist = row_distances(left.descriptors[pl], right.descriptors[pr]).astype(np.float64)
     best, best_dist = nearest_per_row(pl, pr, dist, len(left))
     candidates = np.flatnonzero(best_dist <= max_hamming)
-    levels_l = _Smoothed(extractor.pyramid(left_image), prefilter)
-    levels_r = _Smoothed(extractor.pyramid(right_image), prefilter)
+    if levels is None:
+        levels_l = SmoothedPyramid(extractor, left_image, prefilter)
+        levels_r = SmoothedPyramid(extractor, right_image, prefilter)
+    else:
+        levels_l, levels_r = levels
+        for given, image in ((levels_l, left_image), (levels_r, right_image)):
+            if given.image is not image or given.sigma != prefilter:
+                raise ConfigError("stereo_match: levels made from other images or σ")
     li, ri, disp, cost = [], [], [], []
     for octave in np.unique(left.octave[candidates]):
         group = candidates[left.octave[candidates] == octave]

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aeroinspect.features import Features, Runner, stereo_match
+from aeroinspect.features.matching import SmoothedPyramid
 
 
 @dataclass(frozen=True)
@@ -54,15 +55,25 @@ def make_stereo_frame(
     ``pool`` the right image is extracted on one of its threads while this one extracts
     the left (the front ends are stateless, and OpenCV, ONNX Runtime and the compiled
     kernels release the GIL); the result is the same."""
+
+    def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
+        """Features and the smoothed levels stereo matching will compare at their octaves
+        (for the right image also those next to them: a pair's octaves differ by ≤ 1)."""
+        enhanced, features = runner(image)
+        octaves = np.unique(features.octave)
+        octaves = np.concatenate([[0], *(octaves + k for k in range(-near, near + 1))])
+        return features, SmoothedPyramid(runner.extractor, enhanced).prepare(octaves)
+
     if pool is None:
-        (el, fl), (er, fr) = runner(left), runner(right)
+        (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
     else:
-        job = pool.submit(runner, right)
-        el, fl = runner(left)
-        er, fr = job.result()
+        job = pool.submit(extract, right, 1)
+        fl, sl = extract(left, 0)
+        fr, sr = job.result()
     matches = stereo_match(
-        fl, fr, el, er, runner.extractor, max_disparity=camera.fx * camera.baseline / 0.1
-    )
+        fl, fr, sl.image, sr.image, runner.extractor,
+        max_disparity=camera.fx * camera.baseline / 0.1, levels=(sl, sr),
+    )  # fmt: skip
     points = np.full((len(fl), 3), np.nan)
     z = camera.fx * camera.baseline / matches.disparity
     near = z < max_depth_baselines * camera.baseline

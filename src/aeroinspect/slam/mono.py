@@ -128,7 +128,14 @@ class MonoTracker(StereoTracker):
                 backfill.append((waiting.index, pose))
         self._reference, self._waiting = None, []
         return MonoResult(
-            State.TRACKING, invert(T21), len(pairs), len(ids), True, "init", None, tuple(backfill)
+            State.TRACKING,
+            invert(T21),
+            len(pairs),
+            len(ids),
+            True,
+            "init",
+            None,
+            backfill=tuple(backfill),
         )
 
     def _insert_plain(self, frame: StereoFrame, kp: np.ndarray, ids: np.ndarray) -> None:

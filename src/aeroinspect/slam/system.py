@@ -27,9 +27,11 @@ class Step:
     ``T_wc`` (None unless tracked), poses given afterwards to earlier frames
     (``backfill``: monocular initialisation), the tracking frame (features, stereo depth),
     the grey image its features came from (rectified for stereo) and the pose's 6×6
-    covariance (camera centre, world-frame rotation; m², rad²) from the pose optimisation.
-    ``row["how"]`` names the tracking step that gave the pose, or why each step failed;
-    ``row["quality"]`` is 0–100 (0 when not tracked)."""
+    covariance (camera centre, world-frame rotation; m², rad²) from the pose optimisation;
+    ``velocity``: the camera's linear and angular velocity in the world frame (6,; m/s and
+    rad/s; None where the tracker has none). ``row["how"]`` names the tracking step that
+    gave the pose, or why each step failed; ``row["quality"]`` is 0–100 (0 when not
+    tracked)."""
 
     row: dict
     state: State
@@ -38,6 +40,7 @@ class Step:
     image: np.ndarray
     backfill: list[tuple[int, np.ndarray]] = field(default_factory=list)
     covariance: np.ndarray | None = None
+    velocity: np.ndarray | None = None
 
 
 RESET_KEYFRAMES = 5  # ORB-SLAM resets a lost map this small rather than relocalise in it
@@ -178,7 +181,10 @@ class VisualOdometry:
         if cov is not None and T_wc is not None:  # into the anchored world frame
             A = np.kron(np.eye(2), self._anchor[:3, :3])
             cov = A @ cov @ A.T
-        return Step(row, result.state, T_wc, tf, image, backfill, cov)
+        velocity = result.velocity
+        if velocity is not None and T_wc is not None:
+            velocity = np.kron(np.eye(2), self._anchor[:3, :3]) @ velocity
+        return Step(row, result.state, T_wc, tf, image, backfill, cov, velocity)
 
 
 @dataclass

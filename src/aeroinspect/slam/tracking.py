@@ -125,7 +125,10 @@ class TrackResult:
     """``how``: the step that gave the pose (``init``, ``motion``, ``reference``,
     ``relocalised``; why the steps before it failed, in brackets) or, when LOST, why each
     step failed. ``covariance``: 6×6 of (camera centre, world-frame rotation) from the
-    pose optimisation (None until tracked)."""
+    pose optimisation (None until tracked). ``velocity``: the camera's linear (m/s, map
+    units for monocular maps) and angular (rad/s) velocity in the world frame, from this
+    pose and the last one over their time step (None right after initialisation or
+    relocalisation, and when lost)."""
 
     state: State
     T_wc: np.ndarray | None
@@ -134,6 +137,7 @@ class TrackResult:
     keyframe: bool
     how: str = ""
     covariance: np.ndarray | None = None
+    velocity: np.ndarray | None = None
 
     @property
     def quality(self) -> int:
@@ -401,6 +405,7 @@ class StereoTracker:
             keyframe,
             found.how + (f" ({'; '.join(failures)})" if failures else ""),
             est.covariance,
+            None if self._motion is None else np.concatenate([self._motion.v, self._motion.omega]),
         )
 
     def _initialise(self, frame: StereoFrame) -> TrackResult:
