@@ -1,14 +1,19 @@
 """Visual-odometry speed: frames per second, time per stage, ratio to cv2.ORB.
 
-Monocular tracking over 120 frames of the rendered room (752×480, moving camera, frames
-rendered beforehand and held in memory) and stereo tracking over the 50 EuRoC V1_01 pairs
-from ../shared/data (752×480), for the ``orb`` and ``afe`` front ends, repeated ``--reps``
-times (medians). The anchor, ``cv2.ORB_create(1000).detectAndCompute`` on the same left
-frames, is timed in the same run. Stages: rectification (stereo); features (front end,
-and stereo matching); tracking (search, pose, keyframes, local bundle adjustment).
+Cases, all 752×480 with the frames held in memory (so that reading PNGs or rendering is
+not timed): monocular tracking over 120 frames of the rendered room; stereo tracking over
+the 50 EuRoC V1_01 pairs from ../shared/data and over 120 pairs of the rendered stereo
+room (`photo_room`, 5 cm baseline); ``orb`` and ``afe`` everywhere and ``learned`` on
+stereo, each repeated ``--reps`` times (medians). The anchor,
+``cv2.ORB_create(1000).detectAndCompute`` on the same left frames (single-threaded), is
+timed in the same run. Stages: rectification (stereo); features (front end, both images
+on two threads, and stereo matching); tracking (search, pose, keyframes, local BA). The
+VO frame time of a stereo gate is the sum of the stages.
 
-Gates (issue 5): ≥ 20 fps monocular end to end with ``afe``; ``afe``'s overhead ≤ 10 % of
-the frame time over ``orb``.
+Gates: issue 5, ≥ 20 fps monocular end to end with ``afe`` and ``afe``'s overhead ≤ 10 %
+of the frame time over ``orb``; issue 21, the stereo VO frame time with ``afe`` ≤ 4× the
+anchor on EuRoC and on the rendered room, monocular ≤ 2.5×, ``learned`` ≥ 0.5× ``afe``'s
+fps.
 """
 
 import argparse
@@ -25,7 +30,7 @@ from rich.table import Table
 from aeroinspect.camera import CameraRig, PinholeCamera
 from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.datasets.detect import open_dataset
-from aeroinspect.datasets.room import Room, loop_path
+from aeroinspect.datasets.room import Room, loop_path, photo_room
 from aeroinspect.enhance import to_grey
 from aeroinspect.slam.system import run_mono, run_stereo
 
@@ -38,11 +43,16 @@ class FrameList(Sequence):
 
     kind = "memory"
 
-    def __init__(self, frames: list[Frame], camera: PinholeCamera) -> None:
-        super().__init__(
-            Path("<memory>"), CameraRig(camera), np.array([f.timestamp for f in frames])
-        )
+    def __init__(self, frames: list[Frame], rig: CameraRig | PinholeCamera) -> None:
+        rig = rig if isinstance(rig, CameraRig) else CameraRig(rig)
+        super().__init__(Path("<memory>"), rig, np.array([f.timestamp for f in frames]))
         self.frames = frames
+
+    @classmethod
+    def of(cls, sequence: Sequence, n: int | None = None) -> "FrameList":
+        """The first ``n`` frames of a sequence, loaded now."""
+        count = len(sequence) if n is None else min(n, len(sequence))
+        return cls([sequence.frame(i) for i in range(count)], sequence.rig)
 
     def _load(self, index: int) -> Frame:
         return self.frames[index]
@@ -84,6 +94,10 @@ def timed(run, sequence, frontend: str, reps: int) -> dict[str, float]:
     }
 
 
+def _gate(text: str, ok: bool) -> str:
+    return f"{text} → " + ("holds" if ok else "NOT met")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
@@ -92,19 +106,27 @@ def main() -> int:
     args = parser.parse_args()
     cv2.setNumThreads(1)
     frames, camera = room_frames(args.data)
+    mono, stereo = ("orb", "afe"), ("orb", "afe", "learned")
     cases = {
-        "mono (rendered room)": (run_mono, FrameList(frames, camera), [f.image for f in frames]),
-        "stereo (EuRoC)": (run_stereo, open_dataset(args.data / "euroc_v101_micro"), None),
+        "mono (rendered room)": (run_mono, FrameList(frames, camera), mono),
+        "stereo (EuRoC)": (
+            run_stereo,
+            FrameList.of(open_dataset(args.data / "euroc_v101_micro")),
+            stereo,
+        ),
+        "stereo (rendered room)": (run_stereo, FrameList.of(photo_room(args.data), 120), stereo),
     }
     orb = cv2.ORB_create(1000)
     results: dict[str, dict] = {}
     table = Table(title=f"visual odometry at 752×480, median of {args.reps} runs")
-    for col in ("case", "front end", "fps", "ms/frame", "× cv2.ORB", "stage shares (%)", "tracked"):
+    columns = ("case", "front end", "fps", "ms/frame", "× cv2.ORB", "VO ms (×)", "stage shares (%)",
+               "tracked")  # fmt: skip
+    for col in columns:
         table.add_column(
             col, justify="left" if col in ("case", "front end", "stage shares (%)") else "right"
         )
-    for case, (run, sequence, lefts) in cases.items():
-        lefts = lefts or [to_grey(f.image) for f in sequence]
+    for case, (run, sequence, frontends) in cases.items():
+        lefts = [to_grey(f.image) for f in sequence]
         anchor = []
         for _ in range(args.reps):
             start = time.perf_counter()
@@ -113,11 +135,13 @@ def main() -> int:
             anchor.append((time.perf_counter() - start) / len(lefts))
         anchor_ms = 1e3 * float(np.median(anchor))
         results[case] = {"anchor_ms": anchor_ms}
-        for frontend in ("orb", "afe"):
+        for frontend in frontends:
             r = timed(run, sequence, frontend, args.reps)
-            r["ratio_to_cv2_orb"] = r["ms_per_frame"] / anchor_ms
-            results[case][frontend] = r
             stages = {k: v for k, v in r.items() if k.startswith("ms_") and k != "ms_per_frame"}
+            r["ms_vo"] = sum(stages.values())
+            r["ratio_to_cv2_orb"] = r["ms_per_frame"] / anchor_ms
+            r["vo_ratio_to_cv2_orb"] = r["ms_vo"] / anchor_ms
+            results[case][frontend] = r
             total = sum(stages.values())
             shares = ", ".join(f"{k[3:]} {100 * v / total:.0f}" for k, v in stages.items())
             table.add_row(
@@ -126,6 +150,7 @@ def main() -> int:
                 f"{r['fps']:.1f}",
                 f"{r['ms_per_frame']:.1f}",
                 f"{r['ratio_to_cv2_orb']:.1f}",
+                f"{r['ms_vo']:.1f} ({r['vo_ratio_to_cv2_orb']:.1f})",
                 shares,
                 f"{r['tracked']}/{len(sequence)}",
             )
@@ -138,15 +163,26 @@ def main() -> int:
             f"{case}: cv2.ORB anchor {r['anchor_ms']:.2f} ms/frame; afe overhead over "
             f"orb {100 * r['afe_overhead']:+.1f} % of frame time"
         )
-    mono = results["mono (rendered room)"]
-    console.print(
-        f"gate ≥ 20 fps monocular with afe: {mono['afe']['fps']:.1f} fps → "
-        + ("holds" if mono["afe"]["fps"] >= 20 else "NOT met")
-    )
-    console.print(
-        f"gate afe overhead ≤ 10 %: {100 * mono['afe_overhead']:+.1f} % → "
-        + ("holds" if mono["afe_overhead"] <= 0.10 else "NOT met")
-    )
+    m = results["mono (rendered room)"]
+    fps, overhead, ratio = m["afe"]["fps"], m["afe_overhead"], m["afe"]["ratio_to_cv2_orb"]
+    lines = [
+        _gate(f"issue 5, ≥ 20 fps monocular with afe: {fps:.1f} fps", fps >= 20),
+        _gate(f"issue 5, afe overhead ≤ 10 %: {100 * overhead:+.1f} %", overhead <= 0.10),
+        _gate(f"issue 21, monocular afe ≤ 2.5× cv2.ORB: {ratio:.2f}×", ratio <= 2.5),
+    ]
+    for case in ("stereo (EuRoC)", "stereo (rendered room)"):
+        afe, learned = results[case]["afe"], results[case]["learned"]
+        vo = afe["vo_ratio_to_cv2_orb"]
+        text = f"issue 21, {case} afe VO frame ≤ 4× cv2.ORB: {vo:.2f}× ({afe['ms_vo']:.1f} ms)"
+        lines.append(_gate(text, vo <= 4.0))
+        share = learned["fps"] / afe["fps"]
+        text = (
+            f"issue 21, {case} learned ≥ 0.5× afe's fps: {share:.2f}× "
+            f"({learned['fps']:.1f} against {afe['fps']:.1f} fps)"
+        )
+        lines.append(_gate(text, share >= 0.5))
+    for line in lines:
+        console.print(line)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     return 0
