@@ -226,14 +226,18 @@ class StereoTracker:
 
     def _by_reference(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
         """Descriptor matches to the newest keyframe through PnP-RANSAC and the local map;
-        where that gives no pose the guards keep, a search by projection within
-        ``wide_radius`` of the predicted (or last) pose, whose many outliers PnP-RANSAC
-        sorts out."""
+        where that gives no pose the guards keep, or where there is no velocity (right
+        after initialisation or relocalisation, where no motion guard can catch a wrong
+        RANSAC hypothesis), also a search by projection within ``wide_radius`` of the
+        predicted (or last) pose, whose many outliers PnP-RANSAC sorts out; the one with
+        more inliers is kept. (On a glide through the vessel at half light, frame 1 took
+        a RANSAC hypothesis 19 cm off on 46 inliers; the search from the last pose gave
+        78 and the right pose.)"""
         ref = self.map.keyframes[-1]
         found = self._against_keyframes(frame, [ref], self.config.reference_ratio)
         if not isinstance(found, str):
             found = self._local_refine(frame, found, "reference")
-            if self._refusal(frame, found, dt) is None:
+            if self._refusal(frame, found, dt) is None and self._motion is not None:
                 return found, ""
         guess = self._T_cw if self._motion is None else self._predict(dt)
         ids, kp, _ = self._search(frame, guess, self.config.wide_radius)
