@@ -307,3 +307,30 @@ def test_the_two_images_extracted_at_once_give_the_same_poses(shared_data: Path,
         assert one.state is two.state is State.TRACKING
         assert np.array_equal(one.T_wc, two.T_wc)
     assert vos[1]._pool is not None and vos[0]._pool is None
+
+
+@pytest.fixture(scope="module")
+def half_light_glide(tmp_path_factory) -> Path:
+    from aeroinspect.sim.glide import Glide, render_glide
+    from aeroinspect.sim.render import ImageEffects
+    from aeroinspect.sim.world import VesselConfig
+
+    root = tmp_path_factory.mktemp("glide") / "half"
+    render_glide(root, Glide(frames=6), VesselConfig(light=0.5), ImageEffects(noise=2.0, seed=1))
+    return root
+
+
+def test_the_first_pose_after_initialisation_is_not_a_wrong_ransac_hypothesis(
+    half_light_glide: Path,
+) -> None:
+    """Frame 1 has no velocity, so no motion guard: on the half-light glide PnP-RANSAC on
+    the descriptor matches gave a pose 19 cm off on 46 inliers, and the drone would have
+    flown on it. The search from the last pose finds more inliers at the right pose."""
+    seq = open_dataset(half_light_glide)
+    result = run_stereo(seq, "afe")
+    assert result.lost_at is None and len(result.trajectory) == 6
+    est = result.trajectory.matrices()
+    truth = seq.groundtruth.matrices()
+    for i in range(1, 6):
+        metres, degrees = _pose_error(est[i], truth[i], est[0], truth[0])
+        assert metres < 0.02 and degrees < 1.0, (i, metres, degrees)
