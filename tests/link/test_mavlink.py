@@ -30,7 +30,7 @@ def receive(conn, kind: str, timeout: float = 3.0):
 def test_pose_and_heartbeat_reach_the_autopilot_and_its_heartbeat_comes_back() -> None:
     port = free_port()
     autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1)
-    link = MavlinkLink(f"udpout:127.0.0.1:{port}")
+    link = MavlinkLink(f"udpout:127.0.0.1:{port}", message="vision")
     try:
         beat = receive(autopilot, "HEARTBEAT")
         assert beat is not None and beat.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
@@ -75,3 +75,60 @@ def test_an_absent_peer_never_blocks() -> None:
 def test_bad_addresses_are_one_line_errors() -> None:
     with pytest.raises(ConfigError, match="HOST:PORT"):
         UdpTextLink("localhost")
+
+
+def test_odometry_round_trip_and_timesync() -> None:
+    """ODOMETRY through a real pymavlink peer: local FRD / body FRD frames, the body's
+    attitude quaternion, its velocity and rates in body axes, the pose covariance, the
+    velocity's marked unknown, quality and reset counter; and a TIMESYNC request answered
+    with the link's clock."""
+    from scipy.spatial.transform import Rotation
+
+    port = free_port()
+    autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1)
+    link = MavlinkLink(f"udpout:127.0.0.1:{port}")
+    try:
+        assert receive(autopilot, "HEARTBEAT") is not None
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("y", 30, degrees=True).as_matrix()  # camera yaws right
+        T[:3, 3] = (0.5, -0.2, 2.0)
+        cov = np.diag([0.02**2] * 3 + [0.01**2] * 3)
+        velocity = np.concatenate([T[:3, :3] @ [0.0, 0.0, 1.5], [0.0, 0.2, 0.0]])  # ahead
+        link.send_pose(1_700_000_000_123_456, T, cov, 4, velocity=velocity, quality=77)
+        msg = receive(autopilot, "ODOMETRY")
+        mav = mavutil.mavlink
+        assert msg is not None and msg.get_msgbuf()[0] == 0xFD
+        assert msg.time_usec == 1_700_000_000_123_456 and msg.reset_counter == 4
+        assert msg.frame_id == mav.MAV_FRAME_LOCAL_FRD
+        assert msg.child_frame_id == mav.MAV_FRAME_BODY_FRD
+        assert msg.estimator_type == mav.MAV_ESTIMATOR_TYPE_VIO and msg.quality == 77
+        assert np.allclose([msg.x, msg.y, msg.z], [2.0, 0.5, -0.2], atol=1e-6)
+        w, x, y, z = msg.q
+        yaw = Rotation.from_quat([x, y, z, w]).as_euler("ZYX", degrees=True)
+        assert np.allclose(yaw, [30.0, 0.0, 0.0], atol=1e-4)  # a yaw right about body z
+        assert np.allclose([msg.vx, msg.vy, msg.vz], [1.5, 0.0, 0.0], atol=1e-5)  # forward
+        assert np.allclose([msg.rollspeed, msg.pitchspeed, msg.yawspeed], [0, 0, 0.2], atol=1e-6)
+        assert np.isclose(msg.pose_covariance[0], 0.02**2)
+        assert np.isnan(msg.velocity_covariance[0])
+        link.send_pose(1_700_000_000_200_000, T, cov, 4)  # no velocity yet: NaN
+        msg = receive(autopilot, "ODOMETRY")
+        assert msg is not None and np.isnan(msg.vx) and np.isnan(msg.yawspeed)
+        before = time.time_ns()
+        autopilot.mav.timesync_send(0, 123_456_789)
+        reply = None
+        end = time.monotonic() + 3.0
+        while reply is None and time.monotonic() < end:
+            got = receive(autopilot, "TIMESYNC", timeout=0.5)
+            if got is not None and got.tc1 != 0:
+                reply = got
+        assert reply is not None and reply.ts1 == 123_456_789
+        assert before <= reply.tc1 <= time.time_ns()
+        assert link.peer.timesync_answered >= 1
+    finally:
+        link.close()
+        autopilot.close()
+
+
+def test_an_unknown_message_kind_is_refused() -> None:
+    with pytest.raises(ConfigError, match="odometry or vision"):
+        MavlinkLink("udpout:127.0.0.1:9", message="pose")

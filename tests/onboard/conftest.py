@@ -10,7 +10,8 @@ from aeroinspect.link.mavlink import mavutil
 
 
 class Autopilot:
-    """Listens on a free loopback port and keeps every VISION_POSITION_ESTIMATE."""
+    """Listens on a free loopback port and keeps every pose message (ODOMETRY, the default,
+    or VISION_POSITION_ESTIMATE)."""
 
     def __init__(self) -> None:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -32,7 +33,10 @@ class Autopilot:
             msg = self.conn.recv_match(blocking=True, timeout=0.1)
             if msg is None:
                 continue
-            if msg.get_type() == "VISION_POSITION_ESTIMATE":
+            if msg.get_type() == "ODOMETRY":
+                msg.usec = msg.time_usec  # read like VISION_POSITION_ESTIMATE's
+                self.poses.append(msg)
+            elif msg.get_type() == "VISION_POSITION_ESTIMATE":
                 self.poses.append(msg)
             elif msg.get_type() == "HEARTBEAT":
                 self.heartbeats += 1

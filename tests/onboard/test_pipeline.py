@@ -31,7 +31,8 @@ def test_euroc_replay_at_real_time_sends_one_pose_per_tracked_frame(
     run, shared_data: Path, tmp_path: Path, autopilot
 ) -> None:
     """Acceptance: drops = in − processed exactly, p95 latency within the bound, one
-    VISION_POSITION_ESTIMATE per tracked frame with monotonic capture timestamps."""
+    ODOMETRY per tracked frame (local FRD pose, body FRD velocity once the VO has one,
+    the VO's quality) with monotonic capture timestamps."""
     out = tmp_path / "run.json"
     rec = tmp_path / "flight"
     result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--mavlink",
@@ -48,6 +49,11 @@ def test_euroc_replay_at_real_time_sends_one_pose_per_tracked_frame(
     expected = [round(float(r["timestamp"]) * 1e6) for r in sent_rows(rec)]
     assert usec == expected
     assert all(m.reset_counter == 0 for m in autopilot.poses) and autopilot.heartbeats >= 1
+    assert all(m.get_type() == "ODOMETRY" and m.child_frame_id == 12 for m in autopilot.poses)
+    assert all(0 < m.quality <= 100 for m in autopilot.poses)
+    moving = [m for m in autopilot.poses if np.isfinite(m.vx)]
+    assert len(moving) >= len(autopilot.poses) - 2  # no velocity only right after init
+    assert max(np.linalg.norm([m.vx, m.vy, m.vz]) for m in moving) < 0.1  # a still drone
     # the drone sits still: every pose within 1 cm of the start
     assert max(np.linalg.norm([m.x, m.y, m.z]) for m in autopilot.poses) < 0.01
     # the recording is a dataset slam run can read back

@@ -160,6 +160,13 @@ def onboard_command(
     mavlink: Annotated[
         str | None, typer.Option(help="Autopilot link, e.g. udpout:127.0.0.1:14540.")
     ] = None,
+    mavlink_message: Annotated[
+        str,
+        typer.Option(
+            help="odometry (ODOMETRY: pose, velocity, quality) or vision "
+            "(VISION_POSITION_ESTIMATE)."
+        ),
+    ] = "odometry",
     udp: Annotated[
         str | None, typer.Option(help="Plain 'x z -y' datagrams to HOST:PORT (MAVROS bridge).")
     ] = None,
@@ -214,7 +221,7 @@ def onboard_command(
         detector = _detector(detect, detect_threads, stack) if detect else None
         recorder = Recorder(record, source.rig, bag) if record else None
         try:
-            link = MavlinkLink(mavlink, R_bc) if mavlink else None
+            link = MavlinkLink(mavlink, R_bc, message=mavlink_message) if mavlink else None
             if link is not None:
                 stack.callback(link.close)
             text = UdpTextLink(udp, scale or 1.0) if udp else None

@@ -60,6 +60,39 @@ def camera_to_ned(T_wc: np.ndarray, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]
     return PoseOutput(R_bc @ T_wc[:3, 3], _rpy(R_bc @ T_wc[:3, :3] @ R_bc.T))
 
 
+@dataclass(frozen=True)
+class OdometryOutput:
+    """MAVLink ``ODOMETRY`` fields: position (m) in the local FRD frame (the body frame at
+    the first pose), attitude quaternion (w, x, y, z) of the body in it, and the body's
+    linear (m/s) and angular (rad/s) velocity in its own FRD axes (NaN: unknown)."""
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    velocity: np.ndarray
+    rates: np.ndarray
+
+
+def camera_to_odometry(
+    T_wc: np.ndarray,
+    velocity: np.ndarray | None,
+    R_bc: np.ndarray = CAMERA_TO_BODY["forward"],
+    scale: float = 1.0,
+) -> OdometryOutput:
+    """``ODOMETRY`` fields of a camera-to-world pose ``T_wc`` (its translation already in
+    metres) and the camera's world-frame velocity (6,: linear in map units per second,
+    scaled by ``scale``, then angular; None: unknown). The body axes are the camera's
+    through ``R_bc``, so the body velocity is ``R_bc R_wcᵀ v`` and likewise the rates."""
+    R = R_bc @ T_wc[:3, :3] @ R_bc.T
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    if velocity is None:
+        v = omega = np.full(3, np.nan)
+    else:
+        to_body = R_bc @ T_wc[:3, :3].T
+        v = to_body @ (scale * np.asarray(velocity[:3], np.float64))
+        omega = to_body @ np.asarray(velocity[3:], np.float64)
+    return OdometryOutput(R_bc @ T_wc[:3, 3], np.array([w, x, y, z]), v, omega)
+
+
 def covariance(
     cov: np.ndarray,
     T_wc: np.ndarray,

@@ -1,5 +1,11 @@
-"""MAVLink 2 to PX4 / ArduPilot: ``VISION_POSITION_ESTIMATE`` per tracked frame, a 1 Hz
-heartbeat, and the autopilot's own heartbeat and status read back, never blocking."""
+"""MAVLink 2 to PX4 / ArduPilot: ``ODOMETRY`` (or ``VISION_POSITION_ESTIMATE``) per
+tracked frame, a 1 Hz heartbeat, answers to the autopilot's ``TIMESYNC`` requests, and the
+autopilot's own heartbeat and status read back, never blocking.
+
+Timestamps are the capture time in UNIX microseconds (a camera source's clock), and the
+link answers ``TIMESYNC`` requests with the UNIX time in nanoseconds, so that PX4's
+timesync can map them onto its boot time (PX4 converts a companion's timestamps once
+synced). A replayed dataset keeps its own timestamps."""
 
 import logging
 import os
@@ -10,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aeroinspect.errors import ConfigError
-from aeroinspect.link.frames import CAMERA_TO_BODY, camera_to_ned, covariance
+from aeroinspect.link.frames import CAMERA_TO_BODY, camera_to_ned, camera_to_odometry, covariance
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # reads MAVLINK20 on import
@@ -18,6 +24,7 @@ from pymavlink import mavutil  # reads MAVLINK20 on import
 log = logging.getLogger(__name__)
 
 VIO_COMPONENT = mavutil.mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
+MESSAGES = ("odometry", "vision")  # ODOMETRY, VISION_POSITION_ESTIMATE
 
 
 @dataclass
@@ -30,13 +37,17 @@ class PeerStatus:
     autopilot: str | None = None
     system_status: str | None = None
     battery_percent: int | None = None
+    timesync_answered: int = 0
 
 
 class MavlinkLink:
     """A pymavlink connection (``udpout:HOST:PORT`` and every other address pymavlink
-    takes) that speaks as a visual-odometry component. Sending is thread-safe; a thread
-    sends the heartbeat at ``heartbeat_hz`` and drains incoming messages without blocking
-    (an absent peer costs nothing: UDP has no handshake)."""
+    takes) that speaks as a visual-odometry component. ``message``: ``odometry`` sends
+    ``ODOMETRY`` (local FRD pose, body FRD velocity, covariances, quality, reset counter;
+    what PX4's EKF2 prefers), ``vision`` sends ``VISION_POSITION_ESTIMATE``. Sending is
+    thread-safe; a thread sends the heartbeat at ``heartbeat_hz``, answers ``TIMESYNC``
+    and drains incoming messages without blocking (an absent peer costs nothing: UDP has
+    no handshake)."""
 
     def __init__(
         self,
@@ -45,7 +56,11 @@ class MavlinkLink:
         system: int = 1,
         component: int = VIO_COMPONENT,
         heartbeat_hz: float = 1.0,
+        message: str = "odometry",
     ) -> None:
+        if message not in MESSAGES:
+            raise ConfigError(f"MAVLink message {message!r}: choose {' or '.join(MESSAGES)}")
+        self.message = message
         try:
             self.conn = mavutil.mavlink_connection(
                 address, source_system=system, source_component=component
@@ -68,11 +83,17 @@ class MavlinkLink:
         cov: np.ndarray,
         reset_counter: int,
         scale: float = 1.0,
+        velocity: np.ndarray | None = None,
+        quality: int = 0,
     ) -> None:
-        """One ``VISION_POSITION_ESTIMATE``: the body pose in local NED at ``usec`` (the
-        capture time) of the metric camera pose ``T_wc``, the covariance from the VO's pose
-        optimisation (``cov``, 6×6; position scaled by ``scale`` as the pose was), the
-        odometry's reset count."""
+        """One pose at ``usec`` (the capture time) of the metric camera pose ``T_wc``, with
+        the covariance from the VO's pose optimisation (``cov``, 6×6; position scaled by
+        ``scale`` as the pose was) and the odometry's reset count; ``ODOMETRY`` also
+        carries the camera's world-frame ``velocity`` (6,; linear in map units, scaled by
+        ``scale``; None: unknown) and the VO's ``quality`` (0–100)."""
+        if self.message == "odometry":
+            self._send_odometry(usec, T_wc, cov, reset_counter, scale, velocity, quality)
+            return
         pose = camera_to_ned(T_wc, self.R_bc)
         x, y, z = (float(v) for v in pose.position)
         roll, pitch, yaw = (float(v) for v in pose.rpy)
@@ -81,6 +102,29 @@ class MavlinkLink:
             self.conn.mav.vision_position_estimate_send(
                 usec, x, y, z, roll, pitch, yaw, cov, reset_counter % 256
             )
+            self.sent_poses += 1
+
+    def _send_odometry(
+        self,
+        usec: int,
+        T_wc: np.ndarray,
+        cov: np.ndarray,
+        reset_counter: int,
+        scale: float,
+        velocity: np.ndarray | None,
+        quality: int,
+    ) -> None:
+        odo = camera_to_odometry(T_wc, velocity, self.R_bc, scale)
+        mav = mavutil.mavlink
+        unknown = [float("nan")] + [0.0] * 20  # the velocity's covariance is not estimated
+        with self._lock:
+            self.conn.mav.odometry_send(
+                usec, mav.MAV_FRAME_LOCAL_FRD, mav.MAV_FRAME_BODY_FRD,
+                *(float(v) for v in odo.position), [float(v) for v in odo.quaternion],
+                *(float(v) for v in odo.velocity), *(float(v) for v in odo.rates),
+                covariance(cov, T_wc, self.R_bc, scale), unknown, reset_counter % 256,
+                mav.MAV_ESTIMATOR_TYPE_VIO, int(np.clip(quality, 0, 100)),
+            )  # fmt: skip
             self.sent_poses += 1
 
     def _heartbeat(self) -> None:
@@ -114,6 +158,10 @@ class MavlinkLink:
                     )  # fmt: skip
             elif kind == "SYS_STATUS":
                 self.peer.battery_percent = int(msg.battery_remaining)
+            elif kind == "TIMESYNC" and msg.tc1 == 0:  # a request: answer with our clock
+                with self._lock:
+                    self.conn.mav.timesync_send(time.time_ns(), msg.ts1)
+                self.peer.timesync_answered += 1
 
     def _service(self) -> None:
         next_beat = time.monotonic()

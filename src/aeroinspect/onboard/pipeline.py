@@ -149,7 +149,9 @@ class Onboard:
         T[:3, 3] *= scale
         if self.mavlink is not None:
             usec = round(cap.frame.timestamp * 1e6)
-            self.mavlink.send_pose(usec, T, step.covariance, self.vo.resets, scale)
+            self.mavlink.send_pose(
+                usec, T, step.covariance, self.vo.resets, scale, step.velocity, step.row["quality"]
+            )
         if self.udp is not None:
             self.udp.send_pose(T)
         return True
