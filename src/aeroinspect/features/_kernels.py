@@ -189,6 +189,15 @@ def sad_refine(
     return out, best_sad, valid
 
 
+@nb.njit(cache=True, inline="always")
+def _append_sorted(i: int, found: np.ndarray, count: int, rows: list, cols: list) -> None:
+    """Append (i, k) for the first ``count`` entries of ``found``, k ascending."""
+    sel = np.sort(found[:count])
+    for s in range(count):
+        rows.append(i)
+        cols.append(sel[s])
+
+
 @nb.njit(cache=True, nogil=True)
 def pairs_within(
     centres: np.ndarray, xy: np.ndarray, radius: np.ndarray, cell: float
@@ -227,10 +236,7 @@ def pairs_within(
                     if dx * dx + dy * dy <= radius[k] * radius[k]:
                         found[count] = k
                         count += 1
-        sel = np.sort(found[:count])
-        for s in range(count):
-            pi.append(i)
-            ki.append(sel[s])
+        _append_sorted(i, found, count, pi, ki)
     return np.array(pi, np.int64), np.array(ki, np.int64)
 
 
@@ -288,10 +294,7 @@ def stereo_row_pairs(
             if d >= min_d and d <= max_d:
                 found[count] = j
                 count += 1
-        sel = np.sort(found[:count])
-        for s in range(count):
-            li.append(i)
-            ri.append(sel[s])
+        _append_sorted(i, found, count, li, ri)
     return np.array(li, np.int64), np.array(ri, np.int64)
 
 
