@@ -162,3 +162,22 @@ def test_the_ros2_bag_holds_the_raw_frames(run, tmp_path: Path, wall_sequence) -
     assert np.allclose(bag.timestamps, original.timestamps)
     assert np.array_equal(bag.frame(5).image, original.frame(5).image)
     assert run("onboard", "--replay", seq, "--bag").code == 2  # --bag needs --record
+
+
+def test_a_bug_in_the_odometry_stops_the_run_with_a_clear_error(
+    run, tmp_path: Path, wall_sequence, monkeypatch
+) -> None:
+    """An unexpected exception in the odometry thread ends the run with exit status 2 and
+    says what failed, instead of going on with no odometry ("0 done")."""
+    from aeroinspect.onboard.pipeline import Onboard
+    from aeroinspect.slam.system import VisualOdometry
+
+    def broken(self, frame):
+        raise ValueError("injected")
+
+    monkeypatch.setattr(Onboard, "warm_up", lambda self: None)  # its own VO would fail first
+    monkeypatch.setattr(VisualOdometry, "process", broken)
+    seq = wall_sequence(tmp_path / "seq", frames=6, rate=5.0)
+    result = run("onboard", "--replay", seq, "--frontend", "orb")
+    assert result.code == 2
+    assert "the odometry stage failed: ValueError: injected" in result.err

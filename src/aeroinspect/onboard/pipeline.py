@@ -187,6 +187,9 @@ class Onboard:
                     self._det_queue.put((cap, step))
         except AeroinspectError as exc:
             self._fail(exc)
+        except Exception as exc:  # a bug: stop the run loudly, never fly on without odometry
+            log.exception("the odometry stage failed")
+            self._fail(RuntimeError(f"the odometry stage failed: {type(exc).__name__}: {exc}"))
         finally:
             self._det_queue.close(drain=True)
 
