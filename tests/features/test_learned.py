@@ -124,6 +124,20 @@ def test_nms_keeps_only_local_maxima() -> None:
     assert kept[5, 5] == 0.9 and kept[5, 7] == 0 and kept[15, 15] == 0.4
 
 
+@pytest.mark.parametrize("radius", [1, 4])
+def test_nms_equals_max_pooling(radius: int) -> None:
+    """The dilation NMS is exactly the ``max_pool2d`` one, ties and image borders
+    included (heatmaps quantised to force ties)."""
+    from torch.nn import functional
+
+    gen = torch.Generator().manual_seed(0)
+    heat = torch.round(torch.rand(3, 37, 53, generator=gen) * 20) / 20
+    size = 2 * radius + 1
+    peak = functional.max_pool2d(heat[:, None], size, stride=1, padding=radius)[:, 0]
+    want = torch.where(heat == peak, heat, torch.zeros_like(heat))
+    assert torch.equal(nms(heat, radius), want) and int((want > 0).sum()) > 20
+
+
 def test_subpixel_refinement_finds_a_peak_between_pixels() -> None:
     """A smooth peak at (12.3, 7.8): whole pixels give (12, 8); the parabolas move it
     within 0.1 px of the truth; without ``subpixel`` nothing moves."""

@@ -3,6 +3,7 @@ top-k, and descriptors sampled bilinearly from the coarse map and L2-normalised.
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -27,10 +28,13 @@ class Keypoints:
 
 def nms(heat: torch.Tensor, radius: int = 4) -> torch.Tensor:
     """``(B, H, W)`` → the same with everything but local maxima in a (2r+1)² window set
-    to zero (ties all kept)."""
+    to zero (ties all kept). The window maximum is OpenCV's separable grey dilation (what
+    ``max_pool2d`` with stride 1 computes, exactly, at a fraction of its time on a CPU)."""
     size = 2 * radius + 1
-    peak = functional.max_pool2d(heat[:, None], size, stride=1, padding=radius)[:, 0]
-    return torch.where(heat == peak, heat, torch.zeros_like(heat))
+    kernel = np.ones((size, size), np.uint8)
+    maps = heat.detach().cpu().numpy().astype(np.float32, copy=False)
+    peak = np.stack([cv2.dilate(m, kernel, borderType=cv2.BORDER_REPLICATE) for m in maps])
+    return torch.where(heat == torch.from_numpy(peak).to(heat), heat, torch.zeros_like(heat))
 
 
 def select(
