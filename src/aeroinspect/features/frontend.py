@@ -83,7 +83,9 @@ class LearnedFrontEndRunner:
     rounded down to multiples of 8), and the keypoints, refined to sub-pixel on its
     heatmap, are mapped back to the frame. The shipped network learned on 320×240
     images, so 0.5 puts a 752×480 frame near the pixel scale it was trained at; the
-    averaging also halves the sensor noise the detector sees."""
+    averaging also halves the sensor noise the detector sees. ``threads``: ONNX Runtime's
+    threads per image (1 where the two images of a stereo pair run at once: on 2 cores
+    two runs of 2 threads each took 94–99 ms of features a EuRoC frame, of 1 each 79)."""
 
     def __init__(
         self,
@@ -92,6 +94,7 @@ class LearnedFrontEndRunner:
         top_k: int = 1000,
         threshold: float = 0.005,
         scale: float = 0.5,
+        threads: int = 2,
     ) -> None:
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
         from aeroinspect.features.learned.deploy import open_network
@@ -107,7 +110,7 @@ class LearnedFrontEndRunner:
         self.frontend, self.scale = frontend, scale
         self.extractor = ORBExtractor(ORBConfig(n_levels=1))
         config = ExtractConfig(threshold, nms_radius=4, border=8, top_k=top_k, subpixel=True)
-        network = open_network(path)
+        network = open_network(path, threads)
         if "desc" not in network.outputs:
             raise InputError(f"{path}: a detector without descriptors cannot track")
         self.network = KeypointExtractor(network, config)
@@ -142,12 +145,18 @@ class LearnedFrontEndRunner:
 
 
 def make_runner(
-    frontend: FrontEnd, config: ORBConfig = ORBConfig(), keypoint_model: Path | None = None
+    frontend: FrontEnd,
+    config: ORBConfig = ORBConfig(),
+    keypoint_model: Path | None = None,
+    threads: int = 2,
 ) -> "Runner":
     """The runner of a front end: ORB with its settings, or the keypoint network
-    (``keypoint_model``: a ``keypoints train`` checkpoint; None: the shipped one)."""
+    (``keypoint_model``: a ``keypoints train`` checkpoint; None: the shipped one; run on
+    ``threads`` ONNX Runtime threads)."""
     if frontend.detector == "learned":
-        return LearnedFrontEndRunner(frontend, keypoint_model, top_k=config.n_features)
+        return LearnedFrontEndRunner(
+            frontend, keypoint_model, top_k=config.n_features, threads=threads
+        )
     return FrontEndRunner(frontend, config)
 
 

@@ -110,7 +110,7 @@ def fly(
     result = FlightResult(mission, config.frontend)
     # before the renderer's EGL context exists: exporting a learned model imports Triton,
     # which crashes a process that holds one
-    runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model)
+    runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model, 1)
     pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")  # the pair's right image
     started = time.perf_counter()
     with Simulation(vessel, tuple(mission.start), config.effects) as sim:

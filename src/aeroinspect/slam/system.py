@@ -79,7 +79,11 @@ class VisualOdometry:
         if keypoint_model is not None and FRONTENDS[frontend].detector != "learned":
             raise InputError(f"a keypoint model is for the learned front end, not {frontend}")
         cv2.setRNGSeed(seed)
-        self.runner = make_runner(FRONTENDS[frontend], orb, keypoint_model)
+        if threads not in (1, 2):
+            raise InputError(f"threads must be 1 or 2, got {threads}")
+        pair_at_once = threads == 2 and not mono  # then each image gets one network thread
+        network_threads = 1 if pair_at_once else 2
+        self.runner = make_runner(FRONTENDS[frontend], orb, keypoint_model, network_threads)
         self.config, self.mono, self.reinit, self.where = config, mono, reinit, where
         cam = rig.left
         self.size = cam.size
@@ -91,10 +95,8 @@ class VisualOdometry:
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
             self._rectify, self._rectify_points = rect.rectify, rect.rectify_points
-        if threads not in (1, 2):
-            raise InputError(f"threads must be 1 or 2, got {threads}")
         self._pool = None
-        if threads == 2 and not mono:
+        if pair_at_once:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
