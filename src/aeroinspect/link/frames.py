@@ -55,9 +55,15 @@ def _rpy(R: np.ndarray) -> np.ndarray:
     )
 
 
+def _body_attitude(T_wc: np.ndarray, R_bc: np.ndarray) -> np.ndarray:
+    """The body's rotation in the local frame (the body frame at the first pose) of a
+    camera-to-world pose: the camera's, carried to body axes on both sides."""
+    return R_bc @ T_wc[:3, :3] @ R_bc.T
+
+
 def camera_to_ned(T_wc: np.ndarray, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]) -> PoseOutput:
     """The body pose in local NED of a camera-to-world pose ``T_wc (4, 4)``."""
-    return PoseOutput(R_bc @ T_wc[:3, 3], _rpy(R_bc @ T_wc[:3, :3] @ R_bc.T))
+    return PoseOutput(R_bc @ T_wc[:3, 3], _rpy(_body_attitude(T_wc, R_bc)))
 
 
 @dataclass(frozen=True)
@@ -82,8 +88,7 @@ def camera_to_odometry(
     metres) and the camera's world-frame velocity (6,: linear in map units per second,
     scaled by ``scale``, then angular; None: unknown). The body axes are the camera's
     through ``R_bc``, so the body velocity is ``R_bc R_wcᵀ v`` and likewise the rates."""
-    R = R_bc @ T_wc[:3, :3] @ R_bc.T
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    x, y, z, w = Rotation.from_matrix(_body_attitude(T_wc, R_bc)).as_quat()
     if velocity is None:
         v = omega = np.full(3, np.nan)
     else:
@@ -108,7 +113,7 @@ def covariance(
     cov = np.asarray(cov, np.float64)
     if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
         return [float("nan")] + [0.0] * 20
-    R = R_bc @ T_wc[:3, :3] @ R_bc.T
+    R = _body_attitude(T_wc, R_bc)
     h = 1e-6
     turns = Rotation.from_rotvec(h * np.eye(3)).as_matrix()  # about world x, y, z; .T undoes
     J_rot = np.column_stack([(_rpy(D @ R) - _rpy(D.T @ R)) / (2 * h) for D in turns])

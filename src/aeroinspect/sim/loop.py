@@ -111,9 +111,11 @@ def fly(
     # before the renderer's EGL context exists: exporting a learned model imports Triton,
     # which crashes a process that holds one
     runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model, 1)
-    pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")  # the pair's right image
     started = time.perf_counter()
-    with Simulation(vessel, tuple(mission.start), config.effects) as sim:
+    with (
+        Simulation(vessel, tuple(mission.start), config.effects) as sim,
+        ThreadPoolExecutor(1, thread_name_prefix="extract-right") as pool,  # the right image
+    ):
         yaw = mission.start_yaw
         T_wb0 = np.eye(4)
         T_wb0[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]

@@ -179,13 +179,11 @@ class VisualOdometry:
                 self._resets += 1
         elif result.T_wc is not None:
             T_wc = self._last = self._anchor @ result.T_wc
-        cov = result.covariance
-        if cov is not None and T_wc is not None:  # into the anchored world frame
+        cov, velocity = result.covariance, result.velocity
+        if T_wc is not None:  # both into the anchored world frame
             A = np.kron(np.eye(2), self._anchor[:3, :3])
-            cov = A @ cov @ A.T
-        velocity = result.velocity
-        if velocity is not None and T_wc is not None:
-            velocity = np.kron(np.eye(2), self._anchor[:3, :3]) @ velocity
+            cov = None if cov is None else A @ cov @ A.T
+            velocity = None if velocity is None else A @ velocity
         return Step(row, result.state, T_wc, tf, image, backfill, cov, velocity)
 
 
