@@ -51,10 +51,11 @@ from scipy.spatial.transform import Rotation
 
 from aeroinspect.features import descriptor_matches, row_distances
 from aeroinspect.features._kernels import pairs_within
-from aeroinspect.slam.ba import local_bundle_adjustment
+from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import from_rvec, invert, project
 from aeroinspect.slam.map import KeyFrame, Map
+from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper
 from aeroinspect.slam.pose import PoseEstimate, optimise_pose
 
 
@@ -85,7 +86,12 @@ class TrackerConfig:
     ``ba_reject``: ORB-SLAM's second local-BA pass without the observations that fail
     the χ² gate, which are then erased from their keyframes; off by default: on the
     default mission's frames with noise σ 2 it gave 5.04 / 4.10 cm ATE (seeds 0 / 1)
-    against 4.40 / 4.32 cm without it, and 0.74 against 0.72 cm without noise."""
+    against 4.40 / 4.32 cm without it, and 0.74 against 0.72 cm without noise.
+    ``mapping``: ``thread``, local BA on a worker thread whose result tracking applies
+    at the first frame that finds it ready (:mod:`aeroinspect.slam.mapping`), or
+    ``inline``, at the keyframe itself, before the next frame (reproducible to the bit:
+    in ``thread`` mode a result that is late by a frame on a loaded machine is applied a
+    frame later)."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -106,6 +112,7 @@ class TrackerConfig:
     ba_fixed_neighbours: int = 5
     ba_solver: str = "schur"
     ba_reject: bool = False
+    mapping: str = "thread"
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
     culling: bool = False
@@ -182,8 +189,15 @@ class StereoTracker:
         self._time = 0.0
         self._reloc_time = -np.inf
         self._ref_inliers = 0
+        if config.mapping not in MAPPING_MODES:
+            raise ValueError(
+                f"unknown mapping mode {config.mapping!r}: one of {', '.join(MAPPING_MODES)}"
+            )
+        self.mapper = LocalMapper(config.ba_solver, config.ba_reject)
+        self._ba_pending = False
 
     def track(self, frame: StereoFrame) -> TrackResult:
+        self._collect_mapping()
         if self.state is State.INITIALISING:
             return self._initialise(frame)
         dt = frame.timestamp - self._time
@@ -454,7 +468,9 @@ class StereoTracker:
             self.map.cull_keyframes(
                 self.config.local_window, self.fixed_keyframes, self.config.keyframe_redundancy
             )
-        if self.config.local_ba:
+        if not self.config.local_ba:
+            return
+        if self.config.mapping == "inline":
             local_bundle_adjustment(
                 self.map,
                 self.camera,
@@ -466,6 +482,44 @@ class StereoTracker:
                 self.config.ba_reject,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
+        elif self.mapper.busy:  # optimised by the next solve, once this one is collected
+            self._ba_pending = True
+        else:
+            self._start_mapping()
+
+    def _start_mapping(self) -> None:
+        cfg = self.config
+        problem = window_problem(
+            self.map,
+            self.camera,
+            cfg.local_window,
+            cfg.ba_iterations,
+            self.fixed_keyframes,
+            cfg.ba_fixed_neighbours,
+        )
+        if problem is not None:
+            self.mapper.submit(self.map, problem)
+
+    def _collect_mapping(self) -> None:
+        """Apply a finished local BA (never waiting for one): the current pose and the
+        velocity move with the window's newest keyframe; start the solve a keyframe
+        inserted meanwhile is waiting for."""
+        C = self.mapper.collect(self.map)
+        if C is not None and self._T_cw is not None:
+            self._T_cw = invert(C @ invert(self._T_cw))
+            if self._motion is not None:
+                R = C[:3, :3]
+                self._motion = _Motion(R @ self._motion.omega, R @ self._motion.v)
+        if self._ba_pending and not self.mapper.busy:
+            self._ba_pending = False
+            self._start_mapping()
+
+    def finish_mapping(self) -> None:
+        """Wait for local mapping to finish and apply it (the end of a sequence, before
+        the map is read or saved)."""
+        while self.mapper.busy:
+            self.mapper.wait()
+            self._collect_mapping()
 
     def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
         """Stereo: every keypoint with depth that no map point claims becomes a point."""

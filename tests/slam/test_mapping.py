@@ -1,0 +1,80 @@
+"""Local mapping off the tracking path: tracking goes on while bundle adjustment runs, and
+the late result is applied to the map, later keyframes and the current pose."""
+
+import copy
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.evaluation.trajectory import Alignment, ape
+from aeroinspect.slam.ba import solve
+from aeroinspect.slam.system import VisualOdometry, run_stereo
+from aeroinspect.slam.tracking import State, TrackerConfig
+
+
+def _kitti(shared_data: Path):
+    return open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
+
+
+def test_tracking_goes_on_while_bundle_adjustment_is_held(shared_data: Path) -> None:
+    sequence = _kitti(shared_data)
+    vo = VisualOdometry(sequence.rig, "orb", where=str(sequence.path))
+    hold = threading.Event()
+    mapper = vo.tracker.mapper
+    mapper.hold = hold
+    index = 0
+    while not mapper.busy:  # up to the first keyframe with a window to optimise
+        assert vo.process(sequence.frame(index)).state is State.TRACKING
+        index += 1
+    problem = copy.deepcopy(mapper.problem)
+    before = {kf.id: kf.T_wc.copy() for kf in vo.tracker.map.keyframes}
+    held = 0
+    for _ in range(8):  # the solver waits on the event; tracking does not wait for it
+        step = vo.process(sequence.frame(index))
+        index += 1
+        assert step.state is State.TRACKING and step.T_wc is not None
+        held += 1
+    assert held == 8 and mapper.busy and mapper.solved == 0 and mapper.applied == 0
+    world = vo.tracker.map
+    assert all(np.array_equal(kf.T_wc, before[kf.id]) for kf in world.keyframes if kf.id in before)
+    later = [kf for kf in world.keyframes if kf.id not in before]
+    later_poses = [kf.T_wc.copy() for kf in later]
+    assert later and vo.tracker._ba_pending  # keyframes came while the solver was held
+
+    hold.set()
+    mapper.wait()
+    assert mapper.solved == 1 and mapper.applied == 0  # solved, not yet applied
+    expected = solve(problem)  # the same problem solved here gives the same optimum
+    T_before = np.linalg.inv(vo.tracker._T_cw)  # the current pose, against the old map
+    vo.tracker._collect_mapping()  # what the next frame's tracking does first
+    assert mapper.applied == 1
+    by_id = {kf.id: kf for kf in world.keyframes}
+    fixed = problem.fixed
+    for kid, T in zip(expected.keyframe_ids[fixed:], expected.poses[fixed:], strict=True):
+        np.testing.assert_allclose(by_id[int(kid)].T_wc, T, atol=1e-9)
+    np.testing.assert_allclose(world.positions[expected.point_ids], expected.points, atol=1e-9)
+    newest = int(expected.keyframe_ids[-1])
+    C = expected.poses[-1] @ np.linalg.inv(before[newest])
+    assert not np.allclose(C, np.eye(4))  # the solve moved something
+    for kf, T_old in zip(later, later_poses, strict=True):  # carried along with the window
+        np.testing.assert_allclose(kf.T_wc, C @ T_old, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.inv(vo.tracker._T_cw), C @ T_before, atol=1e-9)
+    assert vo.process(sequence.frame(index)).state is State.TRACKING
+    # the solve the later keyframes waited for started when this one was collected
+    assert mapper.busy == bool(later)
+    vo.tracker.finish_mapping()
+    assert not mapper.busy
+
+
+def test_threaded_mapping_is_as_accurate_as_inline(shared_data: Path) -> None:
+    """The default (thread) against BA at each keyframe on KITTI stereo: every frame
+    tracked, ATE within 25 % (or 5 mm) of the inline run's."""
+    sequence = _kitti(shared_data)
+    inline = run_stereo(sequence, "orb", TrackerConfig(mapping="inline"))
+    threaded = run_stereo(sequence, "orb")
+    assert threaded.lost_at is None and len(threaded.trajectory) == len(inline.trajectory)
+    a = ape(sequence.groundtruth, inline.trajectory, Alignment.SE3)[0].rmse
+    b = ape(sequence.groundtruth, threaded.trajectory, Alignment.SE3)[0].rmse
+    assert b <= max(1.25 * a, a + 0.005), (a, b)
