@@ -6,8 +6,8 @@ the same frames in the same process, with no detector and no threads.
 For each sequence (frames held in memory, as a camera driver delivers them):
 1. anchor: serial odometry frames per second;
 2. real time (the sequence's own 20 Hz, more than the odometry takes on 2 cores): drops,
-   tracking losses, end-to-end latency median and p95, the bound p95 ≤ 2 × median
-   odometry time + one frame period, and the throughput (frames processed per second
+   tracking losses, end-to-end latency median and p95, issue 21's bound p95 ≤ the serial
+   odometry's p95 frame time + one frame period, and the throughput (frames processed per second
    while the rest are dropped) — the sustainable rate;
 3. 0.9 × the sustainable rate: the drop share, which should be near zero.
 """
@@ -52,16 +52,21 @@ class InMemory(Sequence):
         return Frame(index, float(self.timestamps[index]), f.image, f.right)
 
 
-def anchor_fps(seq: Sequence, frontend: str) -> float:
-    vo = VisualOdometry(seq.rig, frontend)
-    vo.process(seq.frame(0))  # the same warm-up the pipeline does
-    vo = VisualOdometry(seq.rig, frontend)
+def anchor(seq: Sequence, frontend: str) -> tuple[float, float]:
+    """Serial odometry over the frames: frames per second and the p95 frame time (ms)."""
     import time
 
-    start = time.perf_counter()
-    for i in range(len(seq)):
-        vo.process(seq.frame(i))
-    return len(seq) / (time.perf_counter() - start)
+    with VisualOdometry(seq.rig, frontend) as vo:
+        vo.process(seq.frame(0))  # the same warm-up the pipeline does
+    times = []
+    with VisualOdometry(seq.rig, frontend) as vo:
+        start = time.perf_counter()
+        for i in range(len(seq)):
+            t0 = time.perf_counter()
+            vo.process(seq.frame(i))
+            times.append(time.perf_counter() - t0)
+        total = time.perf_counter() - start
+    return len(seq) / total, 1e3 * float(np.percentile(times, 95))
 
 
 def pipeline(seq: Sequence, speed: float, frontend: str, detector: OnnxDetector) -> dict:
@@ -98,32 +103,39 @@ def main() -> None:
         results: dict[str, dict] = {}
         for name, seq in sequences(args.data).items():
             rate = 1.0 / float(np.median(np.diff(seq.timestamps)))
-            anchor = anchor_fps(seq, args.frontend)
+            fps, p95 = anchor(seq, args.frontend)
             real = pipeline(seq, 1.0, args.frontend, detector)
             sustainable = real["processed_fps"]
             slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector)
             e2e = real["latency_ms"]["end_to_end"]
+            bound = p95 + 1e3 / rate
             results[name] = {
-                "anchor_fps": round(anchor, 2),
+                "anchor_fps": round(fps, 2),
+                "anchor_p95_ms": round(p95, 1),
                 "sustainable_fps": round(sustainable, 2),
+                "ratio": round(sustainable / fps, 3),
                 "real_time_dropped": real["dropped"],
                 "frames": real["frames_in"],
                 "e2e_median_ms": round(e2e["median"], 1),
                 "e2e_p95_ms": round(e2e["p95"], 1),
-                "bound_ms": round(real["latency_bound_ms"], 1),
-                "within_bound": real["latency_within_bound"],
+                "bound_ms": round(bound, 1),
+                "within_bound": e2e["p95"] <= bound,
                 "dropped_at_0.9x": slow["dropped"],
             }
             table.add_row(
-                name, f"{anchor:.1f}", f"{sustainable:.1f}", f"{sustainable / anchor:.2f}",
+                name, f"{fps:.1f}", f"{sustainable:.1f}", f"{sustainable / fps:.2f}",
                 f"{real['dropped']}/{real['frames_in']}", str(len(real["losses"])),
-                f"{e2e['median']:.0f} / {e2e['p95']:.0f}", f"{real['latency_bound_ms']:.0f}",
+                f"{e2e['median']:.0f} / {e2e['p95']:.0f}", f"{bound:.0f}",
                 f"{slow['dropped']}/{slow['frames_in']}", str(len(slow["losses"])),
             )  # fmt: skip
         console.print(table)
         for name, row in results.items():
             console.print(f"{name}: {json.dumps(row)}")
-        console.print("ratio = sustainable pipeline rate / serial odometry rate (anchor)")
+        console.print(
+            "ratio = sustainable pipeline rate / serial odometry rate (anchor); issue 21: "
+            "ratio ≥ 0.9, no drops at 0.9× sustainable, e2e p95 ≤ bound = the anchor's p95 "
+            "frame time + one frame period"
+        )
 
 
 if __name__ == "__main__":

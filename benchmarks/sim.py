@@ -6,7 +6,10 @@ flight) with the ``afe`` front end and reports: real-time factor (simulated seco
 wall second), median milliseconds per camera frame for rendering the stereo pair and for
 the VO (enhancement, extraction, stereo matching, tracking), and — the anchor, timed in
 the same run — the real-time factor of the same physics and control without camera or
-VO (the cost of the simulation itself).
+VO (the cost of the simulation itself). ``--lockstep`` runs the VO on every frame with no
+latency (issue 21's gate: the loop's wall time per simulated second ≤ 20× the anchor's);
+by default the loop is latency-faithful (frames that come while the VO is busy are
+dropped), and the VO rate, drops and the latency the estimator saw are reported too.
 """
 
 import argparse
@@ -46,24 +49,42 @@ def physics_only(mission: Mission, seconds: float) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frontend", default="afe")
+    parser.add_argument("--lockstep", action="store_true", help="The VO on every frame.")
+    parser.add_argument("--cpu-factor", type=float, default=1.0)
     args = parser.parse_args()
     full = square_then_helix()
     mission = Mission("bench", full.start, full.start_yaw, full.waypoints[:2])
-    result = fly(mission, FlightConfig(frontend=args.frontend))
+    config = FlightConfig(
+        frontend=args.frontend, lockstep=args.lockstep, cpu_factor=args.cpu_factor
+    )
+    result = fly(mission, config)
     rtf = result.sim_time / result.wall_time
     render = float(np.median([f.ms_render for f in result.frames]))
-    vo = float(np.median([f.ms_vo for f in result.frames]))
+    done = result.processed
+    vo = float(np.median([f.ms_vo for f in done]))
+    cpu = float(np.median([f.ms_vo_cpu for f in done]))
+    ages = [f.ms_age for f in done if np.isfinite(f.ms_age)]
     anchor = physics_only(mission, result.sim_time)
-    table = Table(title=f"closed loop, {args.frontend}, {result.sim_time:.1f} s simulated")
+    mode = "lockstep" if args.lockstep else f"latency-faithful, CPU × {args.cpu_factor:g}"
+    table = Table(title=f"closed loop, {args.frontend}, {mode}, {result.sim_time:.1f} s simulated")
     for col in ("what", "value"):
         table.add_column(col, justify="left" if col == "what" else "right")
     table.add_row("outcome", result.outcome)
+    table.add_row("VO frames processed / dropped", f"{len(done)} / {result.dropped}")
+    table.add_row("VO rate, Hz (simulated time)", f"{len(done) / result.sim_time:.1f}")
+    table.add_row("VO thread CPU per frame, median ms", f"{cpu:.1f}")
+    if ages:
+        table.add_row("pose age at the estimator, median / p95 ms",
+                      f"{np.median(ages):.0f} / {np.percentile(ages, 95):.0f}")  # fmt: skip
     table.add_row("real-time factor, whole loop", f"{rtf:.3f}")
     table.add_row("camera frames", str(len(result.frames)))
     table.add_row("render stereo pair, median ms", f"{render:.1f}")
     table.add_row("VO per frame, median ms", f"{vo:.1f}")
     table.add_row("real-time factor, physics + control only (anchor)", f"{anchor:.2f}")
     table.add_row("whole loop / anchor (time ratio)", f"{anchor / rtf:.1f}×")
+    if args.lockstep:
+        verdict = "holds" if anchor / rtf <= 20 else "not met"
+        table.add_row("issue 21 gate: ≤ 20× (lockstep)", verdict)
     Console(width=110).print(table)
 
 

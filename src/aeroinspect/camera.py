@@ -59,6 +59,16 @@ class StereoRectifier:
             for cam, Rr, P in ((self.left, R1, P1), (self.right, R2, P2))
         ]
         object.__setattr__(self, "_maps", maps)
+        # an already rectified pair (no distortion, rectification the identity, the
+        # rectified intrinsics the cameras' own) maps every pixel onto itself
+        # (to 1e-9: far below the 1/32 px of the fixed-point maps)
+        same = all(
+            not cam.D.any()
+            and np.allclose(Rr, np.eye(3), rtol=0, atol=1e-9)
+            and np.allclose(P[:, :3], cam.K, rtol=0, atol=1e-9)
+            for cam, Rr, P in ((self.left, R1, P1), (self.right, R2, P2))
+        )
+        object.__setattr__(self, "identity", bool(same))
         object.__setattr__(self, "R_left", R1)
         object.__setattr__(self, "P_left", P1)
         object.__setattr__(self, "P_right", P2)
@@ -80,7 +90,10 @@ class StereoRectifier:
         return out.reshape(-1, 2)
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Rectified (left, right) images, same size and dtype as the inputs."""
+        """Rectified (left, right) images, same size and dtype as the inputs (the inputs
+        themselves when the rectification is the identity)."""
+        if self.identity:
+            return left, right
         (l1, l2), (r1, r2) = self._maps
         return (
             cv2.remap(left, l1, l2, cv2.INTER_LINEAR),

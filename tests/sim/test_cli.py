@@ -31,16 +31,55 @@ def test_a_short_flight_on_the_vo_pose_writes_the_report(run, tmp_path: Path, mi
     assert summary["outcome"] == "completed" and summary["waypoints_reached"] == 2
     assert summary["waypoints_within_0.25m_truth"] == 2
     assert summary["first_frame_mean_grey"] < 30
-    assert summary["frames_tracked"] == summary["frames"]
+    # latency-faithful by default: every frame the VO took was tracked, the others dropped
+    assert summary["latency_model"].startswith("latency-faithful")
+    assert summary["frames_tracked"] == summary["vo_frames_processed"]
+    assert summary["vo_frames_processed"] + summary["vo_frames_dropped"] == summary["frames"]
+    assert 0 < summary["latency_ms_median"] <= summary["latency_ms_p95"]
     assert summary["vo_ate_rmse_m"] < 0.05 and summary["tracking_error_rms_m"] < 0.15
     frames = summary["frames"]
-    assert len(rows(out / "groundtruth.txt")) == frames == len(rows(out / "estimate_vo.txt"))
+    assert len(rows(out / "groundtruth.txt")) == frames
+    assert len(rows(out / "estimate_vo.txt")) == summary["frames_tracked"]
     assert len((out / "stats.csv").read_text().splitlines()) == frames + 1
+    trace = json.loads((out / "latency.json").read_text())
+    assert len(trace["latency_ms"]) == summary["vo_frames_processed"]
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 4 and "http" not in page.replace("https://", "")
     assert (out / "left.mp4").stat().st_size > 10_000
     plan = np.loadtxt(out / "plan.csv", delimiter=",", skiprows=1)
     assert plan.shape == (3, 3)
+
+
+def _dropped(out: Path) -> list[int]:
+    lines = (out / "stats.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    state = header.index("state")
+    return [int(r.split(",")[0]) for r in lines[1:] if r.split(",")[state] == "dropped"]
+
+
+@pytest.mark.slow
+def test_latency_is_replayed_slowed_down_or_switched_off(run, tmp_path: Path, mission) -> None:
+    """A flight's trace replayed drops the same frames; three times the CPU time drops
+    more; lockstep drops none and its poses arrive at once."""
+    base = ("sim", "run", "--mission", mission, "--no-video", "--no-detect", "--allow-fail")
+    first = tmp_path / "first"
+    assert run(*base, "-o", first).code == 0
+    again = tmp_path / "again"
+    trace = first / "latency.json"
+    assert run(*base, "-o", again, "--latency-trace", trace).code == 0
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (first, again))
+    assert b["latency_model"].startswith("replayed trace")
+    last = min(a["frames"], b["frames"])
+    assert [i for i in _dropped(first) if i < last] == [i for i in _dropped(again) if i < last]
+    slow = tmp_path / "slow"
+    assert run(*base, "-o", slow, "--cpu-factor", "3").code == 0
+    c = json.loads((slow / "summary.json").read_text())
+    assert c["vo_rate_hz"] < a["vo_rate_hz"] and c["latency_ms_median"] > a["latency_ms_median"]
+    locked = tmp_path / "locked"
+    assert run(*base, "-o", locked, "--lockstep").code == 0
+    d = json.loads((locked / "summary.json").read_text())
+    assert d["vo_frames_dropped"] == 0 and d["latency_ms_max"] == 0.0
+    assert d["latency_model"].startswith("lockstep")
 
 
 @pytest.mark.slow
@@ -64,6 +103,8 @@ def test_record_writes_a_euroc_dataset_the_vo_can_replay(run, tmp_path: Path, mi
         (["--mission", "nowhere.yaml"], "no such file"),
         (["--mission", "spiral"], "unknown mission"),
         (["--noise", "-1"], "--noise"),
+        (["--cpu-factor", "0"], "--cpu-factor must be positive"),
+        (["--latency-trace", "nowhere.json"], "nowhere.json: no such latency trace"),
     ],
 )
 def test_bad_input_is_one_line_and_leaves_nothing(run, tmp_path: Path, args, match) -> None:

@@ -78,3 +78,42 @@ def test_threaded_mapping_is_as_accurate_as_inline(shared_data: Path) -> None:
     a = ape(sequence.groundtruth, inline.trajectory, Alignment.SE3)[0].rmse
     b = ape(sequence.groundtruth, threaded.trajectory, Alignment.SE3)[0].rmse
     assert b <= max(1.25 * a, a + 0.005), (a, b)
+
+
+def test_warm_up_leaves_the_odometry_as_it_was(shared_data: Path) -> None:
+    sequence = _kitti(shared_data)
+    config = TrackerConfig(mapping="inline")  # bit-reproducible
+    poses = []
+    for warm in (False, True):
+        vo = VisualOdometry(sequence.rig, "orb", config, where=str(sequence.path))
+        if warm:
+            vo.warm_up()
+        poses.append([vo.process(sequence.frame(i)).T_wc for i in range(6)])
+        assert vo.losses == [] and vo.tracker.map.keyframes[0].frame == 0
+    for cold, warmed in zip(*poses, strict=True):
+        np.testing.assert_array_equal(cold, warmed)
+
+
+def test_a_weak_motion_model_pose_gets_a_second_opinion(shared_data: Path) -> None:
+    """A motion-model hypothesis that explains a fraction of what the last frame did is
+    checked against the reference-keyframe step; the one with more inliers is kept. A
+    strong one is kept without asking."""
+    sequence = _kitti(shared_data)
+    vo = VisualOdometry(sequence.rig, "orb", TrackerConfig(mapping="inline"))
+    for i in range(5):
+        assert vo.process(sequence.frame(i)).state is State.TRACKING
+    tracker = vo.tracker
+    frame, *_ = vo._prepare(sequence.frame(5))
+    dt = frame.timestamp - tracker._time
+    strong, _ = tracker._by_motion(frame, dt)
+    assert strong is not None and strong.estimate.inliers >= 0.5 * tracker._last_inliers
+    kept, notes = tracker._second_opinion(frame, strong, dt, [])
+    assert kept is strong and notes == []
+    # a few of its matches, as a bad prediction would leave: a weak hypothesis
+    few = np.flatnonzero(strong.estimate.inlier)[:20]
+    weak_est = tracker._pose(frame, strong.estimate.T_cw, strong.ids[few], strong.kp[few])
+    weak = type(strong)(strong.ids[few], strong.kp[few], weak_est, "motion", len(few))
+    kept, notes = tracker._second_opinion(frame, weak, dt, [])
+    assert kept is not weak and kept.how == "reference"
+    assert kept.estimate.inliers > 5 * weak.estimate.inliers
+    assert "the reference step more" in notes[-1]

@@ -28,13 +28,27 @@ def demo_command(
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of the noise.")] = 0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
+    cpu_factor: Annotated[
+        float, typer.Option(help="Flight: the VO's latency = its CPU time × this.")
+    ] = 1.0,
+    lockstep: Annotated[
+        bool, typer.Option(help="Flight: the VO instantaneous in simulated time.")
+    ] = False,
 ) -> None:
     """Fly the default inspection mission in the dark simulated vessel with the afe front
-    end and write the report (a few minutes on 2 cores); --quick: enhancement only."""
+    end, each VO pose reaching the controller after the VO's compute time, and write the
+    report (a few minutes on 2 cores); --quick: enhancement only."""
     if not quick:
         from aeroinspect.cli.sim import run_command
 
-        run_command(output, light=1.0 if light is None else light, seed=seed, json_path=json_path)
+        run_command(
+            output,
+            light=1.0 if light is None else light,
+            seed=seed,
+            json_path=json_path,
+            lockstep=lockstep,
+            cpu_factor=cpu_factor,
+        )
         return
     light = 0.12 if light is None else light
     dark = dark_frame(inspection_scene(seed=seed), light=light, seed=seed)

@@ -35,12 +35,48 @@ def _effects(noise: float, blur: float, flicker_depth: float, seed: int) -> Imag
     return ImageEffects(noise=noise, blur=blur, light=schedule, seed=seed)
 
 
-def _config(frontend: str, light: float, effects: ImageEffects, seed: int) -> FlightConfig:
+def _config(
+    frontend: str,
+    light: float,
+    effects: ImageEffects,
+    seed: int,
+    lockstep: bool = False,
+    cpu_factor: float = 1.0,
+    trace: Path | None = None,
+) -> FlightConfig:
     if frontend not in FRONTENDS:
         raise ConfigError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
     if light <= 0:
         raise ConfigError(f"--light must be positive, got {light}")
-    return FlightConfig(frontend=frontend, light=light, effects=effects, seed=seed)
+    if not cpu_factor > 0:
+        raise ConfigError(f"--cpu-factor must be positive, got {cpu_factor}")
+    if lockstep and trace is not None:
+        raise ConfigError("--lockstep and --latency-trace exclude each other")
+    latencies = None if trace is None else read_latency_trace(trace)
+    return FlightConfig(
+        frontend=frontend, light=light, effects=effects, seed=seed, lockstep=lockstep,
+        cpu_factor=cpu_factor, latency_trace=latencies,
+    )  # fmt: skip
+
+
+def read_latency_trace(path: Path) -> dict[int, float]:
+    """The per-frame latencies (ms) of a flight's ``latency.json``."""
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+        table = data["latency_ms"]
+        latencies = {int(k): float(v) for k, v in table.items()}
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such latency trace") from None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise InputError(
+            f"{path}: not a latency trace (a JSON object with 'latency_ms': {{frame: ms}}): {exc}"
+        ) from None
+    bad = [k for k, v in latencies.items() if not (v >= 0 and np.isfinite(v)) or k < 0]
+    if bad:
+        raise InputError(f"{path}: frame {bad[0]} has a latency that is not a finite ms ≥ 0")
+    return latencies
 
 
 @app.command("features")
@@ -103,16 +139,34 @@ def run_command(
     no_detect: Annotated[bool, typer.Option("--no-detect", help="Run no detector.")] = False,
     allow_fail: Annotated[bool, typer.Option(help="Exit 0 even when the mission fails.")] = False,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
+    lockstep: Annotated[
+        bool,
+        typer.Option(help="The VO instantaneous in simulated time (no latency, no drops)."),
+    ] = False,
+    cpu_factor: Annotated[
+        float,
+        typer.Option(
+            help="A pose's latency = the VO thread's CPU time × this (3: a computer three "
+            "times slower than this one)."
+        ),
+    ] = 1.0,
+    latency_trace: Annotated[
+        Path | None,
+        typer.Option(help="Replay the latencies of an earlier run's latency.json."),
+    ] = None,
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
-    video, per-frame statistics and an HTML report into OUTPUT.
+    video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
+    OUTPUT. Each pose reaches the estimator after the VO's compute time, and frames that
+    come while the VO is busy are dropped (--lockstep: neither).
 
     Example: aeroinspect sim run -o out/sim --frontend afe
     """
     from aeroinspect.sim.inspection import run_inspection
 
     plan = load_mission(mission)
-    config = _config(frontend, light, _effects(noise, blur, flicker_depth, seed), seed)
+    effects = _effects(noise, blur, flicker_depth, seed)
+    config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace)
     model = None if no_detect else _detector(detector)
     with staged_output(output) as staging:
         folder = staging.path_for(output)
@@ -146,9 +200,10 @@ def _print_summary(summary: dict, output: Path) -> None:
     table = Table(title=f"sim run: {summary['outcome']}")
     table.add_column("what")
     table.add_column("value", justify="right")
-    keys = ("frontend", "waypoints_reached", "waypoints_within_0.25m_truth", "frames_tracked",
-            "tracking_error_rms_m", "estimator_error_rms_m", "vo_ate_rmse_m",
-            "vo_ate_rmse_se3_m", "real_time_factor", "detection_map50", "defects",
+    keys = ("frontend", "latency_model", "waypoints_reached", "waypoints_within_0.25m_truth",
+            "frames", "frames_tracked", "vo_frames_dropped", "vo_rate_hz", "latency_ms_median",
+            "latency_ms_p95", "latency_ms_max", "tracking_error_rms_m", "estimator_error_rms_m",
+            "vo_ate_rmse_m", "vo_ate_rmse_se3_m", "real_time_factor", "detection_map50", "defects",
             "defects_found_share", "defects_position_error_mean_m")  # fmt: skip
     for key in keys:
         value = summary.get(key)

@@ -17,6 +17,7 @@ from aeroinspect.errors import InputError
 from aeroinspect.evaluation.table import markdown
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS
+from aeroinspect.slam.mapping import MAPPING_MODES
 from aeroinspect.slam.system import RunResult, run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import write_tum
@@ -92,6 +93,13 @@ def run_command(
         bool, typer.Option(help="ORB-SLAM's map-point and keyframe culling.")
     ] = False,
     seed: Annotated[int, typer.Option(help="Seed of run 0 (OpenCV's RANSAC).")] = 0,
+    mapping: Annotated[
+        str,
+        typer.Option(
+            help="Local BA on its own thread, applied when ready ('thread'), or at each "
+            "keyframe before the next frame ('inline': reproducible to the bit)."
+        ),
+    ] = "thread",
     keypoint_model: Annotated[
         Path | None,
         typer.Option(help="Network of the learned front end (default: the shipped one)."),
@@ -112,6 +120,8 @@ def run_command(
     """
     if runs < 1:
         raise InputError("--runs must be at least 1")
+    if mapping not in MAPPING_MODES:
+        raise InputError(f"--mapping must be one of {', '.join(MAPPING_MODES)}, got {mapping!r}")
     sequence = open_dataset(dataset, camera=camera, gt=gt)
     monocular = (not sequence.rig.stereo) if mono is None else mono
     if not monocular and not sequence.rig.stereo:
@@ -121,7 +131,7 @@ def run_command(
     with progress_bar() as bar:
         for i in range(runs):
             show = _live(bar, f"slam ({frontend}) run {i}", len(sequence))
-            config = TrackerConfig(culling=culling)
+            config = TrackerConfig(culling=culling, mapping=mapping)
             result = track(sequence, frontend, config, progress=show, seed=seed + i,
                            reinit=reinit, keypoint_model=keypoint_model)  # fmt: skip
             results.append(result)

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.detect.deploy import OnnxDetector
 from aeroinspect.detect.localise import localise
@@ -254,18 +253,12 @@ class Onboard:
         return out
 
     def warm_up(self) -> None:
-        """Compile and cache what the first frame would otherwise pay for (JIT kernels),
-        on a throwaway odometry and a generated scene, before the camera starts."""
-        w, h = self.source.rig.left.size
-        scene = inspection_scene(h, w + 16, seed=0)
-        left, right = scene[:, :w], scene[:, 16:]  # 16 px of disparity
-        vo = VisualOdometry(self.source.rig, self.config.frontend, self.config.tracker,
-                            mono=self.config.mono, where="warm-up",
-                            keypoint_model=self.config.keypoint_model)  # fmt: skip
-        for i in range(2):
-            vo.process(Frame(i, 0.05 * i, left, None if self.config.mono else right))
+        """Compile and cache what the first frame would otherwise pay for (JIT kernels, the
+        networks' first runs) on a generated scene, before the camera starts."""
+        self.vo.warm_up()
         if self.detector is not None:
-            self.detector(left)
+            w, h = self.source.rig.left.size
+            self.detector(inspection_scene(h, w, seed=0))
 
     def run(self, stop: threading.Event, on_status: Callable[[dict], None] | None = None,
             status_every: float = 1.0) -> dict[str, object]:  # fmt: skip

@@ -7,8 +7,14 @@ Estimator: attitude by integrating the gyro, pulled towards each VO attitude wit
 ``k_att`` (the gyro bias learns from the same correction); position, velocity and an
 accelerometer bias per world axis in a linear Kalman filter, predicted with the rotated
 specific force and updated with each VO position. Nothing here reads the true state.
+
+A VO pose that arrives late (the VO's compute time) is fused at the time its frame was
+taken, as PX4's EKF2 fuses external vision on its delayed horizon (``EKF2_EV_DELAY``):
+the state after the last prediction before that time is restored, updated, and the IMU
+samples since are predicted again (:meth:`Estimator.update` with ``at``).
 """
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +53,7 @@ class EstimatorConfig:
     accel_psd: float = 0.05  # (m/s²)² s, process noise of the acceleration
     bias_psd: float = 1e-4  # (m/s²)² / s, random walk of the accelerometer bias
     vo_sigma: float = 0.01  # m, σ of a VO position
+    horizon: float = 1.0  # s of IMU history kept for late VO poses
 
 
 class Estimator:
@@ -60,6 +67,18 @@ class Estimator:
         self.P = np.tile(np.diag([1e-4, 1e-4, 0.01]), (3, 1, 1))
         self.gyro_bias = np.zeros(3)
         self.rate = np.zeros(3)
+        self._clock = 0.0  # the time of the next IMU sample
+        # per prediction: (its sample's time, accel, gyro, dt, the state after it)
+        self._history: deque[tuple[float, np.ndarray, np.ndarray, float, tuple]] = deque()
+
+    def _state(self) -> tuple:
+        return (self.R.copy(), self.x.copy(), self.P.copy(),
+                self.gyro_bias.copy(), self.rate.copy())  # fmt: skip
+
+    def _restore(self, state: tuple) -> None:
+        R, x, P, bias, rate = state
+        self.R, self.x, self.P = R.copy(), x.copy(), P.copy()
+        self.gyro_bias, self.rate = bias.copy(), rate.copy()
 
     @property
     def position(self) -> np.ndarray:
@@ -75,6 +94,16 @@ class Estimator:
         return T
 
     def predict(self, accel: np.ndarray, gyro: np.ndarray, dt: float) -> None:
+        """Propagate with one IMU sample (specific force, body rates) over ``dt``; the
+        samples are taken ``dt`` apart from time 0."""
+        sampled = self._clock
+        self._propagate(accel, gyro, dt)
+        self._clock += dt
+        self._history.append((sampled, accel, gyro, dt, self._state()))
+        while self._history and self._history[0][0] < sampled - self.cfg.horizon:
+            self._history.popleft()
+
+    def _propagate(self, accel: np.ndarray, gyro: np.ndarray, dt: float) -> None:
         self.rate = gyro - self.gyro_bias
         self.R = self.R @ Rotation.from_rotvec(self.rate * dt).as_matrix()
         a_world = self.R @ accel - G
@@ -88,8 +117,27 @@ class Estimator:
             self.x[k] = [p + v * dt + 0.5 * a * dt * dt, v + a * dt, b]
             self.P[k] = F @ self.P[k] @ F.T + Q
 
-    def update(self, T_wb_vo: np.ndarray, gap: float) -> None:
-        """Fuse one VO body pose; ``gap``: seconds since the previous VO update."""
+    def update(self, T_wb_vo: np.ndarray, gap: float, at: float | None = None) -> None:
+        """Fuse one VO body pose; ``gap``: seconds between it and the previous VO pose;
+        ``at``: the time the pose is of (None: now): it is fused into the state after the
+        last IMU sample taken by then, and the samples after it are predicted again. A
+        pose older than the kept IMU history is fused now."""
+        history = self._history
+        if at is None or not history or at >= history[-1][0] - 1e-9:
+            self._fuse(T_wb_vo, gap)
+            return
+        earlier = sum(h[0] <= at + 1e-9 for h in history)
+        if earlier == 0:  # older than the horizon
+            self._fuse(T_wb_vo, gap)
+            return
+        self._restore(history[earlier - 1][4])
+        self._fuse(T_wb_vo, gap)
+        for k in range(earlier, len(history)):
+            sampled, accel, gyro, dt, _ = history[k]
+            self._propagate(accel, gyro, dt)
+            history[k] = (sampled, accel, gyro, dt, self._state())
+
+    def _fuse(self, T_wb_vo: np.ndarray, gap: float) -> None:
         H = np.array([1.0, 0.0, 0.0])
         r2 = self.cfg.vo_sigma**2
         for k in range(3):

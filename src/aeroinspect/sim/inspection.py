@@ -113,15 +113,18 @@ def _write(
         writer = csv.writer(handle)
         writer.writerow(
             ["frame", "time", "state", "features", "raw_orb_features", "stereo", "inliers",
-             "waypoint", "mean_grey", "ms_render", "ms_vo", "true_x", "true_y", "true_z",
-             "est_x", "est_y", "est_z", "est_error", "distance_to_plan"]
+             "waypoint", "mean_grey", "ms_render", "ms_vo", "ms_vo_cpu", "ms_latency", "ms_age",
+             "true_x", "true_y", "true_z", "est_x", "est_y", "est_z", "est_error",
+             "distance_to_plan"]
         )  # fmt: skip
         for i, f in enumerate(frames):
             p, e = f.true_body[:3, 3], f.est_body[:3, 3]
             writer.writerow(
                 [f.index, f"{f.time:.3f}", f.state, f.features, raw_counts.get(f.index, ""),
                  f.stereo, f.inliers, f.waypoint, f"{f.mean_grey:.2f}", f"{f.ms_render:.1f}",
-                 f"{f.ms_vo:.1f}", *(f"{v:.4f}" for v in (*p, *e)), f"{est_err[i]:.4f}",
+                 f"{f.ms_vo:.1f}", f"{f.ms_vo_cpu:.1f}",
+                 *("" if np.isnan(v) else f"{v:.1f}" for v in (f.ms_latency, f.ms_age)),
+                 *(f"{v:.4f}" for v in (*p, *e)), f"{est_err[i]:.4f}",
                  f"{to_plan[i]:.4f}"]
             )  # fmt: skip
     summary: dict[str, object] = {
@@ -134,6 +137,7 @@ def _write(
         "waypoints_reached": len(result.reached),
         "frames": len(frames),
         "frames_tracked": len(tracked),
+        **_latency_summary(result),
         "first_frame_mean_grey": frames[0].mean_grey if frames else None,
         "sim_time_s": result.sim_time,
         "wall_time_s": result.wall_time,
@@ -155,7 +159,40 @@ def _write(
         summary |= {k: v for k, v in found.items() if k != "defects_per_patch"}
         _write_detections(out, survey, defects, found["defects_per_patch"])
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "latency.json").write_text(json.dumps(result.latency_trace(), indent=1) + "\n")
     _report(result, out, summary, raw_counts, samples, t, to_plan, est_err, survey, defects, world)
+    return summary
+
+
+def _processed(frames: list[FrameRecord], name: str) -> np.ndarray:
+    """A per-frame count, NaN on the frames the VO dropped."""
+    return np.array([np.nan if f.dropped else getattr(f, name) for f in frames], float)
+
+
+def _latency_summary(result: FlightResult) -> dict[str, object]:
+    """The VO's rate and the age of the poses the estimator (and so the controller) got."""
+    if result.lockstep:
+        model = "lockstep (VO instantaneous in simulated time)"
+    elif result.replayed or result.replay_missing:
+        model = f"replayed trace ({result.replay_missing} frames not in it: measured)"
+    else:
+        model = f"latency-faithful, CPU time × {result.cpu_factor:g}"
+    ages = np.array([f.ms_age for f in result.processed if np.isfinite(f.ms_age)])
+    cpu = np.array([f.ms_vo_cpu for f in result.processed])
+    summary: dict[str, object] = {
+        "latency_model": model,
+        "cpu_factor": result.cpu_factor,
+        "vo_frames_processed": len(result.processed),
+        "vo_frames_dropped": result.dropped,
+        "vo_rate_hz": len(result.processed) / result.sim_time if result.sim_time else None,
+        "vo_cpu_ms_median": float(np.median(cpu)) if len(cpu) else None,
+    }
+    if len(ages):
+        summary |= {
+            "latency_ms_median": float(np.median(ages)),
+            "latency_ms_p95": float(np.percentile(ages, 95)),
+            "latency_ms_max": float(ages.max()),
+        }
     return summary
 
 
@@ -228,9 +265,9 @@ def _report(
             {
                 "error [m]": {"true path to plan": to_plan, "estimate to truth": est_err},
                 "features (left image)": {
-                    f"{result.frontend} front end": np.array([f.features for f in frames], float),
+                    f"{result.frontend} front end": _processed(frames, "features"),
                     "plain ORB on the raw frame": raw,
-                    "VO inliers": np.array([f.inliers for f in frames], float),
+                    "VO inliers": _processed(frames, "inliers"),
                 },
                 "mean grey level": {"raw left frame": np.array([f.mean_grey for f in frames])},
             },

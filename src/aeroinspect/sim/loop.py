@@ -1,33 +1,44 @@
 """The closed loop: render → enhance → stereo VO → estimator → controller → physics.
 
 Rates: physics 500 Hz, attitude and rate control and the IMU 250 Hz, position control
-50 Hz, the camera and VO 20 Hz (the VO is taken as instantaneous in simulated time). The
-controller and the waypoint manager see the estimator only, and the estimator sees the
-IMU and the VO only; the true state is recorded, never fed back. Until the VO has
-initialised the UAV holds its start; the mission fails when the VO does not initialise
-within ``init_timeout``, on a collision, a tracking loss, or a timeout.
+50 Hz, the camera 20 Hz. The controller and the waypoint manager see the estimator only,
+and the estimator sees the IMU and the VO only; the true state is recorded, never fed back.
+Until the VO has initialised the UAV holds its start; the mission fails when the VO does
+not initialise within ``init_timeout``, on a collision, a tracking loss, or a timeout.
+
+The VO is the product's own :class:`~aeroinspect.slam.system.VisualOdometry`, as onboard
+and in ``slam run``. By default the loop is **latency-faithful**: a frame's pose reaches
+the estimator only after the VO's compute time — the CPU time the VO's thread spent on
+it × ``cpu_factor`` (1: this computer), so that the result does not depend on what else
+the machine runs — and a frame that arrives while the VO is still busy is dropped and
+counted, as onboard (it is still rendered, recorded and offered to the detector). The
+estimator fuses a late pose at the time its frame was taken, as PX4's EKF2 does with
+``EKF2_EV_DELAY`` (:meth:`Estimator.update`). ``latency_trace`` replays the latencies
+of an earlier flight (per frame index) instead of measuring them; ``lockstep`` makes the
+VO instantaneous in simulated time (every frame processed, no delay).
 """
 
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from aeroinspect.datasets.base import Frame
 from aeroinspect.errors import ConfigError
-from aeroinspect.features import FRONTENDS, ORBConfig, Runner, make_runner
+from aeroinspect.features import FRONTENDS
 from aeroinspect.sim.control import Controller, PositionSetpoint
 from aeroinspect.sim.estimator import Estimator, Imu, ImuNoise
+from aeroinspect.sim.glide import stereo_rig
 from aeroinspect.sim.mission import Mission, WaypointManager
 from aeroinspect.sim.render import ImageEffects
 from aeroinspect.sim.scene import Simulation
 from aeroinspect.sim.world import VesselConfig
-from aeroinspect.slam.frame import StereoCamera as VOCamera
-from aeroinspect.slam.frame import StereoFrame, make_stereo_frame
+from aeroinspect.slam.frame import StereoFrame
 from aeroinspect.slam.geometry import invert
-from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
+from aeroinspect.slam.system import Step, VisualOdometry
+from aeroinspect.slam.tracking import State, TrackerConfig
 
 POSITION_EVERY = 10  # physics steps (50 Hz)
 ATTITUDE_EVERY = 2  # physics steps (250 Hz)
@@ -50,18 +61,23 @@ class FrameRecord:
     waypoint: int
     mean_grey: float
     ms_render: float
-    ms_vo: float
+    ms_vo: float  # wall time of the VO on this frame (0 when dropped)
+    ms_vo_cpu: float = 0.0  # CPU time of the VO's thread on it
+    ms_latency: float = 0.0  # the VO's latency on it: its CPU time × cpu_factor (or replayed)
+    ms_age: float = float("nan")  # the pose's age when the estimator fused it (NaN: never)
+    dropped: bool = False  # arrived while the VO was busy: never processed
 
 
 @dataclass(frozen=True)
 class CameraImages:
     """What the camera gave at one frame: grey left and right as the VO got them, the left
-    colour frame, and the VO's stereo frame (keypoints, stereo depth)."""
+    colour frame, and the VO's stereo frame (keypoints, stereo depth; None when the frame
+    was dropped)."""
 
     left: np.ndarray
     right: np.ndarray
     rgb: np.ndarray
-    stereo: StereoFrame
+    stereo: StereoFrame | None
 
 
 @dataclass
@@ -74,6 +90,26 @@ class FlightResult:
     reached: list[float] = field(default_factory=list)
     sim_time: float = 0.0
     wall_time: float = 0.0
+    lockstep: bool = False
+    cpu_factor: float = 1.0
+    replayed: int = 0  # latencies taken from the trace
+    replay_missing: int = 0  # processed frames the trace had no latency for (measured)
+
+    @property
+    def processed(self) -> list[FrameRecord]:
+        return [f for f in self.frames if not f.dropped]
+
+    @property
+    def dropped(self) -> int:
+        return sum(f.dropped for f in self.frames)
+
+    def latency_trace(self) -> dict[str, object]:
+        """The per-frame latencies, for ``latency_trace`` to replay."""
+        return {
+            "cpu_factor": self.cpu_factor,
+            "lockstep": self.lockstep,
+            "latency_ms": {str(f.index): round(f.ms_latency, 3) for f in self.processed},
+        }
 
     @property
     def completed(self) -> bool:
@@ -91,6 +127,9 @@ class FlightConfig:
     init_timeout: float = 2.0  # s for the VO to initialise before the mission is abandoned
     vessel: VesselConfig = field(default_factory=VesselConfig)
     keypoint_model: Path | None = None  # the learned front end's network (None: shipped)
+    lockstep: bool = False  # the VO instantaneous in simulated time (no delay, no drops)
+    cpu_factor: float = 1.0  # latency = the VO thread's CPU time × this
+    latency_trace: dict[int, float] | None = None  # frame index → ms, replayed
 
 
 def fly(
@@ -99,23 +138,29 @@ def fly(
     on_frame: Callable[[FrameRecord, CameraImages], None] | None = None,
 ) -> FlightResult:
     """Fly ``mission`` in the closed loop; ``on_frame(record, images)`` sees every camera
-    frame (for video, recording, detections)."""
+    frame (for video, recording, detections), dropped ones included."""
     if config.frontend not in FRONTENDS:
         raise ConfigError(
             f"unknown front end {config.frontend!r}; choose one of {', '.join(FRONTENDS)}"
         )
     if config.light <= 0:
         raise ConfigError(f"light must be positive, got {config.light}")
+    if not config.cpu_factor > 0:
+        raise ConfigError(f"cpu factor must be positive, got {config.cpu_factor}")
     vessel = VesselConfig(**{**config.vessel.__dict__, "light": config.light})
-    result = FlightResult(mission, config.frontend)
+    result = FlightResult(
+        mission, config.frontend, lockstep=config.lockstep, cpu_factor=config.cpu_factor
+    )
+    tracker_config = TrackerConfig()
     # before the renderer's EGL context exists: exporting a learned model imports Triton,
     # which crashes a process that holds one
-    runner = make_runner(FRONTENDS[config.frontend], ORBConfig(), config.keypoint_model, 1)
+    vo = VisualOdometry(
+        stereo_rig(), config.frontend, tracker_config, seed=config.seed,
+        where="the simulated camera", keypoint_model=config.keypoint_model,
+    )  # fmt: skip
+    vo.warm_up()  # the drone's software is up before take-off
     started = time.perf_counter()
-    with (
-        Simulation(vessel, tuple(mission.start), config.effects) as sim,
-        ThreadPoolExecutor(1, thread_name_prefix="extract-right") as pool,  # the right image
-    ):
+    with Simulation(vessel, tuple(mission.start), config.effects) as sim:
         yaw = mission.start_yaw
         T_wb0 = np.eye(4)
         T_wb0[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
@@ -126,8 +171,6 @@ def fly(
         T_bc = rig.T_body_cam()
         # the local frame is fixed at take-off: the start pose is known by definition
         T_w_vo = T_wb0 @ T_bc
-        camera = VOCamera(rig.focal, rig.focal, rig.cx, rig.cy, rig.baseline, rig.width, rig.height)
-        tracker = StereoTracker(camera, TrackerConfig())
         imu = Imu(config.imu, config.seed)
         est = Estimator(T_wb0)
         ctl = Controller(sim.world.airframe)
@@ -137,35 +180,57 @@ def fly(
         timeout = config.timeout_factor * mission.length() / mission.cruise + 20.0
         thrusts = np.full(4, sim.world.airframe.mass * 9.81 / 4)
         last_vo = 0.0
+        busy_until = -np.inf  # simulated time at which the VO takes the next frame
+        in_flight: tuple[float, FrameRecord, State] | None = None  # due, record, state
+        vo_state = State.INITIALISING  # the VO's state as the estimator has heard it
+
+        def arrive(t: float) -> tuple[str, str] | None:
+            """Fuse the pose in flight if it is due; the mission's end if it says so."""
+            nonlocal in_flight, vo_state, last_vo
+            if in_flight is None or t < in_flight[0] - 1e-9:
+                return None
+            _, record, vo_state = in_flight
+            in_flight = None
+            record.ms_age = 1e3 * (t - record.time)
+            if record.vo_cam is None and vo_state is State.LOST:
+                return "lost", f"VO lost track at t = {record.time:.2f} s"
+            if vo_state is State.INITIALISING and t >= config.init_timeout:
+                return "no_init", (
+                    f"the VO did not initialise in {config.init_timeout:.1f} s: "
+                    f"{record.stereo} stereo points, it needs {tracker_config.min_init_points}"
+                )
+            if record.vo_cam is not None:
+                est.update(record.vo_cam @ invert(T_bc), record.time - last_vo, record.time)
+                last_vo = record.time
+            return None
+
         step = 0
         while True:
             t = step * dt
             if step % ATTITUDE_EVERY == 0:
                 accel, gyro = imu(*sim.sensors())
                 est.predict(accel, gyro, ATTITUDE_EVERY * dt)
-            if step % camera_every == 0:
-                record, images = _camera_frame(
-                    sim, runner, pool, camera, tracker, est, T_w_vo, T_bc, step // camera_every,
-                    t, manager.index,
+            # a pose due now arrives before the next frame is taken (which would replace
+            # it in flight), and a lockstep pose at once after its frame
+            ended = arrive(t)
+            if ended is None and step % camera_every == 0:
+                index = step // camera_every
+                take = config.lockstep or t >= busy_until - 1e-9
+                record, images, latency = _camera_frame(
+                    sim, vo, est, T_w_vo, index, t, manager.index, take, config, result
                 )  # fmt: skip
                 result.frames.append(record)
                 if on_frame is not None:
                     on_frame(record, images)
-                if record.vo_cam is None and tracker.state is State.LOST:
-                    result.outcome, result.reason = "lost", f"VO lost track at t = {t:.2f} s"
-                    break
-                if tracker.state is State.INITIALISING and t >= config.init_timeout:
-                    result.outcome = "no_init"
-                    result.reason = (
-                        f"the VO did not initialise in {config.init_timeout:.1f} s: "
-                        f"{record.stereo} stereo points, it needs {TrackerConfig().min_init_points}"
-                    )
-                    break
-                if record.vo_cam is not None:
-                    est.update(record.vo_cam @ invert(T_bc), t - last_vo)
-                    last_vo = t
+                if take:
+                    busy_until = t + latency
+                    in_flight = (t + latency, record, vo.tracker.state)
+                    ended = arrive(t)
+            if ended is not None:
+                result.outcome, result.reason = ended
+                break
             if step % POSITION_EVERY == 0:
-                if tracker.state is State.INITIALISING:  # no position fix yet: hold the start
+                if vo_state is State.INITIALISING:  # no position fix yet: hold the start
                     sp = PositionSetpoint(mission.start.copy(), mission.start_yaw)
                 else:
                     sp = manager(t, est.position, POSITION_EVERY * dt)
@@ -187,32 +252,45 @@ def fly(
             step += 1
         result.reached = list(manager.reached)
         result.sim_time = step * dt
+    vo.close()
     result.wall_time = time.perf_counter() - started
     return result
 
 
 def _camera_frame(
     sim: Simulation,
-    runner: Runner,
-    pool: Executor,
-    camera: VOCamera,
-    tracker: StereoTracker,
+    vo: VisualOdometry,
     est: Estimator,
     T_w_vo: np.ndarray,
-    T_bc: np.ndarray,
     index: int,
     t: float,
     waypoint: int,
-) -> tuple[FrameRecord, CameraImages]:
+    take: bool,
+    config: FlightConfig,
+    result: FlightResult,
+) -> tuple[FrameRecord, CameraImages, float]:
+    """Render the pair and, when ``take``, run the VO on it; the record, the images and
+    the latency (s) after which the pose reaches the estimator."""
     t0 = time.perf_counter()
     left, right, rgb = sim.camera.pair(sim.data)
     t1 = time.perf_counter()
-    frame = make_stereo_frame(
-        runner, camera, left, right, index, t, TrackerConfig().max_depth_baselines, pool
-    )
-    track = tracker.track(frame)
+    step: Step | None = None
+    cpu = latency = 0.0
+    if take:
+        c0 = time.thread_time()
+        step = vo.process(Frame(index, t, left, right))
+        cpu = time.thread_time() - c0
+        latency = cpu * config.cpu_factor
+        if config.lockstep:
+            latency = 0.0
+        elif config.latency_trace is not None:
+            if index in config.latency_trace:
+                latency = config.latency_trace[index] / 1e3
+                result.replayed += 1
+            else:
+                result.replay_missing += 1
     t2 = time.perf_counter()
-    vo_cam = None if track.T_wc is None else T_w_vo @ track.T_wc
+    vo_cam = None if step is None or step.T_wc is None else T_w_vo @ step.T_wc
     record = FrameRecord(
         index,
         t,
@@ -220,13 +298,17 @@ def _camera_frame(
         sim.body_pose(),
         est.pose(),
         vo_cam,
-        track.state.value,
-        len(frame.features),
-        int(frame.has_depth.sum()),
-        track.inliers,
+        "dropped" if step is None else step.state.value,
+        0 if step is None else len(step.frame.features),
+        0 if step is None else int(step.frame.has_depth.sum()),
+        0 if step is None else step.row["inliers"],
         waypoint,
         float(left.mean()),
         1e3 * (t1 - t0),
         1e3 * (t2 - t1),
+        1e3 * cpu,
+        1e3 * latency if step is not None else float("nan"),
+        float("nan"),
+        step is None,
     )
-    return record, CameraImages(left, right, rgb, frame)
+    return record, CameraImages(left, right, rgb, None if step is None else step.frame), latency

@@ -119,7 +119,7 @@ class MonoTracker(StereoTracker):
         self._T_cw = T21
         self._insert_plain(frame, kept[:, 1], ids)
         self._motion, self._time = None, frame.timestamp
-        self._ref_inliers = len(ids)
+        self._ref_inliers = self._last_inliers = len(ids)
         self.state = State.TRACKING
         backfill = [(ref.index, np.eye(4))]
         for waiting in self._waiting:

@@ -79,6 +79,7 @@ class VisualOdometry:
         if keypoint_model is not None and FRONTENDS[frontend].detector != "learned":
             raise InputError(f"a keypoint model is for the learned front end, not {frontend}")
         cv2.setRNGSeed(seed)
+        self.seed = seed
         if threads not in (1, 2):
             raise InputError(f"threads must be 1 or 2, got {threads}")
         pair_at_once = threads == 2 and not mono  # then each image gets one network thread
@@ -102,6 +103,40 @@ class VisualOdometry:
         self.losses: list[int] = []
         self._resets, self._lost_since = 0, 0.0
         self._anchor = self._last = np.eye(4)
+
+    def warm_up(self) -> None:
+        """Compile and cache what the first frames would otherwise pay for (JIT kernels,
+        the network's first run) on a generated scene through a throwaway tracker, as a
+        drone's software does before the camera starts; the odometry's own state, and
+        OpenCV's RANSAC seed, are as they were."""
+        from aeroinspect.datasets.synthetic import inspection_scene
+
+        w, h = self.size
+        scene = inspection_scene(h, w + 16, seed=0)
+        left, right = scene[:, :w], scene[:, 16:]  # 16 px of disparity
+        saved = (self.tracker, list(self.losses), self._resets, self._lost_since,
+                 self._anchor, self._last)  # fmt: skip
+        self.tracker = self._new_tracker()
+        try:
+            for i in range(2):
+                self.process(Frame(i, 0.05 * i, left, None if self.mono else right))
+            self.tracker.finish_mapping()
+        finally:
+            (self.tracker, self.losses, self._resets, self._lost_since,
+             self._anchor, self._last) = saved  # fmt: skip
+            cv2.setRNGSeed(self.seed)
+
+    def close(self) -> None:
+        """Stop the extraction thread (the VO can no longer process frames)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __enter__(self) -> "VisualOdometry":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def to_tracking_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Pixels ``(N, 2)`` of the camera's image → those of the image the features live in

@@ -78,6 +78,9 @@ class TrackerConfig:
     ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers`` (ORB-SLAM's 50),
     ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
     multirotor's manoeuvre) and ``max_angular_acceleration`` (rad/s²).
+    ``weak_motion_ratio``: a motion-model pose with fewer inliers than this share of the
+    last frame's is checked against the reference-keyframe step
+    (:meth:`StereoTracker._second_opinion`).
     ``ba_fixed_neighbours``: keyframes before the local window that local BA holds fixed
     with their observations of the window's points (ORB-SLAM's fixed keyframes; at 0,
     rendered room stereo 18.4 / 19.1 mm, KITTI monocular `afe` 0.205 m, against 9.5 /
@@ -125,6 +128,7 @@ class TrackerConfig:
     reloc_candidates: int = 3
     max_acceleration: float = 20.0
     max_angular_acceleration: float = 20.0
+    weak_motion_ratio: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -188,7 +192,7 @@ class StereoTracker:
         self._motion: _Motion | None = None
         self._time = 0.0
         self._reloc_time = -np.inf
-        self._ref_inliers = 0
+        self._ref_inliers = self._last_inliers = 0
         if config.mapping not in MAPPING_MODES:
             raise ValueError(
                 f"unknown mapping mode {config.mapping!r}: one of {', '.join(MAPPING_MODES)}"
@@ -211,6 +215,8 @@ class StereoTracker:
                 why = self._refusal(frame, found, dt)
                 best = max(best, (found.estimate.inliers, found.considered))
                 if why is None:
+                    if found.how == "motion":
+                        found, failures = self._second_opinion(frame, found, dt, failures)
                     return self._accept(frame, found, dt, failures)
             failures.append(why)
         self.state = State.LOST
@@ -237,6 +243,24 @@ class StereoTracker:
         if len(ids) < self.config.min_inliers:
             return None, f"motion model: {len(ids)} matches"
         return _Candidate(ids, kp, self._pose(frame, predicted, ids, kp), "motion", len(ids)), ""
+
+    def _second_opinion(
+        self, frame: StereoFrame, found: _Candidate, dt: float, failures: list[str]
+    ) -> tuple[_Candidate, list[str]]:
+        """A motion-model pose that explains far fewer points than the last frame did
+        (under ``weak_motion_ratio`` of its inliers) may come from a bad prediction
+        whose few matches agree on a wrong pose (a lurch of the vehicle between frames
+        that were dropped); the reference-keyframe step, which needs no prediction,
+        is run as well and the hypothesis with more inliers is kept."""
+        n = found.estimate.inliers
+        if n >= self.config.weak_motion_ratio * self._last_inliers:
+            return found, failures
+        other, _ = self._by_reference(frame, dt)
+        if other is None or self._refusal(frame, other, dt) is not None:
+            return found, failures
+        if other.estimate.inliers <= n:
+            return found, failures
+        return other, [*failures, f"motion model: {n} inliers, the reference step more"]
 
     def _by_reference(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
         """Descriptor matches to the newest keyframe through PnP-RANSAC and the local map;
@@ -408,7 +432,7 @@ class StereoTracker:
             self._motion = _Motion(*self._velocities(est.T_cw, dt))
         self.state = State.TRACKING
         self._T_cw, self._time = est.T_cw, frame.timestamp
-        n_in = est.inliers
+        n_in = self._last_inliers = est.inliers
         keyframe = (
             n_in < self.config.keyframe_ratio * self._ref_inliers
             or frame.index - self.map.keyframes[-1].frame >= self.config.max_keyframe_gap
@@ -432,7 +456,7 @@ class StereoTracker:
         self._T_cw, self._time, self._motion = np.eye(4), frame.timestamp, None
         self._insert_keyframe(frame, np.zeros(0, np.int64), np.zeros(0, np.int64))
         self.state = State.TRACKING
-        n = int(frame.has_depth.sum())
+        n = self._last_inliers = int(frame.has_depth.sum())
         return TrackResult(State.TRACKING, np.eye(4), n, n, True, "init", np.zeros((6, 6)))
 
     fixed_keyframes = 1  # stereo: the oldest keyframe of the window fixes the gauge
