@@ -3,9 +3,11 @@ the late result is applied to the map, later keyframes and the current pose."""
 
 import copy
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.evaluation.trajectory import Alignment, ape
@@ -96,8 +98,8 @@ def test_warm_up_leaves_the_odometry_as_it_was(shared_data: Path) -> None:
 
 def test_a_weak_motion_model_pose_gets_a_second_opinion(shared_data: Path) -> None:
     """A motion-model hypothesis that explains a fraction of what the last frame did is
-    checked against the reference-keyframe step; the one with more inliers is kept. A
-    strong one is kept without asking."""
+    searched again through the local map; one still weak after that gives way to the
+    reference-keyframe step. A strong one is kept as it is."""
     sequence = _kitti(shared_data)
     vo = VisualOdometry(sequence.rig, "orb", TrackerConfig(mapping="inline"))
     for i in range(5):
@@ -109,11 +111,20 @@ def test_a_weak_motion_model_pose_gets_a_second_opinion(shared_data: Path) -> No
     assert strong is not None and strong.estimate.inliers >= 0.5 * tracker._last_inliers
     kept, notes = tracker._second_opinion(frame, strong, dt, [])
     assert kept is strong and notes == []
-    # a few of its matches, as a bad prediction would leave: a weak hypothesis
+    # a few of its matches, as a bad prediction would leave: the local map recovers
     few = np.flatnonzero(strong.estimate.inlier)[:20]
     weak_est = tracker._pose(frame, strong.estimate.T_cw, strong.ids[few], strong.kp[few])
     weak = type(strong)(strong.ids[few], strong.kp[few], weak_est, "motion", len(few))
     kept, notes = tracker._second_opinion(frame, weak, dt, [])
-    assert kept is not weak and kept.how == "reference"
-    assert kept.estimate.inliers > 5 * weak.estimate.inliers
+    assert kept.how == "motion" and kept.estimate.inliers > 5 * weak.estimate.inliers
+    assert "local map" in notes[-1]
+    # the same few, at a pose turned 5° away: the local map finds nothing there either
+    turn = np.eye(4)
+    turn[:3, :3] = Rotation.from_euler("y", 5, degrees=True).as_matrix()
+    off = turn @ weak_est.T_cw
+    wrong = type(strong)(weak.ids, weak.kp, replace(weak_est, T_cw=off), "motion", len(few))
+    kept, notes = tracker._second_opinion(frame, wrong, dt, [])
+    assert kept.how == "reference" and kept.estimate.inliers >= 0.5 * tracker._last_inliers
     assert "the reference step more" in notes[-1]
+    between = kept.estimate.T_cw @ np.linalg.inv(strong.estimate.T_cw)
+    assert np.linalg.norm(between[:3, 3]) < 0.05  # the reference pose is the strong one's

@@ -198,8 +198,12 @@ def test_frames_of_the_wrong_size_are_one_line_errors(run, tmp_path: Path, wall_
 
 
 def _kitti_vo(shared_data: Path):
+    """Local BA inline: these tests ask for poses to the centimetre after a jump resting on
+    30–40 inliers, and on its thread a BA result that a loaded machine makes a frame
+    late changes them (test_mapping.py holds the thread mode to the inline one)."""
     sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
-    return sequence, VisualOdometry(sequence.rig, "orb", where=str(sequence.path))
+    config = TrackerConfig(mapping="inline")
+    return sequence, VisualOdometry(sequence.rig, "orb", config, where=str(sequence.path))
 
 
 def _pose_error(
@@ -263,7 +267,9 @@ def test_a_jump_of_five_frames_is_tracked_within_3_frames(shared_data: Path) -> 
     within 3 frames after it a pose within 0.1 m and 1° of the truth, and none wrong from
     the first tracked frame on (0.2 m: the ~1 % drift of the frames that follow). The
     first pose after the gap rests on 30–40 inliers; its error was 0.050 m before the
-    zero-mean stereo SAD and 0.102 m after (0.090 m by the third frame)."""
+    zero-mean stereo SAD and 0.102 m after (0.090 m by the third frame); 0.072 m with a
+    weak motion-model pose searched again through the local map (0.113 m, 0.098 m by the
+    third frame, with local BA on its thread)."""
     steps = _after_jump(shared_data, teleport=False)
     tracked = [k for k, (state, *_) in enumerate(steps) if state == "tracking"]
     assert tracked and tracked[0] < 3 and tracked == list(range(tracked[0], len(steps)))

@@ -12,8 +12,11 @@ the map (plain arrays), :func:`solve` optimises it, :func:`apply` writes the res
 The solver is a compiled Levenberg–Marquardt that eliminates the points (the Schur
 complement, as g2o and Ceres do for BA); the same problem as a GTSAM factor graph is the
 reference it is tested against, and a setting (``TrackerConfig.ba_solver``).
-It runs inline, at each keyframe: solving it in a worker process while tracking went on
-was measured slower and less accurate on 2 cores (see the README).
+By default it runs on a thread beside tracking (:mod:`aeroinspect.slam.mapping`: the
+compiled solver releases the GIL), its late result carried onto what tracking added
+meanwhile; ``TrackerConfig(mapping="inline")`` solves it at the keyframe instead. (A worker
+process was tried before and measured slower and less accurate on 2 cores: its results came
+several frames late and were applied without that correction.)
 """
 
 import math

@@ -248,19 +248,31 @@ class StereoTracker:
         self, frame: StereoFrame, found: _Candidate, dt: float, failures: list[str]
     ) -> tuple[_Candidate, list[str]]:
         """A motion-model pose that explains far fewer points than the last frame did
-        (under ``weak_motion_ratio`` of its inliers) may come from a bad prediction
-        whose few matches agree on a wrong pose (a lurch of the vehicle between frames
-        that were dropped); the reference-keyframe step, which needs no prediction,
-        is run as well and the hypothesis with more inliers is kept."""
-        n = found.estimate.inliers
-        if n >= self.config.weak_motion_ratio * self._last_inliers:
+        (under ``weak_motion_ratio`` of its inliers) may rest on a bad prediction whose
+        few matches agree on a wrong pose (a lurch of the vehicle across dropped
+        frames). It is searched again through the local map at its optimised pose
+        (ORB-SLAM's TrackLocalMap), and if that still leaves it weak, the
+        reference-keyframe step, which needs no prediction, is tried: its pose replaces
+        the motion model's only when it is not weak itself and has more inliers. (On a
+        take-off in the simulated vessel with two of every three frames dropped, the
+        motion model gave 46 inliers and a pose 5.8 cm off, the local map then 295 and
+        the right pose.)"""
+        weak = self.config.weak_motion_ratio * self._last_inliers
+        if found.estimate.inliers >= weak:
             return found, failures
+        refined = self._local_refine(frame, found, "motion")
+        notes = [*failures, f"motion model: {found.estimate.inliers} inliers, local map"]
+        if refined.estimate.inliers >= weak:
+            return refined, notes
         other, _ = self._by_reference(frame, dt)
-        if other is None or self._refusal(frame, other, dt) is not None:
-            return found, failures
-        if other.estimate.inliers <= n:
-            return found, failures
-        return other, [*failures, f"motion model: {n} inliers, the reference step more"]
+        if (
+            other is not None
+            and self._refusal(frame, other, dt) is None
+            and other.estimate.inliers >= weak
+            and other.estimate.inliers > refined.estimate.inliers
+        ):
+            return other, [*notes, f"{refined.estimate.inliers}: the reference step more"]
+        return refined, notes
 
     def _by_reference(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
         """Descriptor matches to the newest keyframe through PnP-RANSAC and the local map;
