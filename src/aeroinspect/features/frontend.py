@@ -65,10 +65,16 @@ class FrontEndRunner:
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its features."""
+        enhanced, features, _ = self.with_levels(image)
+        return enhanced, features
+
+    def with_levels(self, image: np.ndarray) -> tuple[np.ndarray, Features, list[np.ndarray]]:
+        """The enhanced grey frame, its features and the pyramid they came from."""
         grey = to_grey(image)
         lam = contrast(histogram(grey))
         enhanced = enhance(grey, self.frontend.enhancer)
-        return enhanced, self.extractor.extract(enhanced, contrast_value=lam)
+        levels = self.extractor.pyramid(enhanced)
+        return enhanced, self.extractor.extract(enhanced, lam, levels), levels
 
 
 class LearnedFrontEndRunner:
@@ -142,6 +148,12 @@ class LearnedFrontEndRunner:
             second_pass_cells=0,
         )
         return enhanced, features
+
+    def with_levels(self, image: np.ndarray) -> tuple[np.ndarray, Features, list[np.ndarray]]:
+        """The enhanced grey frame, its features and the one-level pyramid stereo matching
+        refines on."""
+        enhanced, features = self(image)
+        return enhanced, features, [enhanced]
 
 
 def make_runner(

@@ -2,6 +2,7 @@
 learned descriptors) with a ratio test and ORB-SLAM's rotation consistency check, and
 stereo matching along the rows of a rectified pair."""
 
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import cv2
@@ -132,8 +133,19 @@ class SmoothedPyramid:
     Gaussian of σ ``sigma`` px, each made on first use; :meth:`prepare` makes some ahead
     (on the thread that extracted the image, while the other image is extracted)."""
 
-    def __init__(self, extractor: ORBExtractor, image: np.ndarray, sigma: float = 1.0) -> None:
-        self.levels, self.sigma, self.done = extractor.pyramid(image), sigma, {}
+    def __init__(
+        self,
+        extractor: ORBExtractor,
+        image: np.ndarray,
+        sigma: float = 1.0,
+        levels: list[np.ndarray] | None = None,
+    ) -> None:
+        """``levels``: ``extractor.pyramid(image)`` when the caller has it already."""
+        if levels is None:
+            levels = extractor.pyramid(image)
+        elif levels[0] is not image:
+            raise ConfigError("SmoothedPyramid: the levels given are not this image's")
+        self.levels, self.sigma, self.done = levels, sigma, {}
         self.image = image
 
     def prepare(self, octaves: np.ndarray) -> "SmoothedPyramid":
@@ -164,6 +176,7 @@ def stereo_match(
     search: int = 5,
     prefilter: float = 1.0,
     levels: tuple[SmoothedPyramid, SmoothedPyramid] | None = None,
+    pool: Executor | None = None,
 ) -> StereoMatches:
     """Match keypoints of a rectified pair along rows, refine with SAD, reject outliers.
 
@@ -186,6 +199,8 @@ def stereo_match(
     (zero-mean) and 2.2 % (zero-mean, σ 1); without noise the median error fell from
     0.19 to 0.11 px. ``levels``: the two images' smoothed pyramids when the caller made
     them already (:class:`SmoothedPyramid` of these images with σ ``prefilter``).
+    ``pool``: an executor whose thread refines half the matches meanwhile (the same
+    result).
     """
     if left_image.shape != right_image.shape:
         raise ConfigError(
@@ -213,33 +228,46 @@ def stereo_match(
         for given, image in ((levels_l, left_image), (levels_r, right_image)):
             if given.image is not image or given.sigma != prefilter:
                 raise ConfigError("stereo_match: levels made from other images or σ")
-    li, ri, disp, cost = [], [], [], []
-    for octave in np.unique(left.octave[candidates]):
-        group = candidates[left.octave[candidates] == octave]
-        s = float(extractor.scales[octave])
-        xl = np.rint(left.xy[group, 0] / s).astype(np.int64)
-        yl = np.rint(left.xy[group, 1] / s).astype(np.int64)
-        xr = np.rint(right.xy[best[group], 0] / s).astype(np.int64)
-        ur, sad, ok = sad_refine(
-            levels_l[octave], levels_r[octave], xl, yl, xr, half_window, search
-        )
-        right_x = s * ur
-        left_x = s * xl  # the centre of the left patch the SAD matched
-        if octave > 0:  # the octave fixes the match; level 0 gives the sub-pixel disparity
-            x0 = np.rint(left.xy[group, 0]).astype(np.int64)
-            left_x = x0.astype(np.float64)
-            y0 = np.rint(left.xy[group, 1]).astype(np.int64)
-            coarse = np.rint(right_x).astype(np.int64)
-            right_x, sad, ok0 = sad_refine(
-                levels_l[0], levels_r[0], x0, y0, coarse, half_window, int(np.ceil(s))
+
+    def refine(subset: np.ndarray) -> tuple[list, list, list, list]:
+        li, ri, disp, cost = [], [], [], []
+        for octave in np.unique(left.octave[subset]):
+            group = subset[left.octave[subset] == octave]
+            s = float(extractor.scales[octave])
+            xl = np.rint(left.xy[group, 0] / s).astype(np.int64)
+            yl = np.rint(left.xy[group, 1] / s).astype(np.int64)
+            xr = np.rint(right.xy[best[group], 0] / s).astype(np.int64)
+            ur, sad, ok = sad_refine(
+                levels_l[octave], levels_r[octave], xl, yl, xr, half_window, search
             )
-            ok &= ok0
-        d = left_x - right_x
-        ok &= (d >= min_disparity) & (d <= max_disparity)
-        li.append(group[ok])
-        ri.append(best[group][ok])
-        disp.append(np.maximum(d[ok], 0.01))
-        cost.append(sad[ok])
+            right_x = s * ur
+            left_x = s * xl  # the centre of the left patch the SAD matched
+            if octave > 0:  # the octave fixes the match; level 0 the sub-pixel disparity
+                x0 = np.rint(left.xy[group, 0]).astype(np.int64)
+                left_x = x0.astype(np.float64)
+                y0 = np.rint(left.xy[group, 1]).astype(np.int64)
+                coarse = np.rint(right_x).astype(np.int64)
+                right_x, sad, ok0 = sad_refine(
+                    levels_l[0], levels_r[0], x0, y0, coarse, half_window, int(np.ceil(s))
+                )
+                ok &= ok0
+            d = left_x - right_x
+            ok &= (d >= min_disparity) & (d <= max_disparity)
+            li.append(group[ok])
+            ri.append(best[group][ok])
+            disp.append(np.maximum(d[ok], 0.01))
+            cost.append(sad[ok])
+        return li, ri, disp, cost
+
+    for k in np.unique(left.octave[candidates]):  # every level needed, made here once
+        levels_l[int(k)], levels_r[int(k)], levels_l[0], levels_r[0]
+    if pool is None or len(candidates) < 2:
+        li, ri, disp, cost = refine(candidates)
+    else:  # half the matches on the pool's thread (the SAD kernel releases the GIL)
+        job = pool.submit(refine, candidates[1::2])
+        li, ri, disp, cost = refine(candidates[0::2])
+        for mine, theirs in zip((li, ri, disp, cost), job.result(), strict=True):
+            mine.extend(theirs)
     if not li:
         return empty
     li_a, ri_a = np.concatenate(li), np.concatenate(ri)

@@ -246,11 +246,17 @@ class ORBExtractor:
         angle = centroid_angles(image, 0, xs, ys, UMAX)
         return _Level(np.column_stack([xs, ys]), response[keep], angle, second[keep], empty)
 
-    def extract(self, image: np.ndarray, contrast_value: float | None = None) -> Features:
+    def extract(
+        self,
+        image: np.ndarray,
+        contrast_value: float | None = None,
+        pyramid: list[np.ndarray] | None = None,
+    ) -> Features:
         """Keypoints and descriptors of an ``(H, W)`` or ``(H, W, 3)`` uint8 image.
 
         ``contrast_value``: λ for the adaptive policy when the caller already has it (the
-        AFE enhancer computes it); otherwise λ of ``image`` itself.
+        AFE enhancer computes it); otherwise λ of ``image`` itself. ``pyramid``: the
+        image's :meth:`pyramid` when the caller made it already (grey images only).
         """
         grey = to_grey(check_image(image))
         lam = contrast_value
@@ -263,7 +269,10 @@ class ORBExtractor:
             cfg.threshold, lam, (cfg.ini_threshold, cfg.min_threshold), cfg.omega, noise,
             cfg.noise_factor,
         )  # fmt: skip
-        pyramid = self.pyramid(grey)
+        if pyramid is None:
+            pyramid = self.pyramid(grey)
+        elif pyramid[0] is not image or grey is not image:
+            raise ValueError("extract: the pyramid given is not this grey image's")
         work = zip(pyramid, self.budgets, strict=True)
         if self._pool is None:
             levels = [self._level(level, budget, ini, low) for level, budget in work]

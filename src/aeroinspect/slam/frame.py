@@ -59,10 +59,11 @@ def make_stereo_frame(
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
         (for the right image also those next to them: a pair's octaves differ by ≤ 1)."""
-        enhanced, features = runner(image)
+        enhanced, features, levels = runner.with_levels(image)
         octaves = np.unique(features.octave)
         octaves = np.concatenate([[0], *(octaves + k for k in range(-near, near + 1))])
-        return features, SmoothedPyramid(runner.extractor, enhanced).prepare(octaves)
+        smoothed = SmoothedPyramid(runner.extractor, enhanced, levels=levels)
+        return features, smoothed.prepare(octaves)
 
     if pool is None:
         (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
@@ -72,7 +73,7 @@ def make_stereo_frame(
         fr, sr = job.result()
     matches = stereo_match(
         fl, fr, sl.image, sr.image, runner.extractor,
-        max_disparity=camera.fx * camera.baseline / 0.1, levels=(sl, sr),
+        max_disparity=camera.fx * camera.baseline / 0.1, levels=(sl, sr), pool=pool,
     )  # fmt: skip
     points = np.full((len(fl), 3), np.nan)
     z = camera.fx * camera.baseline / matches.disparity
