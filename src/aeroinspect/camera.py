@@ -89,6 +89,13 @@ class StereoRectifier:
         out = cv2.undistortPoints(pts, self.left.K, self.left.D, R=self.R_left, P=self.P_left)
         return out.reshape(-1, 2)
 
+    def rectify_one(self, image: np.ndarray, side: int) -> np.ndarray:
+        """One image rectified: ``side`` 0 the left, 1 the right."""
+        if self.identity:
+            return image
+        m1, m2 = self._maps[side]
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR)
+
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rectified (left, right) images, same size and dtype as the inputs (the inputs
         themselves when the rectification is the identity)."""

@@ -160,7 +160,7 @@ def fly(
     )  # fmt: skip
     vo.warm_up()  # the drone's software is up before take-off
     started = time.perf_counter()
-    with Simulation(vessel, tuple(mission.start), config.effects) as sim:
+    with vo, Simulation(vessel, tuple(mission.start), config.effects) as sim:
         yaw = mission.start_yaw
         T_wb0 = np.eye(4)
         T_wb0[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
@@ -252,7 +252,6 @@ def fly(
             step += 1
         result.reached = list(manager.reached)
         result.sim_time = step * dt
-    vo.close()
     result.wall_time = time.perf_counter() - started
     return result
 

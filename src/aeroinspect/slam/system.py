@@ -5,6 +5,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -95,7 +96,7 @@ class VisualOdometry:
             rect = rig.rectifier()
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
-            self._rectify, self._rectify_points = rect.rectify, rect.rectify_points
+            self._rectify_one, self._rectify_points = rect.rectify_one, rect.rectify_points
         self._pool = None
         if pair_at_once:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")
@@ -164,12 +165,14 @@ class VisualOdometry:
             return mf, grey, {}, {"ms_features": 1e3 * (time.perf_counter() - t0)}
         if frame.right is None:
             raise InputError(f"{self.where}: frame {frame.index} has no right image")
-        left, right = self._rectify(grey, to_grey(frame.right))
+        left = self._rectify_one(grey, 0)
         t1 = time.perf_counter()
+        right = to_grey(frame.right)
         sf = make_stereo_frame(
             self.runner, self.camera, left, right, frame.index, frame.timestamp,
-            self.config.max_depth_baselines, self._pool,
+            self.config.max_depth_baselines, self._pool, partial(self._rectify_one, side=1),
         )  # fmt: skip
+        # the right image is rectified on the extraction thread: in ms_features
         timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (time.perf_counter() - t1)}
         return sf, left, {"stereo": int(sf.has_depth.sum())}, timings
 
