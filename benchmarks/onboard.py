@@ -5,11 +5,13 @@ the same frames in the same process, with no detector and no threads.
 
 For each sequence (frames held in memory, as a camera driver delivers them):
 1. anchor: serial odometry frames per second;
-2. real time (the sequence's own 20 Hz, more than the odometry takes on 2 cores): drops,
-   tracking losses, end-to-end latency median and p95, issue 21's bound p95 ≤ the serial
-   odometry's p95 frame time + one frame period, and the throughput (frames processed per second
-   while the rest are dropped) — the sustainable rate;
-3. 0.9 × the sustainable rate: the drop share, which should be near zero.
+2. real time (the sequence's own 20 Hz): drops, tracking losses, end-to-end latency median
+   and p95, and issue 21's bound: p95 ≤ the serial odometry's p95 frame time + one frame
+   period;
+3. the sustainable rate: the frames processed per second while a replay faster than both
+   the camera and the serial odometry (1.5 × the anchor's rate) has the rest dropped (at
+   the camera's own rate it cannot show more than the camera gives);
+4. 0.9 × the sustainable rate: the drops, which should be none.
 """
 
 import argparse
@@ -105,7 +107,8 @@ def main() -> None:
             rate = 1.0 / float(np.median(np.diff(seq.timestamps)))
             fps, p95 = anchor(seq, args.frontend)
             real = pipeline(seq, 1.0, args.frontend, detector)
-            sustainable = real["processed_fps"]
+            flood = pipeline(seq, max(1.0, 1.5 * fps / rate), args.frontend, detector)
+            sustainable = flood["processed_fps"]
             slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector)
             e2e = real["latency_ms"]["end_to_end"]
             bound = p95 + 1e3 / rate
@@ -114,6 +117,8 @@ def main() -> None:
                 "anchor_p95_ms": round(p95, 1),
                 "sustainable_fps": round(sustainable, 2),
                 "ratio": round(sustainable / fps, 3),
+                "flood_fps_in": round(flood["frames_in"] / flood["seconds"], 2),
+                "flood_dropped": flood["dropped"],
                 "real_time_dropped": real["dropped"],
                 "frames": real["frames_in"],
                 "e2e_median_ms": round(e2e["median"], 1),
