@@ -312,3 +312,42 @@ def nearest_per_row(
             best_d[i] = dist[k]
             best[i] = cols[k]
     return best, best_d
+
+
+@nb.njit(cache=True, nogil=True)
+def epipolar_candidates(
+    lines: np.ndarray, x: np.ndarray, y: np.ndarray, reach: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every (i, j) whose point (x[j], y[j]) lies within reach[j] px of the line
+    lines[i] = (a, b, c) (a·x + b·y + c = 0); sorted by i, then j."""
+    n, m = lines.shape[0], x.size
+    li, ri = [], []
+    for i in range(n):
+        a, b, c = lines[i, 0], lines[i, 1], lines[i, 2]
+        norm = np.sqrt(a * a + b * b)
+        for j in range(m):
+            if abs(a * x[j] + b * y[j] + c) / norm <= reach[j]:
+                li.append(i)
+                ri.append(j)
+    return np.array(li, np.int64), np.array(ri, np.int64)
+
+
+@nb.njit(cache=True, nogil=True)
+def best_two_per_row(
+    rows: np.ndarray, cols: np.ndarray, dist: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For pairs sorted by row (and column within a row): each row's column of least
+    distance (the lowest column on a tie), that distance and the least distance of its
+    other columns (−1, ∞, ∞ for a row without pairs; ∞ second for a row with one)."""
+    best = np.full(n, -1, np.int64)
+    first = np.full(n, np.inf)
+    second = np.full(n, np.inf)
+    for k in range(rows.size):
+        i, d = rows[k], dist[k]
+        if d < first[i]:
+            second[i] = first[i]
+            first[i] = d
+            best[i] = cols[k]
+        elif d < second[i]:
+            second[i] = d
+    return best, first, second

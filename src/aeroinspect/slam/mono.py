@@ -13,10 +13,11 @@ import numpy as np
 
 from aeroinspect.features import (
     Runner,
-    descriptor_distances,
     descriptor_matches,
     rotation_consistent,
+    row_distances,
 )
+from aeroinspect.features._kernels import best_two_per_row, epipolar_candidates
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project
 from aeroinspect.slam.initializer import initialise
@@ -171,18 +172,17 @@ class MonoTracker(StereoTracker):
         Kinv = np.linalg.inv(self.K)
         F = Kinv.T @ tx @ T[:3, :3] @ Kinv
         h_old = np.column_stack([prev.xy[free_old], np.ones(len(free_old))])
-        h_new = np.column_stack([kf.xy[free_new], np.ones(len(free_new))])
-        lines = h_old @ F.T  # epipolar lines in the new keyframe, one per old keypoint
-        dist = np.abs(lines @ h_new.T) / np.linalg.norm(lines[:, :2], axis=1)[:, None]
-        ham = descriptor_distances(prev.descriptors[free_old], kf.descriptors[free_new]).astype(
-            float
-        )
-        ham[dist > 2.0 * kf.scale[free_new][None, :]] = np.inf
-        best = np.argmin(ham, axis=1)
-        rows = np.arange(len(free_old))
-        first = ham[rows, best].copy()
-        ham[rows, best] = np.inf
-        second = ham.min(axis=1)
+        lines = np.ascontiguousarray(h_old @ F.T)  # epipolar lines in the new keyframe
+        xy = kf.xy[free_new].astype(np.float64)
+        reach = 2.0 * kf.scale[free_new].astype(np.float64)
+        pi, pj = epipolar_candidates(lines, xy[:, 0].copy(), xy[:, 1].copy(), reach)
+        none = np.zeros((0, 2), np.int64)
+        if len(pi) == 0:
+            return none
+        ham = row_distances(
+            prev.descriptors[free_old[pi]], kf.descriptors[free_new[pj]]
+        ).astype(np.float64)
+        best, first, second = best_two_per_row(pi, pj, ham, len(free_old))
         ok = (first <= 50) & (first < 0.7 * second)
         cand = np.flatnonzero(ok)
         cand = cand[np.lexsort((first[cand], best[cand]))]  # one old keypoint per new one
