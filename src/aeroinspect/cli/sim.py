@@ -19,6 +19,8 @@ from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.render import ImageEffects, flicker
 from aeroinspect.sim.scene import Simulation, stereo_features
 from aeroinspect.sim.world import VesselConfig
+from aeroinspect.slam.mapping import MAPPING_MODES
+from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import Trajectory
 
 app = typer.Typer(
@@ -43,6 +45,7 @@ def _config(
     lockstep: bool = False,
     cpu_factor: float = 1.0,
     trace: Path | None = None,
+    mapping: str = "thread",
 ) -> FlightConfig:
     if frontend not in FRONTENDS:
         raise ConfigError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
@@ -52,10 +55,12 @@ def _config(
         raise ConfigError(f"--cpu-factor must be positive, got {cpu_factor}")
     if lockstep and trace is not None:
         raise ConfigError("--lockstep and --latency-trace exclude each other")
+    if mapping not in MAPPING_MODES:
+        raise ConfigError(f"--mapping must be one of {', '.join(MAPPING_MODES)}, got {mapping!r}")
     latencies = None if trace is None else read_latency_trace(trace)
     return FlightConfig(
         frontend=frontend, light=light, effects=effects, seed=seed, lockstep=lockstep,
-        cpu_factor=cpu_factor, latency_trace=latencies,
+        cpu_factor=cpu_factor, latency_trace=latencies, tracker=TrackerConfig(mapping=mapping),
     )  # fmt: skip
 
 
@@ -154,6 +159,9 @@ def run_command(
         Path | None,
         typer.Option(help="Replay the latencies of an earlier run's latency.json."),
     ] = None,
+    mapping: Annotated[
+        str, typer.Option(help="The VO's local BA: 'thread' (off the tracking path) or 'inline'.")
+    ] = "thread",
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
@@ -166,7 +174,7 @@ def run_command(
 
     plan = load_mission(mission)
     effects = _effects(noise, blur, flicker_depth, seed)
-    config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace)
+    config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping)
     model = None if no_detect else _detector(detector)
     with staged_output(output) as staging:
         folder = staging.path_for(output)

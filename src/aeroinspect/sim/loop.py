@@ -130,6 +130,7 @@ class FlightConfig:
     lockstep: bool = False  # the VO instantaneous in simulated time (no delay, no drops)
     cpu_factor: float = 1.0  # latency = the VO thread's CPU time × this
     latency_trace: dict[int, float] | None = None  # frame index → ms, replayed
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
 
 def fly(
@@ -151,7 +152,7 @@ def fly(
     result = FlightResult(
         mission, config.frontend, lockstep=config.lockstep, cpu_factor=config.cpu_factor
     )
-    tracker_config = TrackerConfig()
+    tracker_config = config.tracker
     # before the renderer's EGL context exists: exporting a learned model imports Triton,
     # which crashes a process that holds one
     vo = VisualOdometry(

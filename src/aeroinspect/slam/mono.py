@@ -179,9 +179,9 @@ class MonoTracker(StereoTracker):
         none = np.zeros((0, 2), np.int64)
         if len(pi) == 0:
             return none
-        ham = row_distances(
-            prev.descriptors[free_old[pi]], kf.descriptors[free_new[pj]]
-        ).astype(np.float64)
+        ham = row_distances(prev.descriptors[free_old[pi]], kf.descriptors[free_new[pj]]).astype(
+            np.float64
+        )
         best, first, second = best_two_per_row(pi, pj, ham, len(free_old))
         ok = (first <= 50) & (first < 0.7 * second)
         cand = np.flatnonzero(ok)
