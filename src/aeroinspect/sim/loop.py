@@ -10,8 +10,11 @@ The VO is the product's own :class:`~aeroinspect.slam.system.VisualOdometry`, as
 and in ``slam run``. By default the loop is **latency-faithful**: a frame's pose reaches
 the estimator only after the VO's compute time — the CPU time the VO's thread spent on
 it × ``cpu_factor`` (1: this computer), so that the result does not depend on what else
-the machine runs — and a frame that arrives while the VO is still busy is dropped and
-counted, as onboard (it is still rendered, recorded and offered to the detector). The
+the machine runs. A frame that arrives while the VO is still busy waits in a one-frame
+slot, as onboard (a drop-oldest queue of one): when the VO is free it takes the newest
+waiting frame, and a frame replaced in the slot is dropped and counted (it is still
+rendered, recorded and offered to the detector; every frame reaches ``on_frame`` once,
+in order, when it has been processed or dropped). The
 estimator fuses a late pose at the time its frame was taken, as PX4's EKF2 does with
 ``EKF2_EV_DELAY`` (:meth:`Estimator.update`). ``latency_trace`` replays the latencies
 of an earlier flight (per frame index) instead of measuring them; ``lockstep`` makes the
@@ -64,11 +67,12 @@ class FrameRecord:
     ms_vo: float  # wall time of the VO on this frame (0 when dropped)
     ms_vo_cpu: float = 0.0  # CPU time of the VO's thread on it
     ms_latency: float = 0.0  # the VO's latency on it: its CPU time × cpu_factor (or replayed)
-    ms_age: float = float("nan")  # the pose's age when the estimator fused it (NaN: never)
+    ms_age: float = float("nan")  # the pose's age when the estimator fused it (NaN: never),
+    # the wait in the slot included
     dropped: bool = False  # arrived while the VO was busy: never processed
 
 
-@dataclass(frozen=True)
+@dataclass
 class CameraImages:
     """What the camera gave at one frame: grey left and right as the VO got them, the left
     colour frame, and the VO's stereo frame (keypoints, stereo depth; None when the frame
@@ -184,6 +188,7 @@ def fly(
         busy_until = -np.inf  # simulated time at which the VO takes the next frame
         in_flight: tuple[float, FrameRecord, State] | None = None  # due, record, state
         vo_state = State.INITIALISING  # the VO's state as the estimator has heard it
+        waiting: tuple[FrameRecord, CameraImages] | None = None  # came while it was busy
 
         def arrive(t: float) -> tuple[str, str] | None:
             """Fuse the pose in flight if it is due; the mission's end if it says so."""
@@ -214,19 +219,29 @@ def fly(
             # a pose due now arrives before the next frame is taken (which would replace
             # it in flight), and a lockstep pose at once after its frame
             ended = arrive(t)
-            if ended is None and step % camera_every == 0:
-                index = step // camera_every
-                take = config.lockstep or t >= busy_until - 1e-9
-                record, images, latency = _camera_frame(
-                    sim, vo, est, T_w_vo, index, t, manager.index, take, config, result
-                )  # fmt: skip
-                result.frames.append(record)
+            if ended is None and waiting is not None and t >= busy_until - 1e-9:
+                record, images = waiting  # the VO is free: it takes the newest frame
+                waiting = None
+                latency = _process(vo, record, images, T_w_vo, t, config, result)
+                busy_until = t + latency
+                in_flight = (t + latency, record, vo.tracker.state)
                 if on_frame is not None:
                     on_frame(record, images)
-                if take:
+                ended = arrive(t)
+            if ended is None and step % camera_every == 0:
+                record, images = _capture(sim, est, step // camera_every, t, manager.index)
+                result.frames.append(record)
+                if config.lockstep or t >= busy_until - 1e-9:
+                    latency = _process(vo, record, images, T_w_vo, t, config, result)
                     busy_until = t + latency
                     in_flight = (t + latency, record, vo.tracker.state)
+                    if on_frame is not None:
+                        on_frame(record, images)
                     ended = arrive(t)
+                else:  # one slot, as onboard: a newer frame drops the one waiting
+                    if waiting is not None and on_frame is not None:
+                        on_frame(*waiting)
+                    waiting = (record, images)
             if ended is not None:
                 result.outcome, result.reason = ended
                 break
@@ -251,64 +266,61 @@ def fly(
                 result.reason = f"waypoint {manager.index} not reached after {timeout:.0f} s"
                 break
             step += 1
+        if waiting is not None and on_frame is not None:  # never processed
+            on_frame(*waiting)
         result.reached = list(manager.reached)
         result.sim_time = step * dt
     result.wall_time = time.perf_counter() - started
     return result
 
 
-def _camera_frame(
-    sim: Simulation,
-    vo: VisualOdometry,
-    est: Estimator,
-    T_w_vo: np.ndarray,
-    index: int,
-    t: float,
-    waypoint: int,
-    take: bool,
-    config: FlightConfig,
-    result: FlightResult,
-) -> tuple[FrameRecord, CameraImages, float]:
-    """Render the pair and, when ``take``, run the VO on it; the record, the images and
-    the latency (s) after which the pose reaches the estimator."""
+def _capture(
+    sim: Simulation, est: Estimator, index: int, t: float, waypoint: int
+) -> tuple[FrameRecord, CameraImages]:
+    """Render the pair; the record says "dropped" until the VO takes the frame."""
     t0 = time.perf_counter()
     left, right, rgb = sim.camera.pair(sim.data)
-    t1 = time.perf_counter()
-    step: Step | None = None
-    cpu = latency = 0.0
-    if take:
-        c0 = time.thread_time()
-        step = vo.process(Frame(index, t, left, right))
-        cpu = time.thread_time() - c0
-        latency = cpu * config.cpu_factor
-        if config.lockstep:
-            latency = 0.0
-        elif config.latency_trace is not None:
-            if index in config.latency_trace:
-                latency = config.latency_trace[index] / 1e3
-                result.replayed += 1
-            else:
-                result.replay_missing += 1
-    t2 = time.perf_counter()
-    vo_cam = None if step is None or step.T_wc is None else T_w_vo @ step.T_wc
+    ms_render = 1e3 * (time.perf_counter() - t0)
     record = FrameRecord(
-        index,
-        t,
-        sim.camera_pose(),
-        sim.body_pose(),
-        est.pose(),
-        vo_cam,
-        "dropped" if step is None else step.state.value,
-        0 if step is None else len(step.frame.features),
-        0 if step is None else int(step.frame.has_depth.sum()),
-        0 if step is None else step.row["inliers"],
-        waypoint,
-        float(left.mean()),
-        1e3 * (t1 - t0),
-        1e3 * (t2 - t1),
-        1e3 * cpu,
-        1e3 * latency if step is not None else float("nan"),
-        float("nan"),
-        step is None,
-    )
-    return record, CameraImages(left, right, rgb, None if step is None else step.frame), latency
+        index, t, sim.camera_pose(), sim.body_pose(), est.pose(), None, "dropped", 0, 0, 0,
+        waypoint, float(left.mean()), ms_render, 0.0, 0.0, float("nan"), float("nan"), True,
+    )  # fmt: skip
+    return record, CameraImages(left, right, rgb, None)
+
+
+def _process(
+    vo: VisualOdometry,
+    record: FrameRecord,
+    images: CameraImages,
+    T_w_vo: np.ndarray,
+    now: float,
+    config: FlightConfig,
+    result: FlightResult,
+) -> float:
+    """Run the VO on a captured frame at simulated time ``now`` (its capture time, or
+    later when it waited for the VO); fill in the record and the images' stereo frame.
+    Returns the VO's latency (s): its thread's CPU time × ``cpu_factor``, the trace's
+    value, or 0 in lockstep."""
+    t0, c0 = time.perf_counter(), time.thread_time()
+    step: Step = vo.process(Frame(record.index, record.time, images.left, images.right))
+    cpu = time.thread_time() - c0
+    latency = cpu * config.cpu_factor
+    if config.lockstep:
+        latency = 0.0
+    elif config.latency_trace is not None:
+        if record.index in config.latency_trace:
+            latency = config.latency_trace[record.index] / 1e3
+            result.replayed += 1
+        else:
+            result.replay_missing += 1
+    record.vo_cam = None if step.T_wc is None else T_w_vo @ step.T_wc
+    record.state = step.state.value
+    record.features = len(step.frame.features)
+    record.stereo = int(step.frame.has_depth.sum())
+    record.inliers = step.row["inliers"]
+    record.ms_vo = 1e3 * (time.perf_counter() - t0)
+    record.ms_vo_cpu = 1e3 * cpu
+    record.ms_latency = 1e3 * latency
+    record.dropped = False
+    images.stereo = step.frame
+    return latency
