@@ -210,6 +210,16 @@ def fly(
                 last_vo = record.time
             return None
 
+        def take(record: FrameRecord, images: CameraImages, t: float) -> tuple[str, str] | None:
+            """The VO processes a frame now; its pose flies until its latency has passed."""
+            nonlocal busy_until, in_flight
+            latency = _process(vo, record, images, T_w_vo, t, config, result)
+            busy_until = t + latency
+            in_flight = (t + latency, record, vo.tracker.state)
+            if on_frame is not None:
+                on_frame(record, images)
+            return arrive(t)
+
         step = 0
         while True:
             t = step * dt
@@ -220,24 +230,13 @@ def fly(
             # it in flight), and a lockstep pose at once after its frame
             ended = arrive(t)
             if ended is None and waiting is not None and t >= busy_until - 1e-9:
-                record, images = waiting  # the VO is free: it takes the newest frame
+                ended = take(*waiting, t)  # the VO is free: it takes the newest frame
                 waiting = None
-                latency = _process(vo, record, images, T_w_vo, t, config, result)
-                busy_until = t + latency
-                in_flight = (t + latency, record, vo.tracker.state)
-                if on_frame is not None:
-                    on_frame(record, images)
-                ended = arrive(t)
             if ended is None and step % camera_every == 0:
                 record, images = _capture(sim, est, step // camera_every, t, manager.index)
                 result.frames.append(record)
                 if config.lockstep or t >= busy_until - 1e-9:
-                    latency = _process(vo, record, images, T_w_vo, t, config, result)
-                    busy_until = t + latency
-                    in_flight = (t + latency, record, vo.tracker.state)
-                    if on_frame is not None:
-                        on_frame(record, images)
-                    ended = arrive(t)
+                    ended = take(record, images, t)
                 else:  # one slot, as onboard: a newer frame drops the one waiting
                     if waiting is not None and on_frame is not None:
                         on_frame(*waiting)
