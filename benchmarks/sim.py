@@ -8,8 +8,9 @@ the VO (enhancement, extraction, stereo matching, tracking), and — the anchor,
 the same run — the real-time factor of the same physics and control without camera or
 VO (the cost of the simulation itself). ``--lockstep`` runs the VO on every frame with no
 latency (issue 21's gate: the loop's wall time per simulated second ≤ 20× the anchor's);
-by default the loop is latency-faithful (frames that come while the VO is busy are
-dropped), and the VO rate, drops and the latency the estimator saw are reported too.
+by default the loop is latency-faithful (a frame that comes while the VO is busy waits
+in a one-frame slot, one replaced there is dropped), and the VO rate, drops and the
+latency the estimator saw are reported too.
 """
 
 import argparse

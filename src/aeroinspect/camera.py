@@ -99,13 +99,7 @@ class StereoRectifier:
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rectified (left, right) images, same size and dtype as the inputs (the inputs
         themselves when the rectification is the identity)."""
-        if self.identity:
-            return left, right
-        (l1, l2), (r1, r2) = self._maps
-        return (
-            cv2.remap(left, l1, l2, cv2.INTER_LINEAR),
-            cv2.remap(right, r1, r2, cv2.INTER_LINEAR),
-        )
+        return self.rectify_one(left, 0), self.rectify_one(right, 1)
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.render import ImageEffects, flicker
 from aeroinspect.sim.scene import Simulation, stereo_features
 from aeroinspect.sim.world import VesselConfig
-from aeroinspect.slam.mapping import MAPPING_MODES
 from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import Trajectory
 
@@ -55,8 +54,6 @@ def _config(
         raise ConfigError(f"--cpu-factor must be positive, got {cpu_factor}")
     if lockstep and trace is not None:
         raise ConfigError("--lockstep and --latency-trace exclude each other")
-    if mapping not in MAPPING_MODES:
-        raise ConfigError(f"--mapping must be one of {', '.join(MAPPING_MODES)}, got {mapping!r}")
     latencies = None if trace is None else read_latency_trace(trace)
     return FlightConfig(
         frontend=frontend, light=light, effects=effects, seed=seed, lockstep=lockstep,
@@ -165,8 +162,9 @@ def run_command(
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
-    OUTPUT. Each pose reaches the estimator after the VO's compute time, and frames that
-    come while the VO is busy are dropped (--lockstep: neither).
+    OUTPUT. Each pose reaches the estimator after the VO's compute time; a frame that comes
+    while the VO is busy waits in a one-frame slot, and one replaced there is dropped
+    (--lockstep: neither).
 
     Example: aeroinspect sim run -o out/sim --frontend afe
     """

@@ -17,7 +17,6 @@ from aeroinspect.errors import InputError
 from aeroinspect.evaluation.table import markdown
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS
-from aeroinspect.slam.mapping import MAPPING_MODES
 from aeroinspect.slam.system import RunResult, run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import write_tum
@@ -120,8 +119,6 @@ def run_command(
     """
     if runs < 1:
         raise InputError("--runs must be at least 1")
-    if mapping not in MAPPING_MODES:
-        raise InputError(f"--mapping must be one of {', '.join(MAPPING_MODES)}, got {mapping!r}")
     sequence = open_dataset(dataset, camera=camera, gt=gt)
     monocular = (not sequence.rig.stereo) if mono is None else mono
     if not monocular and not sequence.rig.stereo:

@@ -259,8 +259,9 @@ def stereo_match(
             cost.append(sad[ok])
         return li, ri, disp, cost
 
-    for k in np.unique(left.octave[candidates]):  # every level needed, made here once
-        levels_l[int(k)], levels_r[int(k)], levels_l[0], levels_r[0]
+    needed = np.concatenate([[0], np.unique(left.octave[candidates])])
+    levels_l.prepare(needed)  # made here once, not lazily in two threads
+    levels_r.prepare(needed)
     if pool is None or len(candidates) < 2:
         li, ri, disp, cost = refine(candidates)
     else:  # half the matches on the pool's thread (the SAD kernel releases the GIL)

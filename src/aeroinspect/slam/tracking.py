@@ -49,6 +49,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from aeroinspect.errors import ConfigError
 from aeroinspect.features import descriptor_matches, row_distances
 from aeroinspect.features._kernels import pairs_within
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
@@ -130,6 +131,12 @@ class TrackerConfig:
     max_angular_acceleration: float = 20.0
     weak_motion_ratio: float = 0.5
 
+    def __post_init__(self) -> None:
+        if self.mapping not in MAPPING_MODES:
+            raise ConfigError(
+                f"unknown mapping mode {self.mapping!r}: one of {', '.join(MAPPING_MODES)}"
+            )
+
 
 @dataclass(frozen=True)
 class TrackResult:
@@ -193,10 +200,6 @@ class StereoTracker:
         self._time = 0.0
         self._reloc_time = -np.inf
         self._ref_inliers = self._last_inliers = 0
-        if config.mapping not in MAPPING_MODES:
-            raise ValueError(
-                f"unknown mapping mode {config.mapping!r}: one of {', '.join(MAPPING_MODES)}"
-            )
         self.mapper = LocalMapper(config.ba_solver, config.ba_reject)
         self._ba_pending = False
 
