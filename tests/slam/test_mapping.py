@@ -3,14 +3,18 @@ the late result is applied to the map, later keyframes and the current pose."""
 
 import copy
 import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.errors import ConfigError
 from aeroinspect.evaluation.trajectory import Alignment, ape
+from aeroinspect.slam import mapping
 from aeroinspect.slam.ba import solve
 from aeroinspect.slam.system import VisualOdometry, run_stereo
 from aeroinspect.slam.tracking import State, TrackerConfig
@@ -22,7 +26,8 @@ def _kitti(shared_data: Path):
 
 def test_tracking_goes_on_while_bundle_adjustment_is_held(shared_data: Path) -> None:
     sequence = _kitti(shared_data)
-    vo = VisualOdometry(sequence.rig, "orb", where=str(sequence.path))
+    # the result is due 9 frames after its keyframe: 8 frames tracked while it is held
+    vo = VisualOdometry(sequence.rig, "orb", TrackerConfig(mapping_delay=9))
     hold = threading.Event()
     mapper = vo.tracker.mapper
     mapper.hold = hold
@@ -45,13 +50,12 @@ def test_tracking_goes_on_while_bundle_adjustment_is_held(shared_data: Path) -> 
     later_poses = [kf.T_wc.copy() for kf in later]
     assert later and vo.tracker._ba_pending  # keyframes came while the solver was held
 
-    hold.set()
-    mapper.wait()
-    assert mapper.solved == 1 and mapper.applied == 0  # solved, not yet applied
     expected = solve(problem)  # the same problem solved here gives the same optimum
+    threading.Timer(0.2, hold.set).start()  # released while the next frame waits for it
     T_before = np.linalg.inv(vo.tracker._T_cw)  # the current pose, against the old map
-    vo.tracker._collect_mapping()  # what the next frame's tracking does first
-    assert mapper.applied == 1
+    vo.tracker._frames += 1
+    vo.tracker._collect_mapping()  # what the next frame's tracking does first: it is due
+    assert mapper.solved == 1 and mapper.applied == 1 and mapper.waits == 1
     by_id = {kf.id: kf for kf in world.keyframes}
     fixed = problem.fixed
     for kid, T in zip(expected.keyframe_ids[fixed:], expected.poses[fixed:], strict=True):
@@ -68,6 +72,30 @@ def test_tracking_goes_on_while_bundle_adjustment_is_held(shared_data: Path) -> 
     assert mapper.busy == bool(later)
     vo.tracker.finish_mapping()
     assert not mapper.busy
+
+
+def test_a_slow_solver_gives_the_same_trajectory(shared_data: Path, monkeypatch) -> None:
+    """Results are applied on their frame however long the solver takes (a cold JIT
+    cache, a loaded machine): a solver 80 ms slower changes no pose, only the waits."""
+    sequence = _kitti(shared_data)
+    frames = range(12)
+
+    def poses() -> tuple[list[np.ndarray], int]:
+        vo = VisualOdometry(sequence.rig, "orb")
+        out = [vo.process(sequence.frame(i)).T_wc for i in frames]
+        return out, vo.tracker.mapper.waits
+
+    fast, _ = poses()
+
+    def slow_solve(*args, **kwargs):
+        time.sleep(0.08)
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(mapping, "solve", slow_solve)
+    slow, waits = poses()
+    assert waits >= 5  # it did wait, at least at the keyframes that had a window
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_threaded_mapping_is_as_accurate_as_inline(shared_data: Path) -> None:
@@ -128,3 +156,13 @@ def test_a_weak_motion_model_pose_gets_a_second_opinion(shared_data: Path) -> No
     assert "the reference step more" in notes[-1]
     between = kept.estimate.T_cw @ np.linalg.inv(strong.estimate.T_cw)
     assert np.linalg.norm(between[:3, 3]) < 0.05  # the reference pose is the strong one's
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "says"),
+    [("mapping", "later", "unknown mapping mode"), ("mapping_delay", 0, "mapping delay"),
+     ("mapping_delay", 1.5, "mapping delay"), ("mapping_delay", True, "mapping delay")],
+)  # fmt: skip
+def test_a_bad_mapping_setting_is_a_config_error(field: str, value, says: str) -> None:
+    with pytest.raises(ConfigError, match=says):
+        TrackerConfig(**{field: value})

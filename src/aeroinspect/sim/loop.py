@@ -9,7 +9,7 @@ not initialise within ``init_timeout``, on a collision, a tracking loss, or a ti
 The VO is the product's own :class:`~aeroinspect.slam.system.VisualOdometry`, as onboard
 and in ``slam run``. By default the loop is **latency-faithful**: a frame's pose reaches
 the estimator only after the VO's compute time — the CPU time the VO's thread spent on
-it × ``cpu_factor`` (1: this computer), so that the result does not depend on what else
+it (and any wait for a local BA result due at that frame) × ``cpu_factor`` (1: this computer), so that the result does not depend on what else
 the machine runs. A frame that arrives while the VO is still busy waits in a one-frame
 slot, as onboard (a drop-oldest queue of one): when the VO is free it takes the newest
 waiting frame, and a frame replaced in the slot is dropped and counted (it is still
@@ -298,11 +298,15 @@ def _process(
 ) -> float:
     """Run the VO on a captured frame at simulated time ``now`` (its capture time, or
     later when it waited for the VO); fill in the record and the images' stereo frame.
-    Returns the VO's latency (s): its thread's CPU time × ``cpu_factor``, the trace's
-    value, or 0 in lockstep."""
-    t0, c0 = time.perf_counter(), time.thread_time()
+    Returns the VO's latency (s): its thread's CPU time (and the time it waited for a
+    local BA result due at this frame) × ``cpu_factor``, the trace's value, or 0 in
+    lockstep."""
+    mapper = vo.tracker.mapper
+    t0, c0, w0 = time.perf_counter(), time.thread_time(), mapper.waited
     step: Step = vo.process(Frame(record.index, record.time, images.left, images.right))
     cpu = time.thread_time() - c0
+    if vo.tracker.mapper is mapper:  # the time it waited for local BA's result, too
+        cpu += mapper.waited - w0
     latency = cpu * config.cpu_factor
     if config.lockstep:
         latency = 0.0

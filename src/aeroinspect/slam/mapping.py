@@ -3,9 +3,17 @@
 At a keyframe the tracker inserts the keyframe and its new points itself (cheap), copies
 the local bundle-adjustment problem out of the map (:func:`ba.window_problem`) and hands it
 to :class:`LocalMapper`, which solves it on a thread of its own: the compiled solver
-releases the GIL, so on two cores tracking goes on with the next frames meanwhile. The
-tracker collects the result at the start of a later frame, whenever it is ready — it never
-waits for it — and applies it as ORB-SLAM's map does (:meth:`LocalMapper.collect`):
+releases the GIL, so on two cores tracking goes on with the next frames meanwhile.
+
+The result is applied on a fixed schedule, ``delay`` frames after the solve was started
+(``TrackerConfig.mapping_delay``): at the start of that frame the tracker takes it,
+waiting for it only when the solver has not finished by then (counted in
+:attr:`LocalMapper.waits` and :attr:`LocalMapper.waited`). A result is therefore never
+applied earlier or later than its frame, whatever the machine's speed or load, and a run
+is reproducible to the bit — applying results whenever they happened to be ready made
+the trajectory depend on the timing: on a fresh install, where the solver's first call
+compiles it, KITTI stereo's ATE went from 44 to 70 mm. It is applied as ORB-SLAM's map
+does (:meth:`LocalMapper.collect`):
 
 - the window's keyframes and points take their optimised values;
 - what changed while the solver ran is carried along rigidly with the window's newest
@@ -22,6 +30,7 @@ less than starting over).
 
 import copy
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +47,7 @@ class _Job:
     points_before: int  # map points that existed when the problem was copied out
     keyframes_before: frozenset[int]  # keyframe ids that existed then
     done: threading.Event
+    due: int  # the frame at whose start the result is applied
     solution: WindowSolution | None = None
     error: BaseException | None = None
 
@@ -45,7 +55,9 @@ class _Job:
 class LocalMapper:
     """Solves one local BA problem at a time on a worker thread. ``hold``: an event the
     worker waits for before it solves (for tests: tracking must go on meanwhile).
-    :attr:`solved` and :attr:`applied` count the solves finished and collected."""
+    :attr:`solved` and :attr:`applied` count the solves finished and collected;
+    :attr:`waits` the collections that had to wait for the solver, :attr:`waited` the
+    seconds they waited in all."""
 
     def __init__(
         self, solver: str = "schur", reject: bool = False, hold: threading.Event | None = None
@@ -54,6 +66,8 @@ class LocalMapper:
         self._job: _Job | None = None
         self.solved = 0
         self.applied = 0
+        self.waits = 0
+        self.waited = 0.0
 
     @property
     def busy(self) -> bool:
@@ -61,11 +75,17 @@ class LocalMapper:
         return self._job is not None
 
     @property
+    def due(self) -> int | None:
+        """The frame at whose start the running solve's result is applied."""
+        return None if self._job is None else self._job.due
+
+    @property
     def problem(self) -> WindowProblem | None:
         """The problem being solved (or solved and not yet collected)."""
         return None if self._job is None else self._job.problem
 
-    def submit(self, world: Map, problem: WindowProblem) -> None:
+    def submit(self, world: Map, problem: WindowProblem, due: int) -> None:
+        """Start solving ``problem``; its result is applied by ``collect(world, due)``."""
         if self._job is not None:
             raise RuntimeError("local mapping is busy: collect the running solve first")
         job = _Job(
@@ -73,6 +93,7 @@ class LocalMapper:
             len(world.positions),
             frozenset(kf.id for kf in world.keyframes),
             threading.Event(),
+            due,
         )
         self._job = job
         threading.Thread(target=self._work, args=(job,), name="local-ba", daemon=True).start()
@@ -94,6 +115,7 @@ class LocalMapper:
         self.wait()
         other = LocalMapper(self.solver, self.reject, self.hold)
         other.solved, other.applied = self.solved, self.applied
+        other.waits, other.waited = self.waits, self.waited
         job = self._job
         if job is not None:
             done = threading.Event()
@@ -103,6 +125,7 @@ class LocalMapper:
                 job.points_before,
                 job.keyframes_before,
                 done,
+                job.due,
                 copy.deepcopy(job.solution, memo),
                 job.error,
             )
@@ -113,14 +136,20 @@ class LocalMapper:
         if self._job is not None:
             self._job.done.wait()
 
-    def collect(self, world: Map) -> np.ndarray | None:
-        """If the running solve has finished, write it into ``world`` and carry what was
-        added since along with the window's newest keyframe; return that correction
-        (4×4; None when nothing was ready or that keyframe was culled meanwhile). A solve
-        that failed raises its error here."""
+    def collect(self, world: Map, frame: int) -> np.ndarray | None:
+        """At the start of ``frame``: if the running solve is due (``frame`` ≥ the ``due``
+        it was submitted with), wait for it if need be, write it into ``world`` and carry
+        what was added since along with the window's newest keyframe; return that
+        correction (4×4; None when nothing was due or that keyframe was culled
+        meanwhile). A solve that failed raises its error here."""
         job = self._job
-        if job is None or not job.done.is_set():
+        if job is None or frame < job.due:
             return None
+        if not job.done.is_set():
+            t0 = time.perf_counter()
+            job.done.wait()
+            self.waits += 1
+            self.waited += time.perf_counter() - t0
         self._job = None
         if job.error is not None:
             raise RuntimeError("local bundle adjustment failed") from job.error

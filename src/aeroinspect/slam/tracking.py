@@ -92,10 +92,11 @@ class TrackerConfig:
     default mission's frames with noise σ 2 it gave 5.04 / 4.10 cm ATE (seeds 0 / 1)
     against 4.40 / 4.32 cm without it, and 0.74 against 0.72 cm without noise.
     ``mapping``: ``thread``, local BA on a worker thread whose result tracking applies
-    at the first frame that finds it ready (:mod:`aeroinspect.slam.mapping`), or
-    ``inline``, at the keyframe itself, before the next frame (reproducible to the bit:
-    in ``thread`` mode a result that is late by a frame on a loaded machine is applied a
-    frame later)."""
+    ``mapping_delay`` frames after the solve started (:mod:`aeroinspect.slam.mapping`;
+    tracking waits there only for a solve not yet finished, so runs are reproducible),
+    or ``inline``, at the keyframe itself, before the next frame. With a delay of 1 a
+    solve has the next frame's tracking time to finish: on 2 cores it waited at 0 of
+    KITTI stereo's 49 solves."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -117,6 +118,7 @@ class TrackerConfig:
     ba_solver: str = "schur"
     ba_reject: bool = False
     mapping: str = "thread"
+    mapping_delay: int = 1
     keyframe_ratio: float = 0.75
     max_keyframe_gap: int = 20
     culling: bool = False
@@ -136,6 +138,10 @@ class TrackerConfig:
             raise ConfigError(
                 f"unknown mapping mode {self.mapping!r}: one of {', '.join(MAPPING_MODES)}"
             )
+        if isinstance(self.mapping_delay, bool) or not isinstance(self.mapping_delay, int) \
+                or self.mapping_delay < 1:  # fmt: skip
+            raise ConfigError(f"mapping delay must be a whole number of frames ≥ 1, got "
+                              f"{self.mapping_delay!r}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -202,8 +208,10 @@ class StereoTracker:
         self._ref_inliers = self._last_inliers = 0
         self.mapper = LocalMapper(config.ba_solver, config.ba_reject)
         self._ba_pending = False
+        self._frames = 0  # frames given to track(): local mapping's clock
 
     def track(self, frame: StereoFrame) -> TrackResult:
+        self._frames += 1
         self._collect_mapping()
         if self.state is State.INITIALISING:
             return self._initialise(frame)
@@ -537,13 +545,13 @@ class StereoTracker:
             cfg.ba_fixed_neighbours,
         )
         if problem is not None:
-            self.mapper.submit(self.map, problem)
+            self.mapper.submit(self.map, problem, self._frames + cfg.mapping_delay)
 
-    def _collect_mapping(self) -> None:
-        """Apply a finished local BA (never waiting for one): the current pose and the
-        velocity move with the window's newest keyframe; start the solve a keyframe
-        inserted meanwhile is waiting for."""
-        C = self.mapper.collect(self.map)
+    def _collect_mapping(self, at: int | None = None) -> None:
+        """Apply the local BA due at this frame (waiting for it only if it is not done):
+        the current pose and the velocity move with the window's newest keyframe; start
+        the solve a keyframe inserted meanwhile is waiting for."""
+        C = self.mapper.collect(self.map, self._frames if at is None else at)
         if C is not None and self._T_cw is not None:
             self._T_cw = invert(C @ invert(self._T_cw))
             if self._motion is not None:
@@ -557,8 +565,7 @@ class StereoTracker:
         """Wait for local mapping to finish and apply it (the end of a sequence, before
         the map is read or saved)."""
         while self.mapper.busy:
-            self.mapper.wait()
-            self._collect_mapping()
+            self._collect_mapping(at=self.mapper.due)
 
     def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
         """Stereo: every keypoint with depth that no map point claims becomes a point."""
