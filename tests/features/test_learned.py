@@ -480,6 +480,34 @@ def test_the_onnx_export_matches_pytorch_at_any_size(tmp_path: Path) -> None:
         OnnxKeypointNet(tmp_path / "bad.onnx")
 
 
+def test_elu_is_rewritten_into_the_same_function() -> None:
+    """Every Elu with 0 < α ≤ 1 becomes vectorised operators with the same outputs; one
+    with α > 1 (where the max form would be wrong) is left as it is."""
+    import onnx
+    import onnxruntime as ort
+    from onnx import TensorProto, helper
+
+    from aeroinspect.features.learned.deploy import vectorised_elu
+
+    def graph() -> onnx.ModelProto:
+        nodes = [helper.make_node("Elu", ["x"], ["a"], alpha=1.0),
+                 helper.make_node("Elu", ["a"], ["b"], alpha=0.3),
+                 helper.make_node("Elu", ["b"], ["y"], alpha=2.0)]  # fmt: skip
+        io = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [3, 50]) for n in "xy"]
+        g = helper.make_graph(nodes, "elu", io[:1], io[1:])
+        return helper.make_model(g, opset_imports=[helper.make_opsetid("", 19)], ir_version=9)
+
+    rewritten = graph()
+    assert vectorised_elu(rewritten) == 2
+    ops = [n.op_type for n in rewritten.graph.node]
+    assert ops.count("Elu") == 1 and ops[-1] == "Elu" and "Max" in ops
+    x = np.linspace(-6, 4, 150, dtype=np.float32).reshape(3, 50)
+    run = [ort.InferenceSession(m.SerializeToString(), providers=["CPUExecutionProvider"])
+           .run(None, {"x": x})[0] for m in (graph(), rewritten)]  # fmt: skip
+    np.testing.assert_allclose(run[1], run[0], atol=1e-6)
+    assert run[0].min() < -0.25  # the negative branches were exercised
+
+
 def test_the_cosine_schedule_runs_from_the_base_rate_to_its_floor() -> None:
     from aeroinspect.features.learned.train import cosine_lr
 

@@ -61,11 +61,13 @@ def test_an_absent_peer_never_blocks() -> None:
     link = MavlinkLink(f"udpout:127.0.0.1:{free_port()}")  # nobody listens
     text = UdpTextLink(f"127.0.0.1:{free_port()}")
     try:
-        start = time.monotonic()
+        # both write to non-blocking sockets: a send to nobody returns at once, whatever
+        # the machine's speed (checked as behaviour, not as a time)
+        assert link.conn.port.getblocking() is False and text.sock.getblocking() is False
         for i in range(200):
             link.send_pose(i, np.eye(4), np.eye(6) * 1e-4, 0)
             text.send_pose(np.eye(4))
-        assert time.monotonic() - start < 1.0 and link.sent_poses == 200
+        assert link.sent_poses == 200  # every send accounted for, none raised
         assert text.sent + text.failed == 200
     finally:
         link.close()

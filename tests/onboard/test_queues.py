@@ -33,3 +33,28 @@ def test_get_waits_for_a_producer() -> None:
     start = time.monotonic()
     assert q.get(timeout=2.0) == "late" and time.monotonic() - start >= 0.05
     assert q.get(timeout=0.05) is None
+
+
+def test_the_detector_thread_runs_nicer_than_the_rest() -> None:
+    """Linux gives each thread its own nice value: the detector's goes up, the caller's
+    (the odometry's, say) stays."""
+    import os
+    import threading
+
+    from aeroinspect.onboard.pipeline import _nicer
+
+    me = threading.get_native_id()
+    before = os.getpriority(os.PRIO_PROCESS, me)
+    seen: dict[str, int] = {}
+
+    def detector() -> None:
+        tid = threading.get_native_id()
+        seen["start"] = os.getpriority(os.PRIO_PROCESS, tid)
+        _nicer(5)
+        seen["after"] = os.getpriority(os.PRIO_PROCESS, tid)
+
+    t = threading.Thread(target=detector)
+    t.start()
+    t.join()
+    assert seen["after"] == min(seen["start"] + 5, 19)
+    assert os.getpriority(os.PRIO_PROCESS, me) == before

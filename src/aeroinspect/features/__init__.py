@@ -16,6 +16,7 @@ from aeroinspect.features.matching import (
     hamming_matrix,
     rotation_consistent,
     row_distances,
+    stereo_flow,
     stereo_match,
 )
 from aeroinspect.features.orb import Features, ORBConfig, ORBExtractor, extract_orb
@@ -40,5 +41,6 @@ __all__ = [
     "make_runner",
     "rotation_consistent",
     "row_distances",
+    "stereo_flow",
     "stereo_match",
 ]

@@ -101,19 +101,22 @@ class LearnedFrontEndRunner:
         threshold: float = 0.005,
         scale: float = 0.5,
         threads: int = 2,
+        stereo: str = "match",
     ) -> None:
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
         from aeroinspect.features.learned.deploy import open_network
 
         if not 0 < scale <= 1:
             raise ConfigError(f"learned front end scale {scale}: expected 0 < scale ≤ 1")
+        if stereo not in ("flow", "match"):
+            raise ConfigError(f"learned stereo {stereo!r}: expected flow or match")
         path = DEFAULT_KEYPOINT_MODEL if model is None else model
         if not path.is_file():
             raise InputError(
                 f"{path}: no trained keypoint network; train one with `aeroinspect keypoints"
                 " train` and give it with --keypoint-model"
             )
-        self.frontend, self.scale = frontend, scale
+        self.frontend, self.scale, self.stereo = frontend, scale, stereo
         self.extractor = ORBExtractor(ORBConfig(n_levels=1))
         config = ExtractConfig(threshold, nms_radius=4, border=8, top_k=top_k, subpixel=True)
         network = open_network(path, threads)
@@ -121,9 +124,14 @@ class LearnedFrontEndRunner:
             raise InputError(f"{path}: a detector without descriptors cannot track")
         self.network = KeypointExtractor(network, config)
 
+    def enhance(self, image: np.ndarray) -> np.ndarray:
+        """The grey frame as the network sees it, before resizing (what stereo flow tracks
+        the left keypoints into, for the right image)."""
+        return enhance(to_grey(image), self.frontend.enhancer)
+
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""
-        enhanced = enhance(to_grey(image), self.frontend.enhancer)
+        enhanced = self.enhance(image)
         h, w = enhanced.shape
         small = enhanced
         if self.scale != 1:

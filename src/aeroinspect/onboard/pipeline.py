@@ -8,6 +8,8 @@ odometry time (enhancement, features, tracking) beside it.
 """
 
 import logging
+import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -33,6 +35,18 @@ from aeroinspect.trajectory import Trajectory
 log = logging.getLogger(__name__)
 
 
+def _nicer(increment: int) -> None:
+    """Lower the calling thread's CPU priority by ``increment`` (its own nice value on
+    Linux; elsewhere it would be the whole process's, so nothing is done there)."""
+    if increment <= 0 or not sys.platform.startswith("linux"):
+        return
+    tid = threading.get_native_id()
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + increment)
+    except OSError as exc:  # a sandbox that forbids it: the run goes on at equal priority
+        log.warning("could not lower the detector thread's priority: %s", exc)
+
+
 @dataclass(frozen=True)
 class OnboardConfig:
     """``reinit``: start a new map after a loss (the MAVLink reset counter goes up).
@@ -40,7 +54,11 @@ class OnboardConfig:
     ``max_age``: a pose older than this (s, capture to send) is not sent (stale).
     ``detect_enhance``: the detector sees the frame enhanced by the front end's enhancer
     (as the simulated inspection does); off: the raw frame. ``keypoint_model``: the
-    network of the ``learned`` front end (None: the shipped one)."""
+    network of the ``learned`` front end (None: the shipped one). ``detect_nice``: the
+    detector's thread runs this much nicer than the rest (Linux gives each thread its own
+    nice value), so that where the two contend for a core the odometry's threads — the
+    tracking, the right image's extraction, local BA, whose result is due a frame later —
+    get it and the detector takes what is left (0: the same priority)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -54,6 +72,7 @@ class OnboardConfig:
     seed: int = 0
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     keypoint_model: Path | None = None
+    detect_nice: int = 10
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -208,6 +227,7 @@ class Onboard:
 
     def _detect(self) -> None:
         assert self.detector is not None
+        _nicer(self.config.detect_nice)
         names, stereo = self.detector.names, not self.config.mono
         while (item := self._det_queue.get()) is not None:
             cap, step = item

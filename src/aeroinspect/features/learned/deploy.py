@@ -1,6 +1,12 @@
 """ONNX export of a keypoint network and its ONNX Runtime twin, which the extractor and
 the ``learned`` front end use like the PyTorch module (the deformable convolutions export
-to ONNX's DeformConv, opset 19; any input size, multiples of 8)."""
+to ONNX's DeformConv, opset 19; any input size, multiples of 8).
+
+ONNX Runtime's CPU ``Elu`` computes one element at a time (about 3 ns each, a third of the
+shipped network's time at 376×240); :func:`vectorised_elu` rewrites every ``Elu`` with
+0 < α ≤ 1 into the same function of vectorised operators, ``max(x, α·(exp(min(x, 0)) − 1))``
+(for x ≤ 0, α(eˣ − 1) ≥ x; for x > 0 it is 0 < x), before the session is built. The
+outputs agree to float rounding (≤ 3e-6 on the shipped network)."""
 
 import tempfile
 from pathlib import Path
@@ -26,6 +32,48 @@ def export_onnx(model: nn.Module, path: Path, size: tuple[int, int] = (240, 320)
     return path
 
 
+def vectorised_elu(model: "onnx.ModelProto") -> int:
+    """Replace, in place, each ``Elu`` node of ``model``'s graph with 0 < α ≤ 1 by
+    Min → Exp → Sub (→ Mul) → Max; returns how many were replaced."""
+    import onnx
+    from onnx import helper, numpy_helper
+
+    graph = model.graph
+    nodes: list[onnx.NodeProto] = []
+    constants: dict[str, float] = {}
+
+    def constant(value: float) -> str:
+        name = f"_elu_const_{len(constants)}"
+        name = next((k for k, v in constants.items() if v == value), name)
+        constants[name] = value
+        return name
+
+    count = 0
+    for i, node in enumerate(graph.node):
+        alpha = next((a.f for a in node.attribute if a.name == "alpha"), 1.0)
+        if node.op_type != "Elu" or node.domain not in ("", "ai.onnx") or not 0 < alpha <= 1:
+            nodes.append(node)
+            continue
+        x, y, p = node.input[0], node.output[0], f"_elu{i}_"
+        nodes += [
+            helper.make_node("Min", [x, constant(0.0)], [p + "neg"]),
+            helper.make_node("Exp", [p + "neg"], [p + "exp"]),
+            helper.make_node("Sub", [p + "exp", constant(1.0)], [p + "em1"]),
+        ]
+        tail = p + "em1"
+        if alpha != 1:
+            nodes.append(helper.make_node("Mul", [tail, constant(alpha)], [p + "scaled"]))
+            tail = p + "scaled"
+        nodes.append(helper.make_node("Max", [x, tail], [y]))
+        count += 1
+    del graph.node[:]
+    graph.node.extend(nodes)
+    graph.initializer.extend(
+        numpy_helper.from_array(np.array(v, np.float32), k) for k, v in constants.items()
+    )
+    return count
+
+
 class OnnxKeypointNet:
     """An exported network in ONNX Runtime, called like the module: a ``(1, 1, H, W)``
     float tensor in [0, 1] → ``(semi, desc)`` tensors (``semi`` alone for a detector)."""
@@ -35,11 +83,17 @@ class OnnxKeypointNet:
 
         if not path.is_file():
             raise InputError(f"{path}: no such ONNX model")
+        import onnx
+
         opts = ort.SessionOptions()
         opts.intra_op_num_threads, opts.inter_op_num_threads = threads, 1
         try:
-            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # ORT raises its own untyped errors for a bad file
+            model = onnx.load(str(path))
+            vectorised_elu(model)
+            self.session = ort.InferenceSession(
+                model.SerializeToString(), opts, providers=["CPUExecutionProvider"]
+            )
+        except Exception as exc:  # onnx and ORT raise their own untyped errors for a bad file
             raise InputError(f"{path}: not an ONNX model ({exc})") from None
         self.outputs = [o.name for o in self.session.get_outputs()]
 
