@@ -10,12 +10,16 @@ outputs agree to float rounding (≤ 3e-6 on the shipped network)."""
 
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import nn
 
 from aeroinspect.errors import InputError
+
+if TYPE_CHECKING:
+    import onnx
 
 
 def export_onnx(model: nn.Module, path: Path, size: tuple[int, int] = (240, 320)) -> Path:
