@@ -16,7 +16,6 @@ from aeroinspect.features.matching import (
     hamming_matrix,
     rotation_consistent,
     row_distances,
-    stereo_flow,
     stereo_match,
 )
 from aeroinspect.features.orb import Features, ORBConfig, ORBExtractor, extract_orb
@@ -41,6 +40,5 @@ __all__ = [
     "make_runner",
     "rotation_consistent",
     "row_distances",
-    "stereo_flow",
     "stereo_match",
 ]

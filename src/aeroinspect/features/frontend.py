@@ -91,7 +91,10 @@ class LearnedFrontEndRunner:
     images, so 0.5 puts a 752×480 frame near the pixel scale it was trained at; the
     averaging also halves the sensor noise the detector sees. ``threads``: ONNX Runtime's
     threads per image (1 where the two images of a stereo pair run at once: on 2 cores
-    two runs of 2 threads each took 94–99 ms of features a EuRoC frame, of 1 each 79)."""
+    two runs of 2 threads each took 94–99 ms of features a EuRoC frame, of 1 each 79;
+    with the Elu rewritten (:func:`~aeroinspect.features.learned.deploy.vectorised_elu`)
+    43 ms, while one run of 2 threads on the left image, the right image matched by
+    optical flow, took 62)."""
 
     def __init__(
         self,
@@ -101,22 +104,19 @@ class LearnedFrontEndRunner:
         threshold: float = 0.005,
         scale: float = 0.5,
         threads: int = 2,
-        stereo: str = "match",
     ) -> None:
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
         from aeroinspect.features.learned.deploy import open_network
 
         if not 0 < scale <= 1:
             raise ConfigError(f"learned front end scale {scale}: expected 0 < scale ≤ 1")
-        if stereo not in ("flow", "match"):
-            raise ConfigError(f"learned stereo {stereo!r}: expected flow or match")
         path = DEFAULT_KEYPOINT_MODEL if model is None else model
         if not path.is_file():
             raise InputError(
                 f"{path}: no trained keypoint network; train one with `aeroinspect keypoints"
                 " train` and give it with --keypoint-model"
             )
-        self.frontend, self.scale, self.stereo = frontend, scale, stereo
+        self.frontend, self.scale = frontend, scale
         self.extractor = ORBExtractor(ORBConfig(n_levels=1))
         config = ExtractConfig(threshold, nms_radius=4, border=8, top_k=top_k, subpixel=True)
         network = open_network(path, threads)
@@ -124,14 +124,9 @@ class LearnedFrontEndRunner:
             raise InputError(f"{path}: a detector without descriptors cannot track")
         self.network = KeypointExtractor(network, config)
 
-    def enhance(self, image: np.ndarray) -> np.ndarray:
-        """The grey frame as the network sees it, before resizing (what stereo flow tracks
-        the left keypoints into, for the right image)."""
-        return enhance(to_grey(image), self.frontend.enhancer)
-
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""
-        enhanced = self.enhance(image)
+        enhanced = enhance(to_grey(image), self.frontend.enhancer)
         h, w = enhanced.shape
         small = enhanced
         if self.scale != 1:

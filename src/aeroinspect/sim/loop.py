@@ -11,13 +11,12 @@ and in ``slam run``. By default the loop is **latency-faithful**: a frame's pose
 the estimator only after the VO's compute time — the CPU time the VO's thread spent on
 it (and any wait for a local BA result due at that frame) × ``cpu_factor`` (1: this
 computer), so that the result does not depend on what else the machine runs. A frame
-that arrives while the VO is still busy waits in a one-frame slot, as onboard (a drop-
-oldest queue of one): when the VO is free it takes the newest waiting frame, and a frame
+that arrives while the VO is still busy waits in a one-frame slot, as onboard (a
+drop-oldest queue of one): when the VO is free it takes the newest waiting frame, and a frame
 replaced in the slot is dropped and counted (it is still rendered, recorded and offered
 to the detector; every frame reaches ``on_frame`` once, in order, when it has been
 processed or dropped).
-The
-estimator fuses a late pose at the time its frame was taken, as PX4's EKF2 does with
+The estimator fuses a late pose at the time its frame was taken, as PX4's EKF2 does with
 ``EKF2_EV_DELAY`` (:meth:`Estimator.update`). ``latency_trace`` replays the latencies
 of an earlier flight (per frame index) instead of measuring them; ``lockstep`` makes the
 VO instantaneous in simulated time (every frame processed, no delay).

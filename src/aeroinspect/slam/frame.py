@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aeroinspect.features import Features, Runner, stereo_flow, stereo_match
+from aeroinspect.features import Features, Runner, stereo_match
 from aeroinspect.features.matching import SmoothedPyramid
 
 
@@ -57,10 +57,7 @@ def make_stereo_frame(
     ``pool`` the right image is extracted on one of its threads while this one extracts
     the left (the front ends are stateless, and OpenCV, ONNX Runtime and the compiled
     kernels release the GIL); the result is the same. ``prepare_right``: applied to the
-    right image first, on the thread that extracts it (its rectification). A runner whose
-    ``stereo`` is ``flow`` (the ``learned`` front end) extracts the left image only and
-    tracks its keypoints into the right one (:func:`stereo_flow`); the pool's thread
-    rectifies and enhances the right image meanwhile."""
+    right image first, on the thread that extracts it (its rectification)."""
 
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
@@ -73,27 +70,16 @@ def make_stereo_frame(
         smoothed = SmoothedPyramid(runner.extractor, enhanced, levels=levels)
         return features, smoothed.prepare(octaves)
 
-    max_disparity = camera.fx * camera.baseline / 0.1
-    if getattr(runner, "stereo", "match") == "flow":  # the right image needs no features
-
-        def enhance_right(image: np.ndarray) -> np.ndarray:
-            return runner.enhance(image if prepare_right is None else prepare_right(image))
-
-        job = None if pool is None else pool.submit(enhance_right, right)
-        enhanced, fl = runner(left)
-        right_enhanced = enhance_right(right) if job is None else job.result()
-        matches = stereo_flow(fl, enhanced, right_enhanced, max_disparity)
+    if pool is None:
+        (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
     else:
-        if pool is None:
-            (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
-        else:
-            job = pool.submit(extract, right, 1)
-            fl, sl = extract(left, 0)
-            fr, sr = job.result()
-        matches = stereo_match(
-            fl, fr, sl.image, sr.image, runner.extractor,
-            max_disparity=max_disparity, levels=(sl, sr), pool=pool,
-        )  # fmt: skip
+        job = pool.submit(extract, right, 1)
+        fl, sl = extract(left, 0)
+        fr, sr = job.result()
+    matches = stereo_match(
+        fl, fr, sl.image, sr.image, runner.extractor,
+        max_disparity=camera.fx * camera.baseline / 0.1, levels=(sl, sr), pool=pool,
+    )  # fmt: skip
     points = np.full((len(fl), 3), np.nan)
     z = camera.fx * camera.baseline / matches.disparity
     near = z < max_depth_baselines * camera.baseline
