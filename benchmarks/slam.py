@@ -4,7 +4,11 @@ Cases, all 752×480 with the frames held in memory (so that reading PNGs or rend
 not timed): monocular tracking over 120 frames of the rendered room; stereo tracking over
 the 50 EuRoC V1_01 pairs from ../shared/data and over 120 pairs of the rendered stereo
 room (`photo_room`, 5 cm baseline); ``orb`` and ``afe`` everywhere and ``learned`` on
-stereo, each repeated ``--reps`` times (medians). The anchor,
+stereo, each repeated ``--reps`` times (medians). Each run builds its odometry and warms
+it up (as onboard does before the camera starts: JIT kernels, the network's first
+inference) before the frames are timed; that start-up is reported beside (``startup_s``;
+until session 25 it was in the frame rate: a third of ``learned``'s 50 EuRoC frames).
+The anchor,
 ``cv2.ORB_create(1000).detectAndCompute`` on the same left frames (single-threaded), is
 timed in the same run. Stages: rectification (stereo); features (front end, both images
 on two threads, and stereo matching); tracking (search, pose, keyframes, local BA). The
@@ -79,10 +83,12 @@ def room_frames(data: Path, n: int = 120) -> tuple[list[Frame], PinholeCamera]:
 def timed(run, sequence, frontend: str, reps: int) -> dict[str, float]:
     totals: list[float] = []
     stages: dict[str, list[float]] = {}
+    startup: list[float] = []
     for _ in range(reps):
         start = time.perf_counter()
-        result = run(sequence, frontend)
-        totals.append((time.perf_counter() - start) / result.frames)
+        result = run(sequence, frontend, warm_up=True)
+        totals.append(result.seconds / result.frames)  # the frames, after the warm-up
+        startup.append(time.perf_counter() - start - result.seconds)
         for key in (k for k in result.stats[0] if k.startswith("ms_")):
             stages.setdefault(key, []).append(float(np.mean([r[key] for r in result.stats])))
     ms = 1e3 * float(np.median(totals))
@@ -90,6 +96,7 @@ def timed(run, sequence, frontend: str, reps: int) -> dict[str, float]:
         "fps": 1e3 / ms,
         "ms_per_frame": ms,
         "tracked": len(result.trajectory),
+        "startup_s": float(np.median(startup)),
         **{k: float(np.median(v)) for k, v in stages.items()},
     }
 
@@ -159,9 +166,13 @@ def main() -> int:
         )
     console.print(table)
     for case, r in results.items():
+        startup = ", ".join(
+            f"{k} {v['startup_s']:.2f} s" for k, v in r.items() if isinstance(v, dict)
+        )
         console.print(
             f"{case}: cv2.ORB anchor {r['anchor_ms']:.2f} ms/frame; afe overhead over "
-            f"orb {100 * r['afe_overhead']:+.1f} % of frame time"
+            f"orb {100 * r['afe_overhead']:+.1f} % of frame time; start-up (build, warm-up) "
+            f"{startup}"
         )
     m = results["mono (rendered room)"]
     fps, overhead, ratio = m["afe"]["fps"], m["afe_overhead"], m["afe"]["ratio_to_cv2_orb"]

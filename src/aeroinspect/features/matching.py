@@ -278,4 +278,3 @@ def stereo_match(
     return StereoMatches(
         li_a[inlier][order], ri_a[inlier][order], disp_a[inlier][order], cost_a[inlier][order]
     )
-

@@ -282,14 +282,20 @@ def run_stereo(
     seed: int = 0,
     reinit: bool = False,
     keypoint_model: Path | None = None,
+    warm_up: bool = False,
 ) -> RunResult:
     """Track a stereo sequence with the named front end; stops at the first loss, or
     with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC;
-    ``keypoint_model``: the network of the ``learned`` front end (None: the shipped one)."""
+    ``keypoint_model``: the network of the ``learned`` front end (None: the shipped one).
+    ``warm_up``: :meth:`VisualOdometry.warm_up` before the first frame, as onboard does
+    (the same poses; the result's ``seconds``, the frames' time, then holds no JIT
+    compilation or first inference)."""
     where = str(sequence.path)
     vo = VisualOdometry(
         sequence.rig, frontend, config, orb, False, reinit, seed, where, keypoint_model
     )
+    if warm_up:
+        vo.warm_up()
     return _track(sequence, vo, progress)
 
 
@@ -302,12 +308,15 @@ def run_mono(
     seed: int = 0,
     reinit: bool = False,
     keypoint_model: Path | None = None,
+    warm_up: bool = False,
 ) -> RunResult:
     """Track the left camera of a sequence monocularly (poses up to one global scale;
     each new map after a loss with ``reinit`` has a scale of its own). ``seed`` seeds
-    OpenCV's RANSAC; ``keypoint_model`` as for :func:`run_stereo`."""
+    OpenCV's RANSAC; ``keypoint_model`` and ``warm_up`` as for :func:`run_stereo`."""
     where = str(sequence.path)
     vo = VisualOdometry(
         sequence.rig, frontend, config, orb, True, reinit, seed, where, keypoint_model
     )
+    if warm_up:
+        vo.warm_up()
     return _track(sequence, vo, progress)
