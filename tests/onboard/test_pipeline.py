@@ -86,9 +86,9 @@ def test_frames_faster_than_the_odometry_are_dropped_not_queued(
     run, shared_data: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "run.json"
-    # 30 Hz, twice what the odometry takes here: about half the frames are dropped, and
-    # enough are processed for a p95
-    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--speed", "1.5",
+    # 100 Hz, more than the odometry keeps up with on any computer we know: many frames
+    # are dropped, and enough are processed for a p95
+    result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--speed", "5",
                  "--frontend", "orb", "--json", out)  # fmt: skip
     assert result.code == 0, result.err
     s = summary_of(out)
@@ -172,12 +172,34 @@ def test_a_bug_in_the_odometry_stops_the_run_with_a_clear_error(
     from aeroinspect.onboard.pipeline import Onboard
     from aeroinspect.slam.system import VisualOdometry
 
-    def broken(self, frame):
+    def broken(self, prepared):
         raise ValueError("injected")
 
     monkeypatch.setattr(Onboard, "warm_up", lambda self: None)  # its own VO would fail first
-    monkeypatch.setattr(VisualOdometry, "process", broken)
+    monkeypatch.setattr(VisualOdometry, "track", broken)
     seq = wall_sequence(tmp_path / "seq", frames=6, rate=5.0)
     result = run("onboard", "--replay", seq, "--frontend", "orb")
     assert result.code == 2
     assert "the odometry stage failed: ValueError: injected" in result.err
+
+
+def test_pipelined_odometry_gives_the_serial_poses(shared_data: Path) -> None:
+    """Features of a frame made while the one before is tracked (two threads), and both
+    in one thread: every frame's pose equals the odometry's own run over the frames."""
+    import threading
+
+    from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
+    from aeroinspect.onboard.sources import ReplaySource
+    from aeroinspect.slam.system import VisualOdometry
+
+    seq = open_dataset(shared_data / "euroc_v101_micro")
+    with VisualOdometry(seq.rig, "afe") as vo:
+        serial = [vo.process(seq.frame(i)).T_wc for i in range(len(seq))]
+    for pipelined in (True, False):
+        config = OnboardConfig(frontend="afe", pipelined=pipelined)
+        onboard = Onboard(ReplaySource(seq, 0.5), config)
+        s = onboard.run(threading.Event())
+        assert s["error"] is None and s["frames_in"] == len(seq)
+        assert s["dropped"] == 0, "a frame was dropped at 10 Hz: the comparison needs all"
+        for i, T in enumerate(serial):
+            np.testing.assert_array_equal(onboard.poses[i][1], T)

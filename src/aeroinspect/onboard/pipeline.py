@@ -1,6 +1,11 @@
-"""The onboard pipeline: capture → odometry → pose to the autopilot, and odometry →
-detection, each stage in its own thread joined by drop-oldest queues, so a stage that
-falls behind loses frames (counted) instead of building latency.
+"""The onboard pipeline: capture → features → tracking → pose to the autopilot, and
+tracking → detection, each stage in its own thread. Capture hands frames to the odometry
+through a drop-oldest queue, so an odometry that falls behind loses frames (counted)
+instead of building latency. The odometry is two stages, as VINS-Fusion's feature tracker
+and estimator are: the features of frame k+1 (rectification, enhancement, extraction,
+stereo matching: :meth:`VisualOdometry.prepare`) are made while frame k is tracked
+(:meth:`VisualOdometry.track`), handed over one at a time; so the odometry keeps up
+with frames as often as its longer half takes, not the sum of both (``pipelined``).
 
 Latency is measured on the monotonic clock from the moment a frame was captured to the
 moment its pose was handed to the links (end to end), with the queue wait and the
@@ -9,6 +14,7 @@ odometry time (enhancement, features, tracking) beside it.
 
 import logging
 import os
+import queue
 import sys
 import threading
 import time
@@ -28,7 +34,7 @@ from aeroinspect.link import MavlinkLink, UdpTextLink
 from aeroinspect.onboard.queues import DropOldest
 from aeroinspect.onboard.recorder import Recorder
 from aeroinspect.onboard.sources import Captured
-from aeroinspect.slam.system import Step, VisualOdometry
+from aeroinspect.slam.system import Prepared, Step, VisualOdometry
 from aeroinspect.slam.tracking import State, TrackerConfig
 from aeroinspect.trajectory import Trajectory
 
@@ -48,6 +54,17 @@ def _nicer(increment: int) -> None:
 
 
 @dataclass(frozen=True)
+class _Ready:
+    """A captured frame prepared for tracking, with when its preparation started and ended
+    (monotonic clock)."""
+
+    cap: Captured
+    prepared: Prepared
+    t_start: float
+    t_ready: float
+
+
+@dataclass(frozen=True)
 class OnboardConfig:
     """``reinit``: start a new map after a loss (the MAVLink reset counter goes up).
     ``scale``: metres per map unit for a monocular run (required to send poses).
@@ -58,7 +75,8 @@ class OnboardConfig:
     detector's thread runs this much nicer than the rest (Linux gives each thread its own
     nice value), so that where the two contend for a core the odometry's threads — the
     tracking, the right image's extraction, local BA, whose result is due a frame later —
-    get it and the detector takes what is left (0: the same priority)."""
+    get it and the detector takes what is left (0: the same priority). ``pipelined``:
+    features and tracking in two threads (off: one after the other in one)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -73,6 +91,7 @@ class OnboardConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     keypoint_model: Path | None = None
     detect_nice: int = 10
+    pipelined: bool = True
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -132,6 +151,9 @@ class Onboard:
         self.state = "starting"
         self._vo_queue: DropOldest[Captured] = DropOldest(config.queue)
         self._det_queue: DropOldest[tuple[Captured, Step]] = DropOldest(1)
+        self._ready: queue.Queue[_Ready | None] = queue.Queue(maxsize=1)  # features → tracking
+        self._tracking_done = threading.Event()
+        self._abandoned = 0  # prepared frames the tracking stage never took (it failed)
         self._stop = threading.Event()
 
     # -- stages ---------------------------------------------------------------------------
@@ -174,21 +196,63 @@ class Onboard:
             self.udp.send_pose(T)
         return True
 
+    def _features(self) -> None:
+        """The odometry's first half (pipelined): frames from capture, prepared, handed to
+        the tracking stage one at a time (it waits for the tracking to take each)."""
+        try:
+            while (cap := self._vo_queue.get()) is not None:
+                t0 = time.monotonic()
+                ready = _Ready(cap, self.vo.prepare(cap.frame), t0, time.monotonic())
+                if not self._hand_over(ready):
+                    break
+        except AeroinspectError as exc:
+            self._fail(exc)
+        except Exception as exc:  # a bug: stop the run loudly, never fly on without odometry
+            log.exception("the odometry stage failed")
+            self._fail(RuntimeError(f"the odometry stage failed: {type(exc).__name__}: {exc}"))
+        finally:
+            self._hand_over(None)
+
+    def _hand_over(self, ready: "_Ready | None") -> bool:
+        """Put ``ready`` (None: the end) for the tracking stage; False, and counted as
+        abandoned, once that stage has ended (it failed) and will never take it."""
+        while not self._tracking_done.is_set():
+            try:
+                self._ready.put(ready, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        if ready is not None:
+            self._abandoned += 1
+        return False
+
+    def _next(self) -> "_Ready | None":
+        """The next prepared frame: from the features stage, or prepared here (serial)."""
+        if self.config.pipelined:
+            return self._ready.get()
+        cap = self._vo_queue.get()
+        if cap is None:
+            return None
+        t0 = time.monotonic()
+        return _Ready(cap, self.vo.prepare(cap.frame), t0, time.monotonic())
+
     def _odometry(self) -> None:
         c, period = self.counters, 1.0 / self.config.detect_rate
         next_detect = -np.inf
         try:
-            while (cap := self._vo_queue.get()) is not None:
-                t0 = time.monotonic()
-                step = self.vo.process(cap.frame)
+            while (ready := self._next()) is not None:
+                cap = ready.cap
                 t1 = time.monotonic()
-                sent = self._send(cap, step)
+                step = self.vo.track(ready.prepared)
                 t2 = time.monotonic()
+                sent = self._send(cap, step)
+                t3 = time.monotonic()
                 c.processed += 1
                 c.sent += sent
-                c.wait_ms.append(1e3 * (t0 - cap.t_capture))
-                c.vo_ms.append(1e3 * (t1 - t0))
-                c.e2e_ms.append(1e3 * (t2 - cap.t_capture))
+                # waiting: for the features stage, then for the tracking to take the frame
+                c.wait_ms.append(1e3 * ((ready.t_start - cap.t_capture) + (t1 - ready.t_ready)))
+                c.vo_ms.append(1e3 * ((ready.t_ready - ready.t_start) + (t2 - t1)))
+                c.e2e_ms.append(1e3 * (t3 - cap.t_capture))
                 self.state = step.state.value
                 for index, T_wc in step.backfill:
                     self.poses.setdefault(index, (np.nan, T_wc))
@@ -209,6 +273,7 @@ class Onboard:
             log.exception("the odometry stage failed")
             self._fail(RuntimeError(f"the odometry stage failed: {type(exc).__name__}: {exc}"))
         finally:
+            self._tracking_done.set()
             self._det_queue.close(drain=True)
 
     def _place(self, box, step: Step):
@@ -257,11 +322,17 @@ class Onboard:
 
     # -- running --------------------------------------------------------------------------
 
+    @property
+    def dropped(self) -> int:
+        """Frames captured and never tracked: dropped by the queue, or prepared and left
+        when the tracking stage failed."""
+        return self._vo_queue.dropped + self._abandoned
+
     def status(self) -> dict[str, object]:
         c = self.counters
         recent = c.e2e_ms[-50:]
         out: dict[str, object] = {
-            "frames_in": c.frames_in, "processed": c.processed, "dropped": self._vo_queue.dropped,
+            "frames_in": c.frames_in, "processed": c.processed, "dropped": self.dropped,
             "tracked": c.tracked, "state": self.state, "resets": self.vo.resets,
             "sent": c.sent, "detections": c.detections,
             "e2e_ms": float(np.median(recent)) if recent else None,
@@ -284,6 +355,8 @@ class Onboard:
             status_every: float = 1.0) -> dict[str, object]:  # fmt: skip
         """Run to the end; returns the summary (see :meth:`summary`)."""
         stages = [self._capture, self._odometry]
+        if self.config.pipelined:
+            stages.insert(1, self._features)
         if self.detector is not None:
             stages.append(self._detect)
         threads = [threading.Thread(target=fn, name=fn.__name__, daemon=True) for fn in stages]
@@ -322,7 +395,7 @@ class Onboard:
             "source": self.source.name, "frontend": self.config.frontend,
             "mode": "mono" if self.config.mono else "stereo", "seconds": seconds,
             "interrupted": interrupted, "error": self.error,
-            "frames_in": c.frames_in, "processed": c.processed, "dropped": self._vo_queue.dropped,
+            "frames_in": c.frames_in, "processed": c.processed, "dropped": self.dropped,
             "tracked": c.tracked, "losses": list(self.vo.losses), "resets": self.vo.resets,
             "poses_sent": c.sent, "stale_not_sent": c.stale,
             "frame_period_ms": period_ms,

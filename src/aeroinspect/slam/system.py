@@ -23,6 +23,18 @@ from aeroinspect.trajectory import Trajectory
 
 
 @dataclass
+class Prepared:
+    """A frame made ready for tracking by :meth:`VisualOdometry.prepare`: its tracking
+    frame (features, stereo depth), the grey image they came from, counts and stage times."""
+
+    frame: Frame
+    tracking: StereoFrame
+    image: np.ndarray
+    counts: dict
+    timings: dict
+
+
+@dataclass
 class Step:
     """What one frame gave: its stats ``row``, the tracking ``state``, the world pose
     ``T_wc`` (None unless tracked), poses given afterwards to earlier frames
@@ -177,14 +189,26 @@ class VisualOdometry:
         return sf, left, {"stereo": int(sf.has_depth.sum())}, timings
 
     def process(self, frame: Frame) -> Step:
-        """Track one frame (its size must be the camera's)."""
+        """Track one frame (its size must be the camera's): :meth:`prepare`, then
+        :meth:`track`."""
+        return self.track(self.prepare(frame))
+
+    def prepare(self, frame: Frame) -> Prepared:
+        """The first half of :meth:`process`: rectification, enhancement, features and
+        stereo matching. It reads no tracking state, so it may run on another thread while
+        :meth:`track` tracks the frame before (one ``prepare`` at a time)."""
         w, h = self.size
         if frame.image.shape[:2] != (h, w):
             raise InputError(
                 f"{self.where}: frame {frame.index} is {frame.image.shape[1::-1]}"
                 f", the camera is {w}×{h}"
             )
-        tf, image, counts, timings = self._prepare(frame)
+        return Prepared(frame, *self._prepare(frame))
+
+    def track(self, prepared: Prepared) -> Step:
+        """The second half of :meth:`process`: track a prepared frame (frames in order)."""
+        frame, tf, image = prepared.frame, prepared.tracking, prepared.image
+        counts, timings = prepared.counts, dict(prepared.timings)
         was_lost = self.tracker.state is State.LOST
         start = time.perf_counter()
         result = self.tracker.track(tf)
