@@ -52,18 +52,22 @@ def make_stereo_frame(
     max_depth_baselines: float = 40.0,
     pool: Executor | None = None,
     prepare_right: Callable[[np.ndarray], np.ndarray] | None = None,
+    prepare_left: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> StereoFrame:
     """Extract both images with the front end and triangulate the stereo matches. With a
     ``pool`` the right image is extracted on one of its threads while this one extracts
     the left (the front ends are stateless, and OpenCV, ONNX Runtime and the compiled
     kernels release the GIL); the result is the same. ``prepare_right``: applied to the
-    right image first, on the thread that extracts it (its rectification)."""
+    right image first, on the thread that extracts it (its rectification);
+    ``prepare_left`` likewise to the left image, on this thread once the right image's job
+    has started (so the two rectifications overlap too)."""
 
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
         (for the right image also those next to them: a pair's octaves differ by ≤ 1)."""
-        if near and prepare_right is not None:
-            image = prepare_right(image)
+        prepare = prepare_right if near else prepare_left
+        if prepare is not None:
+            image = prepare(image)
         enhanced, features, levels = runner.with_levels(image)
         octaves = np.unique(features.octave)
         octaves = np.concatenate([[0], *(octaves + k for k in range(-near, near + 1))])

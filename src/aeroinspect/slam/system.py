@@ -177,15 +177,22 @@ class VisualOdometry:
             return mf, grey, {}, {"ms_features": 1e3 * (time.perf_counter() - t0)}
         if frame.right is None:
             raise InputError(f"{self.where}: frame {frame.index} has no right image")
-        left = self._rectify_one(grey, 0)
-        t1 = time.perf_counter()
-        right = to_grey(frame.right)
+        rectified: list[tuple[np.ndarray, float]] = []
+
+        def rectify_left(image: np.ndarray) -> np.ndarray:  # once the right's job started
+            t = time.perf_counter()
+            out = self._rectify_one(image, 0)
+            rectified.append((out, time.perf_counter() - t))
+            return out
+
         sf = make_stereo_frame(
-            self.runner, self.camera, left, right, frame.index, frame.timestamp,
+            self.runner, self.camera, grey, to_grey(frame.right), frame.index, frame.timestamp,
             self.config.max_depth_baselines, self._pool, partial(self._rectify_one, side=1),
+            rectify_left,
         )  # fmt: skip
+        (left, rect_s), total = rectified[0], time.perf_counter() - t0
         # the right image is rectified on the extraction thread: in ms_features
-        timings = {"ms_rectify": 1e3 * (t1 - t0), "ms_features": 1e3 * (time.perf_counter() - t1)}
+        timings = {"ms_rectify": 1e3 * rect_s, "ms_features": 1e3 * (total - rect_s)}
         return sf, left, {"stereo": int(sf.has_depth.sum())}, timings
 
     def process(self, frame: Frame) -> Step:
