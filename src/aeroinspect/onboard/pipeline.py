@@ -196,6 +196,16 @@ class Onboard:
             self.udp.send_pose(T)
         return True
 
+    def _odometry_failed(self, exc: Exception) -> None:
+        """End the run on an error in either odometry stage (called in its handler): a
+        clear input or configuration error as it is, a bug loudly, with its traceback
+        logged — never fly on without odometry."""
+        if isinstance(exc, AeroinspectError):
+            self._fail(exc)
+            return
+        log.exception("the odometry stage failed")
+        self._fail(RuntimeError(f"the odometry stage failed: {type(exc).__name__}: {exc}"))
+
     def _features(self) -> None:
         """The odometry's first half (pipelined): frames from capture, prepared, handed to
         the tracking stage one at a time (it waits for the tracking to take each)."""
@@ -205,11 +215,8 @@ class Onboard:
                 ready = _Ready(cap, self.vo.prepare(cap.frame), t0, time.monotonic())
                 if not self._hand_over(ready):
                     break
-        except AeroinspectError as exc:
-            self._fail(exc)
-        except Exception as exc:  # a bug: stop the run loudly, never fly on without odometry
-            log.exception("the odometry stage failed")
-            self._fail(RuntimeError(f"the odometry stage failed: {type(exc).__name__}: {exc}"))
+        except Exception as exc:
+            self._odometry_failed(exc)
         finally:
             self._hand_over(None)
 
@@ -267,11 +274,8 @@ class Onboard:
                 if self.detector is not None and cap.t_capture >= next_detect:
                     next_detect = max(next_detect + period, cap.t_capture)
                     self._det_queue.put((cap, step))
-        except AeroinspectError as exc:
-            self._fail(exc)
-        except Exception as exc:  # a bug: stop the run loudly, never fly on without odometry
-            log.exception("the odometry stage failed")
-            self._fail(RuntimeError(f"the odometry stage failed: {type(exc).__name__}: {exc}"))
+        except Exception as exc:
+            self._odometry_failed(exc)
         finally:
             self._tracking_done.set()
             self._det_queue.close(drain=True)
