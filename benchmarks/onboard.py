@@ -11,6 +11,8 @@ For each sequence (frames held in memory, as a camera driver delivers them):
 3. the sustainable rate: the frames processed per second while a replay faster than both
    the camera and the serial odometry (1.5 × the anchor's rate) has the rest dropped (at
    the camera's own rate it cannot show more than the camera gives);
+   the anchor and the flood are each run ``--reps`` times (3) and their medians taken: one
+   flood's rate moved by ±15 % between runs on 2 cores;
 4. 0.9 × the sustainable rate: the drops, which should be none.
 """
 
@@ -91,6 +93,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frontend", default="afe")
     parser.add_argument("--data", type=Path, default=DATA)
+    parser.add_argument("--reps", type=int, default=3,
+                        help="serial passes and floods per sequence (medians)")  # fmt: skip
     args = parser.parse_args()
     console = Console(width=160)
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,9 +109,14 @@ def main() -> None:
         results: dict[str, dict] = {}
         for name, seq in sequences(args.data).items():
             rate = 1.0 / float(np.median(np.diff(seq.timestamps)))
-            fps, p95 = anchor(seq, args.frontend)
+            passes = [anchor(seq, args.frontend) for _ in range(args.reps)]
+            fps = float(np.median([f for f, _ in passes]))
+            p95 = float(np.median([q for _, q in passes]))
             real = pipeline(seq, 1.0, args.frontend, detector)
-            flood = pipeline(seq, max(1.0, 1.5 * fps / rate), args.frontend, detector)
+            floods = [pipeline(seq, max(1.0, 1.5 * fps / rate), args.frontend, detector)
+                      for _ in range(args.reps)]  # fmt: skip
+            rates = [f["processed_fps"] for f in floods]
+            flood = floods[int(np.argsort(rates)[len(rates) // 2])]  # the median flood
             sustainable = flood["processed_fps"]
             slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector)
             e2e = real["latency_ms"]["end_to_end"]
@@ -116,6 +125,8 @@ def main() -> None:
                 "anchor_fps": round(fps, 2),
                 "anchor_p95_ms": round(p95, 1),
                 "sustainable_fps": round(sustainable, 2),
+                "flood_fps_each": [round(r, 2) for r in rates],
+                "anchor_fps_each": [round(f, 2) for f, _ in passes],
                 "ratio": round(sustainable / fps, 3),
                 "flood_fps_in": round(flood["frames_in"] / flood["seconds"], 2),
                 "flood_dropped": flood["dropped"],
