@@ -211,9 +211,7 @@ class Onboard:
         the tracking stage one at a time (it waits for the tracking to take each)."""
         try:
             while (cap := self._vo_queue.get()) is not None:
-                t0 = time.monotonic()
-                ready = _Ready(cap, self.vo.prepare(cap.frame), t0, time.monotonic())
-                if not self._hand_over(ready):
+                if not self._hand_over(self._prepare(cap)):
                     break
         except Exception as exc:
             self._odometry_failed(exc)
@@ -238,8 +236,9 @@ class Onboard:
         if self.config.pipelined:
             return self._ready.get()
         cap = self._vo_queue.get()
-        if cap is None:
-            return None
+        return None if cap is None else self._prepare(cap)
+
+    def _prepare(self, cap: Captured) -> _Ready:
         t0 = time.monotonic()
         return _Ready(cap, self.vo.prepare(cap.frame), t0, time.monotonic())
 

@@ -302,12 +302,9 @@ def _process(
     Returns the VO's latency (s): its thread's CPU time (and the time it waited for a
     local BA result due at this frame) × ``cpu_factor``, the trace's value, or 0 in
     lockstep."""
-    mapper = vo.tracker.mapper
-    t0, c0, w0 = time.perf_counter(), time.thread_time(), mapper.waited
+    t0, c0 = time.perf_counter(), time.thread_time()
     step: Step = vo.process(Frame(record.index, record.time, images.left, images.right))
-    cpu = time.thread_time() - c0
-    if vo.tracker.mapper is mapper:  # the time it waited for local BA's result, too
-        cpu += mapper.waited - w0
+    cpu = time.thread_time() - c0 + step.row["ba_wait_ms"] / 1e3  # waiting takes no CPU
     latency = cpu * config.cpu_factor
     if config.lockstep:
         latency = 0.0

@@ -217,9 +217,12 @@ class VisualOdometry:
         frame, tf, image = prepared.frame, prepared.tracking, prepared.image
         counts, timings = prepared.counts, dict(prepared.timings)
         was_lost = self.tracker.state is State.LOST
+        mapper = getattr(self.tracker, "mapper", None)  # stereo: local BA on its thread
+        waited = 0.0 if mapper is None else mapper.waited
         start = time.perf_counter()
         result = self.tracker.track(tf)
         timings["ms_tracking"] = 1e3 * (time.perf_counter() - start)
+        waited = 0.0 if mapper is None else mapper.waited - waited
         backfill = [(i, self._anchor @ T) for i, T in getattr(result, "backfill", ())]
         row = {
             "frame": frame.index,
@@ -233,6 +236,7 @@ class VisualOdometry:
             "keyframe": result.keyframe,
             "map_points": len(self.tracker.map),
             **timings,
+            "ba_wait_ms": 1e3 * waited,  # of ms_tracking: waiting for a local BA result due
             "quality": result.quality,
             "how": result.how,
         }
@@ -272,10 +276,16 @@ class RunResult:
 
 
 def _track(
-    sequence: Sequence, vo: VisualOdometry, progress: Callable[[dict], None] | None
+    sequence: Sequence,
+    vo: VisualOdometry,
+    progress: Callable[[dict], None] | None,
+    warm_up: bool = False,
 ) -> RunResult:
-    """Run ``vo`` over the sequence; stop at a loss unless it re-initialises. Poses
-    (including back-filled ones) are sorted into a trajectory."""
+    """Run ``vo`` over the sequence (after :meth:`VisualOdometry.warm_up` with
+    ``warm_up``); stop at a loss unless it re-initialises. Poses (including back-filled
+    ones) are sorted into a trajectory; ``seconds`` times the frames only."""
+    if warm_up:
+        vo.warm_up()
     posed: dict[int, tuple[float, np.ndarray]] = {}
     stamps: dict[int, float] = {}
     stats: list[dict] = []
@@ -325,9 +335,7 @@ def run_stereo(
     vo = VisualOdometry(
         sequence.rig, frontend, config, orb, False, reinit, seed, where, keypoint_model
     )
-    if warm_up:
-        vo.warm_up()
-    return _track(sequence, vo, progress)
+    return _track(sequence, vo, progress, warm_up)
 
 
 def run_mono(
@@ -348,6 +356,4 @@ def run_mono(
     vo = VisualOdometry(
         sequence.rig, frontend, config, orb, True, reinit, seed, where, keypoint_model
     )
-    if warm_up:
-        vo.warm_up()
-    return _track(sequence, vo, progress)
+    return _track(sequence, vo, progress, warm_up)

@@ -138,10 +138,9 @@ class TrackerConfig:
             raise ConfigError(
                 f"unknown mapping mode {self.mapping!r}: one of {', '.join(MAPPING_MODES)}"
             )
-        if isinstance(self.mapping_delay, bool) or not isinstance(self.mapping_delay, int) \
-                or self.mapping_delay < 1:  # fmt: skip
-            raise ConfigError(f"mapping delay must be a whole number of frames ≥ 1, got "
-                              f"{self.mapping_delay!r}")  # fmt: skip
+        delay = self.mapping_delay
+        if type(delay) is not int or delay < 1:  # (a bool is not a number of frames)
+            raise ConfigError(f"mapping delay must be a whole number of frames ≥ 1, got {delay!r}")
 
 
 @dataclass(frozen=True)

@@ -44,13 +44,10 @@ def vectorised_elu(model: "onnx.ModelProto") -> int:
 
     graph = model.graph
     nodes: list[onnx.NodeProto] = []
-    constants: dict[str, float] = {}
+    constants: dict[float, str] = {}  # value → the name of its scalar initializer
 
     def constant(value: float) -> str:
-        name = f"_elu_const_{len(constants)}"
-        name = next((k for k, v in constants.items() if v == value), name)
-        constants[name] = value
-        return name
+        return constants.setdefault(value, f"_elu_const_{len(constants)}")
 
     count = 0
     for i, node in enumerate(graph.node):
@@ -73,7 +70,7 @@ def vectorised_elu(model: "onnx.ModelProto") -> int:
     del graph.node[:]
     graph.node.extend(nodes)
     graph.initializer.extend(
-        numpy_helper.from_array(np.array(v, np.float32), k) for k, v in constants.items()
+        numpy_helper.from_array(np.array(v, np.float32), k) for v, k in constants.items()
     )
     return count
 
