@@ -1,7 +1,6 @@
 """The drop-oldest queue between pipeline stages."""
 
 import threading
-import time
 
 from aeroinspect.onboard.queues import DropOldest
 
@@ -29,9 +28,9 @@ def test_close_drains_or_drops() -> None:
 
 def test_get_waits_for_a_producer() -> None:
     q: DropOldest[str] = DropOldest(1)
-    threading.Timer(0.1, q.put, ("late",)).start()
-    start = time.monotonic()
-    assert q.get(timeout=2.0) == "late" and time.monotonic() - start >= 0.05
+    threading.Timer(0.5, q.put, ("late",)).start()
+    assert len(q) == 0  # empty when get() is called: the item it returns came later
+    assert q.get(timeout=2.0) == "late"
     assert q.get(timeout=0.05) is None
 
 
