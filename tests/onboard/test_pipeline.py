@@ -185,21 +185,33 @@ def test_a_bug_in_the_odometry_stops_the_run_with_a_clear_error(
 
 def test_pipelined_odometry_gives_the_serial_poses(shared_data: Path) -> None:
     """Features of a frame made while the one before is tracked (two threads), and both
-    in one thread: every frame's pose equals the odometry's own run over the frames."""
+    in one thread: every frame's pose equals the odometry's own run over the frames. The
+    source gives a frame only once the odometry has taken the one before from its queue,
+    so none is dropped however slow the machine (at 10 Hz a loaded one dropped 2)."""
     import threading
+    import time
 
     from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
     from aeroinspect.onboard.sources import ReplaySource
     from aeroinspect.slam.system import VisualOdometry
 
+    class OneAtATime(ReplaySource):
+        queue = None  # the onboard pipeline's queue to the odometry
+
+        def frames(self, stop):
+            for cap in super().frames(stop):
+                while len(self.queue) and not stop.is_set():
+                    time.sleep(0.001)
+                yield cap
+
     seq = open_dataset(shared_data / "euroc_v101_micro")
     with VisualOdometry(seq.rig, "afe") as vo:
         serial = [vo.process(seq.frame(i)).T_wc for i in range(len(seq))]
     for pipelined in (True, False):
-        config = OnboardConfig(frontend="afe", pipelined=pipelined)
-        onboard = Onboard(ReplaySource(seq, 0.5), config)
+        source = OneAtATime(seq, 100.0)
+        onboard = Onboard(source, OnboardConfig(frontend="afe", pipelined=pipelined))
+        source.queue = onboard._vo_queue
         s = onboard.run(threading.Event())
-        assert s["error"] is None and s["frames_in"] == len(seq)
-        assert s["dropped"] == 0, "a frame was dropped at 10 Hz: the comparison needs all"
+        assert s["error"] is None and s["frames_in"] == len(seq) and s["dropped"] == 0
         for i, T in enumerate(serial):
             np.testing.assert_array_equal(onboard.poses[i][1], T)
