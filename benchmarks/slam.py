@@ -10,9 +10,16 @@ inference) before the frames are timed; that start-up is reported beside (``star
 until session 25 it was in the frame rate: a third of ``learned``'s 50 EuRoC frames).
 The anchor,
 ``cv2.ORB_create(1000).detectAndCompute`` on the same left frames (single-threaded), is
-timed in the same run. Stages: rectification (stereo); features (front end, both images
-on two threads, and stereo matching); tracking (search, pose, keyframes, local BA). The
-VO frame time of a stereo gate is the sum of the stages.
+timed in the same run, over the same frames right before each run of the odometry, so that
+a change of the machine's speed (this shared 2-core machine's anchor time moves between
+5.5 and 9.5 ms within minutes) reaches both alike; each ratio is the run's mean VO frame
+time over the anchor's mean just before it (median over the runs), and the
+``learned``/``afe`` fps share is taken on those anchor-relative times. (Interleaving the
+anchor frame by frame was tried: local BA, still running from the odometry's last
+keyframe, then slows the anchor and flatters the ratio.) Stages:
+rectification (stereo); features (front end, both images on two threads, and stereo
+matching); tracking (search, pose, keyframes, local BA). The VO frame time of a gate is
+the sum of the stages.
 
 Gates: issue 5, ≥ 20 fps monocular end to end with ``afe`` and ``afe``'s overhead ≤ 10 %
 of the frame time over ``orb``; issue 21, the stereo VO frame time with ``afe`` ≤ 4× the
@@ -62,6 +69,16 @@ class FrameList(Sequence):
         return self.frames[index]
 
 
+def anchor_seconds(sequence: FrameList) -> float:
+    """Mean seconds of ``cv2.ORB_create(1000).detectAndCompute`` on the left frames."""
+    orb = cv2.ORB_create(1000)
+    greys = [to_grey(f.image) for f in sequence.frames]
+    start = time.perf_counter()
+    for grey in greys:
+        orb.detectAndCompute(grey, None)
+    return (time.perf_counter() - start) / len(greys)
+
+
 def room_frames(data: Path, n: int = 120) -> tuple[list[Frame], PinholeCamera]:
     names = (
         "lowlight_lime_real/images",
@@ -80,23 +97,36 @@ def room_frames(data: Path, n: int = 120) -> tuple[list[Frame], PinholeCamera]:
     ], camera
 
 
-def timed(run, sequence, frontend: str, reps: int) -> dict[str, float]:
+def timed(run, sequence: FrameList, frontend: str, reps: int) -> dict[str, float]:
+    """Medians over ``reps`` runs of the mean time per frame, of each stage and of the
+    anchor interleaved with them, and the VO frame time's ratio to the anchor."""
     totals: list[float] = []
     stages: dict[str, list[float]] = {}
     startup: list[float] = []
+    anchor: list[float] = []
+    ratio: list[float] = []
     for _ in range(reps):
+        anchor.append(1e3 * anchor_seconds(sequence))
         start = time.perf_counter()
         result = run(sequence, frontend, warm_up=True)
         totals.append(result.seconds / result.frames)  # the frames, after the warm-up
         startup.append(time.perf_counter() - start - result.seconds)
-        for key in (k for k in result.stats[0] if k.startswith("ms_")):
-            stages.setdefault(key, []).append(float(np.mean([r[key] for r in result.stats])))
+        means = {
+            k: float(np.mean([r[k] for r in result.stats]))
+            for k in result.stats[0]
+            if k.startswith("ms_")
+        }
+        for key, value in means.items():
+            stages.setdefault(key, []).append(value)
+        ratio.append(sum(means.values()) / anchor[-1])
     ms = 1e3 * float(np.median(totals))
     return {
         "fps": 1e3 / ms,
         "ms_per_frame": ms,
         "tracked": len(result.trajectory),
         "startup_s": float(np.median(startup)),
+        "anchor_ms": float(np.median(anchor)),
+        "vo_ratio_to_cv2_orb": float(np.median(ratio)),
         **{k: float(np.median(v)) for k, v in stages.items()},
     }
 
@@ -123,59 +153,46 @@ def main() -> int:
         ),
         "stereo (rendered room)": (run_stereo, FrameList.of(photo_room(args.data), 120), stereo),
     }
-    orb = cv2.ORB_create(1000)
     results: dict[str, dict] = {}
     table = Table(title=f"visual odometry at 752×480, median of {args.reps} runs")
-    columns = ("case", "front end", "fps", "ms/frame", "× cv2.ORB", "VO ms (×)", "stage shares (%)",
-               "tracked")  # fmt: skip
+    columns = ("case", "front end", "fps", "ms/frame", "anchor ms", "VO ms (×)",
+               "stage shares (%)", "tracked")  # fmt: skip
     for col in columns:
         table.add_column(
             col, justify="left" if col in ("case", "front end", "stage shares (%)") else "right"
         )
     for case, (run, sequence, frontends) in cases.items():
-        lefts = [to_grey(f.image) for f in sequence]
-        anchor = []
-        for _ in range(args.reps):
-            start = time.perf_counter()
-            for image in lefts:
-                orb.detectAndCompute(image, None)
-            anchor.append((time.perf_counter() - start) / len(lefts))
-        anchor_ms = 1e3 * float(np.median(anchor))
-        results[case] = {"anchor_ms": anchor_ms}
+        results[case] = {}
         for frontend in frontends:
             r = timed(run, sequence, frontend, args.reps)
             stages = {k: v for k, v in r.items() if k.startswith("ms_") and k != "ms_per_frame"}
             r["ms_vo"] = sum(stages.values())
-            r["ratio_to_cv2_orb"] = r["ms_per_frame"] / anchor_ms
-            r["vo_ratio_to_cv2_orb"] = r["ms_vo"] / anchor_ms
             results[case][frontend] = r
-            total = sum(stages.values())
-            shares = ", ".join(f"{k[3:]} {100 * v / total:.0f}" for k, v in stages.items())
+            shares = ", ".join(f"{k[3:]} {100 * v / r['ms_vo']:.0f}" for k, v in stages.items())
             table.add_row(
                 case,
                 frontend,
                 f"{r['fps']:.1f}",
                 f"{r['ms_per_frame']:.1f}",
-                f"{r['ratio_to_cv2_orb']:.1f}",
-                f"{r['ms_vo']:.1f} ({r['vo_ratio_to_cv2_orb']:.1f})",
+                f"{r['anchor_ms']:.2f}",
+                f"{r['ms_vo']:.1f} ({r['vo_ratio_to_cv2_orb']:.2f})",
                 shares,
                 f"{r['tracked']}/{len(sequence)}",
             )
+        orb_r, afe_r = results[case]["orb"], results[case]["afe"]
         results[case]["afe_overhead"] = (
-            results[case]["afe"]["ms_per_frame"] / results[case]["orb"]["ms_per_frame"] - 1
+            afe_r["vo_ratio_to_cv2_orb"] / orb_r["vo_ratio_to_cv2_orb"] - 1
         )
     console.print(table)
     for case, r in results.items():
-        startup = ", ".join(
-            f"{k} {v['startup_s']:.2f} s" for k, v in r.items() if isinstance(v, dict)
-        )
+        runs = {k: v for k, v in r.items() if isinstance(v, dict)}
+        startup = ", ".join(f"{k} {v['startup_s']:.2f} s" for k, v in runs.items())
         console.print(
-            f"{case}: cv2.ORB anchor {r['anchor_ms']:.2f} ms/frame; afe overhead over "
-            f"orb {100 * r['afe_overhead']:+.1f} % of frame time; start-up (build, warm-up) "
-            f"{startup}"
+            f"{case}: afe overhead over orb {100 * r['afe_overhead']:+.1f} % of the "
+            f"anchor-relative frame time; start-up (build, warm-up) {startup}"
         )
     m = results["mono (rendered room)"]
-    fps, overhead, ratio = m["afe"]["fps"], m["afe_overhead"], m["afe"]["ratio_to_cv2_orb"]
+    fps, overhead, ratio = m["afe"]["fps"], m["afe_overhead"], m["afe"]["vo_ratio_to_cv2_orb"]
     lines = [
         _gate(f"issue 5, ≥ 20 fps monocular with afe: {fps:.1f} fps", fps >= 20),
         _gate(f"issue 5, afe overhead ≤ 10 %: {100 * overhead:+.1f} %", overhead <= 0.10),
@@ -186,10 +203,10 @@ def main() -> int:
         vo = afe["vo_ratio_to_cv2_orb"]
         text = f"issue 21, {case} afe VO frame ≤ 4× cv2.ORB: {vo:.2f}× ({afe['ms_vo']:.1f} ms)"
         lines.append(_gate(text, vo <= 4.0))
-        share = learned["fps"] / afe["fps"]
+        share = afe["vo_ratio_to_cv2_orb"] / learned["vo_ratio_to_cv2_orb"]
         text = (
-            f"issue 21, {case} learned ≥ 0.5× afe's fps: {share:.2f}× "
-            f"({learned['fps']:.1f} against {afe['fps']:.1f} fps)"
+            f"issue 21, {case} learned ≥ 0.5× afe's fps: {share:.2f}× on anchor-relative "
+            f"times ({learned['fps']:.1f} against {afe['fps']:.1f} fps)"
         )
         lines.append(_gate(text, share >= 0.5))
     for line in lines:

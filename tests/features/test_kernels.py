@@ -1,5 +1,5 @@
-"""The numba kernels: ORB's orientation as OpenCV computes it; the projection search's
-neighbours and Hamming distances."""
+"""The numba kernels: ORB's orientation as OpenCV computes it; the second FAST pass's
+blanking; the stereo SAD step; the projection search's neighbours and Hamming distances."""
 
 import cv2
 import numpy as np
@@ -7,11 +7,13 @@ import pytest
 from scipy.spatial import cKDTree
 
 from aeroinspect.features._kernels import (
+    blank_outside,
     centroid_angles,
     disc_half_widths,
     fast_scores,
     paired_hamming,
     pairs_within,
+    sad_refine,
 )
 
 
@@ -76,3 +78,36 @@ def test_paired_hamming_counts_the_differing_bits(rng: np.random.Generator) -> N
     got = paired_hamming(a.view(np.uint64), b.view(np.uint64))
     assert np.array_equal(got, np.unpackbits(a ^ b, axis=1).sum(axis=1))
     assert got[0] == 0 and got[1] == 256
+
+
+def test_blanking_keeps_exactly_the_pixels_near_flagged_cells() -> None:
+    """Against the definition: a pixel survives iff some pixel of a flagged cell lies
+    within ``reach`` px (Chebyshev), on grids of many shapes."""
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        h, w = (int(v) for v in rng.integers(20, 300, 2))
+        nx, ny = max(1, round(w / 30)), max(1, round(h / 30))
+        image = rng.integers(1, 256, (h, w), dtype=np.uint8)
+        flagged = rng.random((ny, nx)) < rng.random()
+        ys, xs = np.mgrid[0:h, 0:w]
+        in_flagged = flagged[ys * ny // h, xs * nx // w].astype(np.uint8)
+        near = cv2.dilate(in_flagged, np.ones((9, 9), np.uint8)).astype(bool)
+        assert np.array_equal(blank_outside(image, flagged, 4), np.where(near, image, 0))
+
+
+def test_sad_finds_a_known_subpixel_shift() -> None:
+    """A smooth texture shifted by 3.3 px: the refined column lands within 0.2 px (the
+    parabola fit's pixel-locking bias is ~0.1); a
+    window over the image edge or a search that would leave it is flagged invalid."""
+    rng = np.random.default_rng(1)
+    base = cv2.GaussianBlur(rng.random((60, 400)).astype(np.float32) * 255, (0, 0), 2.0)
+    shift = 3.3
+    grid = np.arange(400, dtype=np.float32)
+    right = np.stack([np.interp(grid + shift, grid, row) for row in base]).astype(np.float32)
+    xl = np.array([100, 200, 300, 3, 394], np.int64)  # 394: the search would leave it
+    yl = np.full(5, 30, np.int64)
+    xr = xl - 3
+    ur, sad, ok = sad_refine(base, right, xl, yl, xr, 5, 5)
+    assert ok[:3].all() and not ok[3:].any()
+    assert np.abs(ur[:3] - (xl[:3] - shift)).max() < 0.2
+    assert (sad[:3] >= 0).all() and (sad[:3] < 2.0).all()

@@ -22,7 +22,11 @@ from aeroinspect.features import (
     row_distances,
     stereo_match,
 )
-from aeroinspect.features._kernels import nearest_per_row, stereo_row_pairs
+from aeroinspect.features._kernels import (
+    nearest_per_row,
+    stereo_row_nearest,
+    stereo_row_pairs,
+)
 
 
 def test_hamming_matrix_is_exact(rng: np.random.Generator) -> None:
@@ -195,7 +199,8 @@ def _dense_row_match(left, right, min_d: float, max_d: float):
 def test_row_bucket_candidates_equal_the_dense_search(shared_data: Path, frontend) -> None:
     """On EuRoC pairs (as taken, and darkened ×0.1) each left keypoint's compiled
     candidates are exactly the allowed pairs of the dense definition, and its best right
-    keypoint the same (the lowest index on a tie)."""
+    keypoint the same (the lowest index on a tie); for binary descriptors also that of the
+    one-pass kernel."""
     pairs = EurocStereo.open(shared_data / "euroc_v101_micro")
     runner = make_runner(FRONTENDS[frontend])
     for i, gain in ((0, 1.0), (25, 0.1)):
@@ -217,3 +222,10 @@ def test_row_bucket_candidates_equal_the_dense_search(shared_data: Path, fronten
         assert (best[~finite] == -1).all() and np.isinf(best_dist[~finite]).all()
         if frontend != "learned":
             assert np.array_equal(best, want_best)
+            words = [np.ascontiguousarray(f.descriptors).view(np.uint64) for f in (fl, fr)]
+            fused = stereo_row_nearest(
+                fl.xy[:, 0], fl.xy[:, 1], fl.octave.astype(np.int64), words[0],
+                fr.xy[:, 0], fr.xy[:, 1], fr.scale.astype(np.float32), fr.octave.astype(np.int64),
+                words[1], np.float32(0.0), np.float32(128.0),
+            )  # fmt: skip
+            assert np.array_equal(fused[0], best) and np.array_equal(fused[1], best_dist)

@@ -89,6 +89,38 @@ def in_flagged_cells(
 
 
 @nb.njit(cache=True, nogil=True)
+def blank_outside(image: np.ndarray, flagged: np.ndarray, reach: int) -> np.ndarray:
+    """``image`` with every pixel farther than ``reach`` px (Chebyshev) from the cells
+    flagged in ``flagged`` (grid as in :func:`empty_cells`: cell c spans columns
+    ⌈c·w/nx⌉ to ⌈(c+1)·w/nx⌉ − 1) set to 0: row by row, the column runs of the cells
+    flagged within ``reach`` rows, widened by ``reach``, are copied."""
+    h, w = image.shape
+    ny, nx = flagged.shape
+    out = np.zeros_like(image)
+    near = np.empty(nx, np.bool_)
+    for y in range(h):
+        r_lo = max(y - reach, 0) * ny // h
+        r_hi = min(y + reach, h - 1) * ny // h
+        for c in range(nx):
+            near[c] = False
+            for r in range(r_lo, r_hi + 1):
+                near[c] = near[c] or flagged[r, c]
+        c = 0
+        while c < nx:
+            if not near[c]:
+                c += 1
+                continue
+            first = c
+            while c < nx and near[c]:
+                c += 1
+            lo = max(-(-first * w // nx) - reach, 0)
+            hi = min(-(-c * w // nx) + reach, w)
+            for x in range(lo, hi):
+                out[y, x] = image[y, x]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
 def centroid_angles(
     padded: np.ndarray, pad: int, xs: np.ndarray, ys: np.ndarray, umax: np.ndarray
 ) -> np.ndarray:
@@ -120,7 +152,75 @@ def centroid_angles(
     return out
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, inline="always", fastmath=True)
+def _sad_point(
+    left: np.ndarray, right: np.ndarray, x: int, y: int, r: int, half: int, search: int,
+    window: np.ndarray, strip: np.ndarray, columns: np.ndarray, offset: np.ndarray,
+    costs: np.ndarray,
+) -> tuple[float, float, bool]:  # fmt: skip
+    """:func:`sad_refine` of one point, in the given work arrays (sized for ``search``
+    or more): the refined right column, the least SAD per pixel and the validity flag."""
+    h, w = left.shape
+    side = 2 * half + 1
+    area = side * side
+    span = 2 * search + 1
+    if y - half < 0 or y + half >= h or x - half < 0 or x + half >= w:
+        return 0.0, 0.0, False
+    if r - search - half < 0 or r + search + half >= w:
+        return 0.0, 0.0, False
+    mean_left = np.float32(0.0)
+    for a in range(side):
+        for b in range(side):
+            v = left[y - half + a, x - half + b]
+            window[a, b] = v
+            mean_left += v
+        for b in range(side + span - 1):
+            strip[a, b] = right[y - half + a, r - search - half + b]
+    mean_left /= area
+    for b in range(side + span - 1):
+        total = np.float32(0.0)
+        for a in range(side):
+            total += strip[a, b]
+        columns[b] = total
+    for k in range(span):
+        total = np.float32(0.0)
+        for b in range(side):
+            total += columns[k + b]
+        offset[k] = total / area - mean_left
+        costs[k] = 0.0
+    for a in range(side):
+        for b in range(side):
+            v = window[a, b]
+            for k in range(span):
+                costs[k] += abs(v - strip[a, b + k] + offset[k])
+    k = 0
+    for j in range(1, span):
+        if costs[j] < costs[k]:
+            k = j
+    if k == 0 or k == 2 * search:
+        return 0.0, 0.0, False
+    d1, d2, d3 = np.float64(costs[k - 1]), np.float64(costs[k]), np.float64(costs[k + 1])
+    denom = 2.0 * (d1 + d3 - 2.0 * d2)
+    delta = (d1 - d3) / denom if denom != 0.0 else 0.0
+    if delta < -1.0 or delta > 1.0:
+        return 0.0, 0.0, False
+    return r - search + k + delta, d2 / area, True
+
+
+@nb.njit(cache=True)
+def _sad_buffers(half: int, search: int) -> tuple:
+    side = 2 * half + 1
+    span = 2 * search + 1
+    return (
+        np.empty((side, side), np.float32),
+        np.empty((side, side + span - 1), np.float32),
+        np.empty(side + span - 1, np.float32),
+        np.empty(span, np.float32),
+        np.empty(span, np.float32),
+    )
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def sad_refine(
     left: np.ndarray,
     right: np.ndarray,
@@ -141,52 +241,69 @@ def sad_refine(
     ``right`` are float32 images. Returns the refined right column (float64), the least
     SAD per pixel of the window, and a validity flag (the window stayed inside both
     images and the parabola vertex lies within ±1 px).
+
+    Each point's window and right strip are copied to small contiguous arrays; the right
+    means come from the strip's column sums, and the SADs of all 2·search+1 positions
+    accumulate together (float32, vectorised): about 3× faster than a window at a time in
+    float64, within ~1e-6 px of it.
     """
-    h, w = left.shape
     n = xl.size
-    area = (2 * half + 1) * (2 * half + 1)
     out = np.zeros(n, np.float64)
     best_sad = np.zeros(n, np.float64)
     valid = np.zeros(n, np.bool_)
-    costs = np.empty(2 * search + 1, np.float64)
+    window, strip, columns, offset, costs = _sad_buffers(half, search)
     for i in range(n):
-        x, y, r = xl[i], yl[i], xr[i]
-        if y - half < 0 or y + half >= h or x - half < 0 or x + half >= w:
-            continue
-        if r - search - half < 0 or r + search + half >= w:
-            continue
-        ml = 0.0
-        for dy in range(-half, half + 1):
-            for dx in range(-half, half + 1):
-                ml += left[y + dy, x + dx]
-        ml /= area
-        for k in range(2 * search + 1):
-            c = r - search + k
-            mr = 0.0
-            for dy in range(-half, half + 1):
-                for dx in range(-half, half + 1):
-                    mr += right[y + dy, c + dx]
-            offset = mr / area - ml
-            s = 0.0
-            for dy in range(-half, half + 1):
-                for dx in range(-half, half + 1):
-                    s += abs(left[y + dy, x + dx] - right[y + dy, c + dx] + offset)
-            costs[k] = s
-        k = 0
-        for j in range(1, 2 * search + 1):
-            if costs[j] < costs[k]:
-                k = j
-        if k == 0 or k == 2 * search:
-            continue
-        d1, d2, d3 = costs[k - 1], costs[k], costs[k + 1]
-        denom = 2.0 * (d1 + d3 - 2.0 * d2)
-        delta = (d1 - d3) / denom if denom != 0.0 else 0.0
-        if delta < -1.0 or delta > 1.0:
-            continue
-        out[i] = r - search + k + delta
-        best_sad[i] = costs[k] / area
-        valid[i] = True
+        out[i], best_sad[i], valid[i] = _sad_point(
+            left, right, xl[i], yl[i], xr[i], half, search, window, strip, columns, offset,
+            costs,
+        )  # fmt: skip
     return out, best_sad, valid
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def stereo_refine(
+    levels_l, levels_r, scales: np.ndarray, lx: np.ndarray, ly: np.ndarray,
+    octave: np.ndarray, rx: np.ndarray, half: int, search: int,
+    min_d: float, max_d: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The SAD step of stereo matching for pairs (left keypoint at (lx, ly) of ``octave``,
+    level-0 px; its right keypoint at column rx), on smoothed pyramids ``levels_l``,
+    ``levels_r`` (tuples of float32 levels; ``scales`` per level): :func:`sad_refine`
+    at the keypoint's octave over ±``search``, then, above octave 0, again at level 0 over
+    ±⌈scale⌉ px around that result. Returns the disparity (level-0 px, ≥ 0.01), the SAD
+    and a flag (both passes valid, disparity in [min_d, max_d])."""
+    n = lx.size
+    disparity = np.zeros(n, np.float64)
+    cost = np.zeros(n, np.float64)
+    ok = np.zeros(n, np.bool_)
+    reach = max(search, int(np.ceil(scales.max())))
+    window, strip, columns, offset, costs = _sad_buffers(half, reach)
+    for i in range(n):
+        o = octave[i]
+        s = scales[o]
+        s32 = np.float32(s)
+        xl = int(np.rint(lx[i] / s32))
+        yl = int(np.rint(ly[i] / s32))
+        xr = int(np.rint(rx[i] / s32))
+        ur, sad, valid = _sad_point(
+            levels_l[o], levels_r[o], xl, yl, xr, half, search, window, strip, columns,
+            offset, costs,
+        )  # fmt: skip
+        right_x = s * ur
+        left_x = s * xl
+        if valid and o > 0:  # the octave fixes the match; level 0 the sub-pixel disparity
+            x0 = int(np.rint(lx[i]))
+            left_x = np.float64(x0)
+            right_x, sad, valid = _sad_point(
+                levels_l[0], levels_r[0], x0, int(np.rint(ly[i])), int(np.rint(right_x)),
+                half, int(np.ceil(s)), window, strip, columns, offset, costs,
+            )  # fmt: skip
+        d = left_x - right_x
+        if valid and d >= min_d and d <= max_d:
+            disparity[i] = max(d, 0.01)
+            cost[i] = sad
+            ok[i] = True
+    return disparity, cost, ok
 
 
 @nb.njit(cache=True, inline="always")
@@ -240,21 +357,27 @@ def pairs_within(
     return np.array(pi, np.int64), np.array(ki, np.int64)
 
 
+@nb.njit(cache=True, inline="always")
+def _popcount_distance(a: np.ndarray, i: int, b: np.ndarray, j: int) -> int:
+    """Hamming distance of row i of ``a`` and row j of ``b`` (``(N, W) uint64`` words)."""
+    total = 0
+    for w in range(a.shape[1]):
+        v = a[i, w] ^ b[j, w]
+        v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
+        v = (v & np.uint64(0x3333333333333333)) + (
+            (v >> np.uint64(2)) & np.uint64(0x3333333333333333)
+        )
+        v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+        total += int((v * np.uint64(0x0101010101010101)) >> np.uint64(56))
+    return total
+
+
 @nb.njit(cache=True, nogil=True)
 def paired_hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamming distance of row i of ``a`` with row i of ``b`` (``(N, W) uint64`` words)."""
     out = np.empty(a.shape[0], np.int64)
     for i in range(a.shape[0]):
-        total = 0
-        for w in range(a.shape[1]):
-            v = a[i, w] ^ b[i, w]
-            v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
-            v = (v & np.uint64(0x3333333333333333)) + (
-                (v >> np.uint64(2)) & np.uint64(0x3333333333333333)
-            )
-            v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
-            total += int((v * np.uint64(0x0101010101010101)) >> np.uint64(56))
-        out[i] = total
+        out[i] = _popcount_distance(a, i, b, i)
     return out
 
 
@@ -296,6 +419,48 @@ def stereo_row_pairs(
                 count += 1
         _append_sorted(i, found, count, li, ri)
     return np.array(li, np.int64), np.array(ri, np.int64)
+
+
+@nb.njit(cache=True, nogil=True)
+def stereo_row_nearest(
+    lx: np.ndarray,
+    ly: np.ndarray,
+    lo: np.ndarray,
+    ld: np.ndarray,
+    rx: np.ndarray,
+    ry: np.ndarray,
+    rscale: np.ndarray,
+    ro: np.ndarray,
+    rd: np.ndarray,
+    min_d: np.float32,
+    max_d: np.float32,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`stereo_row_pairs` and :func:`nearest_per_row` of their Hamming distances in
+    one pass, for binary descriptors ``ld``, ``rd`` (``(N, W) uint64`` words): each left
+    keypoint's allowed right keypoint of least distance (the lowest index on a tie) and
+    that distance (−1 and ∞ where none is allowed), without listing the pairs."""
+    n, m = lx.size, rx.size
+    best = np.full(n, -1, np.int64)
+    best_d = np.full(n, np.inf)
+    if n == 0 or m == 0:
+        return best, best_d
+    order = np.argsort(ry, kind="mergesort")
+    rows = ry[order]
+    reach = np.float32(2.0) * rscale.max()
+    for i in range(n):
+        start = np.searchsorted(rows, ly[i] - reach, side="left")
+        stop = np.searchsorted(rows, ly[i] + reach, side="right")
+        for t in range(start, stop):
+            j = order[t]
+            if abs(ly[i] - ry[j]) > np.float32(2.0) * rscale[j] or abs(lo[i] - ro[j]) > 1:
+                continue
+            d = lx[i] - rx[j]
+            if d >= min_d and d <= max_d:
+                h = _popcount_distance(ld, i, rd, j)
+                if h < best_d[i] or (h == best_d[i] and j < best[i]):
+                    best_d[i] = h
+                    best[i] = j
+    return best, best_d
 
 
 @nb.njit(cache=True, nogil=True)

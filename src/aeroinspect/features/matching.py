@@ -12,7 +12,8 @@ from aeroinspect.errors import ConfigError
 from aeroinspect.features._kernels import (
     nearest_per_row,
     paired_hamming,
-    sad_refine,
+    stereo_refine,
+    stereo_row_nearest,
     stereo_row_pairs,
 )
 from aeroinspect.features.orb import Features, ORBExtractor
@@ -56,14 +57,21 @@ def descriptor_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
     return (HAMMING_SCALE * np.arccos(cos)).astype(np.float32)
 
 
+def _binary_words(desc1: np.ndarray, desc2: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Binary descriptors as ``(N, W) uint64`` words for the compiled popcounts; None for
+    learned ones or widths that are not whole words."""
+    if not _same_kind(desc1, desc2) or desc1.shape[1] % 8:
+        return None
+    words = desc1.shape[1] // 8
+    return tuple(np.ascontiguousarray(d).view(np.uint64).reshape(-1, words) for d in (desc1, desc2))
+
+
 def row_distances(desc1: np.ndarray, desc2: np.ndarray) -> np.ndarray:
     """Distances between paired rows (row i with row i), on the Hamming scale."""
     if _same_kind(desc1, desc2):
-        if desc1.shape[1] % 8 == 0:  # 64-bit words, counted by a compiled popcount
-            words = desc1.shape[1] // 8
-            a = np.ascontiguousarray(desc1).view(np.uint64).reshape(-1, words)
-            b = np.ascontiguousarray(desc2).view(np.uint64).reshape(-1, words)
-            return paired_hamming(a, b)
+        words = _binary_words(desc1, desc2)
+        if words is not None:  # 64-bit words, counted by a compiled popcount
+            return paired_hamming(*words)
         return np.unpackbits(desc1 ^ desc2, axis=1).sum(axis=1)
     cos = np.clip(np.einsum("ij,ij->i", desc1, desc2), -1.0, 1.0)
     return (HAMMING_SCALE * np.arccos(cos)).astype(np.float32)
@@ -128,6 +136,9 @@ class StereoMatches:
         return len(self.left)
 
 
+_NO_LEVEL = np.zeros((0, 0), np.float32)
+
+
 class SmoothedPyramid:
     """The levels stereo matching compares: an image's pyramid as float32, smoothed by a
     Gaussian of σ ``sigma`` px, each made on first use; :meth:`prepare` makes some ahead
@@ -146,6 +157,8 @@ class SmoothedPyramid:
         elif levels[0] is not image:
             raise ConfigError("SmoothedPyramid: the levels given are not this image's")
         self.levels, self.sigma, self.done = levels, sigma, {}
+        if sigma > 0:  # GaussianBlur's own kernel for float images (size 2·⌈4σ⌉ + 1)
+            self._kernel = cv2.getGaussianKernel(int(round(8 * sigma + 1)) | 1, sigma, cv2.CV_32F)
         self.image = image
 
     def prepare(self, octaves: np.ndarray) -> "SmoothedPyramid":
@@ -154,12 +167,19 @@ class SmoothedPyramid:
                 self[int(k)]
         return self
 
+    def levels_for(self, octaves: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Every level as a tuple (0×0 where not in ``octaves``), as the compiled
+        refinement takes them."""
+        wanted = set(np.unique(octaves).tolist())
+        return tuple(self[k] if k in wanted else _NO_LEVEL for k in range(len(self.levels)))
+
     def __getitem__(self, k: int) -> np.ndarray:
         if k not in self.done:
-            level = self.levels[k].astype(np.float32)
-            if self.sigma > 0:
-                level = cv2.GaussianBlur(level, (0, 0), self.sigma)
-            self.done[k] = level
+            level = self.levels[k]
+            if self.sigma > 0:  # straight from uint8: no float copy of the level first
+                self.done[k] = cv2.sepFilter2D(level, cv2.CV_32F, self._kernel, self._kernel)
+            else:
+                self.done[k] = level.astype(np.float32)
         return self.done[k]
 
 
@@ -184,7 +204,9 @@ def stereo_match(
     distance on the Hamming scale (≤ ``max_hamming``) on its row — within 2·scale rows of
     the right keypoint, at an adjacent or equal octave, with disparity in [min, max]; the
     candidates come from the right keypoints sorted by row (compiled,
-    :func:`~aeroinspect.features._kernels.stereo_row_pairs`), so only they are compared — then
+    :func:`~aeroinspect.features._kernels.stereo_row_pairs`; for binary descriptors
+    :func:`~aeroinspect.features._kernels.stereo_row_nearest` compares them in the same
+    pass), so only they are compared — then
     the SAD of an 11×11 window over ±``search`` px at the keypoint's octave gives a
     sub-pixel parabola fit. For keypoints above octave 0 a second SAD pass at full
     resolution, ±⌈scale⌉ px around that result, gives the sub-pixel disparity (an octave-k
@@ -212,13 +234,31 @@ def stereo_match(
         return empty
     lxy = np.ascontiguousarray(left.xy, np.float32)
     rxy = np.ascontiguousarray(right.xy, np.float32)
-    pl, pr = stereo_row_pairs(
+    where = (
         lxy[:, 0], lxy[:, 1], left.octave.astype(np.int64),
         rxy[:, 0], rxy[:, 1], right.scale.astype(np.float32), right.octave.astype(np.int64),
-        np.float32(min_disparity), np.float32(max_disparity),
     )  # fmt: skip
-    dist = row_distances(left.descriptors[pl], right.descriptors[pr]).astype(np.float64)
-    best, best_dist = nearest_per_row(pl, pr, dist, len(left))
+    span = (np.float32(min_disparity), np.float32(max_disparity))
+    words = _binary_words(left.descriptors, right.descriptors)
+    if words is not None:  # binary: candidates and distances in one compiled pass
+        (lx, ly, lo, rx, ry, rs, ro), (ld, rd) = where, words
+
+        def nearest(part: slice) -> tuple[np.ndarray, np.ndarray]:
+            return stereo_row_nearest(
+                lx[part], ly[part], lo[part], ld[part], rx, ry, rs, ro, rd, *span
+            )
+
+        if pool is None:
+            best, best_dist = nearest(slice(None))
+        else:  # the second half of the left keypoints on the pool's thread
+            half = len(lx) // 2
+            job = pool.submit(nearest, slice(half, None))
+            mine = nearest(slice(0, half))
+            best, best_dist = (np.concatenate(p) for p in zip(mine, job.result(), strict=True))
+    else:
+        pl, pr = stereo_row_pairs(*where, *span)
+        dist = row_distances(left.descriptors[pl], right.descriptors[pr]).astype(np.float64)
+        best, best_dist = nearest_per_row(pl, pr, dist, len(left))
     candidates = np.flatnonzero(best_dist <= max_hamming)
     if levels is None:
         levels_l = SmoothedPyramid(extractor, left_image, prefilter)
@@ -229,52 +269,31 @@ def stereo_match(
             if given.image is not image or given.sigma != prefilter:
                 raise ConfigError("stereo_match: levels made from other images or σ")
 
-    def refine(subset: np.ndarray) -> tuple[list, list, list, list]:
-        li, ri, disp, cost = [], [], [], []
-        for octave in np.unique(left.octave[subset]):
-            group = subset[left.octave[subset] == octave]
-            s = float(extractor.scales[octave])
-            xl = np.rint(left.xy[group, 0] / s).astype(np.int64)
-            yl = np.rint(left.xy[group, 1] / s).astype(np.int64)
-            xr = np.rint(right.xy[best[group], 0] / s).astype(np.int64)
-            ur, sad, ok = sad_refine(
-                levels_l[octave], levels_r[octave], xl, yl, xr, half_window, search
-            )
-            right_x = s * ur
-            left_x = s * xl  # the centre of the left patch the SAD matched
-            if octave > 0:  # the octave fixes the match; level 0 the sub-pixel disparity
-                x0 = np.rint(left.xy[group, 0]).astype(np.int64)
-                left_x = x0.astype(np.float64)
-                y0 = np.rint(left.xy[group, 1]).astype(np.int64)
-                coarse = np.rint(right_x).astype(np.int64)
-                right_x, sad, ok0 = sad_refine(
-                    levels_l[0], levels_r[0], x0, y0, coarse, half_window, int(np.ceil(s))
-                )
-                ok &= ok0
-            d = left_x - right_x
-            ok &= (d >= min_disparity) & (d <= max_disparity)
-            li.append(group[ok])
-            ri.append(best[group][ok])
-            disp.append(np.maximum(d[ok], 0.01))
-            cost.append(sad[ok])
-        return li, ri, disp, cost
-
     needed = np.concatenate([[0], np.unique(left.octave[candidates])])
-    levels_l.prepare(needed)  # made here once, not lazily in two threads
-    levels_r.prepare(needed)
+    smoothed = []
+    for pyramid in (levels_l, levels_r):
+        pyramid.prepare(needed)  # made here once, not lazily in two threads
+        smoothed.append(pyramid.levels_for(needed))
+    lx, ly = left.xy[candidates, 0], left.xy[candidates, 1]
+    octave, rx = left.octave[candidates].astype(np.int64), right.xy[best[candidates], 0]
+    scales = np.asarray(extractor.scales, np.float64)
+
+    def refine(part: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return stereo_refine(
+            *smoothed, scales, lx[part], ly[part], octave[part], rx[part], half_window,
+            search, float(min_disparity), float(max_disparity),
+        )  # fmt: skip
+
     if pool is None or len(candidates) < 2:
-        li, ri, disp, cost = refine(candidates)
+        disp_a, cost_a, ok = refine(slice(None))
     else:  # half the matches on the pool's thread (the SAD kernel releases the GIL)
-        job = pool.submit(refine, candidates[1::2])
-        li, ri, disp, cost = refine(candidates[0::2])
-        for mine, theirs in zip((li, ri, disp, cost), job.result(), strict=True):
-            mine.extend(theirs)
-    if not li:
+        middle = len(candidates) // 2
+        job = pool.submit(refine, slice(middle, None))
+        mine = refine(slice(0, middle))
+        disp_a, cost_a, ok = (np.concatenate(p) for p in zip(mine, job.result(), strict=True))
+    if not ok.any():
         return empty
-    li_a, ri_a = np.concatenate(li), np.concatenate(ri)
-    disp_a, cost_a = np.concatenate(disp).astype(np.float32), np.concatenate(cost)
+    li_a, ri_a = candidates[ok], best[candidates[ok]]
+    disp_a, cost_a = disp_a[ok].astype(np.float32), cost_a[ok]
     inlier = cost_a <= 1.5 * 1.4 * np.median(cost_a)
-    order = np.argsort(li_a[inlier], kind="stable")
-    return StereoMatches(
-        li_a[inlier][order], ri_a[inlier][order], disp_a[inlier][order], cost_a[inlier][order]
-    )
+    return StereoMatches(li_a[inlier], ri_a[inlier], disp_a[inlier], cost_a[inlier])

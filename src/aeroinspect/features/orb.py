@@ -30,6 +30,7 @@ import numpy as np
 from aeroinspect.enhance import check_image, contrast, histogram, to_grey
 from aeroinspect.errors import ConfigError
 from aeroinspect.features._kernels import (
+    blank_outside,
     centroid_angles,
     disc_half_widths,
     empty_cells,
@@ -157,7 +158,10 @@ def two_pass_corners(
     if n_empty == 0:
         second, second_score = first[:0], first_score[:0]
     else:
-        blanked = image if n_empty == nx * ny else _blank_outside(image, empty)
+        # every pixel farther than FAST_REACH px from those cells blanked: FAST's score of
+        # a pixel reads its radius-3 circle and suppression its 8 neighbours, so the
+        # cells' corners come out as from the original, and the blank costs FAST little
+        blanked = image if n_empty == nx * ny else blank_outside(image, empty, FAST_REACH)
         second, second_score = _fast(blanked, low)
         keep = in_flagged_cells(second, second_score, empty, w, h, ini)  # FAST: score ≥ low
         second, second_score = second[keep], second_score[keep]
@@ -170,23 +174,6 @@ def two_pass_corners(
         is_second,
         n_empty,
     )
-
-
-def _blank_outside(image: np.ndarray, empty: np.ndarray) -> np.ndarray:
-    """``image`` with every pixel farther than ``FAST_REACH`` px (Chebyshev) from the cells
-    flagged in ``empty`` set to 0. FAST's score of a pixel reads its radius-3 circle, and
-    suppression compares it with its 8 neighbours, so every corner of those cells comes
-    out of the blanked image exactly as out of the original; the blanked rest costs FAST
-    almost nothing."""
-    h, w = image.shape
-    ny, nx = empty.shape
-    col_width = np.diff(-(-np.arange(nx + 1) * w // nx))  # cell c starts at ⌈c·w/nx⌉
-    row_height = np.diff(-(-np.arange(ny + 1) * h // ny))
-    mask = np.repeat(np.repeat(empty.view(np.uint8) * 255, row_height, 0), col_width, 1)
-    return cv2.bitwise_and(image, cv2.dilate(mask, _REACH))
-
-
-_REACH = np.ones((2 * FAST_REACH + 1,) * 2, np.uint8)
 
 
 @dataclass(frozen=True)
