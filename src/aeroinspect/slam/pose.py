@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from aeroinspect.slam.geometry import CHI2_2DOF
 
@@ -136,6 +135,86 @@ def _linearise(
     return H, g, chi2, depth, used
 
 
+@nb.njit(cache=True, inline="always")
+def _exp_so3(w: np.ndarray) -> np.ndarray:
+    """The rotation matrix of rotation vector ``w`` (Rodrigues; second order below 1e-8)."""
+    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if theta2 < 1e-16:
+        return np.eye(3) + W + 0.5 * (W @ W)
+    theta = np.sqrt(theta2)
+    return np.eye(3) + (np.sin(theta) / theta) * W + ((1.0 - np.cos(theta)) / theta2) * (W @ W)
+
+
+@nb.njit(cache=True, inline="always")
+def _solve6(A: np.ndarray, g: np.ndarray):
+    """−A⁻¹g by Gaussian elimination with partial pivoting; None if A is singular."""
+    n = g.size
+    M = A.copy()
+    b = -g
+    for col in range(n):
+        pivot = col
+        for row in range(col + 1, n):
+            if abs(M[row, col]) > abs(M[pivot, col]):
+                pivot = row
+        if not abs(M[pivot, col]) > 0.0:
+            return None
+        if pivot != col:
+            for j in range(n):
+                M[col, j], M[pivot, j] = M[pivot, j], M[col, j]
+            b[col], b[pivot] = b[pivot], b[col]
+        for row in range(col + 1, n):
+            f = M[row, col] / M[col, col]
+            for j in range(col, n):
+                M[row, j] -= f * M[col, j]
+            b[row] -= f * b[col]
+    x = np.empty(n)
+    for row in range(n - 1, -1, -1):
+        total = b[row]
+        for j in range(row + 1, n):
+            total -= M[row, j] * x[j]
+        x[row] = total / M[row, row]
+    return x
+
+
+@nb.njit(cache=True, nogil=True)
+def _gauss_newton(
+    R_wc: np.ndarray, c: np.ndarray, points_w: np.ndarray, obs: np.ndarray,
+    stereo: np.ndarray, w_sigma: np.ndarray, K: np.ndarray, bf: float, gate: np.ndarray,
+    rounds: int, iterations: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The rounds of the module notes, compiled whole: the pose (R_wc, c), the inlier
+    flags and every match's χ² at it."""
+    n = points_w.shape[0]
+    inlier = np.ones(n, np.bool_)
+    huber = np.sqrt(gate)
+    none = np.zeros(n)
+    damping = 1e-9 * np.eye(6)
+    chi2 = np.full(n, np.inf)
+    for k in range(rounds):
+        robust = huber if k < 2 else none
+        for _ in range(iterations):
+            H, g, _, _, used = _linearise(
+                R_wc, c, points_w, obs, stereo, w_sigma, K, bf, inlier, robust
+            )
+            if used < 6:
+                break
+            step = _solve6(H + damping, g)
+            if step is None:
+                break
+            R_wc = _exp_so3(step[:3]) @ R_wc
+            c = c + step[3:]
+            if np.sqrt(np.sum(step * step)) < 1e-8:
+                break
+        _, _, chi2, z, _ = _linearise(
+            R_wc, c, points_w, obs, stereo, w_sigma, K, bf, np.zeros(n, np.bool_), none
+        )
+        inlier = (z > 0) & np.isfinite(chi2) & (chi2 < gate)
+        if inlier.sum() < 6:
+            break
+    return R_wc, c, inlier, chi2
+
+
 def optimise_pose(
     T_cw: np.ndarray,
     points_w: np.ndarray,
@@ -157,28 +236,9 @@ def optimise_pose(
     w_sigma = 1.0 / np.asarray(sigma, np.float64)
     gate = np.where(stereo, CHI2_3DOF, CHI2_2DOF)
     R_wc, c = T_cw[:3, :3].T.copy(), -T_cw[:3, :3].T @ T_cw[:3, 3]
-    inlier = np.ones(n, bool)
-    huber = np.sqrt(gate)
-    none = np.zeros(n)
     args = (points_w, obs, stereo, w_sigma, K, float(bf))
-    for k in range(rounds):
-        robust = huber if k < 2 else none
-        for _ in range(iterations):
-            H, g, _, _, used = _linearise(R_wc, c, *args, inlier, robust)
-            if used < 6:
-                break
-            try:
-                step = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
-            except np.linalg.LinAlgError:
-                break
-            R_wc = Rotation.from_rotvec(step[:3]).as_matrix() @ R_wc
-            c = c + step[3:]
-            if np.linalg.norm(step) < 1e-8:
-                break
-        _, _, chi2, z, _ = _linearise(R_wc, c, *args, np.zeros(n, bool), none)
-        inlier = (z > 0) & np.isfinite(chi2) & (chi2 < gate)
-        if inlier.sum() < 6:
-            break
+    R_wc, c, inlier, chi2 = _gauss_newton(R_wc, c, *args, gate, rounds, iterations)
+    none = np.zeros(n)
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R_wc.T, -R_wc.T @ c
     m = int(np.sum(np.where(stereo, 3, 2)[inlier]))
