@@ -11,8 +11,10 @@ For each sequence (frames held in memory, as a camera driver delivers them):
 3. the sustainable rate: the frames processed per second while a replay faster than both
    the camera and the serial odometry (1.5 × the anchor's rate) has the rest dropped (at
    the camera's own rate it cannot show more than the camera gives);
-   the anchor and the flood are each run ``--reps`` times (3) and their medians taken: one
-   flood's rate moved by ±15 % between runs on 2 cores;
+   the anchor and the flood are run in ``--reps`` pairs (3), each flood right after its
+   own serial pass, and the ratio is the median of the pairs' ratios (this shared 2-core
+   machine's speed moves by ±20 % within minutes; a ratio of a block of serial passes to a
+   later block of floods carried that drift);
 4. 0.9 × the sustainable rate: the drops, which should be none.
 """
 
@@ -109,16 +111,19 @@ def main() -> None:
         results: dict[str, dict] = {}
         for name, seq in sequences(args.data).items():
             rate = 1.0 / float(np.median(np.diff(seq.timestamps)))
-            passes = [anchor(seq, args.frontend) for _ in range(args.reps)]
+            passes, floods = [], []
+            for _ in range(args.reps):  # each flood right after its own serial pass
+                passes.append(anchor(seq, args.frontend))
+                speed = max(1.0, 1.5 * passes[-1][0] / rate)
+                floods.append(pipeline(seq, speed, args.frontend, detector))
             fps = float(np.median([f for f, _ in passes]))
             p95 = float(np.median([q for _, q in passes]))
-            real = pipeline(seq, 1.0, args.frontend, detector)
-            floods = [pipeline(seq, max(1.0, 1.5 * fps / rate), args.frontend, detector)
-                      for _ in range(args.reps)]  # fmt: skip
             rates = [f["processed_fps"] for f in floods]
+            ratios = [r / f for r, (f, _) in zip(rates, passes, strict=True)]
             flood = floods[int(np.argsort(rates)[len(rates) // 2])]  # the median flood
             sustainable = flood["processed_fps"]
             slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector)
+            real = pipeline(seq, 1.0, args.frontend, detector)
             e2e = real["latency_ms"]["end_to_end"]
             bound = p95 + 1e3 / rate
             results[name] = {
@@ -127,7 +132,8 @@ def main() -> None:
                 "sustainable_fps": round(sustainable, 2),
                 "flood_fps_each": [round(r, 2) for r in rates],
                 "anchor_fps_each": [round(f, 2) for f, _ in passes],
-                "ratio": round(sustainable / fps, 3),
+                "ratio": round(float(np.median(ratios)), 3),
+                "ratio_each": [round(r, 3) for r in ratios],
                 "flood_fps_in": round(flood["frames_in"] / flood["seconds"], 2),
                 "flood_dropped": flood["dropped"],
                 "real_time_dropped": real["dropped"],
@@ -139,7 +145,7 @@ def main() -> None:
                 "dropped_at_0.9x": slow["dropped"],
             }
             table.add_row(
-                name, f"{fps:.1f}", f"{sustainable:.1f}", f"{sustainable / fps:.2f}",
+                name, f"{fps:.1f}", f"{sustainable:.1f}", f"{np.median(ratios):.2f}",
                 f"{real['dropped']}/{real['frames_in']}", str(len(real["losses"])),
                 f"{e2e['median']:.0f} / {e2e['p95']:.0f}", f"{bound:.0f}",
                 f"{slow['dropped']}/{slow['frames_in']}", str(len(slow["losses"])),
