@@ -381,6 +381,16 @@ def paired_hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def _row_candidate(i, j, lx, ly, lo, rx, ry, rscale, ro, min_d, max_d) -> bool:
+    """Whether right keypoint j is a stereo candidate of left keypoint i: within
+    2·rscale[j] rows, octaves at most one apart, disparity in [min_d, max_d]."""
+    if abs(ly[i] - ry[j]) > np.float32(2.0) * rscale[j] or abs(lo[i] - ro[j]) > 1:
+        return False
+    d = lx[i] - rx[j]
+    return d >= min_d and d <= max_d
+
+
 @nb.njit(cache=True, nogil=True)
 def stereo_row_pairs(
     lx: np.ndarray,
@@ -411,10 +421,7 @@ def stereo_row_pairs(
         count = 0
         for t in range(start, stop):
             j = order[t]
-            if abs(ly[i] - ry[j]) > np.float32(2.0) * rscale[j] or abs(lo[i] - ro[j]) > 1:
-                continue
-            d = lx[i] - rx[j]
-            if d >= min_d and d <= max_d:
+            if _row_candidate(i, j, lx, ly, lo, rx, ry, rscale, ro, min_d, max_d):
                 found[count] = j
                 count += 1
         _append_sorted(i, found, count, li, ri)
@@ -452,10 +459,7 @@ def stereo_row_nearest(
         stop = np.searchsorted(rows, ly[i] + reach, side="right")
         for t in range(start, stop):
             j = order[t]
-            if abs(ly[i] - ry[j]) > np.float32(2.0) * rscale[j] or abs(lo[i] - ro[j]) > 1:
-                continue
-            d = lx[i] - rx[j]
-            if d >= min_d and d <= max_d:
+            if _row_candidate(i, j, lx, ly, lo, rx, ry, rscale, ro, min_d, max_d):
                 h = _popcount_distance(ld, i, rd, j)
                 if h < best_d[i] or (h == best_d[i] and j < best[i]):
                     best_d[i] = h
