@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from aeroinspect.slam.geometry import invert, project
-from aeroinspect.slam.pose import _exp_so3, _linearise, _solve6, optimise_pose
+from aeroinspect.slam.pose import _linearise, cholesky_solve, exp_so3, optimise_pose
 
 K = np.array([[400.0, 0, 320], [0, 400.0, 240], [0, 0, 1]])
 BF = 400.0 * 0.12
@@ -102,10 +102,11 @@ def test_the_compiled_rotation_and_solve_equal_scipy_and_lapack() -> None:
     rng = np.random.default_rng(3)
     for w in [*rng.normal(0, 1.0, (20, 3)), *rng.normal(0, 1e-9, (5, 3)), np.zeros(3)]:
         want = Rotation.from_rotvec(w).as_matrix()
-        assert np.abs(_exp_so3(np.asarray(w, float)) - want).max() < 1e-12
+        assert np.abs(exp_so3(np.asarray(w, float)) - want).max() < 1e-12
     for _ in range(20):
         A = rng.normal(size=(6, 6))
         A = A @ A.T + 1e-3 * np.eye(6)
         g = rng.normal(size=6)
-        assert np.allclose(_solve6(A, g), -np.linalg.solve(A, g), rtol=1e-9, atol=1e-12)
-    assert _solve6(np.zeros((6, 6)), np.ones(6)) is None  # singular: no step
+        x, solved = cholesky_solve(A, g)
+        assert solved and np.allclose(x, np.linalg.solve(A, g), rtol=1e-9, atol=1e-12)
+    assert not cholesky_solve(np.zeros((6, 6)), np.ones(6))[1]  # not positive definite

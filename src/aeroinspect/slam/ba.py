@@ -29,7 +29,7 @@ import numpy as np
 from aeroinspect.slam.frame import StereoCamera
 from aeroinspect.slam.geometry import CHI2_2DOF
 from aeroinspect.slam.map import Map
-from aeroinspect.slam.pose import CHI2_3DOF, residual_jacobian
+from aeroinspect.slam.pose import CHI2_3DOF, cholesky_solve, exp_so3, residual_jacobian
 
 HUBER_MONO = np.sqrt(5.991)
 HUBER_STEREO = np.sqrt(7.815)
@@ -121,16 +121,6 @@ def window_problem(
 
 
 @nb.njit(cache=True, nogil=True)
-def _exp(w: np.ndarray) -> np.ndarray:
-    """Rodrigues: the rotation matrix of the rotation vector ``w``."""
-    t = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if t < 1e-10:
-        return np.eye(3) + W
-    return np.eye(3) + (np.sin(t) / t) * W + ((1.0 - np.cos(t)) / (t * t)) * (W @ W)
-
-
-@nb.njit(cache=True, nogil=True)
 def _chi2(R, c, X, kf, pt, meas, stereo, ws, K, bf):
     """Whitened squared residual of every observation (inf behind its camera)."""
     J = np.empty((3, 9))
@@ -155,37 +145,6 @@ def _cost(R, c, X, kf, pt, meas, stereo, ws, K, bf, huber):
         k = huber[o]
         total += 0.5 * e * e if e <= k else k * e - 0.5 * k * k
     return total
-
-
-@nb.njit(cache=True, nogil=True)
-def _cholesky_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
-    """x = A⁻¹b for a symmetric positive-definite A; False where A is not."""
-    n = A.shape[0]
-    L = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return b, False
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
-    y = np.empty(n)
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-    return x, True
 
 
 @nb.njit(cache=True, nogil=True)
@@ -307,13 +266,13 @@ def _schur_lm(R, c, X, kf, pt, start, meas, stereo, ws, free, K, bf, huber, iter
                                     + Wo[o, a, 1] * Hpl[o2, b, 1]
                                     + Wo[o, a, 2] * Hpl[o2, b, 2]
                                 )
-            dp, solved = _cholesky_solve(S, -rhs)
+            dp, solved = cholesky_solve(S, -rhs)
             if solved:
                 R2, c2, X2 = R.copy(), c.copy(), X.copy()
                 for i in range(free.shape[0]):
                     f = free[i]
                     if f >= 0:
-                        R2[i] = _exp(dp[6 * f : 6 * f + 3]) @ R[i]
+                        R2[i] = exp_so3(dp[6 * f : 6 * f + 3]) @ R[i]
                         c2[i] = c[i] + dp[6 * f + 3 : 6 * f + 6]
                 for j in range(N):
                     if not ok[j]:

@@ -135,46 +135,45 @@ def _linearise(
     return H, g, chi2, depth, used
 
 
-@nb.njit(cache=True, inline="always")
-def _exp_so3(w: np.ndarray) -> np.ndarray:
-    """The rotation matrix of rotation vector ``w`` (Rodrigues; second order below 1e-8)."""
-    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+@nb.njit(cache=True, nogil=True)
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: the rotation matrix of the rotation vector ``w``."""
+    t = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
     W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if theta2 < 1e-16:
-        return np.eye(3) + W + 0.5 * (W @ W)
-    theta = np.sqrt(theta2)
-    return np.eye(3) + (np.sin(theta) / theta) * W + ((1.0 - np.cos(theta)) / theta2) * (W @ W)
+    if t < 1e-10:
+        return np.eye(3) + W
+    return np.eye(3) + (np.sin(t) / t) * W + ((1.0 - np.cos(t)) / (t * t)) * (W @ W)
 
 
-@nb.njit(cache=True, inline="always")
-def _solve6(A: np.ndarray, g: np.ndarray):
-    """−A⁻¹g by Gaussian elimination with partial pivoting; None if A is singular."""
-    n = g.size
-    M = A.copy()
-    b = -g
-    for col in range(n):
-        pivot = col
-        for row in range(col + 1, n):
-            if abs(M[row, col]) > abs(M[pivot, col]):
-                pivot = row
-        if not abs(M[pivot, col]) > 0.0:
-            return None
-        if pivot != col:
-            for j in range(n):
-                M[col, j], M[pivot, j] = M[pivot, j], M[col, j]
-            b[col], b[pivot] = b[pivot], b[col]
-        for row in range(col + 1, n):
-            f = M[row, col] / M[col, col]
-            for j in range(col, n):
-                M[row, j] -= f * M[col, j]
-            b[row] -= f * b[col]
+@nb.njit(cache=True, nogil=True)
+def cholesky_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """x = A⁻¹b for a symmetric positive-definite A; False where A is not."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return b, False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
     x = np.empty(n)
-    for row in range(n - 1, -1, -1):
-        total = b[row]
-        for j in range(row + 1, n):
-            total -= M[row, j] * x[j]
-        x[row] = total / M[row, row]
-    return x
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x, True
 
 
 @nb.njit(cache=True, nogil=True)
@@ -199,10 +198,10 @@ def _gauss_newton(
             )
             if used < 6:
                 break
-            step = _solve6(H + damping, g)
-            if step is None:
+            step, solved = cholesky_solve(H + damping, -g)
+            if not solved:
                 break
-            R_wc = _exp_so3(step[:3]) @ R_wc
+            R_wc = exp_so3(step[:3]) @ R_wc
             c = c + step[3:]
             if np.sqrt(np.sum(step * step)) < 1e-8:
                 break
