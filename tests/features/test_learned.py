@@ -518,3 +518,36 @@ def test_the_cosine_schedule_runs_from_the_base_rate_to_its_floor() -> None:
     # a time budget that is further on than the step count wins
     assert cosine_lr(opt, 1e-3, 0.05, 1, 100, 10.0, 10.0) == pytest.approx(0.05e-3)
     assert opt.param_groups[0]["lr"] == pytest.approx(0.05e-3)
+
+
+def test_staged_deformable_convolutions_equal_onnx_runtimes_operator() -> None:
+    """The shipped network with its DeformConv nodes as compiled sampling plus ORT's
+    matrix product gives ORT's own outputs (to float rounding), at two sizes."""
+    from aeroinspect.features.frontend import DEFAULT_KEYPOINT_MODEL
+    from aeroinspect.features.learned.deploy import OnnxKeypointNet
+
+    staged = OnnxKeypointNet(DEFAULT_KEYPOINT_MODEL, threads=1)
+    plain = OnnxKeypointNet(DEFAULT_KEYPOINT_MODEL, threads=1, staged=False)
+    assert staged.staged and not plain.staged and staged.outputs == plain.outputs
+    rng = np.random.default_rng(0)
+    for shape in ((240, 376), (64, 96)):
+        image = cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), 1.5)
+        x = torch.from_numpy(image)[None, None]
+        for a, b in zip(staged(x), plain(x), strict=True):
+            assert a.shape == b.shape
+            assert (a - b).abs().max() < 1e-3 * max(1.0, float(b.abs().max()))
+
+
+def test_a_deformable_convolution_of_another_form_is_left_to_onnx_runtime() -> None:
+    """Stride 2 (or a mask, groups, dilation) is not what the compiled sampling does: the
+    graph is not split."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    from aeroinspect.features.learned.staged import split_deform_convs
+
+    w = numpy_helper.from_array(np.zeros((4, 4, 3, 3), np.float32), "w")
+    node = helper.make_node("DeformConv", ["x", "w", "off"], ["y"], strides=[2, 2], pads=[1] * 4)
+    io = [helper.make_tensor_value_info(n, TensorProto.FLOAT, None) for n in ("x", "off", "y")]
+    graph = helper.make_graph([node], "g", io[:2], io[2:], [w])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 19)], ir_version=9)
+    assert split_deform_convs(model) == ([], [])

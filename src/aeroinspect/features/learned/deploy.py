@@ -77,33 +77,52 @@ def vectorised_elu(model: "onnx.ModelProto") -> int:
 
 class OnnxKeypointNet:
     """An exported network in ONNX Runtime, called like the module: a ``(1, 1, H, W)``
-    float tensor in [0, 1] → ``(semi, desc)`` tensors (``semi`` alone for a detector)."""
+    float tensor in [0, 1] → ``(semi, desc)`` tensors (``semi`` alone for a detector).
+    ``staged``: its deformable convolutions as compiled sampling plus ORT's matrix
+    product (:mod:`aeroinspect.features.learned.staged`); off: ORT's own operator."""
 
-    def __init__(self, path: Path, threads: int = 2) -> None:
+    def __init__(self, path: Path, threads: int = 2, staged: bool = True) -> None:
         import onnxruntime as ort
 
         if not path.is_file():
             raise InputError(f"{path}: no such ONNX model")
         import onnx
 
+        from aeroinspect.features.learned.staged import StagedNetwork, split_deform_convs
+
         opts = ort.SessionOptions()
         opts.intra_op_num_threads, opts.inter_op_num_threads = threads, 1
+
+        def session(data: bytes) -> "ort.InferenceSession":
+            return ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
+
         try:
             model = onnx.load(str(path))
             vectorised_elu(model)
-            self.session = ort.InferenceSession(
-                model.SerializeToString(), opts, providers=["CPUExecutionProvider"]
-            )
+            stages, cuts = split_deform_convs(model) if staged else ([], [])
+            if stages:
+                self.network = StagedNetwork(stages, cuts, session)
+            else:
+                self.network = session(model.SerializeToString())
         except Exception as exc:  # onnx and ORT raise their own untyped errors for a bad file
             raise InputError(f"{path}: not an ONNX model ({exc})") from None
-        self.outputs = [o.name for o in self.session.get_outputs()]
+        self.staged = bool(stages)
+        self.outputs = (
+            self.network.outputs if stages else [o.name for o in self.network.get_outputs()]
+        )
 
     def eval(self) -> "OnnxKeypointNet":
         return self
 
     def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, ...] | torch.Tensor:
         feed = {"image": np.ascontiguousarray(x.numpy(), dtype=np.float32)}
-        out = [torch.from_numpy(a) for a in self.session.run(self.outputs, feed)]
+        if self.staged:
+            if feed["image"].shape[0] != 1:
+                raise ValueError("the staged network takes one image at a time")
+            arrays = self.network.run(feed)
+        else:
+            arrays = self.network.run(self.outputs, feed)
+        out = [torch.from_numpy(a) for a in arrays]
         return tuple(out) if len(out) > 1 else out[0]
 
 
