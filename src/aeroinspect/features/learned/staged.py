@@ -6,7 +6,7 @@ convolution is a bilinear gather of the input at the offset taps (im2col) follow
 one matrix product with the weights. Here the gather is a numba kernel (a position's 9
 taps × all channels, reading the input channel-last so that each corner is one
 contiguous row), and the product stays in ORT: each ``DeformConv`` node becomes
-``Gemm(W, columnsᵀ) + B → Reshape`` fed by the columns as a new graph input, and the graph
+``columns · W + B → Transpose → Reshape`` fed by the columns as a new graph input, and the graph
 is cut there into stages, ORT sessions run one after the other with the columns computed
 between them. Outputs agree with ORT's own operator to float rounding.
 
@@ -121,8 +121,10 @@ def _gather(ends: list[str], available: set[str], produced_by: dict, skip: set[s
 
 
 def _replacement(n, k: int, weights: dict) -> tuple[_Cut, list, list]:
-    """The cut for DeformConv node ``n`` (the k-th), its Gemm → Reshape nodes and their
-    constants: W as (o, kh·kw·c) with column tap·c + channel, the bias as (o, 1)."""
+    """The cut for DeformConv node ``n`` (the k-th), its MatMul → Add → Transpose →
+    Reshape nodes and their constants: W as (kh·kw·c, o), row tap·c + channel, and the
+    bias as (1, o). (columns · W and a transpose: 10 % faster in ORT than a Gemm of
+    W · columnsᵀ.)"""
     from onnx import helper, numpy_helper
 
     W = weights[n.input[1]]
@@ -130,12 +132,14 @@ def _replacement(n, k: int, weights: dict) -> tuple[_Cut, list, list]:
     pads = _attrs(n).get("pads", [0, 0, 0, 0])
     p = f"_deform{k}_"
     cut = _Cut(n.input[0], n.input[2], (kh, kw), (pads[0], pads[1]), o, p + "columns", p + "shape")
-    w2 = np.ascontiguousarray(W.transpose(0, 2, 3, 1).reshape(o, kh * kw * c), np.float32)
+    w2 = np.ascontiguousarray(W.transpose(2, 3, 1, 0).reshape(kh * kw * c, o), np.float32)
     bias = weights.get(n.input[3]) if len(n.input) == 4 and n.input[3] else None
-    b2 = np.zeros((o, 1), np.float32) if bias is None else bias.reshape(o, 1)
+    b2 = np.zeros((1, o), np.float32) if bias is None else bias.reshape(1, o)
     constants = [numpy_helper.from_array(w2, p + "w"),
                  numpy_helper.from_array(b2.astype(np.float32), p + "b")]  # fmt: skip
-    nodes = [helper.make_node("Gemm", [p + "w", cut.columns, p + "b"], [p + "flat"], transB=1),
+    nodes = [helper.make_node("MatMul", [cut.columns, p + "w"], [p + "product"]),
+             helper.make_node("Add", [p + "product", p + "b"], [p + "biased"]),
+             helper.make_node("Transpose", [p + "biased"], [p + "flat"], perm=[1, 0]),
              helper.make_node("Reshape", [p + "flat", cut.shape], [n.output[0]])]  # fmt: skip
     return cut, nodes, constants
 
