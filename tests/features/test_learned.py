@@ -551,3 +551,17 @@ def test_a_deformable_convolution_of_another_form_is_left_to_onnx_runtime() -> N
     graph = helper.make_graph([node], "g", io[:2], io[2:], [w])
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 19)], ir_version=9)
     assert split_deform_convs(model) == ([], [])
+
+
+def test_the_compiled_descriptor_sampling_is_grid_samples() -> None:
+    """The runtime's compiled sampling equals the differentiable one training uses, also
+    for points near and past the map's edge (zero padding)."""
+    from aeroinspect.features.learned.extract import sample_descriptors, sample_map
+
+    rng = np.random.default_rng(0)
+    desc = torch.from_numpy(rng.standard_normal((1, 64, 12, 20)).astype(np.float32))
+    xy = np.column_stack([rng.uniform(-6, 166, 400), rng.uniform(-6, 102, 400)]).astype(np.float32)
+    want = sample_map(desc, torch.from_numpy(xy)[None], 8)[0].numpy()
+    got = sample_descriptors(desc, xy)
+    assert got.shape == (400, 64) and np.abs(got - want).max() < 1e-5
+    assert sample_descriptors(desc, xy[:0]).shape == (0, 64)
