@@ -10,10 +10,11 @@ inference) before the frames are timed; that start-up is reported beside (``star
 until session 25 it was in the frame rate: a third of ``learned``'s 50 EuRoC frames).
 The anchor,
 ``cv2.ORB_create(1000).detectAndCompute`` on the same left frames (single-threaded), is
-timed in the same run, over the same frames right before each run of the odometry, so that
-a change of the machine's speed (this shared 2-core machine's anchor time moves between
-5.5 and 9.5 ms within minutes) reaches both alike; each ratio is the run's mean VO frame
-time over the anchor's mean just before it (median over the runs), and the
+timed in the same run, over the same frames right before and right after each run of the
+odometry, so that a change of the machine's speed (this shared 2-core machine's anchor
+time moves between 5.4 and 10.7 ms within minutes) reaches both alike; each ratio is the
+run's mean VO frame time over the mean of the two anchor passes around it (median over
+the runs; until session 26's last run, the pass before only), and the
 ``learned``/``afe`` fps share is taken on those anchor-relative times. (Interleaving the
 anchor frame by frame was tried: local BA, still running from the odometry's last
 keyframe, then slows the anchor and flatters the ratio.) Stages:
@@ -106,11 +107,12 @@ def timed(run, sequence: FrameList, frontend: str, reps: int) -> dict[str, float
     anchor: list[float] = []
     ratio: list[float] = []
     for _ in range(reps):
-        anchor.append(1e3 * anchor_seconds(sequence))
+        before = anchor_seconds(sequence)
         start = time.perf_counter()
         result = run(sequence, frontend, warm_up=True)
         totals.append(result.seconds / result.frames)  # the frames, after the warm-up
         startup.append(time.perf_counter() - start - result.seconds)
+        anchor.append(1e3 * (before + anchor_seconds(sequence)) / 2)  # around the run
         means = {
             k: float(np.mean([r[k] for r in result.stats]))
             for k in result.stats[0]
