@@ -70,10 +70,9 @@ class FrameList(Sequence):
         return self.frames[index]
 
 
-def anchor_seconds(sequence: FrameList) -> float:
+def anchor_seconds(greys: list[np.ndarray]) -> float:
     """Mean seconds of ``cv2.ORB_create(1000).detectAndCompute`` on the left frames."""
     orb = cv2.ORB_create(1000)
-    greys = [to_grey(f.image) for f in sequence.frames]
     start = time.perf_counter()
     for grey in greys:
         orb.detectAndCompute(grey, None)
@@ -100,19 +99,20 @@ def room_frames(data: Path, n: int = 120) -> tuple[list[Frame], PinholeCamera]:
 
 def timed(run, sequence: FrameList, frontend: str, reps: int) -> dict[str, float]:
     """Medians over ``reps`` runs of the mean time per frame, of each stage and of the
-    anchor interleaved with them, and the VO frame time's ratio to the anchor."""
+    anchor timed around each run, and of each run's VO frame time over its anchor."""
     totals: list[float] = []
     stages: dict[str, list[float]] = {}
     startup: list[float] = []
     anchor: list[float] = []
     ratio: list[float] = []
+    greys = [to_grey(f.image) for f in sequence.frames]
     for _ in range(reps):
-        before = anchor_seconds(sequence)
+        before = anchor_seconds(greys)
         start = time.perf_counter()
         result = run(sequence, frontend, warm_up=True)
         totals.append(result.seconds / result.frames)  # the frames, after the warm-up
         startup.append(time.perf_counter() - start - result.seconds)
-        anchor.append(1e3 * (before + anchor_seconds(sequence)) / 2)  # around the run
+        anchor.append(1e3 * (before + anchor_seconds(greys)) / 2)  # around the run
         means = {
             k: float(np.mean([r[k] for r in result.stats]))
             for k in result.stats[0]

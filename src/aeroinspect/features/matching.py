@@ -183,6 +183,17 @@ class SmoothedPyramid:
         return self.done[k]
 
 
+def _in_halves(fn, n: int, pool: Executor | None) -> tuple[np.ndarray, ...]:
+    """``fn(slice)`` over ``n`` items, the second half on the pool's thread while this one
+    does the first (the kernels release the GIL), the arrays it returns joined in order;
+    all here without a pool or with fewer than 2 items."""
+    if pool is None or n < 2:
+        return fn(slice(None))
+    job = pool.submit(fn, slice(n // 2, None))
+    mine = fn(slice(0, n // 2))
+    return tuple(np.concatenate(p) for p in zip(mine, job.result(), strict=True))
+
+
 def stereo_match(
     left: Features,
     right: Features,
@@ -248,13 +259,7 @@ def stereo_match(
                 lx[part], ly[part], lo[part], ld[part], rx, ry, rs, ro, rd, *span
             )
 
-        if pool is None:
-            best, best_dist = nearest(slice(None))
-        else:  # the second half of the left keypoints on the pool's thread
-            half = len(lx) // 2
-            job = pool.submit(nearest, slice(half, None))
-            mine = nearest(slice(0, half))
-            best, best_dist = (np.concatenate(p) for p in zip(mine, job.result(), strict=True))
+        best, best_dist = _in_halves(nearest, len(lx), pool)
     else:
         pl, pr = stereo_row_pairs(*where, *span)
         dist = row_distances(left.descriptors[pl], right.descriptors[pr]).astype(np.float64)
@@ -284,13 +289,7 @@ def stereo_match(
             search, float(min_disparity), float(max_disparity),
         )  # fmt: skip
 
-    if pool is None or len(candidates) < 2:
-        disp_a, cost_a, ok = refine(slice(None))
-    else:  # half the matches on the pool's thread (the SAD kernel releases the GIL)
-        middle = len(candidates) // 2
-        job = pool.submit(refine, slice(middle, None))
-        mine = refine(slice(0, middle))
-        disp_a, cost_a, ok = (np.concatenate(p) for p in zip(mine, job.result(), strict=True))
+    disp_a, cost_a, ok = _in_halves(refine, len(candidates), pool)
     if not ok.any():
         return empty
     li_a, ri_a = candidates[ok], best[candidates[ok]]

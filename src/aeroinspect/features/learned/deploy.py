@@ -116,13 +116,7 @@ class OnnxKeypointNet:
 
     def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, ...] | torch.Tensor:
         feed = {"image": np.ascontiguousarray(x.numpy(), dtype=np.float32)}
-        if self.staged:
-            if feed["image"].shape[0] != 1:
-                raise ValueError("the staged network takes one image at a time")
-            arrays = self.network.run(feed)
-        else:
-            arrays = self.network.run(self.outputs, feed)
-        out = [torch.from_numpy(a) for a in arrays]
+        out = [torch.from_numpy(a) for a in self.network.run(self.outputs, feed)]
         return tuple(out) if len(out) > 1 else out[0]
 
 

@@ -89,7 +89,7 @@ def sample_map(desc: torch.Tensor, xy: torch.Tensor, cell: int = 8) -> torch.Ten
     return functional.normalize(d.transpose(1, 2), dim=2)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=False)
+@nb.njit(cache=True, nogil=True)
 def sample_cells(cells: np.ndarray, xy: np.ndarray, hc: int, wc: int, cell: int) -> np.ndarray:
     """:func:`sample_map`'s arithmetic for one map, compiled: ``cells (hc·wc, D)`` (the
     map cell-major), pixel positions ``xy (N, 2)`` → ``(N, D)`` unit vectors, bilinear
@@ -131,7 +131,7 @@ def sample_cells(cells: np.ndarray, xy: np.ndarray, hc: int, wc: int, cell: int)
 def sample_descriptors(desc: torch.Tensor, xy: np.ndarray, cell: int = 8) -> np.ndarray:
     """:func:`sample_map` for one image: ``(1, D, Hc, Wc)`` and ``xy (N, 2)`` → ``(N, D)``
     float32, computed by a compiled kernel (the same sampling, float32 throughout; within
-    1e-6 of ``grid_sample``'s, a quarter of its time on 1000 points)."""
+    1e-6 of ``grid_sample``'s, half its time on 1000 points)."""
     _, d, hc, wc = desc.shape
     if len(xy) == 0:
         return np.zeros((0, d), np.float32)

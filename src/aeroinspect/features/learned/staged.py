@@ -83,12 +83,12 @@ def _attrs(node) -> dict:
 
 def _replaceable(node, weights: dict) -> bool:
     a = _attrs(node)
+    pads = list(a.get("pads", [0, 0, 0, 0]))
     w = weights.get(node.input[1])
     return (
         node.op_type == "DeformConv"
         and node.domain in ("", "ai.onnx")
         and len(node.input) in (3, 4)  # no mask
-        and node.input[1] in weights
         and (len(node.input) == 3 or node.input[3] in weights or node.input[3] == "")
         and w is not None
         and w.ndim == 4
@@ -96,8 +96,7 @@ def _replaceable(node, weights: dict) -> bool:
         and list(a.get("dilations", [1, 1])) == [1, 1]
         and a.get("group", 1) == 1
         and a.get("offset_group", 1) == 1
-        and len(set(a.get("pads", [0, 0, 0, 0])[:2])) <= 2
-        and list(a.get("pads", [0, 0, 0, 0])[:2]) == list(a.get("pads", [0, 0, 0, 0])[2:])
+        and pads[:2] == pads[2:]  # the same padding at both ends
     )
 
 
@@ -170,8 +169,10 @@ def split_deform_convs(model) -> tuple[list, list[_Cut]]:
     skip = {c.name for c in constants}
     declared = {v.name: v for v in list(graph.input) + list(graph.output)}
 
+    shapes = {c.shape for c in cuts}
+
     def info(name: str) -> "onnx.ValueInfoProto":
-        kind = onnx.TensorProto.INT64 if name.endswith("_shape") else onnx.TensorProto.FLOAT
+        kind = onnx.TensorProto.INT64 if name in shapes else onnx.TensorProto.FLOAT
         return declared.get(name) or helper.make_tensor_value_info(name, kind, None)
 
     # stage s runs from the graph's inputs (s = 0) or cut s−1's new inputs to cut s's
@@ -194,30 +195,35 @@ def split_deform_convs(model) -> tuple[list, list[_Cut]]:
 
 
 class StagedNetwork:
-    """Sessions run in order, the deformable columns computed between them."""
+    """Sessions run in order, the deformable columns computed between them; called as an
+    ORT session is (``run(output_names, feed)``), one image at a time."""
 
     def __init__(self, stages: list, cuts: list[_Cut], make_session) -> None:
         self.sessions = [make_session(m.SerializeToString()) for m in stages]
         self.inputs = [[i.name for i in s.get_inputs()] for s in self.sessions]
+        self.produces = [[o.name for o in s.get_outputs()] for s in self.sessions]
         self.cuts = cuts
-        self.outputs = [o.name for o in self.sessions[-1].get_outputs()]
+        self.outputs = self.produces[-1]
         self._local = threading.local()
 
     def _buffer(self, cut: int, shape: tuple[int, int]) -> np.ndarray:
         """This thread's columns buffer of a cut, kept between calls: a fresh 6 MB array a
         call cost as much as the sampling itself (the pages are faulted in and zeroed
         each time). The two images of a stereo pair run on two threads."""
-        buffers = self._local.__dict__.setdefault("buffers", {})
-        if buffers.get(cut) is None or buffers[cut].shape != shape:
+        if not hasattr(self._local, "buffers"):
+            self._local.buffers = {}
+        buffers = self._local.buffers
+        if cut not in buffers or buffers[cut].shape != shape:
             buffers[cut] = np.empty(shape, np.float32)
         return buffers[cut]
 
-    def run(self, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
+    def run(self, names: list[str], feed: dict[str, np.ndarray]) -> list[np.ndarray]:
+        if next(iter(feed.values())).shape[0] != 1:
+            raise ValueError("the staged network takes one image at a time")
         env = dict(feed)
         for s, session in enumerate(self.sessions):
-            names = [o.name for o in session.get_outputs()]
-            out = session.run(names, {k: env[k] for k in self.inputs[s]})
-            env.update(zip(names, out, strict=True))
+            out = session.run(self.produces[s], {k: env[k] for k in self.inputs[s]})
+            env.update(zip(self.produces[s], out, strict=True))
             if s < len(self.cuts):
                 cut = self.cuts[s]
                 x, offset = env[cut.x], env[cut.offset]
@@ -228,5 +234,5 @@ class StagedNetwork:
                 deform_columns(channel_last, np.ascontiguousarray(offset[0]), h, w,
                                *cut.kernel, *cut.pads, cols)  # fmt: skip
                 env[cut.columns] = cols
-                env[cut.shape] = np.array([1, cut.out_channels, *offset.shape[2:]], np.int64)
-        return [env[o] for o in self.outputs]
+                env[cut.shape] = np.array([1, cut.out_channels, oh, ow], np.int64)
+        return [env[o] for o in names]
