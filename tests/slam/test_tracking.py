@@ -340,3 +340,33 @@ def test_the_first_pose_after_initialisation_is_not_a_wrong_ransac_hypothesis(
     for i in range(1, 6):
         metres, degrees = _pose_error(est[i], truth[i], est[0], truth[0])
         assert metres < 0.02 and degrees < 1.0, (i, metres, degrees)
+
+
+@pytest.mark.parametrize("bar", [50, 10_000])
+def test_with_no_velocity_the_search_from_the_last_pose_comes_first(
+    half_light_glide: Path, bar: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Frame 1 after initialisation: the wide search from the last pose, when the guards
+    keep it with ≥ ``reloc_min_inliers`` inliers, is taken without PnP-RANSAC on the
+    descriptor matches (which in the rendered room ran all its 2000 iterations, 111 ms);
+    below that bar the descriptor matches are tried too, and the better pose kept."""
+    from aeroinspect.slam.tracking import StereoTracker
+
+    calls = []
+    original = StereoTracker._against_keyframes
+
+    def counted(self, *args, **kwargs):
+        calls.append(self._frames)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(StereoTracker, "_against_keyframes", counted)
+    seq = open_dataset(half_light_glide)
+    vo = VisualOdometry(seq.rig, "afe", replace(TrackerConfig(), reloc_min_inliers=bar))
+    steps = [vo.process(seq.frame(i)) for i in range(2)]
+    assert steps[1].state is State.TRACKING
+    assert steps[1].row["how"].startswith("reference"), steps[1].row["how"]
+    assert steps[1].row["inliers"] >= 50
+    assert calls == ([] if bar == 50 else [2])
+    truth = seq.groundtruth.matrices()
+    metres, degrees = _pose_error(steps[1].T_wc, truth[1], steps[0].T_wc, truth[0])
+    assert metres < 0.02 and degrees < 1.0

@@ -13,7 +13,8 @@ Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on
    (ratio ``reference_ratio``), PnP-RANSAC (at most ``pnp_iterations``: under repetitive
    texture two-thirds of the matches may be outliers) and the local map; where the guards
    refuse that, a search by projection within ``wide_radius`` of the predicted (or last)
-   pose through PnP-RANSAC and the local map.
+   pose through PnP-RANSAC and the local map. With no velocity that wide search from
+   the last pose comes first, and is kept when well supported.
 3. **Relocalisation** against every keyframe (:meth:`StereoTracker._relocalise`):
    candidates by how many of their points match, PnP-RANSAC (≥ ``min_pnp_inliers``, as
    ORB-SLAM's 10), pose refinement, a search by projection around the candidate, ≥
@@ -285,31 +286,54 @@ class StereoTracker:
         return refined, notes
 
     def _by_reference(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
-        """Descriptor matches to the newest keyframe through PnP-RANSAC and the local map;
-        where that gives no pose the guards keep, or where there is no velocity (right
-        after initialisation or relocalisation, where no motion guard can catch a wrong
-        RANSAC hypothesis), also a search by projection within ``wide_radius`` of the
-        predicted (or last) pose, whose many outliers PnP-RANSAC sorts out; the one with
-        more inliers is kept. (On a glide through the vessel at half light, frame 1 took
-        a RANSAC hypothesis 19 cm off on 46 inliers; the search from the last pose gave
-        78 and the right pose.)"""
+        """Descriptor matches to the newest keyframe through PnP-RANSAC and the local map,
+        and a search by projection within ``wide_radius`` of the predicted (or last) pose,
+        whose many outliers PnP-RANSAC sorts out; the one with more inliers is kept.
+
+        With a velocity, the descriptor matches come first and the wide search is made
+        only where the guards refuse their pose. Without one (right after initialisation
+        or relocalisation, where no motion guard can catch a wrong RANSAC hypothesis) the
+        wide search from the last pose comes first, as ORB-SLAM tracks the reference
+        keyframe from the last pose: when the guards keep it with at least
+        ``reloc_min_inliers`` inliers (the support ORB-SLAM asks of a pose found with no
+        prior) it is taken as it is. (On a glide through the vessel at half light, frame 1
+        took a RANSAC hypothesis 19 cm off on 46 inliers; the search from the last pose
+        gave 78 and the right pose. In the rendered room the descriptor matches of frame 1
+        were 218 with 59 inliers, and RANSAC ran its 2000 iterations, 111 ms; the wide
+        search found 284 inliers in 365 matches and took 1.6 ms.)"""
+        wide: _Candidate | str | None = None
+        if self._motion is None:
+            wide = self._wide(frame, self._T_cw)
+            if (
+                not isinstance(wide, str)
+                and wide.estimate.inliers >= self.config.reloc_min_inliers
+                and self._refusal(frame, wide, dt) is None
+            ):
+                return wide, ""
         ref = self.map.keyframes[-1]
         found = self._against_keyframes(frame, [ref], self.config.reference_ratio)
         if not isinstance(found, str):
             found = self._local_refine(frame, found, "reference")
             if self._refusal(frame, found, dt) is None and self._motion is not None:
                 return found, ""
-        guess = self._T_cw if self._motion is None else self._predict(dt)
-        ids, kp, _ = self._search(frame, guess, self.config.wide_radius)
-        wide = self._pnp(frame, ids, kp)
+        if wide is None:
+            wide = self._wide(frame, self._predict(dt))
         if isinstance(wide, str):
             if isinstance(found, str):
                 return None, f"reference keyframe: {found}; wide search: {wide}"
             return found, ""
-        wide = self._local_refine(frame, wide, "reference")
         if isinstance(found, str) or wide.estimate.inliers > found.estimate.inliers:
             return wide, ""
         return found, ""
+
+    def _wide(self, frame: StereoFrame, guess: np.ndarray) -> _Candidate | str:
+        """The search by projection within ``wide_radius`` of ``guess``, PnP-RANSAC and
+        the local map."""
+        ids, kp, _ = self._search(frame, guess, self.config.wide_radius)
+        wide = self._pnp(frame, ids, kp)
+        if isinstance(wide, str):
+            return wide
+        return self._local_refine(frame, wide, "reference")
 
     def _relocalise(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
         """Candidates: the keyframes whose points got the most ratio-test matches."""
