@@ -14,6 +14,7 @@ from aeroinspect.features._kernels import (
     paired_hamming,
     pairs_within,
     sad_refine,
+    unique_best_matches,
 )
 
 
@@ -68,6 +69,48 @@ def test_pairs_within_is_a_ball_query_with_a_radius_per_point(rng: np.random.Gen
     assert len(got_i) > 300
     assert np.array_equal(got_i, pi[near]) and np.array_equal(got_k, ki[near])
     assert [len(a) for a in pairs_within(centres[:0], xy, reach, 30.0)] == [0, 0]
+
+
+def _unique_best_reference(pi, ki, dist, octave, max_dist, ratio):
+    """The projection search's choice as it was written in NumPy before it was compiled
+    (sorts and masks): best per point with the same-octave ratio test, then the best
+    point per keypoint."""
+    order = np.lexsort((dist, pi))  # best candidate per point first
+    pi, ki, dist = pi[order], ki[order], dist[order]
+    first = np.ones(len(pi), bool)
+    first[1:] = pi[1:] != pi[:-1]
+    starts = np.flatnonzero(first)
+    second = np.full(len(starts), np.inf)
+    nxt = np.minimum(starts + 1, len(pi) - 1)
+    has_second = (starts + 1 < len(pi)) & ~first[nxt] & (octave[ki[nxt]] == octave[ki[starts]])
+    second[has_second] = dist[nxt[has_second]]
+    pi, ki, dist = pi[starts], ki[starts], dist[starts]
+    good = (dist <= max_dist) & (dist < ratio * second)
+    pi, ki, dist = pi[good], ki[good], dist[good]
+    order = np.lexsort((dist, ki))  # then one point per keypoint
+    first = np.ones(len(order), bool)
+    first[1:] = ki[order][1:] != ki[order][:-1]
+    return pi[order][first], ki[order][first]
+
+
+@pytest.mark.parametrize("levels", [1, 8])
+def test_unique_best_matches_is_the_numpy_choice(rng: np.random.Generator, levels: int) -> None:
+    """On candidates from the ball query with small integer distances (many ties, as
+    Hamming distances have), the compiled choice is the sort-and-mask one, pair for pair
+    and in the same order (keypoint ascending)."""
+    xy = rng.uniform(0, 300, (400, 2))
+    octave = rng.integers(0, levels, 400).astype(np.int32)
+    reach = 7.0 * 1.2 ** octave.astype(np.float64)
+    centres = rng.uniform(0, 300, (300, 2))
+    pi, ki = pairs_within(centres, xy, reach, float(reach.max()))
+    for spread in (4, 40, 120):
+        dist = rng.integers(0, spread, len(pi)).astype(np.float64)
+        want = _unique_best_reference(pi, ki, dist, octave, 30.0, 0.8)
+        got = unique_best_matches(pi, ki, dist, octave, len(xy), 30.0, 0.8)
+        assert len(want[0]) > 20
+        assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+    none = unique_best_matches(pi[:0], ki[:0], np.zeros(0), octave, len(xy), 30.0, 0.8)
+    assert [len(a) for a in none] == [0, 0]
 
 
 def test_paired_hamming_counts_the_differing_bits(rng: np.random.Generator) -> None:

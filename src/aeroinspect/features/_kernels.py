@@ -315,6 +315,31 @@ def _append_sorted(i: int, found: np.ndarray, count: int, rows: list, cols: list
         cols.append(sel[s])
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ball(i, centres, x0, y0, cell, nx, ny, start, sx, sy, sr2, order, ki, at, write) -> int:
+    """How many grid points lie within their radius of centre i; with ``write`` their
+    indices go to ``ki[at:]``, ascending (insertion: a ball holds a few)."""
+    px, py = centres[i, 0], centres[i, 1]
+    cx = int(np.floor((px - x0) / cell))
+    cy = int(np.floor((py - y0) / cell))
+    count = 0
+    for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+            c = gy * nx + gx
+            for s in range(start[c], start[c + 1]):
+                dx, dy = sx[s] - px, sy[s] - py
+                if dx * dx + dy * dy <= sr2[s]:
+                    if write:
+                        k = order[s]
+                        j = at + count
+                        while j > at and ki[j - 1] > k:
+                            ki[j] = ki[j - 1]
+                            j -= 1
+                        ki[j] = k
+                    count += 1
+    return count
+
+
 @nb.njit(cache=True, nogil=True)
 def pairs_within(
     centres: np.ndarray, xy: np.ndarray, radius: np.ndarray, cell: float
@@ -322,7 +347,8 @@ def pairs_within(
     """Every (centre i, point k) with ‖xy[k] − centres[i]‖ ≤ radius[k] (each point has a
     radius of its own), sorted by i and then k: what a KD-tree's ball query at the
     largest radius gives after the per-point radius check, from a grid of ``cell`` px
-    (≥ the largest radius) with one sort of the points into it."""
+    (≥ the largest radius): the points counting-sorted into it (with their coordinates
+    and squared radii, for locality), the pairs counted, then written."""
     n, m = centres.shape[0], xy.shape[0]
     if n == 0 or m == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -330,31 +356,74 @@ def pairs_within(
     nx = int((xy[:, 0].max() - x0) // cell) + 1
     ny = int((xy[:, 1].max() - y0) // cell) + 1
     key = np.empty(m, np.int64)
-    for k in range(m):
-        key[k] = int((xy[k, 1] - y0) // cell) * nx + int((xy[k, 0] - x0) // cell)
-    order = np.argsort(key, kind="mergesort")  # stable: k ascending within a cell
     start = np.zeros(nx * ny + 1, np.int64)
     for k in range(m):
+        key[k] = int((xy[k, 1] - y0) // cell) * nx + int((xy[k, 0] - x0) // cell)
         start[key[k] + 1] += 1
     for c in range(nx * ny):
         start[c + 1] += start[c]
-    pi, ki = [], []
-    found = np.empty(m, np.int64)
+    fill = start[:-1].copy()
+    order = np.empty(m, np.int64)  # k ascending within a cell
+    sx, sy, sr2 = np.empty(m), np.empty(m), np.empty(m)
+    for k in range(m):
+        s = fill[key[k]]
+        fill[key[k]] += 1
+        order[s], sx[s], sy[s], sr2[s] = k, xy[k, 0], xy[k, 1], radius[k] * radius[k]
+    counts = np.empty(n, np.int64)
+    unused = np.empty(0, np.int64)
     for i in range(n):
-        cx = int(np.floor((centres[i, 0] - x0) / cell))
-        cy = int(np.floor((centres[i, 1] - y0) / cell))
-        count = 0
-        for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = gy * nx + gx
-                for s in range(start[c], start[c + 1]):
-                    k = order[s]
-                    dx, dy = xy[k, 0] - centres[i, 0], xy[k, 1] - centres[i, 1]
-                    if dx * dx + dy * dy <= radius[k] * radius[k]:
-                        found[count] = k
-                        count += 1
-        _append_sorted(i, found, count, pi, ki)
-    return np.array(pi, np.int64), np.array(ki, np.int64)
+        counts[i] = _ball(
+            i, centres, x0, y0, cell, nx, ny, start, sx, sy, sr2, order, unused, 0, False
+        )
+    pi = np.empty(counts.sum(), np.int64)
+    ki = np.empty_like(pi)
+    at = 0
+    for i in range(n):
+        _ball(i, centres, x0, y0, cell, nx, ny, start, sx, sy, sr2, order, ki, at, True)
+        for q in range(at, at + counts[i]):
+            pi[q] = i
+        at += counts[i]
+    return pi, ki
+
+
+@nb.njit(cache=True, nogil=True)
+def unique_best_matches(
+    pi: np.ndarray,
+    ki: np.ndarray,
+    dist: np.ndarray,
+    octave: np.ndarray,
+    n_keypoints: int,
+    max_dist: float,
+    ratio: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """ORB-SLAM's choice among candidate pairs (point i, keypoint k) at distance ``dist``,
+    given sorted by i and then k (as :func:`pairs_within` gives them): each point takes
+    its keypoint of least distance (the lowest k among equals) when that distance is
+    ≤ ``max_dist`` and < ``ratio`` × the next candidate's in (distance, k) order — a
+    next candidate at another octave than the best does not count (ORB-SLAM's ratio test
+    within the octave); then each keypoint keeps the point of least distance (the lowest
+    i among equals). Returns the (i, k) pairs kept, k ascending."""
+    m = pi.size
+    owner = np.full(n_keypoints, -1, np.int64)
+    owner_d = np.empty(n_keypoints)
+    s = 0
+    while s < m:
+        i = pi[s]
+        d1 = d2 = np.inf
+        k1 = k2 = -1
+        while s < m and pi[s] == i:
+            d, k = dist[s], ki[s]
+            if d < d1:
+                d2, k2, d1, k1 = d1, k1, d, k
+            elif d < d2:
+                d2, k2 = d, k
+            s += 1
+        second = d2 if k2 >= 0 and octave[k2] == octave[k1] else np.inf
+        if d1 <= max_dist and d1 < ratio * second:
+            if owner[k1] < 0 or d1 < owner_d[k1]:
+                owner[k1], owner_d[k1] = i, d1
+    ks = np.flatnonzero(owner >= 0)
+    return owner[ks], ks
 
 
 @nb.njit(cache=True, inline="always")

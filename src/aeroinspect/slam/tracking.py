@@ -48,11 +48,10 @@ from enum import Enum
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import descriptor_matches, row_distances
-from aeroinspect.features._kernels import pairs_within
+from aeroinspect.features._kernels import pairs_within, unique_best_matches
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
 from aeroinspect.slam.frame import StereoCamera, StereoFrame
 from aeroinspect.slam.geometry import from_rvec, invert, project
@@ -237,7 +236,7 @@ class StereoTracker:
 
     def _predict(self, dt: float) -> np.ndarray:
         m = self._motion
-        R_wc = Rotation.from_rotvec(m.omega * dt).as_matrix() @ self._T_cw[:3, :3].T
+        R_wc = cv2.Rodrigues(m.omega * dt)[0] @ self._T_cw[:3, :3].T
         c = _centre(self._T_cw) + m.v * dt
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R_wc.T, -R_wc.T @ c
@@ -460,7 +459,7 @@ class StereoTracker:
 
     def _velocities(self, T_cw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         dR = T_cw[:3, :3].T @ self._T_cw[:3, :3]  # R_wc(new) · R_wc(old)^T
-        omega = Rotation.from_matrix(dR).as_rotvec() / dt
+        omega = cv2.Rodrigues(dR)[0].ravel() / dt
         return omega, (_centre(T_cw) - _centre(self._T_cw)) / dt
 
     def _accept(
@@ -630,23 +629,12 @@ class StereoTracker:
         if len(pi) == 0:
             return none, none, ids
         dist = row_distances(self.map.descriptors[ids[pi]], feats.descriptors[ki])
-        order = np.lexsort((dist, pi))  # best candidate per point first
-        pi, ki, dist = pi[order], ki[order], dist[order]
-        first = np.ones(len(pi), bool)
-        first[1:] = pi[1:] != pi[:-1]
-        starts = np.flatnonzero(first)
-        second = np.full(len(starts), np.inf)
-        nxt = np.minimum(starts + 1, len(pi) - 1)
-        octave = feats.octave
-        has_second = (starts + 1 < len(pi)) & ~first[nxt] & (octave[ki[nxt]] == octave[ki[starts]])
-        second[has_second] = dist[nxt[has_second]]
-        pi, ki, dist = pi[starts], ki[starts], dist[starts]
-        good = (dist <= self.config.max_hamming) & (dist < self.config.search_ratio * second)
-        pi, ki, dist = pi[good], ki[good], dist[good]
-        order = np.lexsort((dist, ki))  # then one point per keypoint
-        first = np.ones(len(order), bool)
-        first[1:] = ki[order][1:] != ki[order][:-1]
-        return ids[pi[order][first]], ki[order][first], ids
+        cfg = self.config
+        pi, ki = unique_best_matches(
+            pi, ki, dist.astype(np.float64), feats.octave, len(feats), cfg.max_hamming,
+            cfg.search_ratio,
+        )  # fmt: skip
+        return ids[pi], ki, ids
 
     def _pose(
         self, frame: StereoFrame, T_cw: np.ndarray, ids: np.ndarray, kp: np.ndarray
