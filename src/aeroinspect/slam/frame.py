@@ -8,6 +8,7 @@ import numpy as np
 
 from aeroinspect.features import Features, Runner, stereo_match
 from aeroinspect.features.matching import SmoothedPyramid
+from aeroinspect.features.pair import RightImageWorker, stereo_octaves
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,7 @@ def make_stereo_frame(
     pool: Executor | None = None,
     prepare_right: Callable[[np.ndarray], np.ndarray] | None = None,
     prepare_left: Callable[[np.ndarray], np.ndarray] | None = None,
+    right_worker: RightImageWorker | None = None,
 ) -> StereoFrame:
     """Extract both images with the front end and triangulate the stereo matches. With a
     ``pool`` the right image is extracted on one of its threads while this one extracts
@@ -60,7 +62,9 @@ def make_stereo_frame(
     kernels release the GIL); the result is the same. ``prepare_right``: applied to the
     right image first, on the thread that extracts it (its rectification);
     ``prepare_left`` likewise to the left image, on this thread once the right image's job
-    has started (so the two rectifications overlap too)."""
+    has started (so the two rectifications overlap too). With a ``right_worker`` the right
+    image is extracted in its process instead (which applies its own rectification;
+    ``prepare_right`` is then unused), the ``pool`` only splitting stereo matching."""
 
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
@@ -69,12 +73,14 @@ def make_stereo_frame(
         if prepare is not None:
             image = prepare(image)
         enhanced, features, levels = runner.with_levels(image)
-        octaves = np.unique(features.octave)
-        octaves = np.concatenate([[0], *(octaves + k for k in range(-near, near + 1))])
         smoothed = SmoothedPyramid(runner.extractor, enhanced, levels=levels)
-        return features, smoothed.prepare(octaves)
+        return features, smoothed.prepare(stereo_octaves(features, near))
 
-    if pool is None:
+    if right_worker is not None:
+        job = right_worker.submit(right)
+        fl, sl = extract(left, 0)
+        fr, sr = job.result()
+    elif pool is None:
         (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
     else:
         job = pool.submit(extract, right, 1)

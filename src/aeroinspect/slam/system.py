@@ -16,6 +16,8 @@ from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
 from aeroinspect.features import FRONTENDS, ORBConfig, make_runner
+from aeroinspect.features.frontend import FrontEndRunner
+from aeroinspect.features.pair import RightImageWorker
 from aeroinspect.slam.frame import StereoCamera, StereoFrame, make_stereo_frame
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
@@ -68,7 +70,10 @@ class VisualOdometry:
     continuous). :attr:`losses` lists the frames where tracking was lost;
     :attr:`resets` counts the new maps. ``seed`` seeds OpenCV's RANSAC; ``where`` names
     the source in error messages. ``threads``: 2 extracts a stereo pair's two images at
-    the same time (on two cores), 1 one after the other; the poses are the same."""
+    the same time (on two cores: with an ORB front end the right image in a second
+    process, :class:`~aeroinspect.features.pair.RightImageWorker`; the learned network,
+    which leaves the interpreter lock free, on a second thread), 1 one after the other;
+    the poses are the same."""
 
     def __init__(
         self,
@@ -109,9 +114,13 @@ class VisualOdometry:
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
             self._rectify_one, self._rectify_points = rect.rectify_one, rect.rectify_points
-        self._pool = None
+        self._pool = self._worker = None
         if pair_at_once:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")
+            if isinstance(self.runner, FrontEndRunner):  # ORB: the right image in a process
+                self._worker = RightImageWorker(
+                    FRONTENDS[frontend], orb, cam.size, partial(self._rectify_one, side=1)
+                )
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
         self._resets, self._lost_since = 0, 0.0
@@ -140,10 +149,13 @@ class VisualOdometry:
             cv2.setRNGSeed(self.seed)
 
     def close(self) -> None:
-        """Stop the extraction thread (the VO can no longer process frames)."""
+        """Stop the extraction thread and process (the VO can no longer process frames)."""
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
 
     def __enter__(self) -> "VisualOdometry":
         return self
@@ -188,7 +200,7 @@ class VisualOdometry:
         sf = make_stereo_frame(
             self.runner, self.camera, grey, to_grey(frame.right), frame.index, frame.timestamp,
             self.config.max_depth_baselines, self._pool, partial(self._rectify_one, side=1),
-            rectify_left,
+            rectify_left, self._worker,
         )  # fmt: skip
         (left, rect_s), total = rectified[0], time.perf_counter() - t0
         # the right image is rectified on the extraction thread: in ms_features
@@ -332,10 +344,10 @@ def run_stereo(
     (the same poses; the result's ``seconds``, the frames' time, then holds no JIT
     compilation or first inference)."""
     where = str(sequence.path)
-    vo = VisualOdometry(
+    with VisualOdometry(
         sequence.rig, frontend, config, orb, False, reinit, seed, where, keypoint_model
-    )
-    return _track(sequence, vo, progress, warm_up)
+    ) as vo:
+        return _track(sequence, vo, progress, warm_up)
 
 
 def run_mono(
@@ -353,7 +365,7 @@ def run_mono(
     each new map after a loss with ``reinit`` has a scale of its own). ``seed`` seeds
     OpenCV's RANSAC; ``keypoint_model`` and ``warm_up`` as for :func:`run_stereo`."""
     where = str(sequence.path)
-    vo = VisualOdometry(
+    with VisualOdometry(
         sequence.rig, frontend, config, orb, True, reinit, seed, where, keypoint_model
-    )
-    return _track(sequence, vo, progress, warm_up)
+    ) as vo:
+        return _track(sequence, vo, progress, warm_up)
