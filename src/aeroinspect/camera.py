@@ -70,6 +70,7 @@ class StereoRectifier:
         )
         object.__setattr__(self, "identity", bool(same))
         object.__setattr__(self, "R_left", R1)
+        object.__setattr__(self, "R_right", R2)
         object.__setattr__(self, "P_left", P1)
         object.__setattr__(self, "P_right", P2)
 
@@ -94,6 +95,18 @@ class StereoRectifier:
         if self.identity:
             return image
         m1, m2 = self._maps[side]
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR)
+
+    def unrectify_one(self, image: np.ndarray, side: int) -> np.ndarray:
+        """The image one camera would take of a view whose rectification is ``image`` (to
+        the interpolation of two remaps): a rectified synthetic pair made into raw images
+        of this rig, for a warm-up (``cv2.initInverseRectificationMap``)."""
+        if self.identity:
+            return image
+        cam, R, P = (self.left, self.R_left, self.P_left) if side == 0 else (
+            self.right, self.R_right, self.P_right
+        )  # fmt: skip
+        m1, m2 = cv2.initInverseRectificationMap(cam.K, cam.D, R, P[:, :3], cam.size, cv2.CV_16SC2)
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR)
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -125,6 +125,47 @@ def test_warm_up_leaves_the_odometry_as_it_was(shared_data: Path) -> None:
         np.testing.assert_array_equal(cold, warmed)
 
 
+_FIRST_FRAMES = """
+import sys
+from pathlib import Path
+from numba.core.dispatcher import Dispatcher
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.slam.system import VisualOdometry
+
+def kernels():
+    return [v for m in list(sys.modules.values()) if m and m.__name__.startswith("aeroinspect")
+            for v in vars(m).values() if isinstance(v, Dispatcher)]
+
+sequence = open_dataset(Path(sys.argv[1]))
+with VisualOdometry(sequence.rig, "afe") as vo:
+    vo.warm_up()
+    before = {id(k): len(k.overloads) for k in kernels()}
+    for frame in sequence:
+        vo.process(frame)
+    vo.tracker.finish_mapping()
+    new = [k.py_func.__name__ for k in kernels() if len(k.overloads) > before.get(id(k), 0)]
+print(len(before), vo.tracker.map.keyframes[-1].frame, *new)
+"""
+
+
+def test_after_the_warm_up_the_frames_compile_no_kernel(shared_data: Path) -> None:
+    """EuRoC's rig needs rectification: the warm-up's generated pair, made raw for it,
+    initialises, tracks and runs a keyframe's BA, so that no compiled kernel of tracking
+    or mapping is built for the camera's 50 frames, keyframes among them (run in a fresh
+    interpreter: this one has built them for other tests)."""
+    import subprocess
+    import sys
+
+    path = str(shared_data / "euroc_v101_micro")
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_FRAMES, path], capture_output=True, text=True, check=True
+    )
+    loaded, last_keyframe, *compiled = out.stdout.split()
+    assert int(loaded) > 20, out.stdout  # the kernels were found
+    assert int(last_keyframe) > 0, out.stdout  # the frames made a keyframe (and its BA)
+    assert compiled == [], compiled
+
+
 def test_a_weak_motion_model_pose_gets_a_second_opinion(shared_data: Path) -> None:
     """A motion-model hypothesis that explains a fraction of what the last frame did is
     searched again through the local map; one still weak after that gives way to the

@@ -419,9 +419,9 @@ def unique_best_matches(
                 d2, k2 = d, k
             s += 1
         second = d2 if k2 >= 0 and octave[k2] == octave[k1] else np.inf
-        if d1 <= max_dist and d1 < ratio * second:
-            if owner[k1] < 0 or d1 < owner_d[k1]:
-                owner[k1], owner_d[k1] = i, d1
+        keep = d1 <= max_dist and d1 < ratio * second
+        if keep and (owner[k1] < 0 or d1 < owner_d[k1]):
+            owner[k1], owner_d[k1] = i, d1
     ks = np.flatnonzero(owner >= 0)
     return owner[ks], ks
 

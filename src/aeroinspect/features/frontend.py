@@ -57,6 +57,8 @@ def get_frontend(name: str) -> FrontEnd:
 class FrontEndRunner:
     """Enhance a frame and extract ORB features from it, as one named front end does."""
 
+    descriptor = (32, np.uint8)  # width and type of a descriptor
+
     def __init__(self, frontend: FrontEnd, config: ORBConfig = ORBConfig()) -> None:
         if frontend.detector != "orb":
             raise ConfigError(f"{frontend.name} is not an ORB front end; use make_runner")
@@ -105,6 +107,8 @@ class LearnedFrontEndRunner:
         scale: float = 0.5,
         threads: int = 2,
     ) -> None:
+        import torch
+
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
         from aeroinspect.features.learned.deploy import open_network
 
@@ -123,6 +127,8 @@ class LearnedFrontEndRunner:
         if "desc" not in network.outputs:
             raise InputError(f"{path}: a detector without descriptors cannot track")
         self.network = KeypointExtractor(network, config)
+        probe = dict(zip(network.outputs, network(torch.zeros((1, 1, 64, 64))), strict=True))
+        self.descriptor = (int(probe["desc"].shape[1]), np.float32)  # width and type
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""

@@ -11,27 +11,31 @@ shared memory (no pickling of arrays), so a frame costs two short pipe messages.
 
 The worker is a fresh interpreter (``python -c``, not multiprocessing's spawn, which
 would run the caller's script again in it) started on the first pair and talking over a
-socket pair; it runs the same code as the thread path, and gives the same bytes. It
+socket pair; it runs the same code as the thread path, and gives the same bytes, for
+either front end (the odometry keeps the learned one on a thread: its network leaves the
+lock free, and with the parent's torch on two threads the worker ran slower). It
 stops with :meth:`RightImageWorker.close`, when its owner is collected, or when its
 parent is gone (the socket closes). An error in the worker is raised in
 the caller with the worker's message; a worker that died is reported as such.
 """
 
+import contextlib
 import socket
 import subprocess
 import sys
 import weakref
 from collections.abc import Callable
-from dataclasses import dataclass
-from multiprocessing.connection import Connection
+from dataclasses import dataclass, field
 from multiprocessing import resource_tracker
+from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from aeroinspect.errors import InputError
-from aeroinspect.features.frontend import FrontEnd, FrontEndRunner
+from aeroinspect.features.frontend import FrontEnd, Runner, make_runner
 from aeroinspect.features.matching import SmoothedPyramid
 from aeroinspect.features.orb import Features, ORBConfig
 
@@ -44,13 +48,25 @@ def stereo_octaves(features: Features, near: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class RunnerSpec:
+    """What the worker builds its runner from (:func:`~aeroinspect.features.make_runner`
+    with one network thread): the front end, the ORB settings, the keypoint model."""
+
+    frontend: FrontEnd
+    orb: ORBConfig = field(default_factory=ORBConfig)
+    keypoint_model: Path | None = None
+
+
+@dataclass(frozen=True)
 class _Layout:
     """Where each array lives in the shared block: the input image, the enhanced image's
-    pyramid (uint8), its smoothed levels (float32) and up to ``capacity`` features."""
+    pyramid (uint8), its smoothed levels (float32) and up to ``capacity`` features with
+    descriptors of ``descriptor`` (width, dtype name)."""
 
     size: tuple[int, int]  # (w, h)
     level_shapes: tuple[tuple[int, int], ...]
     capacity: int
+    descriptor: tuple[int, str]
 
     def fields(self) -> list[tuple[str, tuple[int, ...], type]]:
         w, h = self.size
@@ -64,7 +80,7 @@ class _Layout:
             ("scale", (n,), np.float32),
             ("angle", (n,), np.float32),
             ("response", (n,), np.float32),
-            ("descriptors", (n, 32), np.uint8),
+            ("descriptors", (n, self.descriptor[0]), np.dtype(self.descriptor[1]).type),
             ("second_pass", (n,), np.bool_),
         ]
         return out
@@ -92,18 +108,19 @@ def _serve(
     conn: Connection,
     name: str,
     layout: _Layout,
-    frontend: FrontEnd,
-    orb: ORBConfig,
+    spec: RunnerSpec,
     prepare: Callable[[np.ndarray], np.ndarray] | None,
-    cv2_threads: int,
 ) -> None:
-    """The worker's loop: one message per image (None, or the caller gone, stops it)."""
-    cv2.setNumThreads(cv2_threads)
+    """The worker's loop: one message per image (None, or the caller gone, stops it). The
+    process has one core's work: OpenCV, torch and the network get one thread each."""
+    cv2.setNumThreads(1)
     shm = SharedMemory(name)
     # the block is the caller's: this process's resource tracker must not unlink it
     resource_tracker.unregister(shm._name, "shared_memory")
     views = layout.views(shm.buf)
-    runner = FrontEndRunner(frontend, orb)
+    runner = make_runner(spec.frontend, spec.orb, spec.keypoint_model, threads=1)
+    if "torch" in sys.modules:  # the learned front end's selection runs in torch
+        sys.modules["torch"].set_num_threads(1)
     try:
         while True:
             try:
@@ -121,7 +138,7 @@ def _serve(
         conn.close()
 
 
-def _extract(runner: FrontEndRunner, views: dict, prepare) -> tuple:
+def _extract(runner: Runner, views: dict, prepare) -> tuple:
     image = views["input"]
     if prepare is not None:
         image = prepare(image)
@@ -135,8 +152,8 @@ def _extract(runner: FrontEndRunner, views: dict, prepare) -> tuple:
     n = len(features)
     if n > len(views["xy"]):
         raise ValueError(f"{n} features: more than the {len(views['xy'])} the shared block holds")
-    for field in _FEATURE_FIELDS:
-        views[field][:n] = getattr(features, field)
+    for name in _FEATURE_FIELDS:
+        views[name][:n] = getattr(features, name)
     return n, features.thresholds, features.second_pass_cells, tuple(sorted(smoothed.done))
 
 
@@ -159,21 +176,23 @@ class RightImageWorker:
     :meth:`submit` an image (the worker applies ``prepare``, the rectification, first),
     then the job's ``result()`` gives the image's features and a :class:`SmoothedPyramid`
     whose levels live in the shared block — valid until the next :meth:`submit`. One
-    image at a time."""
+    image at a time. ``runner``: the caller's runner of the same ``spec`` (its pyramid's
+    sizes and descriptors lay out the block; the worker builds its own from ``spec``)."""
 
     def __init__(
         self,
-        frontend: FrontEnd,
-        orb: ORBConfig,
+        runner: Runner,
+        spec: RunnerSpec,
         size: tuple[int, int],
         prepare: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
-        self._runner = FrontEndRunner(frontend, orb)  # this side's copy: the pyramid sizes
+        self._runner = runner
         w, h = size
         blank = np.zeros((h, w), np.uint8)
-        shapes = tuple(level.shape for level in self._runner.extractor.pyramid(blank))
-        self._layout = _Layout(size, shapes, orb.n_features)
-        self._args = (frontend, orb, prepare)
+        shapes = tuple(level.shape for level in runner.extractor.pyramid(blank))
+        width, dtype = runner.descriptor
+        self._layout = _Layout(size, shapes, spec.orb.n_features, (width, np.dtype(dtype).str))
+        self._args = (spec, prepare)
         self._process = None
         self._pending = False
 
@@ -187,7 +206,7 @@ class RightImageWorker:
         )
         theirs.close()
         self._conn = Connection(ours.detach())
-        self._conn.send((self._shm.name, self._layout, *self._args, cv2.getNumThreads()))
+        self._conn.send((self._shm.name, self._layout, *self._args))
         self._finalizer = weakref.finalize(
             self, _stop, self._process, self._conn, self._shm, self._views
         )
@@ -197,10 +216,8 @@ class RightImageWorker:
         if image.shape != (h, w) or image.dtype != np.uint8:
             raise InputError(f"right image {image.shape} {image.dtype}: expected ({h}, {w}) uint8")
         if self._pending:  # the caller failed before collecting it: drop that result
-            try:
+            with contextlib.suppress(_ExtractionError):
                 self._collect()
-            except _ExtractionError:
-                pass
         if self._process is None:
             self._start()
         self._views["input"][...] = image
@@ -228,7 +245,7 @@ class RightImageWorker:
             raise _ExtractionError(f"right-image extraction failed: {rest[0]}")
         n, thresholds, cells, smoothed = rest
         v = self._views
-        copies = {field: v[field][:n].copy() for field in _FEATURE_FIELDS}
+        copies = {name: v[name][:n].copy() for name in _FEATURE_FIELDS}
         features = Features(**copies, thresholds=tuple(thresholds), second_pass_cells=cells)
         levels = [v[f"level{k}"] for k in range(len(self._layout.level_shapes))]
         pyramid = SmoothedPyramid(self._runner.extractor, levels[0], levels=levels)
@@ -244,10 +261,8 @@ class RightImageWorker:
 
 
 def _stop(process: subprocess.Popen, conn: Connection, shm: SharedMemory, views: dict) -> None:
-    try:
+    with contextlib.suppress(BrokenPipeError, OSError):
         conn.send(None)
-    except (BrokenPipeError, OSError):
-        pass
     try:
         process.wait(timeout=2.0)
     except subprocess.TimeoutExpired:
@@ -255,10 +270,8 @@ def _stop(process: subprocess.Popen, conn: Connection, shm: SharedMemory, views:
         process.wait()
     conn.close()
     views.clear()  # the arrays hold the buffer; the block cannot close under them
-    try:
+    with contextlib.suppress(BufferError):  # a caller still holds a level view: unlink anyway
         shm.close()
-    except BufferError:  # a caller still holds a level view: unlink anyway
-        pass
     shm.unlink()
 
 

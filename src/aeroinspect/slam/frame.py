@@ -55,6 +55,7 @@ def make_stereo_frame(
     prepare_right: Callable[[np.ndarray], np.ndarray] | None = None,
     prepare_left: Callable[[np.ndarray], np.ndarray] | None = None,
     right_worker: RightImageWorker | None = None,
+    right_runner: Runner | None = None,
 ) -> StereoFrame:
     """Extract both images with the front end and triangulate the stereo matches. With a
     ``pool`` the right image is extracted on one of its threads while this one extracts
@@ -64,7 +65,10 @@ def make_stereo_frame(
     ``prepare_left`` likewise to the left image, on this thread once the right image's job
     has started (so the two rectifications overlap too). With a ``right_worker`` the right
     image is extracted in its process instead (which applies its own rectification;
-    ``prepare_right`` is then unused), the ``pool`` only splitting stereo matching."""
+    ``prepare_right`` is then unused), the ``pool`` only splitting stereo matching.
+    ``right_runner``: a runner of the same front end for the right image (the learned
+    network's own ORT session: two threads sharing one session ran a EuRoC pair in 47 ms,
+    each with its own in 34, as fast as one image alone)."""
 
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
@@ -72,8 +76,9 @@ def make_stereo_frame(
         prepare = prepare_right if near else prepare_left
         if prepare is not None:
             image = prepare(image)
-        enhanced, features, levels = runner.with_levels(image)
-        smoothed = SmoothedPyramid(runner.extractor, enhanced, levels=levels)
+        mine = right_runner if near and right_runner is not None else runner
+        enhanced, features, levels = mine.with_levels(image)
+        smoothed = SmoothedPyramid(mine.extractor, enhanced, levels=levels)
         return features, smoothed.prepare(stereo_octaves(features, near))
 
     if right_worker is not None:

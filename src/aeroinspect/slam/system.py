@@ -16,8 +16,7 @@ from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
 from aeroinspect.features import FRONTENDS, ORBConfig, make_runner
-from aeroinspect.features.frontend import FrontEndRunner
-from aeroinspect.features.pair import RightImageWorker
+from aeroinspect.features.pair import RightImageWorker, RunnerSpec
 from aeroinspect.slam.frame import StereoCamera, StereoFrame, make_stereo_frame
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
@@ -70,10 +69,10 @@ class VisualOdometry:
     continuous). :attr:`losses` lists the frames where tracking was lost;
     :attr:`resets` counts the new maps. ``seed`` seeds OpenCV's RANSAC; ``where`` names
     the source in error messages. ``threads``: 2 extracts a stereo pair's two images at
-    the same time (on two cores: with an ORB front end the right image in a second
+    the same time on two cores (with an ORB front end the right image in a second
     process, :class:`~aeroinspect.features.pair.RightImageWorker`; the learned network,
-    which leaves the interpreter lock free, on a second thread), 1 one after the other;
-    the poses are the same."""
+    which leaves the interpreter lock free, on a second thread with its own ONNX Runtime
+    session), 1 one after the other; the poses are the same."""
 
     def __init__(
         self,
@@ -113,14 +112,20 @@ class VisualOdometry:
             rect = rig.rectifier()
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
+            self._rectifier = rect
             self._rectify_one, self._rectify_points = rect.rectify_one, rect.rectify_points
-        self._pool = self._worker = None
+        self._pool = self._worker = self._right_runner = None
         if pair_at_once:
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="extract-right")
-            if isinstance(self.runner, FrontEndRunner):  # ORB: the right image in a process
-                self._worker = RightImageWorker(
-                    FRONTENDS[frontend], orb, cam.size, partial(self._rectify_one, side=1)
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="right-image")
+            if FRONTENDS[frontend].detector == "learned":  # its own session, on the thread
+                self._right_runner = make_runner(
+                    FRONTENDS[frontend], orb, keypoint_model, network_threads
                 )
+            else:
+                self._worker = RightImageWorker(
+                    self.runner, RunnerSpec(FRONTENDS[frontend], orb), cam.size,
+                    partial(self._rectify_one, side=1),
+                )  # fmt: skip
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
         self._resets, self._lost_since = 0, 0.0
@@ -130,17 +135,30 @@ class VisualOdometry:
         """Compile and cache what the first frames would otherwise pay for (JIT kernels,
         the network's first run) on a generated scene through a throwaway tracker, as a
         drone's software does before the camera starts; the odometry's own state, and
-        OpenCV's RANSAC seed, are as they were."""
+        OpenCV's RANSAC seed, are as they were. The scene is a plane 16 px of disparity
+        away that the camera passes sideways, 40 px a frame, seen through this rig's
+        lenses (the rectified pair made raw), so that the frames initialise, track by the
+        reference keyframe and by the motion model, and make a keyframe whose local BA
+        runs. (Until session 28 two still frames were given unrectified: on a rig that
+        needs rectification they never initialised, and the first tracked frames, a
+        keyframe's BA and the motion model's search compiled their kernels mid-flight:
+        84 ms over EuRoC's first 50 frames.)"""
         from aeroinspect.datasets.synthetic import inspection_scene
 
         w, h = self.size
-        scene = inspection_scene(h, w + 16, seed=0)
-        left, right = scene[:, :w], scene[:, 16:]  # 16 px of disparity
+        disparity, step, n = 16, 40, 6
+        scene = inspection_scene(h, w + disparity + step * (n - 1), seed=0)
         saved = (self.tracker, list(self.losses), self._resets, self._lost_since,
                  self._anchor, self._last)  # fmt: skip
         self.tracker = self._new_tracker()
         try:
-            for i in range(2):
+            for i in range(n):
+                x = step * i  # contiguous, as a camera's frames are (the kernels' types)
+                left = np.ascontiguousarray(scene[:, x : x + w])
+                right = np.ascontiguousarray(scene[:, x + disparity : x + disparity + w])
+                if not self.mono:
+                    left = self._rectifier.unrectify_one(left, 0)
+                    right = self._rectifier.unrectify_one(right, 1)
                 self.process(Frame(i, 0.05 * i, left, None if self.mono else right))
             self.tracker.finish_mapping()
         finally:
@@ -200,7 +218,7 @@ class VisualOdometry:
         sf = make_stereo_frame(
             self.runner, self.camera, grey, to_grey(frame.right), frame.index, frame.timestamp,
             self.config.max_depth_baselines, self._pool, partial(self._rectify_one, side=1),
-            rectify_left, self._worker,
+            rectify_left, self._worker, self._right_runner,
         )  # fmt: skip
         (left, rect_s), total = rectified[0], time.perf_counter() - t0
         # the right image is rectified on the extraction thread: in ms_features
