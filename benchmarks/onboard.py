@@ -62,10 +62,12 @@ def anchor(seq: Sequence, frontend: str) -> tuple[float, float]:
     """Serial odometry over the frames: frames per second and the p95 frame time (ms)."""
     import time
 
-    with VisualOdometry(seq.rig, frontend) as vo:
-        vo.process(seq.frame(0))  # the same warm-up the pipeline does
     times = []
     with VisualOdometry(seq.rig, frontend) as vo:
+        # the pipeline's warm-up (until session 28 a throwaway odometry's first frame: the
+        # timed one then started its right-image process and built tracking's kernels
+        # inside the clock, a slower anchor that flattered the ratio)
+        vo.warm_up()
         start = time.perf_counter()
         for i in range(len(seq)):
             t0 = time.perf_counter()
@@ -97,6 +99,7 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--reps", type=int, default=3,
                         help="serial passes and floods per sequence (medians)")  # fmt: skip
+    parser.add_argument("--json", type=Path, help="write the results here")
     args = parser.parse_args()
     console = Console(width=160)
     with tempfile.TemporaryDirectory() as tmp:
@@ -143,6 +146,7 @@ def main() -> None:
                 "bound_ms": round(bound, 1),
                 "within_bound": e2e["p95"] <= bound,
                 "dropped_at_0.9x": slow["dropped"],
+                "dropped_at_0.9x_frames": slow["dropped_frames"],
             }
             table.add_row(
                 name, f"{fps:.1f}", f"{sustainable:.1f}", f"{np.median(ratios):.2f}",
@@ -153,6 +157,8 @@ def main() -> None:
         console.print(table)
         for name, row in results.items():
             console.print(f"{name}: {json.dumps(row)}")
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
         console.print(
             "ratio = sustainable pipeline rate / serial odometry rate (anchor); issue 21: "
             "ratio ≥ 0.9, no drops at 0.9× sustainable, e2e p95 ≤ bound = the anchor's p95 "

@@ -21,7 +21,8 @@ def sent_rows(recording: Path) -> list[dict]:
 
 
 def check_latency_and_drops(s: dict) -> None:
-    assert s["dropped"] == s["frames_in"] - s["processed"]
+    assert s["dropped"] == s["frames_in"] - s["processed"] == len(s["dropped_frames"])
+    assert len(set(s["dropped_frames"])) == s["dropped"]  # each dropped frame named once
     p95 = s["latency_ms"]["end_to_end"]["p95"]
     bound = 2 * s["latency_ms"]["odometry"]["median"] + s["frame_period_ms"]
     assert np.isclose(s["latency_bound_ms"], bound) and p95 <= bound, (p95, bound)

@@ -6,10 +6,11 @@ from aeroinspect.onboard.queues import DropOldest
 
 
 def test_a_full_queue_drops_the_oldest_and_counts_it() -> None:
-    q: DropOldest[int] = DropOldest(2)
+    seen: list[int] = []
+    q: DropOldest[int] = DropOldest(2, seen.append)
     for i in range(5):
         q.put(i)
-    assert q.dropped == 3 and len(q) == 2
+    assert q.dropped == 3 and len(q) == 2 and seen == [0, 1, 2]
     assert q.get() == 3 and q.get() == 4
 
 
@@ -19,11 +20,12 @@ def test_close_drains_or_drops() -> None:
     q.put(2)
     q.close(drain=True)
     assert [q.get(), q.get(), q.get()] == [1, 2, None]
-    r: DropOldest[int] = DropOldest(3)
+    seen: list[int] = []
+    r: DropOldest[int] = DropOldest(3, seen.append)
     r.put(1)
     r.close(drain=False)
     r.put(2)  # after close: counted as dropped
-    assert r.get() is None and r.dropped == 2
+    assert r.get() is None and r.dropped == 2 and seen == [1, 2]
 
 
 def test_get_waits_for_a_producer() -> None:

@@ -149,7 +149,10 @@ class Onboard:
         self.poses: dict[int, tuple[float, np.ndarray]] = {}
         self.error: str | None = None
         self.state = "starting"
-        self._vo_queue: DropOldest[Captured] = DropOldest(config.queue)
+        self._dropped_frames: list[int] = []  # the indices, in the order they were dropped
+        self._vo_queue: DropOldest[Captured] = DropOldest(
+            config.queue, lambda cap: self._dropped_frames.append(cap.frame.index)
+        )
         self._det_queue: DropOldest[tuple[Captured, Step]] = DropOldest(1)
         self._ready: queue.Queue[_Ready | None] = queue.Queue(maxsize=1)  # features → tracking
         self._tracking_done = threading.Event()
@@ -229,6 +232,7 @@ class Onboard:
                 continue
         if ready is not None:
             self._abandoned += 1
+            self._dropped_frames.append(ready.cap.frame.index)
         return False
 
     def _next(self) -> "_Ready | None":
@@ -399,6 +403,7 @@ class Onboard:
             "mode": "mono" if self.config.mono else "stereo", "seconds": seconds,
             "interrupted": interrupted, "error": self.error,
             "frames_in": c.frames_in, "processed": c.processed, "dropped": self.dropped,
+            "dropped_frames": sorted(self._dropped_frames),
             "tracked": c.tracked, "losses": list(self.vo.losses), "resets": self.vo.resets,
             "poses_sent": c.sent, "stale_not_sent": c.stale,
             "frame_period_ms": period_ms,

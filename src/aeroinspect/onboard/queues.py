@@ -3,6 +3,7 @@
 
 import threading
 from collections import deque
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
@@ -10,25 +11,31 @@ T = TypeVar("T")
 
 class DropOldest(Generic[T]):
     """``put`` never blocks; ``get`` blocks until an item arrives or the queue is closed
-    (then returns None). ``dropped`` counts items overwritten or abandoned at close."""
+    (then returns None). ``dropped`` counts items overwritten or abandoned at close;
+    ``on_drop``, if given, is called with each (under the queue's lock: keep it short)."""
 
-    def __init__(self, maxsize: int = 1) -> None:
+    def __init__(self, maxsize: int = 1, on_drop: Callable[[T], None] | None = None) -> None:
         if maxsize < 1:
             raise ValueError("maxsize must be ≥ 1")
         self._items: deque[T] = deque()
         self._maxsize = maxsize
         self._cond = threading.Condition()
         self._closed = False
+        self._on_drop = on_drop
         self.dropped = 0
+
+    def _drop(self, item: T) -> None:
+        self.dropped += 1
+        if self._on_drop is not None:
+            self._on_drop(item)
 
     def put(self, item: T) -> None:
         with self._cond:
             if self._closed:
-                self.dropped += 1
+                self._drop(item)
                 return
             if len(self._items) >= self._maxsize:
-                self._items.popleft()
-                self.dropped += 1
+                self._drop(self._items.popleft())
             self._items.append(item)
             self._cond.notify()
 
@@ -44,8 +51,8 @@ class DropOldest(Generic[T]):
         with self._cond:
             self._closed = True
             if not drain:
-                self.dropped += len(self._items)
-                self._items.clear()
+                while self._items:
+                    self._drop(self._items.popleft())
             self._cond.notify_all()
 
     def __len__(self) -> int:
