@@ -302,8 +302,9 @@ def test_monocular_initialisation_window(shared_data: Path, window: float, initi
 
 @pytest.mark.parametrize("frontend", ["afe", "learned"])
 def test_the_two_images_extracted_at_once_give_the_same_poses(shared_data: Path, frontend):
-    """``threads=2`` extracts the right image on a second thread: the features, stereo
-    depth and poses of 12 KITTI pairs are those of one thread, bit for bit."""
+    """``threads=2`` extracts the right image at the same time (in a worker process, or
+    for the learned network on a thread): the features, stereo depth and poses of 12
+    KITTI pairs are those of one thread, bit for bit."""
     sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
     vos = [VisualOdometry(sequence.rig, frontend, threads=n) for n in (1, 2)]
     for i in range(12):
@@ -312,7 +313,12 @@ def test_the_two_images_extracted_at_once_give_the_same_poses(shared_data: Path,
         assert np.array_equal(one.frame.points_c, two.frame.points_c, equal_nan=True)
         assert one.state is two.state is State.TRACKING
         assert np.array_equal(one.T_wc, two.T_wc)
+        assert one.row["right_wait_ms"] == 0.0 <= two.row["right_wait_ms"]
     assert vos[1]._pool is not None and vos[0]._pool is None
+    # ORB's right image in a worker process, the learned network's on the thread
+    assert (vos[1]._worker is None) == (frontend == "learned") == (vos[1]._right_runner is not None)
+    for vo in vos:
+        vo.close()
 
 
 @pytest.fixture(scope="module")

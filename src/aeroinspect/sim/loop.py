@@ -9,8 +9,9 @@ not initialise within ``init_timeout``, on a collision, a tracking loss, or a ti
 The VO is the product's own :class:`~aeroinspect.slam.system.VisualOdometry`, as onboard
 and in ``slam run``. By default the loop is **latency-faithful**: a frame's pose reaches
 the estimator only after the VO's compute time — the CPU time the VO's thread spent on
-it (and any wait for a local BA result due at that frame) × ``cpu_factor`` (1: this
-computer), so that the result does not depend on what else the machine runs. A frame
+it (and any wait for a local BA result due at that frame or for the right image, which
+is extracted on the other core) × ``cpu_factor`` (1: this computer), so that the result
+depends little on what else the machine runs (only the waits are wall time). A frame
 that arrives while the VO is still busy waits in a one-frame slot, as onboard (a
 drop-oldest queue of one): when the VO is free it takes the newest waiting frame, and a frame
 replaced in the slot is dropped and counted (it is still rendered, recorded and offered
@@ -300,11 +301,14 @@ def _process(
     """Run the VO on a captured frame at simulated time ``now`` (its capture time, or
     later when it waited for the VO); fill in the record and the images' stereo frame.
     Returns the VO's latency (s): its thread's CPU time (and the time it waited for a
-    local BA result due at this frame) × ``cpu_factor``, the trace's value, or 0 in
+    local BA result due at this frame, and for the right image extracted on the other
+    core) × ``cpu_factor``, the trace's value, or 0 in
     lockstep."""
     t0, c0 = time.perf_counter(), time.thread_time()
     step: Step = vo.process(Frame(record.index, record.time, images.left, images.right))
-    cpu = time.thread_time() - c0 + step.row["ba_wait_ms"] / 1e3  # waiting takes no CPU
+    # waiting takes no CPU: a local BA result due, the right image's process or thread
+    waits = step.row["ba_wait_ms"] + step.row.get("right_wait_ms", 0.0)
+    cpu = time.thread_time() - c0 + waits / 1e3
     latency = cpu * config.cpu_factor
     if config.lockstep:
         latency = 0.0

@@ -1,5 +1,6 @@
 """A stereo frame for tracking: left features with stereo depth where the pair matched."""
 
+import time
 from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -56,6 +57,7 @@ def make_stereo_frame(
     prepare_left: Callable[[np.ndarray], np.ndarray] | None = None,
     right_worker: RightImageWorker | None = None,
     right_runner: Runner | None = None,
+    timings: dict | None = None,
 ) -> StereoFrame:
     """Extract both images with the front end and triangulate the stereo matches. With a
     ``pool`` the right image is extracted on one of its threads while this one extracts
@@ -68,7 +70,9 @@ def make_stereo_frame(
     ``prepare_right`` is then unused), the ``pool`` only splitting stereo matching.
     ``right_runner``: a runner of the same front end for the right image (the learned
     network's own ORT session: two threads sharing one session ran a EuRoC pair in 47 ms,
-    each with its own in 34, as fast as one image alone)."""
+    each with its own in 34, as fast as one image alone). ``timings``, if given, gets
+    ``right_wait_ms``: how long this thread waited for the right image once its own was
+    done (the other core's work on this frame's path; no CPU time of this thread)."""
 
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
@@ -81,16 +85,17 @@ def make_stereo_frame(
         smoothed = SmoothedPyramid(mine.extractor, enhanced, levels=levels)
         return features, smoothed.prepare(stereo_octaves(features, near))
 
-    if right_worker is not None:
-        job = right_worker.submit(right)
+    wait = 0.0
+    if right_worker is not None or pool is not None:
+        job = right_worker.submit(right) if right_worker else pool.submit(extract, right, 1)
         fl, sl = extract(left, 0)
+        t = time.perf_counter()
         fr, sr = job.result()
-    elif pool is None:
-        (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
+        wait = time.perf_counter() - t
     else:
-        job = pool.submit(extract, right, 1)
-        fl, sl = extract(left, 0)
-        fr, sr = job.result()
+        (fl, sl), (fr, sr) = extract(left, 0), extract(right, 1)
+    if timings is not None:
+        timings["right_wait_ms"] = 1e3 * wait
     matches = stereo_match(
         fl, fr, sl.image, sr.image, runner.extractor,
         max_disparity=camera.fx * camera.baseline / 0.1, levels=(sl, sr), pool=pool,

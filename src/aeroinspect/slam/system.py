@@ -218,11 +218,11 @@ class VisualOdometry:
         sf = make_stereo_frame(
             self.runner, self.camera, grey, to_grey(frame.right), frame.index, frame.timestamp,
             self.config.max_depth_baselines, self._pool, partial(self._rectify_one, side=1),
-            rectify_left, self._worker, self._right_runner,
+            rectify_left, self._worker, self._right_runner, waits := {},
         )  # fmt: skip
         (left, rect_s), total = rectified[0], time.perf_counter() - t0
         # the right image is rectified on the extraction thread: in ms_features
-        timings = {"ms_rectify": 1e3 * rect_s, "ms_features": 1e3 * (total - rect_s)}
+        timings = {"ms_rectify": 1e3 * rect_s, "ms_features": 1e3 * (total - rect_s), **waits}
         return sf, left, {"stereo": int(sf.has_depth.sum())}, timings
 
     def process(self, frame: Frame) -> Step:
