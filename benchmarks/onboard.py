@@ -140,6 +140,7 @@ def main() -> None:
                 "flood_fps_in": round(flood["frames_in"] / flood["seconds"], 2),
                 "flood_dropped": flood["dropped"],
                 "real_time_dropped": real["dropped"],
+                "real_time_dropped_frames": real["dropped_frames"],
                 "frames": real["frames_in"],
                 "e2e_median_ms": round(e2e["median"], 1),
                 "e2e_p95_ms": round(e2e["p95"], 1),
