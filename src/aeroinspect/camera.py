@@ -59,6 +59,7 @@ class StereoRectifier:
             for cam, Rr, P in ((self.left, R1, P1), (self.right, R2, P2))
         ]
         object.__setattr__(self, "_maps", maps)
+        object.__setattr__(self, "_inverse_maps", {})  # per side, made on first use
         # an already rectified pair (no distortion, rectification the identity, the
         # rectified intrinsics the cameras' own) maps every pixel onto itself
         # (to 1e-9: far below the 1/32 px of the fixed-point maps)
@@ -84,6 +85,10 @@ class StereoRectifier:
         """Distance between the rectified optical centres (units of the extrinsics)."""
         return float(-self.P_right[0, 3] / self.P_right[0, 0])
 
+    def __getstate__(self) -> dict:
+        """Pickled without the inverse maps (a warm-up's cache; sent to a worker, 4 MB)."""
+        return {**self.__dict__, "_inverse_maps": {}}
+
     def rectify_points(self, xy: np.ndarray) -> np.ndarray:
         """Left-image pixels ``(N, 2)`` → their pixels in the rectified left image."""
         pts = np.asarray(xy, np.float64).reshape(-1, 1, 2)
@@ -103,10 +108,14 @@ class StereoRectifier:
         of this rig, for a warm-up (``cv2.initInverseRectificationMap``)."""
         if self.identity:
             return image
-        cam, R, P = (self.left, self.R_left, self.P_left) if side == 0 else (
-            self.right, self.R_right, self.P_right
-        )  # fmt: skip
-        m1, m2 = cv2.initInverseRectificationMap(cam.K, cam.D, R, P[:, :3], cam.size, cv2.CV_16SC2)
+        if side not in self._inverse_maps:  # ~70 ms a side: once
+            cam, R, P = (self.left, self.R_left, self.P_left) if side == 0 else (
+                self.right, self.R_right, self.P_right
+            )  # fmt: skip
+            self._inverse_maps[side] = cv2.initInverseRectificationMap(
+                cam.K, cam.D, R, P[:, :3], cam.size, cv2.CV_16SC2
+            )
+        m1, m2 = self._inverse_maps[side]
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR)
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

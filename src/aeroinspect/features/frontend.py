@@ -5,6 +5,7 @@ thresholds. ``learned`` runs the lightweight keypoint network of SPEC §4.
 """
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -107,8 +108,6 @@ class LearnedFrontEndRunner:
         scale: float = 0.5,
         threads: int = 2,
     ) -> None:
-        import torch
-
         from aeroinspect.features.learned import ExtractConfig, KeypointExtractor
         from aeroinspect.features.learned.deploy import open_network
 
@@ -127,8 +126,15 @@ class LearnedFrontEndRunner:
         if "desc" not in network.outputs:
             raise InputError(f"{path}: a detector without descriptors cannot track")
         self.network = KeypointExtractor(network, config)
-        probe = dict(zip(network.outputs, network(torch.zeros((1, 1, 64, 64))), strict=True))
-        self.descriptor = (int(probe["desc"].shape[1]), np.float32)  # width and type
+
+    @cached_property
+    def descriptor(self) -> tuple[int, type]:
+        """Width and type of a descriptor: the network's, from a run on a small image."""
+        import torch
+
+        model = self.network.model
+        probe = dict(zip(model.outputs, model(torch.zeros((1, 1, 64, 64))), strict=True))
+        return int(probe["desc"].shape[1]), np.float32
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, Features]:
         """The enhanced grey frame and its learned features."""

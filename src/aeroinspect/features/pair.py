@@ -47,6 +47,22 @@ def stereo_octaves(features: Features, near: int) -> np.ndarray:
     return np.concatenate([[0], *(octaves + k for k in range(-near, near + 1))])
 
 
+def extract_for_stereo(
+    runner: Runner,
+    image: np.ndarray,
+    near: int,
+    prepare: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> tuple[Features, SmoothedPyramid]:
+    """One image of a stereo pair (``near`` 1 for the right one): ``prepare`` (its
+    rectification) applied, enhanced and extracted, with the smoothed levels stereo
+    matching will compare made (:func:`stereo_octaves`) — in this process or the worker."""
+    if prepare is not None:
+        image = prepare(image)
+    enhanced, features, levels = runner.with_levels(image)
+    smoothed = SmoothedPyramid(runner.extractor, enhanced, levels=levels)
+    return features, smoothed.prepare(stereo_octaves(features, near))
+
+
 @dataclass(frozen=True)
 class RunnerSpec:
     """What the worker builds its runner from (:func:`~aeroinspect.features.make_runner`
@@ -139,13 +155,8 @@ def _serve(
 
 
 def _extract(runner: Runner, views: dict, prepare) -> tuple:
-    image = views["input"]
-    if prepare is not None:
-        image = prepare(image)
-    enhanced, features, levels = runner.with_levels(image)
-    smoothed = SmoothedPyramid(runner.extractor, enhanced, levels=levels)
-    smoothed.prepare(stereo_octaves(features, 1))
-    for k, level in enumerate(levels):
+    features, smoothed = extract_for_stereo(runner, views["input"], 1, prepare)
+    for k, level in enumerate(smoothed.levels):
         views[f"level{k}"][...] = level
     for k, level in smoothed.done.items():
         views[f"smooth{k}"][...] = level

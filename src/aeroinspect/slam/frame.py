@@ -9,7 +9,7 @@ import numpy as np
 
 from aeroinspect.features import Features, Runner, stereo_match
 from aeroinspect.features.matching import SmoothedPyramid
-from aeroinspect.features.pair import RightImageWorker, stereo_octaves
+from aeroinspect.features.pair import RightImageWorker, extract_for_stereo
 
 
 @dataclass(frozen=True)
@@ -77,13 +77,8 @@ def make_stereo_frame(
     def extract(image: np.ndarray, near: int) -> tuple[Features, SmoothedPyramid]:
         """Features and the smoothed levels stereo matching will compare at their octaves
         (for the right image also those next to them: a pair's octaves differ by ≤ 1)."""
-        prepare = prepare_right if near else prepare_left
-        if prepare is not None:
-            image = prepare(image)
         mine = right_runner if near and right_runner is not None else runner
-        enhanced, features, levels = mine.with_levels(image)
-        smoothed = SmoothedPyramid(mine.extractor, enhanced, levels=levels)
-        return features, smoothed.prepare(stereo_octaves(features, near))
+        return extract_for_stereo(mine, image, near, prepare_right if near else prepare_left)
 
     wait = 0.0
     if right_worker is not None or pool is not None:

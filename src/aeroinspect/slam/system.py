@@ -113,7 +113,7 @@ class VisualOdometry:
             P = rect.P_left
             self.camera = StereoCamera(P[0, 0], P[1, 1], P[0, 2], P[1, 2], rect.baseline, *cam.size)
             self._rectifier = rect
-            self._rectify_one, self._rectify_points = rect.rectify_one, rect.rectify_points
+            self._rectify_right = partial(rect.rectify_one, side=1)  # its extraction's step
         self._pool = self._worker = self._right_runner = None
         if pair_at_once:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="right-image")
@@ -124,7 +124,7 @@ class VisualOdometry:
             else:
                 self._worker = RightImageWorker(
                     self.runner, RunnerSpec(FRONTENDS[frontend], orb), cam.size,
-                    partial(self._rectify_one, side=1),
+                    self._rectify_right,
                 )  # fmt: skip
         self.tracker = self._new_tracker()
         self.losses: list[int] = []
@@ -187,7 +187,7 @@ class VisualOdometry:
         if self.mono:
             pts = np.asarray(xy, np.float64).reshape(-1, 1, 2)
             return cv2.undistortPoints(pts, self._K, self._D, P=self._K).reshape(-1, 2)
-        return self._rectify_points(xy)
+        return self._rectifier.rectify_points(xy)
 
     def _new_tracker(self) -> StereoTracker:
         if self.mono:
@@ -211,14 +211,14 @@ class VisualOdometry:
 
         def rectify_left(image: np.ndarray) -> np.ndarray:  # once the right's job started
             t = time.perf_counter()
-            out = self._rectify_one(image, 0)
+            out = self._rectifier.rectify_one(image, 0)
             rectified.append((out, time.perf_counter() - t))
             return out
 
         sf = make_stereo_frame(
             self.runner, self.camera, grey, to_grey(frame.right), frame.index, frame.timestamp,
-            self.config.max_depth_baselines, self._pool, partial(self._rectify_one, side=1),
-            rectify_left, self._worker, self._right_runner, waits := {},
+            self.config.max_depth_baselines, self._pool, self._rectify_right, rectify_left,
+            self._worker, self._right_runner, waits := {},
         )  # fmt: skip
         (left, rect_s), total = rectified[0], time.perf_counter() - t0
         # the right image is rectified on the extraction thread: in ms_features
