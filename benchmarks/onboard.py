@@ -77,8 +77,10 @@ def anchor(seq: Sequence, frontend: str) -> tuple[float, float]:
     return len(seq) / total, 1e3 * float(np.percentile(times, 95))
 
 
-def pipeline(seq: Sequence, speed: float, frontend: str, detector: OnnxDetector) -> dict:
-    config = OnboardConfig(frontend=frontend, detect_rate=5.0)
+def pipeline(
+    seq: Sequence, speed: float, frontend: str, detector: OnnxDetector, pipelined: bool = True
+) -> dict:
+    config = OnboardConfig(frontend=frontend, detect_rate=5.0, pipelined=pipelined)
     return Onboard(ReplaySource(seq, speed), config, detector=detector).run(threading.Event())
 
 
@@ -100,13 +102,18 @@ def main() -> None:
     parser.add_argument("--reps", type=int, default=3,
                         help="serial passes and floods per sequence (medians)")  # fmt: skip
     parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument("--odometry", choices=("pipelined", "one-thread"), default="pipelined",
+                        help="the runtime's odometry: features and tracking in two threads, "
+                        "or one after the other in one (OnboardConfig.pipelined)")  # fmt: skip
     args = parser.parse_args()
+    piped = args.odometry == "pipelined"
     console = Console(width=160)
     with tempfile.TemporaryDirectory() as tmp:
         onnx = Path(tmp) / "amcd.onnx"
         export_onnx(load_model(WEIGHTS), onnx)
         detector = OnnxDetector(onnx, threads=1)
-        table = Table(title=f"onboard pipeline ({args.frontend}, AMCD at 5 Hz), 2 threads")
+        table = Table(title=f"onboard pipeline ({args.frontend}, AMCD at 5 Hz, {args.odometry} "
+                            "odometry), 2 cores")  # fmt: skip
         for col in ("sequence", "anchor: serial VO fps", "sustainable fps", "ratio",
                     "real time: drops", "losses", "e2e median / p95 ms", "bound ms",
                     "drops at 0.9× sustainable", "losses "):  # fmt: skip
@@ -118,18 +125,19 @@ def main() -> None:
             for _ in range(args.reps):  # each flood right after its own serial pass
                 passes.append(anchor(seq, args.frontend))
                 speed = max(1.0, 1.5 * passes[-1][0] / rate)
-                floods.append(pipeline(seq, speed, args.frontend, detector))
+                floods.append(pipeline(seq, speed, args.frontend, detector, piped))
             fps = float(np.median([f for f, _ in passes]))
             p95 = float(np.median([q for _, q in passes]))
             rates = [f["processed_fps"] for f in floods]
             ratios = [r / f for r, (f, _) in zip(rates, passes, strict=True)]
             flood = floods[int(np.argsort(rates)[len(rates) // 2])]  # the median flood
             sustainable = flood["processed_fps"]
-            slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector)
-            real = pipeline(seq, 1.0, args.frontend, detector)
+            slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector, piped)
+            real = pipeline(seq, 1.0, args.frontend, detector, piped)
             e2e = real["latency_ms"]["end_to_end"]
             bound = p95 + 1e3 / rate
             results[name] = {
+                "odometry": args.odometry,
                 "anchor_fps": round(fps, 2),
                 "anchor_p95_ms": round(p95, 1),
                 "sustainable_fps": round(sustainable, 2),

@@ -193,6 +193,52 @@ def train_command(
                   f" wrote {output / 'last.pt'}")  # fmt: skip
 
 
+@app.command("distill")
+def distill_command(
+    teacher: Annotated[Path, typer.Argument(help="The network to learn from (.onnx or last.pt).")],
+    inputs: Annotated[list[Path], typer.Argument(help="Images or folders of images.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Run folder.")],
+    activation: Annotated[str, typer.Option(help="The student's activation: relu, elu.")] = "relu",
+    steps: Annotated[int, typer.Option(help="Optimiser steps.")] = 2000,
+    batch: Annotated[int, typer.Option(help="Crops per step.")] = 16,
+    lr: Annotated[float, typer.Option(help="Adam learning rate (cosine decay).")] = 1e-4,
+    crop: Annotated[str, typer.Option(help="Training crop WxH.")] = "160x128",
+    seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of crops, warps and augmentation.")] = 0,
+    size: Size = "320x240",
+) -> None:
+    """Distil a trained network into one of the same shape with another activation (the
+    deployed ReLU network from the ELU one): the student starts from the teacher's
+    weights and learns its outputs on unlabelled images; writes last.pt, log.csv and
+    loss.png, and reports how many of the teacher's keypoints the student finds on
+    held-out images.
+
+    Example: aeroinspect keypoints distill vessel-elu.onnx data/vessel -o runs/relu --seconds 2400
+    """
+    from aeroinspect.features.learned.deploy import network_from_onnx
+    from aeroinspect.features.learned.distill import DistillConfig, check_distill, distill
+    from aeroinspect.features.learned.train import load_keypoint_model
+
+    config = DistillConfig(steps=steps, batch=batch, lr=lr, crop=_size(crop, "--crop")[::-1],
+                           seconds=seconds, seed=seed)  # fmt: skip
+    net = network_from_onnx(teacher) if teacher.suffix == ".onnx" else load_keypoint_model(teacher)
+    images = [im for _, im in _images(inputs, _size(size))]
+    check_distill(images, config)
+    with progress_bar() as bar:
+        task = bar.add_task("distilling", total=steps)
+
+        def show(step: int, row: dict) -> None:
+            bar.update(task, completed=step, description=f"distilling, loss {row['loss']:.4f}")
+
+        rows = distill(net, images, output, activation, config, progress=show)
+    first, end = rows[0], rows[-1]
+    console.print(
+        f"{end['step']} steps; held-out teacher keypoints found within 1 px "
+        f"{first['found']:.3f} → {end['found']:.3f}, descriptor cosine {first['cosine']:.3f} → "
+        f"{end['cosine']:.3f}; wrote {output / 'last.pt'}"
+    )
+
+
 def _teacher_heatmaps(path: Path, images: list[np.ndarray]) -> list[np.ndarray]:
     """The teacher's heatmap of each training image, one forward pass each."""
     from aeroinspect.features.learned.adaptation import teacher_heatmap

@@ -21,6 +21,8 @@ from aeroinspect.errors import InputError
 if TYPE_CHECKING:
     import onnx
 
+    from aeroinspect.features.learned.model import LightKeypointNet
+
 
 def export_onnx(model: nn.Module, path: Path, size: tuple[int, int] = (240, 320)) -> Path:
     """Write ``model`` (``(B, 1, H, W)`` → semi[, desc]) to ``path``; height and width are
@@ -130,3 +132,69 @@ def open_network(path: Path, threads: int = 2) -> OnnxKeypointNet:
     model = load_keypoint_model(path)
     with tempfile.TemporaryDirectory() as tmp:
         return OnnxKeypointNet(export_onnx(model, Path(tmp) / "keypoints.onnx"), threads)
+
+
+def network_from_onnx(path: Path) -> "LightKeypointNet":
+    """The :class:`~aeroinspect.features.learned.model.LightKeypointNet` an ``.onnx`` file
+    of :func:`export_onnx` was exported from, back in PyTorch (eval mode): its shape and
+    activation read from the graph, its weights from the initializers. The export folds
+    each batch norm that follows a convolution into it (weight scaled, ``NAME_bias``
+    added); here the folded weight goes back into the convolution and its batch norm
+    becomes the identity plus that bias, so the module computes what the file does (to
+    float rounding). A file of another network is an :class:`InputError`."""
+    import onnx
+    from onnx import numpy_helper
+
+    from aeroinspect.features.learned.model import LightConfig, LightKeypointNet
+
+    if not path.is_file():
+        raise InputError(f"{path}: no such ONNX model")
+    try:
+        graph = onnx.load(str(path)).graph
+    except Exception as exc:  # onnx raises its own untyped errors for a bad file
+        raise InputError(f"{path}: not an ONNX model ({exc})") from None
+    weights = {i.name: torch.from_numpy(numpy_helper.to_array(i).copy()) for i in graph.initializer}
+    ops = {n.op_type for n in graph.node}
+    try:
+        deform = sorted({int(k.split(".")[1]) for k in weights if k.endswith(".offset.0.weight")})
+        widths = tuple(
+            int(weights[f"encoder.{k}.weight"].shape[0]) for k in ("0", "3", "7.3", "9.3")
+        )
+        config = LightConfig(
+            widths=widths,
+            deformable=len(deform),
+            head=int(weights["detector.0.3.weight"].shape[0]),
+            descriptor=int(weights["descriptor.1.weight"].shape[0]),
+            activation="relu" if "Relu" in ops and "Elu" not in ops else "elu",
+        )
+    except (KeyError, IndexError, ValueError) as exc:
+        raise InputError(f"{path}: not an exported keypoint network ({exc})") from None
+    model = LightKeypointNet(config).eval()
+    state = model.state_dict()
+    loaded: dict[str, torch.Tensor] = {}
+    for name, param in state.items():
+        if name in weights:
+            loaded[name] = weights[name]
+            continue
+        # a folded batch norm: the module before it in the same Sequential holds the bias
+        prefix, _, field = name.rpartition(".")
+        parent, _, index = prefix.rpartition(".")
+        conv = f"{parent}.{int(index) - 1}.weight" if index.isdigit() else None
+        if conv is None or f"{conv}_bias" not in weights:
+            if field == "num_batches_tracked":
+                loaded[name] = param
+                continue
+            raise InputError(f"{path}: not an exported keypoint network (no {name})")
+        eps = 1e-5  # BatchNorm2d's default: var = 1 − eps makes it the identity
+        loaded[name] = {
+            "weight": torch.ones_like(param),
+            "bias": weights[f"{conv}_bias"],
+            "running_mean": torch.zeros_like(param),
+            "running_var": torch.full_like(param, 1 - eps),
+            "num_batches_tracked": param,
+        }[field]
+    try:
+        model.load_state_dict(loaded)
+    except RuntimeError as exc:
+        raise InputError(f"{path}: not an exported keypoint network ({exc})") from None
+    return model

@@ -17,18 +17,34 @@ from torch.nn import functional
 
 from aeroinspect.errors import InputError
 
+ACTIVATIONS = ("elu", "relu")
+
+
+def activation(name: str) -> nn.Module:
+    """The activation module of a :class:`LightConfig` name: ``elu`` (SPEC §4) or ``relu``
+    (the deployed form: ONNX Runtime fuses it into the convolution before it, where each
+    ELU is an extra pass over the tensor; see :class:`LightConfig`)."""
+    if name == "elu":
+        return nn.ELU(inplace=True)
+    if name == "relu":
+        return nn.ReLU(inplace=True)
+    raise InputError(f"activation {name!r}: expected one of {', '.join(ACTIVATIONS)}")
+
 
 class DSConv(nn.Sequential):
-    """Depthwise 3×3 (stride ``stride``) → BN → ELU → pointwise 1×1 → BN → ELU."""
+    """Depthwise 3×3 (stride ``stride``) → BN → act → pointwise 1×1 → BN → act (ELU unless
+    ``act_name`` says otherwise; ``act`` False: no activation at the end)."""
 
-    def __init__(self, cin: int, cout: int, stride: int = 1, act: bool = True) -> None:
+    def __init__(
+        self, cin: int, cout: int, stride: int = 1, act: bool = True, act_name: str = "elu"
+    ) -> None:
         super().__init__(
             nn.Conv2d(cin, cin, 3, stride, 1, groups=cin, bias=False),
             nn.BatchNorm2d(cin),
-            nn.ELU(inplace=True),
+            activation(act_name),
             nn.Conv2d(cin, cout, 1, bias=False),
             nn.BatchNorm2d(cout),
-            nn.ELU(inplace=True) if act else nn.Identity(),
+            activation(act_name) if act else nn.Identity(),
         )
 
 
@@ -55,21 +71,23 @@ def deform_conv3x3(x: torch.Tensor, offset: torch.Tensor, weight: torch.Tensor) 
 
 class DeformBlock(nn.Module):
     """A 3×3 deformable convolution whose 18 offset channels (a 2-D shift per kernel tap)
-    are predicted by a DSconv, then BN and ELU. The offsets start at zero (a plain conv).
+    are predicted by a DSconv, then BN and the activation (ELU unless ``act_name`` says
+    otherwise). The offsets start at zero (a plain conv).
 
     Training uses :func:`deform_conv3x3` (a backward pass ~4× faster on the CPU); eval
     mode uses torchvision's ``deform_conv2d``, the same operation, which exports to ONNX's
     DeformConv (~3× faster in ONNX Runtime than the GridSample form)."""
 
-    def __init__(self, cin: int, cout: int) -> None:
+    def __init__(self, cin: int, cout: int, act_name: str = "elu") -> None:
         super().__init__()
-        self.offset = DSConv(cin, 18, act=False)
+        self.offset = DSConv(cin, 18, act=False, act_name=act_name)
         last = self.offset[3]
         nn.init.zeros_(last.weight)
         nn.init.zeros_(self.offset[4].weight)  # BN gamma 0: exactly zero offsets at first
         self.weight = nn.Parameter(torch.empty(cout, cin, 3, 3))
         nn.init.kaiming_uniform_(self.weight, a=1.0)
         self.bn = nn.BatchNorm2d(cout)
+        self.act = activation(act_name)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         offset = self.offset(x)
@@ -81,38 +99,52 @@ class DeformBlock(nn.Module):
             from torchvision.ops import deform_conv2d
 
             out = deform_conv2d(x, offset, self.weight, padding=1)
-        return functional.elu(self.bn(out), inplace=True)
+        return self.act(self.bn(out))
 
 
 @dataclass(frozen=True)
 class LightConfig:
     """Widths of the four resolution stages (full, 1/2, 1/4, 1/8), the number of
-    deformable blocks at 1/8 and the descriptor size."""
+    deformable blocks at 1/8, the descriptor size and the activation.
+
+    ``activation``: ``elu`` is SPEC §4's. ``relu`` is the deployed form, a departure made
+    for speed: ONNX Runtime's CPU convolutions apply a ReLU in their own output loop, but
+    run an ELU as separate passes over the tensor (four, vectorised, see
+    :mod:`~aeroinspect.features.learned.deploy`), which were a third of the network's time
+    at 376×240 (29.9 ms an image on one core with ELU, 20.6 with ReLU, same weights). The
+    ReLU network is distilled from the ELU one (:mod:`~aeroinspect.features.learned.distill`)."""
 
     widths: tuple[int, int, int, int] = (16, 32, 64, 128)
     deformable: int = 2
     head: int = 128
     descriptor: int = 256
+    activation: str = "elu"
 
 
 class LightKeypointNet(nn.Module):
     """Ours: one standard 3×3 convolution at the input (and one at 1/2), depthwise-separable
     convolutions elsewhere, deformable convolutions with DSconv-predicted offsets at 1/8,
-    ELU throughout; SuperPoint's two heads on DSconvs."""
+    one activation throughout (ELU, or ReLU for deployment); SuperPoint's two heads on
+    DSconvs."""
 
     def __init__(self, config: LightConfig = LightConfig()) -> None:
         super().__init__()
         w1, w2, w3, w4 = config.widths
         self.config = config
+        a = config.activation
         self.encoder = nn.Sequential(
-            nn.Conv2d(1, w1, 3, 1, 1, bias=False), nn.BatchNorm2d(w1), nn.ELU(inplace=True),
-            nn.Conv2d(w1, w2, 3, 2, 1, bias=False), nn.BatchNorm2d(w2), nn.ELU(inplace=True),
-            DSConv(w2, w2), DSConv(w2, w3, 2), DSConv(w3, w3), DSConv(w3, w4, 2), DSConv(w4, w4),
-            *[DeformBlock(w4, w4) for _ in range(config.deformable)],
+            nn.Conv2d(1, w1, 3, 1, 1, bias=False), nn.BatchNorm2d(w1), activation(a),
+            nn.Conv2d(w1, w2, 3, 2, 1, bias=False), nn.BatchNorm2d(w2), activation(a),
+            DSConv(w2, w2, act_name=a), DSConv(w2, w3, 2, act_name=a),
+            DSConv(w3, w3, act_name=a), DSConv(w3, w4, 2, act_name=a),
+            DSConv(w4, w4, act_name=a),
+            *[DeformBlock(w4, w4, a) for _ in range(config.deformable)],
         )  # fmt: skip
-        self.detector = nn.Sequential(DSConv(w4, config.head), nn.Conv2d(config.head, 65, 1))
+        self.detector = nn.Sequential(
+            DSConv(w4, config.head, act_name=a), nn.Conv2d(config.head, 65, 1)
+        )
         self.descriptor = nn.Sequential(
-            DSConv(w4, config.head), nn.Conv2d(config.head, config.descriptor, 1)
+            DSConv(w4, config.head, act_name=a), nn.Conv2d(config.head, config.descriptor, 1)
         )
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

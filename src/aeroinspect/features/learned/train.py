@@ -421,8 +421,9 @@ def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows
 
 
 def write_log(out: Path, rows: list[dict]) -> None:
+    fields = list(dict.fromkeys(k for r in rows for k in r))  # rows may add keys
     with (out / "log.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(handle, fieldnames=fields, restval="")
         writer.writeheader()
         writer.writerows(rows)
     import matplotlib.pyplot as plt
