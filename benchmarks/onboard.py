@@ -11,14 +11,16 @@ For each sequence (frames held in memory, as a camera driver delivers them):
 3. the sustainable rate: the frames processed per second while a replay faster than both
    the camera and the serial odometry (1.5 × the anchor's rate) has the rest dropped (at
    the camera's own rate it cannot show more than the camera gives);
-   the anchor and the flood are run in ``--reps`` pairs (3), each flood right after its
-   own serial pass, and the ratio is the median of the pairs' ratios (this shared 2-core
-   machine's speed moves by ±20 % within minutes; a ratio of a block of serial passes to a
-   later block of floods carried that drift);
+   the ``--reps`` floods (3) alternate with serial passes, one before the first and one
+   after each, and each flood's ratio is to the mean of the passes either side of it; the
+   ratio is the median of those (this shared 2-core machine's speed moves by ±20 % within
+   minutes: a ratio of a block of serial passes to a later block of floods carried that
+   drift, and until session 29 each flood was paired with the pass before it only);
 4. 0.9 × the sustainable rate: the drops, which should be none.
 """
 
 import argparse
+import itertools
 import json
 import tempfile
 import threading
@@ -121,15 +123,16 @@ def main() -> None:
         results: dict[str, dict] = {}
         for name, seq in sequences(args.data).items():
             rate = 1.0 / float(np.median(np.diff(seq.timestamps)))
-            passes, floods = [], []
-            for _ in range(args.reps):  # each flood right after its own serial pass
-                passes.append(anchor(seq, args.frontend))
+            passes, floods = [anchor(seq, args.frontend)], []
+            for _ in range(args.reps):  # each flood between two serial passes
                 speed = max(1.0, 1.5 * passes[-1][0] / rate)
                 floods.append(pipeline(seq, speed, args.frontend, detector, piped))
-            fps = float(np.median([f for f, _ in passes]))
+                passes.append(anchor(seq, args.frontend))
+            around = [(a + b) / 2 for (a, _), (b, _) in itertools.pairwise(passes)]
+            fps = float(np.median(around))
             p95 = float(np.median([q for _, q in passes]))
             rates = [f["processed_fps"] for f in floods]
-            ratios = [r / f for r, (f, _) in zip(rates, passes, strict=True)]
+            ratios = [r / f for r, f in zip(rates, around, strict=True)]
             flood = floods[int(np.argsort(rates)[len(rates) // 2])]  # the median flood
             sustainable = flood["processed_fps"]
             slow = pipeline(seq, 0.9 * sustainable / rate, args.frontend, detector, piped)
@@ -143,6 +146,7 @@ def main() -> None:
                 "sustainable_fps": round(sustainable, 2),
                 "flood_fps_each": [round(r, 2) for r in rates],
                 "anchor_fps_each": [round(f, 2) for f, _ in passes],
+                "anchor_fps_around_each": [round(f, 2) for f in around],
                 "ratio": round(float(np.median(ratios)), 3),
                 "ratio_each": [round(r, 3) for r in ratios],
                 "flood_fps_in": round(flood["frames_in"] / flood["seconds"], 2),

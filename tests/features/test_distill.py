@@ -113,6 +113,8 @@ def test_distillation_brings_a_relu_student_to_its_elu_teacher(tmp_path: Path) -
     """A small ELU teacher, a ReLU student started from its weights: both loss terms
     fall and the held-out agreement rises; the checkpoint loads as a ReLU network and
     exports to ONNX with no ELU left."""
+    from dataclasses import replace
+
     from aeroinspect.datasets.synthetic import inspection_scene
     from aeroinspect.features.learned.distill import DistillConfig, distill
     from aeroinspect.features.learned.train import load_keypoint_model
@@ -136,6 +138,12 @@ def test_distillation_brings_a_relu_student_to_its_elu_teacher(tmp_path: Path) -
     got = OnnxKeypointNet(path)(x)
     assert max(float((a - b).abs().max()) for a, b in zip(ref, got, strict=True)) < 1e-4
     assert (tmp_path / "kd" / "log.csv").read_text().startswith("step,seconds,loss")
+    # going on from the checkpoint: the same held-out images, so it starts where it ended
+    again = distill(teacher, images, tmp_path / "kd2", "relu", replace(config, steps=2),
+                    init=student)  # fmt: skip
+    assert again[0]["found"] == rows[-1]["found"] and again[0]["cosine"] == rows[-1]["cosine"]
+    with pytest.raises(InputError, match="student to go on from"):
+        distill(teacher, images, tmp_path / "x", "elu", config, init=student)
     with pytest.raises(InputError, match="held out"):
         distill(teacher, images[:1], tmp_path / "x", "relu", config)
     with pytest.raises(InputError, match="smaller than the crop"):
@@ -166,3 +174,23 @@ def test_the_cli_distils_and_refuses_a_missing_teacher(tmp_path: Path, capsys) -
     assert code == 0
     assert "held-out teacher keypoints found" in capsys.readouterr().out
     assert load_keypoint_model(tmp_path / "run" / "last.pt").config.activation == "relu"
+
+
+def test_the_shipped_network_is_the_relu_form_of_the_elu_one() -> None:
+    """``vessel.onnx`` (the default of the learned front end) is SPEC §4's network with
+    ReLU, distilled from ``vessel-elu.onnx``: the same shape, and on scenes neither saw in
+    training it finds most of the teacher's keypoints with nearly the same descriptors."""
+    from dataclasses import replace
+
+    from aeroinspect.datasets.synthetic import inspection_scene
+    from aeroinspect.features.frontend import DEFAULT_KEYPOINT_MODEL
+    from aeroinspect.features.learned.distill import agreement
+
+    student = network_from_onnx(DEFAULT_KEYPOINT_MODEL)
+    teacher = network_from_onnx(DEFAULT_KEYPOINT_MODEL.with_name("vessel-elu.onnx"))
+    assert student.config.activation == "relu" and teacher.config.activation == "elu"
+    assert student.config == replace(teacher.config, activation="relu")
+    scenes = [inspection_scene(240, 320, seed=s) for s in (11, 12)]
+    with torch.no_grad():
+        agree = agreement(student, teacher, scenes)
+    assert agree["found"] > 0.5 and agree["cosine"] > 0.9, agree

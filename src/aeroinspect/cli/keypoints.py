@@ -206,6 +206,9 @@ def distill_command(
     seconds: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of crops, warps and augmentation.")] = 0,
     size: Size = "320x240",
+    init: Annotated[
+        Path | None, typer.Option(help="Go on from this student (an earlier run's last.pt).")
+    ] = None,
 ) -> None:
     """Distil a trained network into one of the same shape with another activation (the
     deployed ReLU network from the ELU one): the student starts from the teacher's
@@ -222,6 +225,7 @@ def distill_command(
     config = DistillConfig(steps=steps, batch=batch, lr=lr, crop=_size(crop, "--crop")[::-1],
                            seconds=seconds, seed=seed)  # fmt: skip
     net = network_from_onnx(teacher) if teacher.suffix == ".onnx" else load_keypoint_model(teacher)
+    student = None if init is None else load_keypoint_model(init)
     images = [im for _, im in _images(inputs, _size(size))]
     check_distill(images, config)
     with progress_bar() as bar:
@@ -230,7 +234,7 @@ def distill_command(
         def show(step: int, row: dict) -> None:
             bar.update(task, completed=step, description=f"distilling, loss {row['loss']:.4f}")
 
-        rows = distill(net, images, output, activation, config, progress=show)
+        rows = distill(net, images, output, activation, config, progress=show, init=student)
     first, end = rows[0], rows[-1]
     console.print(
         f"{end['step']} steps; held-out teacher keypoints found within 1 px "

@@ -66,7 +66,8 @@ CASES: tuple[Case, ...] = tuple(
         ("dark_room", ("stereo",)),
     )
     for m in modes
-    for f in ("orb", "afe")
+    # the learned front end is stereo only (SPEC §4), with the shipped network
+    for f in (("orb", "afe", "learned") if m == "stereo" else ("orb", "afe"))
 )
 
 # the subset that `make test` reruns (a couple of minutes on 2 cores)
@@ -78,6 +79,7 @@ QUICK: tuple[str, ...] = (
     "tum_fr2_desk/mono/orb",
     "tum_fr2_desk/mono/afe",
     "euroc_v101_still/stereo/afe",
+    "euroc_v101_still/stereo/learned",
 )
 
 

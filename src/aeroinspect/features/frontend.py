@@ -97,7 +97,10 @@ class LearnedFrontEndRunner:
     two runs of 2 threads each took 94–99 ms of features a EuRoC frame, of 1 each 79;
     with the Elu rewritten (:func:`~aeroinspect.features.learned.deploy.vectorised_elu`)
     43 ms, while one run of 2 threads on the left image, the right image matched by
-    optical flow, took 62)."""
+    optical flow, took 62). The shipped network has ReLU in place of ELU, which ONNX
+    Runtime fuses into the convolutions (see
+    :class:`~aeroinspect.features.learned.model.LightConfig`); SPEC §4's ELU network is
+    shipped beside it as ``vessel-elu.onnx``."""
 
     def __init__(
         self,

@@ -169,13 +169,21 @@ def distill(
     activation: str = "relu",
     config: DistillConfig = DistillConfig(),
     progress: Callable[[int, dict], None] | None = None,
+    init: LightKeypointNet | None = None,
 ) -> list[dict]:
     """Train a student of ``teacher`` with ``activation`` on grey uint8 ``images``; writes
     ``out/last.pt`` (a ``keypoints train`` checkpoint: ``keypoints export`` and the
     ``learned`` front end take it), ``log.csv`` and ``loss.png``. The log rows hold the
     loss terms and, every ``check_every`` steps and at the end, the held-out agreement
-    (``found``, ``cosine``; the student before any step is the first). Returns the rows."""
+    (``found``, ``cosine``; the student before any step is the first). ``init``: the
+    student to go on from (an earlier run's, of the teacher's shape and with
+    ``activation``) instead of the teacher's weights. Returns the rows."""
     check_distill(images, config)
+    if init is not None and init.config != replace(teacher.config, activation=activation):
+        raise InputError(
+            f"the student to go on from is a {init.config}, not the teacher's shape with "
+            f"activation {activation!r}"
+        )
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     order = rng.permutation(len(images))
@@ -185,7 +193,7 @@ def distill(
     teacher = teacher.eval()
     for p in teacher.parameters():
         p.requires_grad_(False)
-    student = student_of(teacher, activation)
+    student = student_of(teacher, activation) if init is None else init
     targets = _onnx_twin(teacher)
     opt = torch.optim.Adam(student.parameters(), lr=config.lr)
     out.mkdir(parents=True, exist_ok=True)
