@@ -29,6 +29,7 @@ fps.
 """
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -142,6 +143,10 @@ def main() -> int:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--keypoint-model", type=Path,
+                        help="the learned front end's network (default: the shipped one; "
+                        "src/aeroinspect/features/learned/weights/vessel-relu.onnx is the "
+                        "faster ReLU form)")  # fmt: skip
     args = parser.parse_args()
     cv2.setNumThreads(1)
     frames, camera = room_frames(args.data)
@@ -166,7 +171,10 @@ def main() -> int:
     for case, (run, sequence, frontends) in cases.items():
         results[case] = {}
         for frontend in frontends:
-            r = timed(run, sequence, frontend, args.reps)
+            chosen = run
+            if frontend == "learned" and args.keypoint_model is not None:
+                chosen = functools.partial(run, keypoint_model=args.keypoint_model)
+            r = timed(chosen, sequence, frontend, args.reps)
             stages = {k: v for k, v in r.items() if k.startswith("ms_") and k != "ms_per_frame"}
             r["ms_vo"] = sum(stages.values())
             results[case][frontend] = r

@@ -176,18 +176,18 @@ def test_the_cli_distils_and_refuses_a_missing_teacher(tmp_path: Path, capsys) -
     assert load_keypoint_model(tmp_path / "run" / "last.pt").config.activation == "relu"
 
 
-def test_the_shipped_network_is_the_relu_form_of_the_elu_one() -> None:
-    """``vessel.onnx`` (the default of the learned front end) is SPEC §4's network with
-    ReLU, distilled from ``vessel-elu.onnx``: the same shape, and on scenes neither saw in
+def test_the_shipped_relu_network_is_the_relu_form_of_the_default_one() -> None:
+    """``vessel-relu.onnx`` is SPEC §4's network (``vessel.onnx``, the learned front end's
+    default) with ReLU, distilled from it: the same shape, and on scenes neither saw in
     training it finds most of the teacher's keypoints with nearly the same descriptors."""
     from dataclasses import replace
 
     from aeroinspect.datasets.synthetic import inspection_scene
-    from aeroinspect.features.frontend import DEFAULT_KEYPOINT_MODEL
+    from aeroinspect.features.frontend import DEFAULT_KEYPOINT_MODEL, RELU_KEYPOINT_MODEL
     from aeroinspect.features.learned.distill import agreement
 
-    student = network_from_onnx(DEFAULT_KEYPOINT_MODEL)
-    teacher = network_from_onnx(DEFAULT_KEYPOINT_MODEL.with_name("vessel-elu.onnx"))
+    teacher = network_from_onnx(DEFAULT_KEYPOINT_MODEL)
+    student = network_from_onnx(RELU_KEYPOINT_MODEL)
     assert student.config.activation == "relu" and teacher.config.activation == "elu"
     assert student.config == replace(teacher.config, activation="relu")
     scenes = [inspection_scene(240, 320, seed=s) for s in (11, 12)]

@@ -211,7 +211,7 @@ def distill_command(
     ] = None,
 ) -> None:
     """Distil a trained network into one of the same shape with another activation (the
-    deployed ReLU network from the ELU one): the student starts from the teacher's
+    ReLU network from the ELU one): the student starts from the teacher's
     weights and learns its outputs on unlabelled images; writes last.pt, log.csv and
     loss.png, and reports how many of the teacher's keypoints the student finds on
     held-out images.

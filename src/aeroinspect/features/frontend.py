@@ -16,6 +16,8 @@ from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features.orb import Features, ORBConfig, ORBExtractor
 
 DEFAULT_KEYPOINT_MODEL = Path(__file__).parent / "learned" / "weights" / "vessel.onnx"
+# the same network with ReLU, distilled from it: faster, not yet the default (README)
+RELU_KEYPOINT_MODEL = DEFAULT_KEYPOINT_MODEL.with_name("vessel-relu.onnx")
 
 
 @dataclass(frozen=True)
@@ -97,10 +99,10 @@ class LearnedFrontEndRunner:
     two runs of 2 threads each took 94–99 ms of features a EuRoC frame, of 1 each 79;
     with the Elu rewritten (:func:`~aeroinspect.features.learned.deploy.vectorised_elu`)
     43 ms, while one run of 2 threads on the left image, the right image matched by
-    optical flow, took 62). The shipped network has ReLU in place of ELU, which ONNX
-    Runtime fuses into the convolutions (see
-    :class:`~aeroinspect.features.learned.model.LightConfig`); SPEC §4's ELU network is
-    shipped beside it as ``vessel-elu.onnx``."""
+    optical flow, took 62). ``vessel-relu.onnx``, shipped beside the default, is the same
+    network with ReLU in place of ELU, which ONNX Runtime fuses into the convolutions
+    (see :class:`~aeroinspect.features.learned.model.LightConfig`): a third faster, but
+    not yet the default (it does not initialise on the darkest low-texture glide)."""
 
     def __init__(
         self,

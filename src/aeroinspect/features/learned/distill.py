@@ -1,5 +1,5 @@
 """Distilling a trained keypoint network into another of the same shape: the student
-learns the teacher's outputs, not pseudo labels. This is how the deployed ReLU network
+learns the teacher's outputs, not pseudo labels. This is how the ReLU network
 is made from the ELU one of SPEC §4 (see :class:`~aeroinspect.features.learned.model.LightConfig`):
 the student starts from the teacher's weights with the activation swapped, and learns on
 random crops of unlabelled images, photometrically augmented and warped by random

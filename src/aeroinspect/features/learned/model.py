@@ -22,7 +22,7 @@ ACTIVATIONS = ("elu", "relu")
 
 def activation(name: str) -> nn.Module:
     """The activation module of a :class:`LightConfig` name: ``elu`` (SPEC §4) or ``relu``
-    (the deployed form: ONNX Runtime fuses it into the convolution before it, where each
+    (the faster form: ONNX Runtime fuses it into the convolution before it, where each
     ELU is an extra pass over the tensor; see :class:`LightConfig`)."""
     if name == "elu":
         return nn.ELU(inplace=True)
@@ -107,7 +107,7 @@ class LightConfig:
     """Widths of the four resolution stages (full, 1/2, 1/4, 1/8), the number of
     deformable blocks at 1/8, the descriptor size and the activation.
 
-    ``activation``: ``elu`` is SPEC §4's. ``relu`` is the deployed form, a departure made
+    ``activation``: ``elu`` is SPEC §4's. ``relu`` is a faster form, an option offered
     for speed: ONNX Runtime's CPU convolutions apply a ReLU in their own output loop, but
     run an ELU as separate passes over the tensor (four, vectorised, see
     :mod:`~aeroinspect.features.learned.deploy`), which were a third of the network's time
