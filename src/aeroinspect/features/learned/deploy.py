@@ -185,7 +185,7 @@ def network_from_onnx(path: Path) -> "LightKeypointNet":
                 loaded[name] = param
                 continue
             raise InputError(f"{path}: not an exported keypoint network (no {name})")
-        eps = 1e-5  # BatchNorm2d's default: var = 1 − eps makes it the identity
+        eps = model.get_submodule(prefix).eps  # var = 1 − eps: the identity
         loaded[name] = {
             "weight": torch.ones_like(param),
             "bias": weights[f"{conv}_bias"],

@@ -36,7 +36,13 @@ from aeroinspect.errors import InputError
 from aeroinspect.features.learned.extract import ExtractConfig, KeypointExtractor
 from aeroinspect.features.learned.homography import random_homography, warp_image
 from aeroinspect.features.learned.model import ACTIVATIONS, LightKeypointNet
-from aeroinspect.features.learned.train import cosine_lr, photometric, write_log
+from aeroinspect.features.learned.train import (
+    TrainConfig,
+    cosine_lr,
+    photometric,
+    random_crop,
+    write_checkpoint,
+)
 
 log = logging.getLogger(__name__)
 
@@ -52,11 +58,11 @@ class DistillConfig:
     steps: int = 2000
     batch: int = 16
     lr: float = 1e-4
-    lr_floor: float = 0.05
+    lr_floor: float = TrainConfig.lr_floor
     crop: tuple[int, int] = (128, 160)
     seconds: float | None = None
     seed: int = 0
-    darkest: float = 0.03
+    darkest: float = TrainConfig.darkest
     desc_weight: float = 1.0
     log_every: int = 10
     check_every: int = 250
@@ -99,10 +105,7 @@ def _batch(images: list[np.ndarray], rng: np.random.Generator, c: DistillConfig)
     h, w = c.crop
     out = []
     for i in rng.integers(0, len(images), c.batch):
-        im = images[i]
-        y0 = int(rng.integers(0, im.shape[0] - h + 1))
-        x0 = int(rng.integers(0, im.shape[1] - w + 1))
-        crop = im[y0 : y0 + h, x0 : x0 + w]
+        crop, _, _ = random_crop(images[i], np.zeros((0, 2)), c.crop, rng)
         if rng.random() < 0.5:
             crop = warp_image(crop, random_homography(rng, (w, h)))
         out.append(photometric(crop, rng, c.darkest))
@@ -117,9 +120,9 @@ def agreement(
     mean cosine of the two descriptors at the teacher's keypoints that have one."""
     config = ExtractConfig(0.005, nms_radius=4, border=8, top_k=1000, subpixel=True)
     found, total, cosines = 0, 0, []
+    of_teacher, of_student = KeypointExtractor(teacher, config), KeypointExtractor(student, config)
     for image in images:
-        t = KeypointExtractor(teacher, config)(image)
-        s = KeypointExtractor(student, config)(image)
+        t, s = of_teacher(image), of_student(image)
         if not len(t) or not len(s):
             total += len(t)
             continue
@@ -230,19 +233,14 @@ def distill(
             rows.append(row)
             if progress is not None:
                 progress(step, row)
-        if last:
+        if last:  # the last step always checks and saves
             break
-    _save(out, student, config, activation, rows)
     return rows
 
 
 def _save(out: Path, student: LightKeypointNet, config: DistillConfig, activation: str,
           rows: list[dict]) -> None:  # fmt: skip
-    """``last.pt`` (written beside and renamed), the log and the loss curve."""
-    staging = out / ".last.pt.part"
-    torch.save({"model": student.state_dict(), "config": asdict(student.config),
-                "distill": {**asdict(config), "activation": activation}}, staging)  # fmt: skip
-    staging.replace(out / "last.pt")
-    trained = [r for r in rows if "loss" in r]
-    if trained:
-        write_log(out, trained)
+    """``last.pt``, the log and the loss curve (the rows of training steps)."""
+    payload = {"model": student.state_dict(), "config": asdict(student.config),
+               "distill": {**asdict(config), "activation": activation}}  # fmt: skip
+    write_checkpoint(out, payload, [r for r in rows if "loss" in r])

@@ -411,13 +411,20 @@ def train(
 
 
 def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows) -> None:
-    """``last.pt`` (written beside and renamed, so a reader never sees half a file), the
-    log and the loss curve."""
+    """``last.pt``, the log and the loss curve."""
+    payload = {"model": model.state_dict(), "config": asdict(model_config),
+               "train": asdict(config)}  # fmt: skip
+    write_checkpoint(out, payload, rows)
+
+
+def write_checkpoint(out: Path, payload: dict, rows: list[dict]) -> None:
+    """``out/last.pt`` (written beside and renamed, so a reader never sees half a file),
+    then, if there are ``rows``, ``log.csv`` and ``loss.png``."""
     staging = out / ".last.pt.part"
-    torch.save({"model": model.state_dict(), "config": asdict(model_config),
-                "train": asdict(config)}, staging)  # fmt: skip
+    torch.save(payload, staging)
     staging.replace(out / "last.pt")
-    write_log(out, rows)
+    if rows:
+        write_log(out, rows)
 
 
 def write_log(out: Path, rows: list[dict]) -> None:
