@@ -57,7 +57,10 @@ def test_learned_features_have_one_scale_and_unit_descriptors(untrained: Path) -
 
 def test_at_half_scale_the_keypoints_come_back_in_frame_pixels(untrained: Path) -> None:
     """At scale 0.5 the network sees the area-averaged half frame; its keypoints, mapped
-    back with pixel centres aligned, are the full-scale run's on that half frame."""
+    back with pixel centres aligned, are the full-scale run's on that half frame, and
+    their scale is the size of a network pixel in the frame (2 px), as an ORB keypoint's
+    is its octave's: stereo matching's row band, tracking's search radius and the
+    reprojection errors' σ follow it."""
     frame = inspection_scene(240, 320, seed=3)
     half = cv2.resize(frame, (160, 120), interpolation=cv2.INTER_AREA)
     at_half = LearnedFrontEndRunner(FRONTENDS["learned"], untrained, top_k=200, threshold=0.0)
@@ -69,6 +72,7 @@ def test_at_half_scale_the_keypoints_come_back_in_frame_pixels(untrained: Path) 
     assert enhanced.shape == frame.shape and len(f) == len(g) > 50
     np.testing.assert_allclose(f.xy, (g.xy + 0.5) * 2 - 0.5, atol=1e-4)
     np.testing.assert_array_equal(f.descriptors, g.descriptors)
+    assert (f.scale == 2).all() and (g.scale == 1).all() and (f.octave == 0).all()
     with pytest.raises(ConfigError, match="scale"):
         LearnedFrontEndRunner(FRONTENDS["learned"], untrained, scale=1.5)
 

@@ -34,16 +34,16 @@ def test_orb_and_afe_lose_the_dark_low_texture_glide(dark_low_texture: Path, fro
 
 
 def test_learned_tracks_the_dark_low_texture_glide(dark_low_texture: Path) -> None:
-    """Initialised within the first 5 frames and every frame from there on tracked, the
-    path as long as the true one within 15 % (a pose stuck on random matches gives a path
-    far too short) and the ATE under 10 % of it. (Since the zero-mean SAD, frames 0–2
-    have 79–92 stereo points, under the 100 that initialisation asks: their row matches
-    whose SAD minimum lies beyond the ±5 px search are refused, 27 of 129 on frame 0
-    against 10 with the centre-pixel SAD; before, the VO initialised on frame 0.)"""
+    """Initialised on the first frame and every frame tracked, the path as long as the
+    true one within 15 % (a pose stuck on random matches gives a path far too short) and
+    the ATE under 10 % of it. (Frames 0–3 have 122–151 stereo points against the 100 that
+    initialisation asks since session 30's keypoint scale, the network's pixel: 2 px, so
+    stereo matching's row band is ±4 rows; with ±2, 79–101, and the VO initialised on
+    frame 3.)"""
     seq = open_dataset(dark_low_texture)
     result = run_stereo(seq, "learned")
     first = next(r["frame"] for r in result.stats if r["state"] == "tracking")
-    assert first < 5
+    assert first == 0
     assert result.lost_at is None and len(result.trajectory) == len(seq) - first
     est = result.trajectory
     length = est.path_length()

@@ -84,8 +84,15 @@ class FrontEndRunner:
 
 class LearnedFrontEndRunner:
     """Enhance a frame and run the keypoint network on it in ONNX Runtime: up to ``top_k``
-    keypoints at one scale (octave 0, scale 1, angle 0) with 256-d unit descriptors, which
-    the matchers compare by angle on the Hamming scale. ``model``: an exported ``.onnx`` or
+    keypoints at one scale (octave 0, angle 0) with 256-d unit descriptors, which
+    the matchers compare by angle on the Hamming scale. A keypoint's ``scale`` is the size
+    of the network's pixel in the frame (1 / ``scale``: 2 px at 0.5), as an ORB
+    keypoint's is its octave's scale factor: it is located to about that, and stereo
+    matching's row band (2 × scale rows), tracking's search radius and the reprojection
+    errors' σ follow it. (Until session 30 it was 1: on a dark low-texture glide 2/3 of
+    the left keypoints found no right one within ±2 rows — 92 stereo points on frame 0,
+    134 with the band the network's pixel asks — and the ELU network's ATE was 47.0 mm on
+    the dark rendered room, 17.0 on the room and 134 on KITTI: 23.3, 12.9 and 66 since.) ``model``: an exported ``.onnx`` or
     a ``keypoints train`` checkpoint (exported on the way in); None: the shipped network.
     ``extractor`` is a one-level ORB extractor whose pyramid (the image itself) the stereo
     matcher refines on.
@@ -102,7 +109,9 @@ class LearnedFrontEndRunner:
     optical flow, took 62). ``vessel-relu.onnx``, shipped beside the default, is the same
     network with ReLU in place of ELU, which ONNX Runtime fuses into the convolutions
     (see :class:`~aeroinspect.features.learned.model.LightConfig`): a third faster, but
-    not yet the default (it does not initialise on the darkest low-texture glide)."""
+    not yet the default: since the keypoints' scale it initialises on the darkest
+    low-texture glide and tracks the baseline's sequences as well (14.2 mm on the room,
+    22.1 on the dark one), but drifts 2.05 cm off the wall test's slide (under 2 asked)."""
 
     def __init__(
         self,
@@ -159,7 +168,7 @@ class LearnedFrontEndRunner:
         features = Features(
             xy=xy.astype(np.float32),
             octave=np.zeros(n, np.int32),
-            scale=np.ones(n, np.float32),
+            scale=np.full(n, 0.5 * (sx + sy), np.float32),
             angle=np.zeros(n, np.float32),
             response=kp.scores.astype(np.float32),
             descriptors=kp.descriptors,
