@@ -216,3 +216,34 @@ def test_pipelined_odometry_gives_the_serial_poses(shared_data: Path) -> None:
         assert s["error"] is None and s["frames_in"] == len(seq) and s["dropped"] == 0
         for i, T in enumerate(serial):
             np.testing.assert_array_equal(onboard.poses[i][1], T)
+
+
+def test_a_detector_that_dies_is_reported_and_the_odometry_goes_on(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    """The detector's process is killed after the warm-up: the summary names the failure,
+    no detection is counted, and every frame is still tracked (a count, not a time)."""
+    import threading
+
+    from aeroinspect.detect.deploy import OnnxDetector, export_onnx
+    from aeroinspect.detect.train import load_model
+    from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
+    from aeroinspect.onboard.sources import ReplaySource
+
+    weights = Path(__file__).parents[2] / "src/aeroinspect/detect/weights/amcd_synth.pt"
+    export_onnx(load_model(weights), tmp_path / "amcd.onnx")
+
+    class KilledAfterWarmUp(Onboard):
+        def warm_up(self) -> None:
+            super().warm_up()
+            self._detector_process._process.kill()
+
+    seq = open_dataset(shared_data / "euroc_v101_micro")
+    onboard = KilledAfterWarmUp(ReplaySource(seq, 2.0), OnboardConfig(frontend="orb", queue=100),
+                                detector=OnnxDetector(tmp_path / "amcd.onnx"))  # fmt: skip
+    s = onboard.run(threading.Event())
+    assert s["error"] is None
+    assert "DetectorError: the detector process stopped" in s["detector_error"]
+    assert s["detections"] == 0 and s["detector_runs"] == 0
+    assert s["processed"] == s["frames_in"] == len(seq) and s["tracked"] == len(seq)
+    assert onboard._detector_process is None  # closed at the end of the run

@@ -87,6 +87,7 @@ class OnnxDetector:
 
     def __init__(self, path: Path, threads: int = 1, conf: float = 0.25, iou: float = 0.5) -> None:
         self.session = session(path, threads)
+        self.path, self.threads = path, threads
         meta = self.session.get_modelmeta().custom_metadata_map
         if "names" not in meta or "input_size" not in meta:
             raise InputError(f"{path}: no class names in its metadata; export it with "

@@ -9,9 +9,8 @@ right image and smooths the levels stereo matching compares, while the calling p
 does the left one; the image goes in and everything comes back through one block of
 shared memory (no pickling of arrays), so a frame costs two short pipe messages.
 
-The worker is a fresh interpreter (``python -c``, not multiprocessing's spawn, which
-would run the caller's script again in it) started on the first pair and talking over a
-socket pair; it runs the same code as the thread path, and gives the same bytes, for
+The worker is a fresh interpreter (:mod:`aeroinspect.workers`) started on the first pair;
+it runs the same code as the thread path, and gives the same bytes, for
 either front end (the odometry keeps the learned one on a thread: its network leaves the
 lock free, and with the parent's torch on two threads the worker ran slower). It
 stops with :meth:`RightImageWorker.close`, when its owner is collected, or when its
@@ -20,7 +19,6 @@ the caller with the worker's message; a worker that died is reported as such.
 """
 
 import contextlib
-import socket
 import subprocess
 import sys
 import weakref
@@ -34,6 +32,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from aeroinspect import workers
 from aeroinspect.errors import InputError
 from aeroinspect.features.frontend import FrontEnd, Runner, make_runner
 from aeroinspect.features.matching import SmoothedPyramid
@@ -120,15 +119,14 @@ def _padded(nbytes: int) -> int:
 _FEATURE_FIELDS = ("xy", "octave", "scale", "angle", "response", "descriptors", "second_pass")
 
 
-def _serve(
-    conn: Connection,
-    name: str,
-    layout: _Layout,
-    spec: RunnerSpec,
-    prepare: Callable[[np.ndarray], np.ndarray] | None,
-) -> None:
-    """The worker's loop: one message per image (None, or the caller gone, stops it). The
+def serve(conn: Connection) -> None:
+    """The worker's loop (:func:`aeroinspect.workers.start`): the block's name and the
+    settings first, then one message per image (None, or the caller gone, stops it). The
     process has one core's work: OpenCV, torch and the network get one thread each."""
+    try:
+        name, layout, spec, prepare = conn.recv()
+    except EOFError:
+        return
     cv2.setNumThreads(1)
     shm = SharedMemory(name)
     # the block is the caller's: this process's resource tracker must not unlink it
@@ -151,7 +149,6 @@ def _serve(
     finally:
         views.clear()
         shm.close()
-        conn.close()
 
 
 def _extract(runner: Runner, views: dict, prepare) -> tuple:
@@ -210,13 +207,7 @@ class RightImageWorker:
     def _start(self) -> None:
         self._shm = SharedMemory(create=True, size=self._layout.nbytes())
         self._views = self._layout.views(self._shm.buf)
-        ours, theirs = socket.socketpair()
-        entry = "from aeroinspect.features.pair import _child; _child()"
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", entry, str(theirs.fileno())], pass_fds=[theirs.fileno()]
-        )
-        theirs.close()
-        self._conn = Connection(ours.detach())
+        self._process, self._conn = workers.start("aeroinspect.features.pair:serve")
         self._conn.send((self._shm.name, self._layout, *self._args))
         self._finalizer = weakref.finalize(
             self, _stop, self._process, self._conn, self._shm, self._views
@@ -240,10 +231,7 @@ class RightImageWorker:
         return _Job(self)
 
     def _died(self) -> str:
-        try:
-            code = self._process.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
-            code = None
+        code = workers.exit_status(self._process)
         return f"the right-image extraction process stopped (exit status {code})"
 
     def _collect(self) -> tuple[Features, SmoothedPyramid]:
@@ -272,26 +260,8 @@ class RightImageWorker:
 
 
 def _stop(process: subprocess.Popen, conn: Connection, shm: SharedMemory, views: dict) -> None:
-    with contextlib.suppress(BrokenPipeError, OSError):
-        conn.send(None)
-    try:
-        process.wait(timeout=2.0)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-    conn.close()
+    workers.stop(process, conn)
     views.clear()  # the arrays hold the buffer; the block cannot close under them
     with contextlib.suppress(BufferError):  # a caller still holds a level view: unlink anyway
         shm.close()
     shm.unlink()
-
-
-def _child() -> None:
-    """The worker process's entry: the socket's descriptor is its one argument; the
-    block's name and the settings come first on it."""
-    conn = Connection(int(sys.argv[1]))
-    try:
-        name, *settings = conn.recv()
-    except EOFError:
-        return
-    _serve(conn, name, *settings)

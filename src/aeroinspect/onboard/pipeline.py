@@ -27,6 +27,7 @@ import numpy as np
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.detect.deploy import OnnxDetector
 from aeroinspect.detect.localise import localise
+from aeroinspect.detect.worker import DetectorProcess
 from aeroinspect.enhance import enhance
 from aeroinspect.errors import AeroinspectError, ConfigError
 from aeroinspect.features import FRONTENDS
@@ -75,8 +76,11 @@ class OnboardConfig:
     detector's thread runs this much nicer than the rest (Linux gives each thread its own
     nice value), so that where the two contend for a core the odometry's threads — the
     tracking, the right image's extraction, local BA, whose result is due a frame later —
-    get it and the detector takes what is left (0: the same priority). ``pipelined``:
-    features and tracking in two threads (off: one after the other in one)."""
+    get it and the detector takes what is left (0: the same priority). ``detect_process``:
+    enhancement and detection in a worker process (:mod:`aeroinspect.detect.worker`) at
+    ``detect_nice``, so that they never hold the odometry's interpreter lock; off: in the
+    detector's thread. ``pipelined``: features and tracking in two threads (off: one after
+    the other in one)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -91,6 +95,7 @@ class OnboardConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     keypoint_model: Path | None = None
     detect_nice: int = 10
+    detect_process: bool = True
     pipelined: bool = True
 
 
@@ -158,6 +163,8 @@ class Onboard:
         self._tracking_done = threading.Event()
         self._abandoned = 0  # prepared frames the tracking stage never took (it failed)
         self._stop = threading.Event()
+        self._detector_process: DetectorProcess | None = None
+        self.detector_error: str | None = None
 
     # -- stages ---------------------------------------------------------------------------
 
@@ -298,16 +305,33 @@ class Onboard:
         return position, width
 
     def _detect(self) -> None:
+        """Detection on the frames the tracking offers: a failure of the detector is logged
+        and reported in the summary, and ends detection, never the odometry."""
         assert self.detector is not None
         _nicer(self.config.detect_nice)
+        try:
+            self._detect_frames()
+        except Exception as exc:
+            self.detector_error = f"{type(exc).__name__}: {exc}"
+            log.error("the detector failed, detection stops: %s", self.detector_error)
+            while self._det_queue.get() is not None:  # let the tracking hand on freely
+                pass
+
+    def _seen_and_detections(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The image the detector sees (enhanced or not) and its detections, in the
+        worker process or here."""
+        if self._detector_process is not None:
+            return self._detector_process(image)
+        if self.config.detect_enhance:
+            image = enhance(image, FRONTENDS[self.config.frontend].enhancer)
+        return image, self.detector(image)
+
+    def _detect_frames(self) -> None:
         names, stereo = self.detector.names, not self.config.mono
         while (item := self._det_queue.get()) is not None:
             cap, step = item
             t0 = time.monotonic()
-            image = cap.frame.image
-            if self.config.detect_enhance:
-                image = enhance(image, FRONTENDS[self.config.frontend].enhancer)
-            det = self.detector(image)
+            image, det = self._seen_and_detections(cap.frame.image)
             self.counters.detect_ms.append(1e3 * (time.monotonic() - t0))
             self.counters.detector_runs += 1
             records = []
@@ -352,35 +376,67 @@ class Onboard:
 
     def warm_up(self) -> None:
         """Compile and cache what the first frame would otherwise pay for (JIT kernels, the
-        networks' first runs) on a generated scene, before the camera starts."""
+        networks' first runs, the detector's process) on a generated scene, before the
+        camera starts."""
         self.vo.warm_up()
-        if self.detector is not None:
-            w, h = self.source.rig.left.size
-            self.detector(inspection_scene(h, w, seed=0))
+        if self.detector is None:
+            return
+        if self.config.detect_process and self._detector_process is None:
+            d = self.detector
+            enhancer = FRONTENDS[self.config.frontend].enhancer if self.config.detect_enhance else None
+            self._detector_process = DetectorProcess(d.path, d.threads, d.conf, d.iou, enhancer,
+                                                     self.config.detect_nice)  # fmt: skip
+        w, h = self.source.rig.left.size
+        self._seen_and_detections(inspection_scene(h, w, seed=0))
 
     def run(self, stop: threading.Event, on_status: Callable[[dict], None] | None = None,
             status_every: float = 1.0) -> dict[str, object]:  # fmt: skip
-        """Run to the end; returns the summary (see :meth:`summary`)."""
+        """Run to the end; returns the summary (see :meth:`summary`). Its ``seconds`` run
+        from the stages' start to the moment the last of them ended, not to the status
+        loop's next tick after it."""
         stages = [self._capture, self._odometry]
         if self.config.pipelined:
             stages.insert(1, self._features)
         if self.detector is not None:
             stages.append(self._detect)
-        threads = [threading.Thread(target=fn, name=fn.__name__, daemon=True) for fn in stages]
-        self.warm_up()
-        began = time.monotonic()
-        for t in threads:
-            t.start()
-        while any(t.is_alive() for t in threads):
-            if stop.wait(status_every) or self._stop.is_set():
-                self._stop.set()
+        ended: list[float] = []
+        all_ended = threading.Event()
+
+        def timed(fn: Callable[[], None]) -> Callable[[], None]:
+            def stage() -> None:
+                try:
+                    fn()
+                finally:
+                    ended.append(time.monotonic())  # list.append is atomic
+                    if len(ended) == len(stages):
+                        all_ended.set()
+
+            return stage
+
+        threads = [threading.Thread(target=timed(fn), name=fn.__name__, daemon=True)
+                   for fn in stages]  # fmt: skip
+        try:
+            self.warm_up()
+            began = time.monotonic()
+            for t in threads:
+                t.start()
+            next_status = began + status_every
+            while not all_ended.wait(0.05):  # a stop (SIGINT, SIGTERM) is seen at once
+                if stop.is_set() or self._stop.is_set():
+                    self._stop.set()
+                if on_status is not None and time.monotonic() >= next_status:
+                    next_status += status_every
+                    on_status(self.status())
+            for t in threads:
+                t.join()
             if on_status is not None:
                 on_status(self.status())
-            for t in threads:
-                t.join(timeout=0.0)
-        for t in threads:
-            t.join()
-        return self.summary(time.monotonic() - began, interrupted=stop.is_set())
+            seconds = max(ended) - began
+        finally:
+            if self._detector_process is not None:
+                self._detector_process.close()
+                self._detector_process = None
+        return self.summary(seconds, interrupted=stop.is_set())
 
     def trajectory(self) -> Trajectory:
         order = sorted(i for i in self.poses if np.isfinite(self.poses[i][0]))
@@ -413,7 +469,7 @@ class Onboard:
             "latency_bound_ms": bound,
             "latency_within_bound": None if bound is None else bool(e2e["p95"] <= bound),
             "detector_runs": c.detector_runs, "detector_dropped": self._det_queue.dropped,
-            "detections": c.detections,
+            "detections": c.detections, "detector_error": self.detector_error,
             "camera_reconnects": getattr(self.source, "reconnects", 0),
         }  # fmt: skip
         if self.mavlink is not None:
