@@ -47,7 +47,7 @@ def test_the_process_detects_what_the_thread_path_detects(onnx: Path) -> None:
 
 def test_a_model_that_does_not_load_is_the_input_error_of_the_thread_path(tmp_path: Path) -> None:
     missing = tmp_path / "none.onnx"
-    with pytest.raises(InputError, match="none.onnx: no such ONNX file"):
+    with pytest.raises(InputError, match=r"none\.onnx: no such ONNX file"):
         DetectorProcess(missing)
 
 

@@ -42,10 +42,7 @@ def serve(conn: Connection) -> None:
     except EOFError:
         return
     if nice > 0:  # before any thread starts: ONNX Runtime's and torch's inherit it
-        try:
-            os.nice(nice)
-        except OSError:  # a sandbox that forbids it: the process runs at equal priority
-            pass
+        os.nice(nice)  # raising one's own nice value is always allowed
     import cv2
     import torch
 

@@ -92,8 +92,9 @@ class LearnedFrontEndRunner:
     errors' σ follow it. (Until session 30 it was 1: on a dark low-texture glide 2/3 of
     the left keypoints found no right one within ±2 rows — 92 stereo points on frame 0,
     134 with the band the network's pixel asks — and the ELU network's ATE was 47.0 mm on
-    the dark rendered room, 17.0 on the room and 134 on KITTI: 23.3, 12.9 and 66 since.) ``model``: an exported ``.onnx`` or
-    a ``keypoints train`` checkpoint (exported on the way in); None: the shipped network.
+    the dark rendered room, 17.0 on the room and 134 on KITTI: 23.3, 12.9 and 66 since.)
+    ``model``: an exported ``.onnx`` or a ``keypoints train`` checkpoint (exported on the
+    way in); None: the shipped network.
     ``extractor`` is a one-level ORB extractor whose pyramid (the image itself) the stereo
     matcher refines on.
 

@@ -382,8 +382,8 @@ class Onboard:
         if self.detector is None:
             return
         if self.config.detect_process and self._detector_process is None:
-            d = self.detector
-            enhancer = FRONTENDS[self.config.frontend].enhancer if self.config.detect_enhance else None
+            d, enhance_it = self.detector, self.config.detect_enhance
+            enhancer = FRONTENDS[self.config.frontend].enhancer if enhance_it else None
             self._detector_process = DetectorProcess(d.path, d.threads, d.conf, d.iou, enhancer,
                                                      self.config.detect_nice)  # fmt: skip
         w, h = self.source.rig.left.size
