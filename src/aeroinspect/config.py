@@ -85,23 +85,34 @@ def _coerce(kind: type, key: str, value: object) -> object:
 
 
 def build_config(
-    config_type: type, mapping: Mapping[str, object] | None = None, overrides: Sequence[str] = ()
+    config_type: type,
+    mapping: Mapping[str, object] | None = None,
+    overrides: Sequence[str] = (),
+    where: str | None = None,
 ) -> Any:
-    """``config_type`` from its defaults, then ``mapping`` (e.g. a YAML file), then
-    ``key=value`` ``overrides``; unknown keys and ill-typed values raise :class:`ConfigError`."""
+    """``config_type`` from its defaults, then ``mapping`` (e.g. a YAML file, which
+    ``where`` names in the errors its settings cause), then ``key=value`` ``overrides``;
+    unknown keys and ill-typed or out-of-range values raise :class:`ConfigError`."""
     fields = {f.name: f.type for f in dataclasses.fields(config_type)}
-    items: list[tuple[str, object]] = list((mapping or {}).items())
+    prefix = f"{where}: " if where else ""
+    items = [(key, value, prefix) for key, value in (mapping or {}).items()]
     for item in overrides:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"parameter {item!r} is not of the form key=value")
-        items.append((key.strip(), raw.strip()))
+        items.append((key.strip(), raw.strip(), ""))
     values: dict[str, object] = {}
-    for key, value in items:
+    for key, value, source in items:
         if key not in fields:
             valid = ", ".join(fields) or "none"
             raise ConfigError(
-                f"unknown parameter {key!r} for {config_type.__name__}; valid: {valid}"
+                f"{source}unknown parameter {key!r} for {config_type.__name__}; valid: {valid}"
             )
-        values[key] = _coerce(fields[key], key, value)
-    return config_type(**values)
+        try:
+            values[key] = _coerce(fields[key], key, value)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}{exc}") from None
+    try:
+        return config_type(**values)
+    except (ConfigError, TypeError, ValueError) as exc:  # a value its checks refuse
+        raise ConfigError(f"{prefix if mapping else ''}{exc}") from None

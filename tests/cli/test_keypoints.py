@@ -1,5 +1,6 @@
 """``aeroinspect keypoints``: label with the teacher, train, extract; bad input."""
 
+import re
 from pathlib import Path
 
 import cv2
@@ -47,7 +48,9 @@ def test_label_train_extract(run, shared_data: Path, tmp_path: Path) -> None:
     assert kp["xy"].shape == (50, 2) and kp["descriptors"].shape == (50, 256)
     assert (out / "0.png").is_file()
     r = run("keypoints", "export", tmp_path / "run/last.pt", "-o", tmp_path / "kp.onnx")
-    assert r.code == 0 and "max |Δ|" in r.out, r.err
+    assert r.code == 0, r.err
+    found = re.search(r"max \|Δ\| ([0-9.]+e[-+][0-9]+)", r.out)
+    assert found is not None and float(found.group(1)) <= 1e-4, r.out  # ORT = PyTorch
     assert (tmp_path / "kp.onnx").stat().st_size > 1_000_000
 
 

@@ -57,7 +57,12 @@ def test_rpe_of_a_shifted_copy_is_zero_and_of_a_drift_is_not() -> None:
     ref = line_trajectory()
     assert rpe(ref, moved(ref))[0].rmse < 1e-9
     drift = Trajectory(ref.timestamps, ref.positions * 1.1, ref.quaternions)
-    assert rpe(ref, drift, delta=1)[0].rmse > 0.005
+    stats, error = rpe(ref, drift, delta=1)
+    # each step 10 % too long, orientations exact: the relative error of a pair is a
+    # tenth of its step, whatever the (rotation-invariant) frame it is expressed in
+    expected = 0.1 * np.linalg.norm(np.diff(ref.positions, axis=0), axis=1)
+    np.testing.assert_allclose(error, expected, rtol=1e-9)
+    assert np.isclose(stats.rmse, np.sqrt(np.mean(expected**2)), rtol=1e-9)
 
 
 def reference_rows(data: Path) -> list[tuple[list[str], list[float], int]]:

@@ -134,3 +134,42 @@ def test_odometry_round_trip_and_timesync() -> None:
 def test_an_unknown_message_kind_is_refused() -> None:
     with pytest.raises(ConfigError, match="odometry or vision"):
         MavlinkLink("udpout:127.0.0.1:9", message="pose")
+
+
+def test_garbage_and_unknown_enums_from_the_autopilot_are_ignored_and_counted() -> None:
+    """Random bytes, a frame cut short and a heartbeat with an autopilot and a state this
+    pymavlink has no name for: the link counts the garbage, names the unknown values by
+    number, and its thread goes on to read the valid heartbeat that follows."""
+    import socket
+
+    port = free_port()
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}")
+    encoder = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    beat = encoder.heartbeat_encode(mavutil.mavlink.MAV_TYPE_QUADROTOR, 200, 0, 0, 99)
+    valid = encoder.heartbeat_encode(mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                                     mavutil.mavlink.MAV_AUTOPILOT_PX4, 0, 0,
+                                     mavutil.mavlink.MAV_STATE_ACTIVE).pack(encoder)  # fmt: skip
+    rng = np.random.default_rng(0)
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+
+            def until_heard(frame: bytes, beats: int) -> None:
+                # resent until heard: a garbage frame's stated length may swallow the next
+                end = time.monotonic() + 3.0
+                while link.peer.heartbeats < beats and time.monotonic() < end:
+                    peer.sendto(frame, ("127.0.0.1", port))
+                    time.sleep(0.05)
+
+            peer.sendto(valid[:7], ("127.0.0.1", port))  # a frame cut short
+            for _ in range(5):
+                peer.sendto(rng.integers(0, 256, 64, dtype=np.uint8).tobytes(), ("127.0.0.1", port))
+            until_heard(beat.pack(encoder), 1)
+            assert link.peer.autopilot == "MAV_AUTOPILOT(200)"
+            assert link.peer.system_status == "MAV_STATE(99)"
+            heard = link.peer.heartbeats
+            until_heard(valid, heard + 1)
+        assert link.peer.heartbeats > heard and link.peer.autopilot == "MAV_AUTOPILOT_PX4"
+        assert link.peer.garbage >= 1  # (pymavlink may report adjacent bad bytes as one)
+        assert link._thread.is_alive()
+    finally:
+        link.close()

@@ -21,11 +21,15 @@ def sent_rows(recording: Path) -> list[dict]:
 
 
 def check_latency_and_drops(s: dict) -> None:
+    """The summary's accounting. Whether the p95 keeps within the bound is a matter of
+    this computer's speed and load: benchmarks/onboard.py measures it, no test does."""
     assert s["dropped"] == s["frames_in"] - s["processed"] == len(s["dropped_frames"])
     assert len(set(s["dropped_frames"])) == s["dropped"]  # each dropped frame named once
-    p95 = s["latency_ms"]["end_to_end"]["p95"]
-    bound = 2 * s["latency_ms"]["odometry"]["median"] + s["frame_period_ms"]
-    assert np.isclose(s["latency_bound_ms"], bound) and p95 <= bound, (p95, bound)
+    lat = s["latency_ms"]
+    bound = 2 * lat["odometry"]["median"] + s["frame_period_ms"]
+    assert np.isclose(s["latency_bound_ms"], bound)
+    assert s["latency_within_bound"] == (lat["end_to_end"]["p95"] <= bound)
+    assert lat["end_to_end"]["median"] >= lat["odometry"]["median"]  # e2e includes the VO
 
 
 def test_euroc_replay_at_real_time_sends_one_pose_per_tracked_frame(
@@ -83,19 +87,57 @@ def test_forced_tracking_loss_sends_nothing_and_bumps_the_reset_counter(
     assert run(*args, "--allow-lost").code == 0
 
 
-def test_frames_faster_than_the_odometry_are_dropped_not_queued(
+def test_a_fast_replay_from_the_command_line_accounts_for_every_frame(
     run, shared_data: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "run.json"
-    # 100 Hz, more than the odometry keeps up with on any computer we know: many frames
-    # are dropped, and enough are processed for a p95
+    # 100 Hz: how many frames this computer drops depends on its speed; each is named
     result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--speed", "5",
                  "--frontend", "orb", "--json", out)  # fmt: skip
     assert result.code == 0, result.err
     s = summary_of(out)
-    assert s["frames_in"] == 50 and s["dropped"] > 0
+    assert s["frames_in"] == 50 and s["processed"] >= 1
     check_latency_and_drops(s)
-    assert s["latency_ms"]["queue_wait"]["p95"] <= s["latency_ms"]["odometry"]["p95"] + 5.0
+
+
+def test_frames_that_come_while_the_odometry_is_busy_are_dropped_not_queued(
+    shared_data: Path,
+) -> None:
+    """The tracking is held on frame 0 until the camera has given all 50 frames: whatever
+    this computer's speed, only the frames the hand-over holds (the features stage's one in
+    hand and one ready, the capture queue's newest) are left for it, the rest are dropped
+    and named, and the newest frame is among those processed."""
+    import threading
+
+    from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
+    from aeroinspect.onboard.sources import ReplaySource
+
+    seq = open_dataset(shared_data / "euroc_v101_micro")
+    given_all = threading.Event()
+
+    class Camera(ReplaySource):
+        def frames(self, stop):
+            yield from super().frames(stop)
+            given_all.set()
+
+    class Held(Onboard):
+        def warm_up(self) -> None:
+            super().warm_up()  # (it tracks: the hold comes after it)
+            track = self.vo.track
+
+            def held(prepared):
+                given_all.wait(timeout=60)
+                return track(prepared)
+
+            self.vo.track = held
+
+    onboard = Held(Camera(seq, 5.0), OnboardConfig(frontend="orb", queue=1))
+    s = onboard.run(threading.Event())
+    assert given_all.is_set()
+    assert s["error"] is None and s["frames_in"] == 50
+    processed = sorted(set(range(50)) - set(s["dropped_frames"]))
+    assert processed[0] == 0 and processed[-1] == 49, processed
+    assert 2 <= s["processed"] <= 4 and s["dropped"] == 50 - s["processed"], processed
 
 
 def test_monocular_poses_need_a_scale(run, shared_data: Path, tmp_path: Path, autopilot) -> None:
@@ -236,6 +278,7 @@ def test_a_detector_that_dies_is_reported_and_the_odometry_goes_on(
     class KilledAfterWarmUp(Onboard):
         def warm_up(self) -> None:
             super().warm_up()
+            self.right_image_process = self.vo._worker._process
             self._detector_process._process.kill()
 
     seq = open_dataset(shared_data / "euroc_v101_micro")
@@ -247,3 +290,4 @@ def test_a_detector_that_dies_is_reported_and_the_odometry_goes_on(
     assert s["detections"] == 0 and s["detector_runs"] == 0
     assert s["processed"] == s["frames_in"] == len(seq) and s["tracked"] == len(seq)
     assert onboard._detector_process is None  # closed at the end of the run
+    assert onboard.right_image_process.poll() == 0  # the odometry's worker ended with the run

@@ -3,10 +3,10 @@
 import numpy as np
 
 from aeroinspect.detect.localise import Detection, localise, merge
+from aeroinspect.features.frame import StereoFrame
 from aeroinspect.features.orb import Features
 from aeroinspect.sim.defects import score_defects
 from aeroinspect.sim.world import build_world
-from aeroinspect.slam.frame import StereoFrame
 
 K = np.array([[376.0, 0, 375.5], [0, 376.0, 239.5], [0, 0, 1]])
 

@@ -239,7 +239,7 @@ def enhance_command(
     """
     entry = get_method(method)
     mapping = load_yaml(config_file) if config_file else None
-    config = build_config(entry.config_type, mapping, param or [])
+    config = build_config(entry.config_type, mapping, param or [], where=str(config_file))
     jobs = plan_jobs(resolve_inputs(inputs), output)
     want_stats = stats or json_path is not None
     with staged_output(output) as staging, progress_bar() as bar:

@@ -74,7 +74,9 @@ def images_command(
         raise InputError(f"{output}: exists and is not an empty folder")
     wh = _size(size)
     if kind == "vessel":
-        made = data.vessel_views(n, seed, wh)
+        from aeroinspect.sim.views import vessel_views
+
+        made = vessel_views(n, seed, wh)
     elif kind == "shapes":
         made = (data.synthetic_shapes(seed + i, wh)[0] for i in range(n))
     else:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aeroinspect.slam.frame import StereoFrame
+from aeroinspect.features.frame import StereoFrame
 
 
 @dataclass

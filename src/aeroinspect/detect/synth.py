@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 
 from aeroinspect.datasets.media import write_image
-from aeroinspect.sim.textures import (
+from aeroinspect.textures import (
     CORROSION_CLASSES,
     corrosion_texture,
     paint_texture,

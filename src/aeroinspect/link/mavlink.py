@@ -1,6 +1,8 @@
 """MAVLink 2 to PX4 / ArduPilot: ``ODOMETRY`` (or ``VISION_POSITION_ESTIMATE``) per
 tracked frame, a 1 Hz heartbeat, answers to the autopilot's ``TIMESYNC`` requests, and the
-autopilot's own heartbeat and status read back, never blocking.
+autopilot's own heartbeat and status read back, never blocking. What the peer sends that
+is not MAVLink, or does not decode, is ignored and counted (``PeerStatus.garbage``); an
+enum value this pymavlink does not know is named by its number.
 
 Timestamps are the capture time in UNIX microseconds (a camera source's clock), and the
 link answers ``TIMESYNC`` requests with the UNIX time in nanoseconds, so that PX4's
@@ -9,6 +11,7 @@ synced). A replayed dataset keeps its own timestamps."""
 
 import logging
 import os
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -24,6 +27,8 @@ from pymavlink import mavutil  # reads MAVLINK20 on import
 log = logging.getLogger(__name__)
 
 VIO_COMPONENT = mavutil.mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
+# what decoding a peer's bytes can raise in pymavlink (a frame whose fields do not unpack)
+UNDECODABLE = (mavutil.mavlink.MAVError, struct.error, ValueError, IndexError, UnicodeError)
 MESSAGES = ("odometry", "vision")  # ODOMETRY, VISION_POSITION_ESTIMATE
 
 
@@ -38,6 +43,14 @@ class PeerStatus:
     system_status: str | None = None
     battery_percent: int | None = None
     timesync_answered: int = 0
+    garbage: int = 0  # bytes that did not parse as MAVLink, and messages that did not decode
+
+
+def _enum_name(enum: str, value: int) -> str:
+    """The name of ``value`` in the MAVLink enum, or ``ENUM(value)`` for a value this
+    pymavlink does not know (a newer autopilot's)."""
+    entry = mavutil.mavlink.enums[enum].get(value)
+    return entry.name if entry is not None else f"{enum}({value})"
 
 
 class MavlinkLink:
@@ -139,18 +152,25 @@ class MavlinkLink:
 
     def _read(self) -> None:
         while True:
-            with self._lock:
-                msg = self.conn.recv_match(blocking=False)
+            try:
+                with self._lock:
+                    msg = self.conn.recv_match(blocking=False)
+            except UNDECODABLE as exc:  # ignored and counted: the link goes on
+                self._garbage(exc)
+                continue
             if msg is None:
                 return
             kind = msg.get_type()
+            if kind == "BAD_DATA":  # pymavlink's robust parsing: bytes that framed nothing
+                self._garbage(getattr(msg, "reason", "bad data"))
+                continue
             if kind == "HEARTBEAT" and msg.get_srcComponent() != VIO_COMPONENT:
                 first = self.peer.heartbeats == 0
                 self.peer.heartbeats += 1
                 self.peer.last_heartbeat = time.monotonic()
                 self.peer.system = msg.get_srcSystem()
-                self.peer.autopilot = mavutil.mavlink.enums["MAV_AUTOPILOT"][msg.autopilot].name
-                self.peer.system_status = mavutil.mavlink.enums["MAV_STATE"][msg.system_status].name
+                self.peer.autopilot = _enum_name("MAV_AUTOPILOT", msg.autopilot)
+                self.peer.system_status = _enum_name("MAV_STATE", msg.system_status)
                 if first:
                     log.info(
                         "autopilot heard on %s: system %d, %s, %s", self.address,
@@ -162,6 +182,12 @@ class MavlinkLink:
                 with self._lock:
                     self.conn.mav.timesync_send(time.time_ns(), msg.ts1)
                 self.peer.timesync_answered += 1
+
+    def _garbage(self, why: object) -> None:
+        self.peer.garbage += 1
+        level = logging.WARNING if self.peer.garbage == 1 else logging.DEBUG
+        log.log(level, "MAVLink %s: ignored what the peer sent (%s; %d so far)",
+                self.address, why, self.peer.garbage)  # fmt: skip
 
     def _service(self) -> None:
         next_beat = time.monotonic()

@@ -391,7 +391,8 @@ class Onboard:
 
     def run(self, stop: threading.Event, on_status: Callable[[dict], None] | None = None,
             status_every: float = 1.0) -> dict[str, object]:  # fmt: skip
-        """Run to the end; returns the summary (see :meth:`summary`). Its ``seconds`` run
+        """Run to the end, once (the odometry's and the detector's worker processes stop
+        with it); returns the summary (see :meth:`summary`). Its ``seconds`` run
         from the stages' start to the moment the last of them ended, not to the status
         loop's next tick after it."""
         stages = [self._capture, self._odometry]
@@ -432,7 +433,8 @@ class Onboard:
             if on_status is not None:
                 on_status(self.status())
             seconds = max(ended) - began
-        finally:
+        finally:  # the worker processes end with the run (a runtime runs once)
+            self.vo.close()
             if self._detector_process is not None:
                 self._detector_process.close()
                 self._detector_process = None

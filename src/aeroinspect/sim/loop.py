@@ -33,6 +33,7 @@ import numpy as np
 from aeroinspect.datasets.base import Frame
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import FRONTENDS
+from aeroinspect.features.frame import StereoFrame
 from aeroinspect.sim.control import Controller, PositionSetpoint
 from aeroinspect.sim.estimator import Estimator, Imu, ImuNoise
 from aeroinspect.sim.glide import stereo_rig
@@ -40,7 +41,6 @@ from aeroinspect.sim.mission import Mission, WaypointManager
 from aeroinspect.sim.render import ImageEffects
 from aeroinspect.sim.scene import Simulation
 from aeroinspect.sim.world import VesselConfig
-from aeroinspect.slam.frame import StereoFrame
 from aeroinspect.slam.geometry import invert
 from aeroinspect.slam.system import Step, VisualOdometry
 from aeroinspect.slam.tracking import State, TrackerConfig

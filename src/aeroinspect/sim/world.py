@@ -9,14 +9,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from aeroinspect.sim.textures import (
+from aeroinspect.sim.vehicle import Airframe, StereoRig
+from aeroinspect.textures import (
     CORROSION_CLASSES,
     corrosion_texture,
     paint_texture,
     plate_texture,
     png,
 )
-from aeroinspect.sim.vehicle import Airframe, StereoRig
 
 
 @dataclass(frozen=True)

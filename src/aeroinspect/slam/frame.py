@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aeroinspect.features import Features, Runner, stereo_match
+from aeroinspect.features.frame import StereoFrame
 from aeroinspect.features.matching import SmoothedPyramid
 from aeroinspect.features.pair import RightImageWorker, extract_for_stereo
 
@@ -27,21 +28,6 @@ class StereoCamera:
     @property
     def K(self) -> np.ndarray:
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-
-
-@dataclass(frozen=True)
-class StereoFrame:
-    """``points_c (N, 3)``: camera-frame positions of keypoints with a stereo match within
-    ``max_depth`` (NaN rows otherwise)."""
-
-    index: int
-    timestamp: float
-    features: Features
-    points_c: np.ndarray
-
-    @property
-    def has_depth(self) -> np.ndarray:
-        return np.isfinite(self.points_c[:, 2])
 
 
 def make_stereo_frame(

@@ -18,7 +18,8 @@ from aeroinspect.features import (
     row_distances,
 )
 from aeroinspect.features._kernels import best_two_per_row, epipolar_candidates
-from aeroinspect.slam.frame import StereoCamera, StereoFrame
+from aeroinspect.features.frame import StereoFrame
+from aeroinspect.slam.frame import StereoCamera
 from aeroinspect.slam.geometry import CHI2_2DOF, from_rvec, invert, project
 from aeroinspect.slam.initializer import initialise
 from aeroinspect.slam.map import KeyFrame

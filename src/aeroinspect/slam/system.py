@@ -16,8 +16,9 @@ from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.enhance import to_grey
 from aeroinspect.errors import InputError
 from aeroinspect.features import FRONTENDS, ORBConfig, make_runner
+from aeroinspect.features.frame import StereoFrame
 from aeroinspect.features.pair import RightImageWorker, RunnerSpec
-from aeroinspect.slam.frame import StereoCamera, StereoFrame, make_stereo_frame
+from aeroinspect.slam.frame import StereoCamera, make_stereo_frame
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
 from aeroinspect.trajectory import Trajectory

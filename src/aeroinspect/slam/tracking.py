@@ -52,8 +52,9 @@ import numpy as np
 from aeroinspect.errors import ConfigError
 from aeroinspect.features import descriptor_matches, row_distances
 from aeroinspect.features._kernels import pairs_within, unique_best_matches
+from aeroinspect.features.frame import StereoFrame
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
-from aeroinspect.slam.frame import StereoCamera, StereoFrame
+from aeroinspect.slam.frame import StereoCamera
 from aeroinspect.slam.geometry import from_rvec, invert, project
 from aeroinspect.slam.map import KeyFrame, Map
 from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper

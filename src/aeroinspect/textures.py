@@ -1,5 +1,7 @@
-"""Procedural textures for the vessel: steel plates with weld seams, rivets and stains;
-painted pipes and bars; and the four corrosion classes of the thesis (SPEC.md §5)."""
+"""Procedural textures: steel plates with weld seams, rivets and stains; painted pipes and
+bars; and the four corrosion classes of the thesis (SPEC.md §5). Below both branches that
+use them — the simulator's vessel (:mod:`aeroinspect.sim.world`) and the detector's
+synthetic dataset (:mod:`aeroinspect.detect.synth`) — so that neither imports the other."""
 
 import cv2
 import numpy as np
