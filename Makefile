@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench bench-detect bench-detect-env lint install clean
+.PHONY: demo test fuzz bench bench-detect bench-detect-env lint install clean
 
 install: $(STAMP)
 
@@ -25,6 +25,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) -m pytest
+
+# the parsers' fuzz targets with a large, fresh budget (make test runs a fixed 40 each)
+fuzz: $(STAMP)
+	AEROINSPECT_FUZZ_EXAMPLES=$${EXAMPLES:-2000} $(PY) -m pytest -q tests/fuzz
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/enhance.py --check

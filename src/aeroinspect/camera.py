@@ -178,7 +178,18 @@ def _pinhole(d: dict, size: tuple[int, int], where: str) -> PinholeCamera:
 
 def rig_from_mapping(data: dict, where: str, size: tuple[int, int] | None = None) -> CameraRig:
     """A :class:`CameraRig` from a CAM.yaml mapping, an ORB-SLAM settings mapping
-    (``Camera.fx`` / ``Camera1.fx`` keys) or an EuRoC ``sensor.yaml`` mapping."""
+    (``Camera.fx`` / ``Camera1.fx`` keys) or an EuRoC ``sensor.yaml`` mapping; a missing
+    or ill-typed entry is a :class:`ConfigError` naming ``where``."""
+    try:
+        return _rig(data, where, size)
+    except (AttributeError, KeyError, TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        what = f"no {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise ConfigError(f"{where}: not a camera file this reads ({what})") from None
+
+
+def _rig(data: dict, where: str, size: tuple[int, int] | None) -> CameraRig:
     if "intrinsics" in data:  # EuRoC sensor.yaml
         fx, fy, cx, cy = (float(v) for v in data["intrinsics"])
         width, height = (int(v) for v in data["resolution"])

@@ -14,7 +14,7 @@ from typing import Any
 import cv2
 import yaml
 
-from aeroinspect.errors import ConfigError, InputError
+from aeroinspect.errors import ConfigError, InputError, read_text
 
 
 def _node(node: cv2.FileNode) -> Any:
@@ -38,7 +38,7 @@ def _load_opencv_yaml(path: Path) -> dict[str, Any]:
     read by OpenCV itself, as ORB-SLAM and EuRoC settings files need."""
     try:
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:  # (a parse error can surface as SystemError)
         raise ConfigError(
             f"{path}: not valid OpenCV YAML ({' '.join(str(exc).split())[:120]})"
         ) from None
@@ -46,7 +46,13 @@ def _load_opencv_yaml(path: Path) -> dict[str, Any]:
         if not storage.isOpened():
             raise ConfigError(f"{path}: OpenCV cannot read this YAML file")
         root = storage.root()
+        if not root.isMap():
+            raise ConfigError(f"{path}: expected a mapping of settings")
         return {key: _node(root.getNode(key)) for key in root.keys()}  # noqa: SIM118
+    except (cv2.error, SystemError) as exc:
+        raise ConfigError(
+            f"{path}: not valid OpenCV YAML ({' '.join(str(exc).split())[:120]})"
+        ) from None
     finally:
         storage.release()
 
@@ -57,7 +63,7 @@ def load_yaml(path: Path) -> dict[str, Any]:
     Files starting with ``%YAML:1.0`` are OpenCV's dialect and are read by OpenCV."""
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    text = path.read_text()
+    text = read_text(path)
     if text.startswith("%YAML:1.0") or text.startswith("%YAML 1.0"):
         return _load_opencv_yaml(path)
     try:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from aeroinspect.errors import InputError
+from aeroinspect.errors import InputError, read_text
 
 FORMATS = ("tum", "euroc", "kitti")
 
@@ -63,27 +63,22 @@ class Trajectory:
 def _rows(
     path: Path, columns: tuple[int, ...], delimiter: str | None
 ) -> list[tuple[int, list[float]]]:
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
     rows = []
-    with path.open() as handle:
-        for number, line in enumerate(handle, start=1):
-            text = line.strip()
-            if not text or text.startswith("#"):
-                continue
-            fields = [
-                f for f in (text.split(delimiter) if delimiter else text.split()) if f.strip()
-            ]
-            if len(fields) not in columns:
-                wanted = " or ".join(map(str, columns))
-                raise InputError(f"{path}:{number}: {len(fields)} columns, expected {wanted}")
-            try:
-                values = [float(f) for f in fields]
-            except ValueError:
-                raise InputError(f"{path}:{number}: not a number in {text[:60]!r}") from None
-            if not all(math.isfinite(v) for v in values):
-                raise InputError(f"{path}:{number}: NaN or infinite value")
-            rows.append((number, values))
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        fields = [f for f in (text.split(delimiter) if delimiter else text.split()) if f.strip()]
+        if len(fields) not in columns:
+            wanted = " or ".join(map(str, columns))
+            raise InputError(f"{path}:{number}: {len(fields)} columns, expected {wanted}")
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise InputError(f"{path}:{number}: not a number in {text[:60]!r}") from None
+        if not all(math.isfinite(v) for v in values):
+            raise InputError(f"{path}:{number}: NaN or infinite value")
+        rows.append((number, values))
     if not rows:
         raise InputError(f"{path}: no poses in the file")
     return rows
@@ -132,25 +127,22 @@ def read_tum(path: Path, allow_duplicates: bool = False) -> Trajectory:
 def read_euroc_csv(path: Path, allow_duplicates: bool = False) -> Trajectory:
     """An EuRoC ground-truth csv (``state_groundtruth_estimate0/data.csv`` or the
     ``*_asl.csv`` files): ns timestamp, position, quaternion w x y z, then anything."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
     rows = []
-    with path.open() as handle:
-        for number, line in enumerate(handle, start=1):
-            text = line.strip()
-            if not text or text.startswith("#"):
-                continue
-            fields = text.split(",")
-            if len(fields) < 8:
-                raise InputError(f"{path}:{number}: {len(fields)} columns, expected at least 8")
-            try:
-                stamp = int(fields[0])
-                values = [float(f) for f in fields[1:8]]
-            except ValueError:
-                raise InputError(f"{path}:{number}: not a number in {text[:60]!r}") from None
-            if not all(math.isfinite(v) for v in values):
-                raise InputError(f"{path}:{number}: NaN or infinite value")
-            rows.append((number, stamp, values))
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        fields = text.split(",")
+        if len(fields) < 8:
+            raise InputError(f"{path}:{number}: {len(fields)} columns, expected at least 8")
+        try:
+            stamp = int(fields[0])
+            values = [float(f) for f in fields[1:8]]
+        except ValueError:
+            raise InputError(f"{path}:{number}: not a number in {text[:60]!r}") from None
+        if not all(math.isfinite(v) for v in values):
+            raise InputError(f"{path}:{number}: NaN or infinite value")
+        rows.append((number, stamp, values))
     if not rows:
         raise InputError(f"{path}: no poses in the file")
     numbers = [n for n, _, _ in rows]

@@ -291,3 +291,45 @@ def test_a_detector_that_dies_is_reported_and_the_odometry_goes_on(
     assert s["processed"] == s["frames_in"] == len(seq) and s["tracked"] == len(seq)
     assert onboard._detector_process is None  # closed at the end of the run
     assert onboard.right_image_process.poll() == 0  # the odometry's worker ended with the run
+
+
+def test_a_camera_that_stalls_and_a_corrupt_frame_are_events_the_run_survives(
+    shared_data: Path,
+) -> None:
+    """Fault injection on the source: after frame 19 the camera gives nothing for 1.2 s,
+    and frame 30 comes cropped. The watchdog reports the stall and the resumption, the
+    corrupt frame is skipped and counted, and every other frame is tracked."""
+    import threading
+    import time
+
+    from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
+    from aeroinspect.onboard.sources import Captured, ReplaySource
+
+    class FaultyCamera(ReplaySource):
+        def frames(self, stop):
+            for cap in super().frames(stop):
+                if cap.frame.index == 20:
+                    time.sleep(1.2)
+                    cap = Captured(cap.frame, time.monotonic())
+                if cap.frame.index == 30:
+                    f = cap.frame
+                    cropped = type(f)(f.index, f.timestamp, f.image[:-8], f.right)
+                    cap = Captured(cropped, cap.t_capture)
+                yield cap
+
+    seq = open_dataset(shared_data / "euroc_v101_micro")
+    config = OnboardConfig(frontend="orb", queue=100, stall_after=0.4)
+    s = Onboard(FaultyCamera(seq, 1.0), config).run(threading.Event())
+    kinds = [e["kind"] for e in s["events"]]
+    assert "camera stalled" in kinds and "camera resumed" in kinds, s["events"]
+    stalled = next(e for e in s["events"] if e["kind"] == "camera stalled")
+    resumed = next(e for e in s["events"] if e["kind"] == "camera resumed")
+    assert "after frame 19" in stalled["detail"] and "frame 20 after" in resumed["detail"]
+    assert s["events"].index(stalled) < s["events"].index(resumed)
+    corrupt = [e for e in s["events"] if e["kind"] == "corrupt frame"]
+    assert (
+        len(corrupt) == 1
+        and "frame 30: image 752x472, the camera's is 752x480" in (corrupt[0]["detail"])
+    )
+    assert s["corrupt_frames"] == [30] and s["frames_in"] == 49
+    assert s["error"] is None and s["processed"] == s["tracked"] == 49 and s["dropped"] == 0

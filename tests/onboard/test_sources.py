@@ -1,5 +1,5 @@
 """Live sources: an MJPEG-over-HTTP camera that dies, comes back and dies for good; and a
-replay stopped by SIGINT. Both must leave a complete, readable recording."""
+replay stopped by SIGINT or SIGTERM. Both must leave a complete, readable recording."""
 
 import json
 import os
@@ -10,6 +10,8 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+import pytest
 
 from aeroinspect.datasets.detect import open_dataset
 
@@ -62,7 +64,8 @@ def test_camera_lost_retries_then_exits_with_a_complete_recording(run, tmp_path:
     assert recorded.frame(len(recorded) - 1).image.shape == (H, W, 3)  # as the camera gave it
 
 
-def test_sigint_flushes_the_recording(shared_data: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_a_signal_flushes_the_recording(shared_data: Path, tmp_path: Path, name: str) -> None:
     rec = tmp_path / "flight"
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.Popen(
@@ -76,10 +79,11 @@ def test_sigint_flushes_the_recording(shared_data: Path, tmp_path: Path) -> None
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
         time.sleep(0.1)
     time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(getattr(signal, name))
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
-    assert "SIGINT: stopping" in err
+    assert f"{name}: stopping" in err
     summary = json.loads((rec / "onboard.json").read_text())
     assert summary["interrupted"] and 0 < summary["frames_in"] < 50
+    assert summary["recording"]["complete"] is True
     assert len(open_dataset(rec)) == summary["recording"]["frames"] == summary["frames_in"]

@@ -109,6 +109,8 @@ def _source(camera, calib, replay, mono, speed, camera_timeout):
 
 
 def _table(summary: dict) -> Table:
+    from aeroinspect.onboard.recorder import event_counts
+
     table = Table(title="onboard run")
     table.add_column("what")
     table.add_column("value", justify="right")
@@ -131,6 +133,8 @@ def _table(summary: dict) -> Table:
         ("detector runs / dropped / detections",
          f"{summary['detector_runs']} / {summary['detector_dropped']} / {summary['detections']}"),
         ("detector ms median / p95", ms(lat["detector"])),
+        ("corrupt frames skipped", str(len(summary["corrupt_frames"]))),
+        ("events", event_counts(summary["events"])),
     ]  # fmt: skip
     for k, v in rows:
         table.add_row(k, v)
@@ -244,15 +248,22 @@ def onboard_command(
 
         with _stop_on_signals(stop), _logging(), live if shown else ExitStack():
             summary = pipeline.run(stop, show, every)
+        recording_error = None
         if recorder is not None:
-            recorder.close(pipeline.trajectory(), pipeline.stats, summary)
+            try:
+                recorder.close(pipeline.trajectory(), pipeline.stats, summary)
+            except InputError as exc:  # incomplete or not written: said after the summary
+                recording_error = str(exc)
             summary["recorded_to"] = str(record)
+            summary["recording_error"] = recording_error
     console.print(_table(summary))
     if json_path is not None:
         write_json(json_path, summary)
     if pipeline.error is not None:
-        raise InputError(pipeline.error + (f" (recording in {record} is complete)"
-                                           if record else ""))  # fmt: skip
+        kept = recording_error or f"recording in {record} is complete"
+        raise InputError(pipeline.error + (f" ({kept})" if record else ""))
+    if recording_error is not None:
+        raise InputError(recording_error)
     if summary["losses"] and not allow_lost:
         where = ", ".join(str(f) for f in summary["losses"])
         raise InputError(f"tracking lost {len(summary['losses'])} time(s) (frames {where})")

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from aeroinspect.camera import CameraRig
-from aeroinspect.errors import InputError
+from aeroinspect.errors import InputError, read_text
 from aeroinspect.trajectory import Trajectory
 
 
@@ -19,7 +19,7 @@ def read_image_list(
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     stamps, files = [], []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
         text = line.strip()
         if not text or text.startswith("#"):
             continue

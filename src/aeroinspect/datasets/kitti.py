@@ -8,7 +8,7 @@ import numpy as np
 from aeroinspect.camera import CameraRig, PinholeCamera
 from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.datasets.media import IMAGE_SUFFIXES, read_image
-from aeroinspect.errors import InputError
+from aeroinspect.errors import InputError, read_text
 from aeroinspect.trajectory import read_kitti
 
 FOLDERS = (("image_0", "image_1"), ("image_l", "image_r"))
@@ -19,7 +19,7 @@ def read_calib(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     out: dict[str, np.ndarray] = {}
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
         text = line.strip()
         if not text:
             continue
@@ -72,7 +72,7 @@ class KittiSequence(Sequence):
         assumed = None
         times = path / "times.txt"
         if times.is_file():
-            stamps = np.array([float(v) for v in times.read_text().split()])
+            stamps = np.array([float(v) for v in read_text(times).split()])
             if len(stamps) != len(self.left):
                 raise InputError(f"{times}: {len(stamps)} timestamps for {len(self.left)} images")
         else:

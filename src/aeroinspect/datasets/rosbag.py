@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 
 from aeroinspect.camera import CameraRig, PinholeCamera
 from aeroinspect.datasets.base import Frame, Sequence
-from aeroinspect.errors import InputError
+from aeroinspect.errors import AeroinspectError, InputError
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
@@ -34,6 +34,10 @@ def _open(path: Path) -> Iterator[AnyReader]:
         raise InputError(f"{path}: not a readable ROS bag ({exc})") from None
     try:
         yield reader
+    except AeroinspectError:
+        raise
+    except Exception as exc:  # rosbags, SQLite and the message decoder on a damaged bag
+        raise InputError(f"{path}: a damaged ROS bag ({type(exc).__name__}: {exc})") from None
     finally:
         reader.close()
 

@@ -25,7 +25,7 @@ from defusedxml.common import DefusedXmlException
 
 from aeroinspect.config import load_yaml
 from aeroinspect.datasets.media import IMAGE_SUFFIXES, read_image
-from aeroinspect.errors import ConfigError, InputError
+from aeroinspect.errors import ConfigError, InputError, read_text
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +51,7 @@ class DatasetSpec:
 
 def _names(value: object, path: Path) -> tuple[str, ...]:
     if isinstance(value, dict):
-        keys = sorted(value)
+        keys = sorted(value, key=str) if any(type(k) is not int for k in value) else sorted(value)
         if keys != list(range(len(keys))):
             raise ConfigError(f"{path}: names must be numbered 0..N-1, got {keys}")
         return tuple(str(value[k]) for k in keys)
@@ -64,7 +64,7 @@ def _images(entry: Path, yaml_path: Path) -> list[Path]:
     if entry.suffix == ".txt":
         if not entry.is_file():
             raise InputError(f"{yaml_path}: list file {entry} does not exist")
-        lines = [ln.strip() for ln in entry.read_text().splitlines() if ln.strip()]
+        lines = [ln.strip() for ln in read_text(entry).splitlines() if ln.strip()]
         files = [(entry.parent / ln) if not Path(ln).is_absolute() else Path(ln) for ln in lines]
     elif entry.is_dir():
         files = sorted(p for p in entry.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
@@ -150,7 +150,7 @@ def read_yolo(path: Path, num_classes: int, size: tuple[int, int]) -> np.ndarray
     """``(n, 5)`` rows (class, x1, y1, x2, y2) in pixels from a YOLO txt file."""
     w, h = size
     rows = []
-    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+    for lineno, line in enumerate(read_text(path).splitlines(), 1):
         if not line.strip():
             continue
         parts = line.split()

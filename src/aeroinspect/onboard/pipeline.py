@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.detect.deploy import OnnxDetector
 from aeroinspect.detect.localise import localise
@@ -80,7 +81,10 @@ class OnboardConfig:
     enhancement and detection in a worker process (:mod:`aeroinspect.detect.worker`) at
     ``detect_nice``, so that they never hold the odometry's interpreter lock; off: in the
     detector's thread. ``pipelined``: features and tracking in two threads (off: one after
-    the other in one)."""
+    the other in one). ``stall_after``: a camera that gives no frame for this long (s) is
+    reported stalled — an event in the log, the summary and the recording — and again
+    when it resumes (poses older than ``max_age`` are never sent, so none goes out from
+    before the stall)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -97,6 +101,7 @@ class OnboardConfig:
     detect_nice: int = 10
     detect_process: bool = True
     pipelined: bool = True
+    stall_after: float = 0.5
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -117,6 +122,7 @@ class Counters:
     tracked: int = 0
     sent: int = 0
     stale: int = 0
+    corrupt: int = 0
     detector_runs: int = 0
     detections: int = 0
     e2e_ms: list[float] = field(default_factory=list)
@@ -165,6 +171,13 @@ class Onboard:
         self._stop = threading.Event()
         self._detector_process: DetectorProcess | None = None
         self.detector_error: str | None = None
+        self.events: list[dict[str, object]] = []  # what went wrong and came right, in order
+        self._events_lock = threading.Lock()
+        self._corrupt_frames: list[int] = []
+        self._began = time.monotonic()
+        self._last_frame_at: float | None = None  # the watchdog's clock (None: not started)
+        self._stalled = False
+        self._last_index: int | None = None
 
     # -- stages ---------------------------------------------------------------------------
 
@@ -173,10 +186,64 @@ class Onboard:
         log.error("%s", exc)
         self._stop.set()
 
+    def _event(self, kind: str, detail: str) -> None:
+        """Something the operator should know of, that the run survives: logged, and kept
+        for the summary (and so the recording)."""
+        with self._events_lock:
+            at = time.monotonic() - self._began
+            self.events.append({"t": round(at, 3), "kind": kind, "detail": detail})
+        log.warning("%s: %s", kind, detail)
+
+    def _frame_problem(self, frame: Frame) -> str | None:
+        """Why a frame cannot be used (None: it can): an image of another size or kind than
+        the camera's, or a stereo frame without its right image."""
+        w, h = self.source.rig.left.size
+        images = [("image", frame.image)]
+        if not self.config.mono:
+            images.append(("right image", frame.right))
+        for name, image in images:
+            if not isinstance(image, np.ndarray):
+                return f"no {name}"
+            if (
+                image.dtype != np.uint8
+                or image.ndim not in (2, 3)
+                or (image.ndim == 3 and image.shape[2] != 3)
+            ):
+                return f"{name} {image.dtype} {image.shape}: not 8-bit grey or BGR"
+            if image.shape[:2] != (h, w):
+                return f"{name} {image.shape[1]}x{image.shape[0]}, the camera's is {w}x{h}"
+        return None
+
+    def _watch(self) -> None:
+        """The camera watchdog, on run()'s loop: an event when no frame came for
+        ``stall_after`` seconds (the capture stage reports the resumption)."""
+        last = self._last_frame_at
+        if last is None or self._stalled:
+            return
+        quiet = time.monotonic() - last
+        if quiet >= self.config.stall_after:
+            self._stalled = True
+            last_index = self._last_index
+            after = "before the first frame" if last_index is None else f"after frame {last_index}"
+            self._event("camera stalled", f"no frame for {quiet:.2f} s {after}")
+
     def _capture(self) -> None:
         began = time.monotonic()
+        self._last_frame_at = began
         try:
             for cap in self.source.frames(self._stop):
+                now = time.monotonic()
+                if self._stalled:
+                    self._stalled = False
+                    self._event("camera resumed", f"frame {cap.frame.index} after "
+                                f"{now - self._last_frame_at:.2f} s without one")  # fmt: skip
+                self._last_frame_at, self._last_index = now, cap.frame.index
+                problem = self._frame_problem(cap.frame)
+                if problem is not None:
+                    self.counters.corrupt += 1
+                    self._corrupt_frames.append(cap.frame.index)
+                    self._event("corrupt frame", f"frame {cap.frame.index}: {problem}; skipped")
+                    continue
                 self.counters.frames_in += 1
                 if self.recorder is not None:
                     self.recorder.add_frame(cap.frame)
@@ -186,6 +253,7 @@ class Onboard:
         except AeroinspectError as exc:
             self._fail(exc)
         finally:
+            self._last_frame_at = None  # the source has ended: nothing left to watch
             self._vo_queue.close(drain=True)
 
     def _send(self, cap: Captured, step: Step) -> bool:
@@ -418,13 +486,14 @@ class Onboard:
                    for fn in stages]  # fmt: skip
         try:
             self.warm_up()
-            began = time.monotonic()
+            began = self._began = time.monotonic()
             for t in threads:
                 t.start()
             next_status = began + status_every
             while not all_ended.wait(0.05):  # a stop (SIGINT, SIGTERM) is seen at once
                 if stop.is_set() or self._stop.is_set():
                     self._stop.set()
+                self._watch()
                 if on_status is not None and time.monotonic() >= next_status:
                     next_status += status_every
                     on_status(self.status())
@@ -464,6 +533,7 @@ class Onboard:
             "dropped_frames": sorted(self._dropped_frames),
             "tracked": c.tracked, "losses": list(self.vo.losses), "resets": self.vo.resets,
             "poses_sent": c.sent, "stale_not_sent": c.stale,
+            "corrupt_frames": sorted(self._corrupt_frames), "events": list(self.events),
             "frame_period_ms": period_ms,
             "processed_fps": c.processed / seconds if seconds > 0 else None,
             "latency_ms": {"end_to_end": e2e, "queue_wait": _percentiles(c.wait_ms),

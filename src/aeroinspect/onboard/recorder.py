@@ -13,6 +13,7 @@ import os
 import shutil
 import tempfile
 import threading
+from collections import Counter
 from pathlib import Path
 
 import cv2
@@ -29,6 +30,12 @@ from aeroinspect.trajectory import Trajectory, write_tum
 log = logging.getLogger(__name__)
 
 SUMMARY = "onboard.json"
+
+
+def event_counts(events: list[dict]) -> str:
+    """``camera stalled ×2, corrupt frame ×1`` (in order of first occurrence), or none."""
+    counts = Counter(e["kind"] for e in events)
+    return ", ".join(f"{kind} ×{n}" for kind, n in counts.items()) or "none"
 
 
 class BagWriter:
@@ -113,8 +120,9 @@ class Recorder:
                 if bag is not None:
                     bag.add(frame)
                 self.frames_written += 1
-        except (OSError, InputError) as exc:
-            self.error = f"recording {self.root}: {exc}"
+        except (OSError, InputError) as exc:  # the run goes on; close() reports it
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            self.error = f"recording {self.root}: frame writing stopped ({why})"
             log.error(self.error)
             self._queue.close(drain=False)
         finally:
@@ -134,33 +142,47 @@ class Recorder:
 
     def close(self, poses: Trajectory, stats: list[dict], summary: dict[str, object]) -> Path:
         """Finish the frames, write poses (TUM), ``stats.csv`` and the summary, and move
-        the recording into place."""
+        the recording into place. If writing frames failed during the run (a full disk),
+        the recording still closes, with the frames written before the failure, and its
+        summary says it is incomplete and why; an :class:`InputError` then says so too.
+        If even that cannot be written, the error names the folder that holds what was."""
         self._queue.close(drain=True)
         self._thread.join()
-        self._detections.close()
-        if self.error is not None:
-            raise InputError(self.error)
-        self.euroc.finish()
-        write_tum(self.staging / "poses.txt", poses)
-        if stats:
-            with (self.staging / "stats.csv").open("w", newline="") as handle:
-                keys = list(dict.fromkeys(k for row in stats for k in row))
-                writer = csv.DictWriter(handle, fieldnames=keys)
-                writer.writeheader()
-                writer.writerows(stats)
-        summary = {
-            **summary,
-            "recording": {
-                "frames": self.frames_written,
-                "frames_dropped": self.frames_dropped,
-                "detections": self.detections_written,
-                "bag": self.bag_wanted,
-            },
-        }
-        (self.staging / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
+        try:
+            self._detections.close()
+            self.euroc.finish()
+            write_tum(self.staging / "poses.txt", poses)
+            if stats:
+                with (self.staging / "stats.csv").open("w", newline="") as handle:
+                    keys = list(dict.fromkeys(k for row in stats for k in row))
+                    writer = csv.DictWriter(handle, fieldnames=keys)
+                    writer.writeheader()
+                    writer.writerows(stats)
+            summary = {
+                **summary,
+                "recording": {
+                    "frames": self.frames_written,
+                    "frames_dropped": self.frames_dropped,
+                    "detections": self.detections_written,
+                    "bag": self.bag_wanted,
+                    "complete": self.error is None,
+                    "error": self.error,
+                },
+            }
+            (self.staging / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
+        except OSError as exc:
+            raise InputError(
+                f"recording {self.root}: {exc.strerror or exc}; what was written is in "
+                f"{self.staging}"
+            ) from None
         if self.root.exists():
             self.root.rmdir()  # empty (checked at the start)
         os.replace(self.staging, self.root)
+        if self.error is not None:
+            raise InputError(
+                f"{self.error}; the recording in {self.root} is incomplete: the "
+                f"{self.frames_written} frames before it"
+            )
         return self.root
 
     def abort(self) -> None:

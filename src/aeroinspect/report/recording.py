@@ -15,7 +15,7 @@ import numpy as np
 from aeroinspect.detect.localise import Defect, Detection, merge
 from aeroinspect.detect.predict import COLOURS
 from aeroinspect.errors import InputError
-from aeroinspect.onboard.recorder import SUMMARY
+from aeroinspect.onboard.recorder import SUMMARY, event_counts
 from aeroinspect.report.flight import figure_png, html_report, series_figure
 from aeroinspect.trajectory import Trajectory, read_tum
 
@@ -201,7 +201,17 @@ def flight_statistics(summary: dict) -> dict[str, object]:
         "detector runs": summary["detector_runs"],
         "detections": summary["detections"],
         "run ended by": summary["error"] or ("signal" if summary["interrupted"] else "source end"),
+        "recording": _completeness(summary.get("recording", {})),
+        "events": event_counts(summary.get("events", [])),
     }
+
+
+def _completeness(recording: dict) -> str:
+    """Whether every frame of the run was recorded (recordings made before the field
+    existed were only ever moved into place complete)."""
+    if recording.get("complete", True):
+        return "complete"
+    return f"INCOMPLETE — {recording['frames']} frames, then: {recording['error']}"
 
 
 def build_report(root: Path, html_path: Path, json_path: Path) -> dict[str, object]:

@@ -1,0 +1,180 @@
+"""Every text parser, fed mutations of a valid file (bytes flipped, cut, inserted, lines
+dropped or repeated, random text): it gives a valid result or an InputError / ConfigError
+that names the file — never another exception (the budget: mutations.py)."""
+
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from aeroinspect.camera import CAM_YAML_SCHEMA
+
+sys.path.insert(0, str(Path(__file__).parent))
+from mutations import FUZZ, holds, mutated
+
+# -- the valid files the mutations start from ------------------------------------------
+
+TUM = b"""# timestamp tx ty tz qx qy qz qw
+1.0 0.0 0.0 0.0 0.0 0.0 0.0 1.0
+1.1 0.1 0.0 0.0 0.0 0.0 0.0 1.0
+1.2 0.2 0.01 0.0 0.0 0.0 0.0871557 0.9961947
+"""
+EUROC_CSV = b"""#timestamp, p_x [m], p_y [m], p_z [m], q_w [], q_x [], q_y [], q_z []
+1403715273262142976,0.878,2.142,0.947,0.060,-0.828,-0.058,-0.553
+1403715273267142912,0.878,2.142,0.947,0.060,-0.828,-0.058,-0.553,0.1,0.2
+1403715273272142848,0.879,2.143,0.948,0.061,-0.827,-0.059,-0.554
+"""
+KITTI_POSES = b"""1 0 0 0 0 1 0 0 0 0 1 0
+0.9999 0.0001 0.01 0.05 -0.0001 1 0.0002 -0.01 -0.01 -0.0002 0.9999 0.8
+0.9998 0.0002 0.02 0.10 -0.0002 1 0.0003 -0.02 -0.02 -0.0003 0.9998 1.6
+"""
+KITTI_CALIB = b"""P0: 7.18856e+02 0 6.071928e+02 0 0 7.18856e+02 1.852157e+02 0 0 0 1 0
+P1: 7.18856e+02 0 6.071928e+02 -3.861448e+02 0 7.18856e+02 1.852157e+02 0 0 0 1 0
+Tr: 4.3e-04 -1 -8.1e-03 -1.2e-02 -7.2e-03 8.1e-03 -1 -5.4e-02 1 4.9e-04 -7.2e-03 -2.9e-01
+"""
+CAM_YAML = CAM_YAML_SCHEMA.encode()
+OPENCV_YAML = b"""%YAML:1.0
+---
+Camera.fx: 458.654
+Camera.fy: 457.296
+Camera.cx: 367.215
+Camera.cy: 248.375
+Camera.k1: -0.28340811
+Camera.k2: 0.07395907
+Camera.p1: 0.00019359
+Camera.p2: 1.76187114e-05
+Camera.width: 752
+Camera.height: 480
+Camera.fps: 20.0
+Camera.bf: 47.90639384423901
+"""
+SENSOR_YAML = b"""sensor_type: camera
+comment: VI-Sensor cam0 (MT9M034)
+T_BS:
+  cols: 4
+  rows: 4
+  data: [0.0148655429818, -0.999880929698, 0.00414029679422, -0.0216401454975,
+         0.999557249008, 0.0149672133247, 0.025715529948, -0.064676986768,
+        -0.0257744366974, 0.00375618835797, 0.999660727178, 0.00981073058949,
+         0.0, 0.0, 0.0, 1.0]
+rate_hz: 20
+resolution: [752, 480]
+camera_model: pinhole
+intrinsics: [458.654, 457.296, 367.215, 248.375]
+distortion_model: radial-tangential
+distortion_coefficients: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
+"""
+YOLO_TXT = b"""0 0.5 0.5 0.2 0.3
+1 0.25 0.75 0.1 0.1
+
+0 0.9 0.1 0.05 0.08
+"""
+VOC_XML = b"""<annotation>
+  <filename>a.jpg</filename>
+  <size><width>200</width><height>200</height><depth>3</depth></size>
+  <object><name>crazing</name>
+    <bndbox><xmin>10</xmin><ymin>20</ymin><xmax>120</xmax><ymax>180</ymax></bndbox>
+  </object>
+  <object><name>patches</name>
+    <bndbox><xmin>1</xmin><ymin>2</ymin><xmax>30</xmax><ymax>40</ymax></bndbox>
+  </object>
+</annotation>
+"""
+DATASET_YAML = b"""path: .
+train: images/train
+val: images/val
+names:
+  0: rust
+  1: crazing
+"""
+SETTINGS_YAML = b"""alpha: 0.5
+tau: 0.3
+beta_con: 0.3
+alpha_sha: 1.0
+sigma: 1.0
+"""
+
+
+# -- the targets ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "valid", "reader"),
+    [
+        ("traj.txt", TUM, "tum"),
+        ("data.csv", EUROC_CSV, "euroc"),
+        ("poses.txt", KITTI_POSES, "kitti"),
+    ],
+)
+@FUZZ
+@given(data=st.data())
+def test_trajectories(tmp_path: Path, name: str, valid: bytes, reader: str, data) -> None:
+    from aeroinspect.trajectory import read_euroc_csv, read_kitti, read_tum
+
+    parse = {"tum": read_tum, "euroc": read_euroc_csv, "kitti": read_kitti}[reader]
+    holds(parse, tmp_path / name, data.draw(mutated(valid)))
+
+
+@FUZZ
+@given(data=mutated(KITTI_CALIB))
+def test_kitti_calibration(tmp_path: Path, data: bytes) -> None:
+    from aeroinspect.datasets.kitti import read_calib
+
+    holds(read_calib, tmp_path / "calib.txt", data)
+
+
+@pytest.mark.parametrize(("name", "valid"), [("cam.yaml", CAM_YAML), ("orb.yaml", OPENCV_YAML)])
+@FUZZ
+@given(data=st.data())
+def test_camera_files(tmp_path: Path, name: str, valid: bytes, data) -> None:
+    from aeroinspect.datasets.detect import load_rig
+
+    holds(load_rig, tmp_path / name, data.draw(mutated(valid)))
+
+
+@FUZZ
+@given(data=mutated(SENSOR_YAML))
+def test_euroc_sensor_yaml(tmp_path: Path, data: bytes) -> None:
+    from aeroinspect.datasets.euroc import read_sensor
+
+    holds(read_sensor, tmp_path / "sensor.yaml", data)
+
+
+@FUZZ
+@given(data=mutated(YOLO_TXT))
+def test_yolo_labels(tmp_path: Path, data: bytes) -> None:
+    from aeroinspect.detect.data import read_yolo
+
+    holds(lambda p: read_yolo(p, 2, (320, 240)), tmp_path / "a.txt", data)
+
+
+@FUZZ
+@given(data=mutated(VOC_XML))
+def test_voc_annotations(tmp_path: Path, data: bytes) -> None:
+    from aeroinspect.detect.data import read_voc
+
+    names = ("crazing", "patches")
+    holds(lambda p: read_voc(p, names, (200, 200)), tmp_path / "a.xml", data)
+
+
+@FUZZ
+@given(data=mutated(DATASET_YAML))
+def test_dataset_yaml(tmp_path: Path, data: bytes) -> None:
+    from aeroinspect.detect.data import load_dataset
+
+    for split in ("train", "val"):
+        for folder, name in (("images", "a.png"), ("labels", "a.txt")):
+            (tmp_path / folder / split).mkdir(parents=True, exist_ok=True)
+            (tmp_path / folder / split / name).write_bytes(b"")  # found, never read
+    holds(load_dataset, tmp_path / "data.yaml", data)
+
+
+@FUZZ
+@given(data=mutated(SETTINGS_YAML))
+def test_settings_yaml(tmp_path: Path, data: bytes) -> None:
+    from aeroinspect.config import build_config, load_yaml
+    from aeroinspect.enhance.afe import AFEConfig
+
+    holds(lambda p: build_config(AFEConfig, load_yaml(p), where=str(p)), tmp_path / "a.yaml", data)
