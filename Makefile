@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test fuzz bench bench-detect bench-detect-env lint install clean
+.PHONY: demo test test-loaded fuzz bench bench-detect bench-detect-env lint install clean
 
 install: $(STAMP)
 
@@ -25,6 +25,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) -m pytest
+
+# the suite with every core busy with another process (tests must hold on a loaded machine)
+test-loaded: $(STAMP)
+	@$(PY) tests/cpu_load.py --seconds 5400 & load=$$!; \
+	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) -m pytest $(ARGS); status=$$?; \
+	kill $$load; exit $$status
 
 # the parsers' fuzz targets with a large, fresh budget (make test runs a fixed 40 each)
 fuzz: $(STAMP)

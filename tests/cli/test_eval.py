@@ -52,3 +52,34 @@ def test_bad_inputs_are_one_line(run, tmp_path: Path) -> None:
         assert result.code == 2, (args, result.err)
         assert result.err.count("\n") == 1 and match in result.err, result.err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_table_of_two_result_files(run, tmp_path: Path) -> None:
+    """Medians per cell over the runs of both files; '*' where a run of the cell failed,
+    '-' where most did; the average row only over the sequences every method finished."""
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"runs": [
+        {"sequence": "MH01", "method": "afe", "rmse": 0.02},
+        {"sequence": "MH01", "method": "afe", "rmse": 0.04},
+        {"sequence": "MH01", "method": "orb", "rmse": 0.05},
+        {"sequence": "MH01", "method": "orb", "rmse": None},
+    ]}))  # fmt: skip
+    b.write_text(json.dumps([
+        {"sequence": "MH01", "method": "afe", "rmse": 0.09},
+        {"sequence": "V101", "method": "afe", "rmse": 0.1},
+        {"sequence": "V101", "method": "orb", "rmse": None},
+        {"sequence": "V101", "method": "orb", "rmse": None},
+        {"sequence": "V101", "method": "orb", "rmse": 0.2},
+    ]))  # fmt: skip
+    r = run("eval", "table", a, b)
+    assert r.code == 0, r.err
+    assert r.out.splitlines() == [
+        "| sequence | afe | orb |",
+        "| --- | --- | --- |",
+        "| MH01 | 0.040 | 0.050* |",
+        "| V101 | 0.100 | - |",
+        "| average (1) | 0.040 | 0.050 |",
+    ]
+    (tmp_path / "c.json").write_text('[{"sequence": "X", "method": "afe"}]')
+    r = run("eval", "table", a, tmp_path / "c.json")
+    assert r.code == 2 and "c.json: record 0 lacks sequence, method or rmse" in r.err

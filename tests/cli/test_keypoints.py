@@ -97,3 +97,25 @@ def test_images_writes_project_made_training_images(run, tmp_path: Path) -> None
     assert r.code == 2 and "--kind" in r.err and not (tmp_path / "x").exists()
     r = run("keypoints", "images", "-o", tmp_path / "y", "--kind", "shapes", "--size", "100x80")
     assert r.code == 2 and not (tmp_path / "y").exists()
+
+
+def test_train_teacher_learns_and_its_teacher_labels(run, tmp_path: Path) -> None:
+    """A few steps of the shapes teacher: the loss falls, and `label` takes its teacher.pt."""
+    import csv
+
+    out = tmp_path / "teacher"
+    r = run("keypoints", "train-teacher", "-o", out, "--arch", "light", "--steps", "30",
+            "--batch", "4", "--size", "64x48", "--lr", "3e-3")  # fmt: skip
+    assert r.code == 0, r.err
+    assert {p.name for p in out.iterdir()} >= {"teacher.pt", "log.csv", "loss.png"}
+    with (out / "log.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    first, last = float(rows[0]["loss"]), float(rows[-1]["loss"])
+    assert rows[-1]["step"] == "30" and last < first, (first, last)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), inspection_scene(48, 64, seed=1))
+    r = run("keypoints", "label", folder, "-o", tmp_path / "l.npz", "--teacher",
+            out / "teacher.pt", "--n-h", "2", "--size", "64x48")  # fmt: skip
+    assert r.code == 0, r.err
+    assert np.load(tmp_path / "l.npz")["images"].shape == (1, 48, 64)

@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from aeroinspect.camera import CAM_YAML_SCHEMA
+from aeroinspect.errors import ConfigError, InputError
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mutations import FUZZ, holds, mutated
@@ -178,3 +179,67 @@ def test_settings_yaml(tmp_path: Path, data: bytes) -> None:
     from aeroinspect.enhance.afe import AFEConfig
 
     holds(lambda p: build_config(AFEConfig, load_yaml(p), where=str(p)), tmp_path / "a.yaml", data)
+
+
+@pytest.fixture(scope="module")
+def recording_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+    """A finished onboard recording (3 stereo frames, 2 detections), file by file."""
+    import numpy as np
+
+    from aeroinspect.camera import CameraRig, PinholeCamera
+    from aeroinspect.datasets.base import Frame
+    from aeroinspect.onboard.recorder import Recorder
+    from aeroinspect.trajectory import Trajectory
+
+    cam = PinholeCamera(100.0, 100.0, 40.0, 30.0, (80, 60))
+    T = np.eye(4)
+    T[0, 3] = -0.1
+    root = tmp_path_factory.mktemp("rec") / "flight"
+    rec = Recorder(root, CameraRig(cam, 5.0, cam, T))
+    image = np.random.default_rng(0).integers(0, 255, (60, 80), dtype=np.uint8)
+    for i in range(3):
+        rec.add_frame(Frame(i, 10.0 + i, image, image))
+    for i, position in enumerate(([0.0, 0.0, 2.0], None)):
+        rec.add_detections(i, image, [{"frame": i, "timestamp": 10.0 + i, "class": "bar",
+                                       "score": 0.8, "box": [10.0, 10.0, 30.0, 25.0],
+                                       "pose": np.eye(4).tolist(), "position": position,
+                                       "width_m": 0.1}])  # fmt: skip
+    summary = {"source": "test", "mode": "stereo", "frontend": "orb", "seconds": 3.0,
+               "frames_in": 3, "processed": 3, "dropped": 0, "tracked": 3, "losses": [],
+               "resets": 0, "poses_sent": 0, "detector_runs": 2, "detections": 2,
+               "error": None, "interrupted": False, "events": [],
+               "latency_ms": {"end_to_end": {"median": 20.0, "p95": 30.0}}}  # fmt: skip
+    stats = [{"frame": i, "timestamp": 10.0 + i, "state": "tracking", "features": 500,
+              "inliers": 200, "sent": False, "ms_wait": 1.0, "ms_vo": 18.0, "ms_e2e": 20.0}
+             for i in range(3)]  # fmt: skip
+    poses = Trajectory.from_matrices(10.0 + np.arange(3.0), np.stack([np.eye(4)] * 3))
+    rec.close(poses, stats, summary)
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+@FUZZ
+@given(data=st.data())
+def test_recordings(tmp_path: Path, recording_files: dict[str, bytes], data) -> None:
+    """One of a recording's text files mutated, then read as the report reads it (the
+    summary's table, the defects and their thumbnails; the plots take what these give):
+    a result, or one error naming a file of the recording."""
+    from aeroinspect.report.recording import (
+        defects_of,
+        flight_statistics,
+        load_recording,
+        thumbnail,
+    )
+
+    root = tmp_path / "flight"
+    target = data.draw(st.sampled_from(["onboard.json", "detections.jsonl", "stats.csv",
+                                        "poses.txt"]))  # fmt: skip
+    for name, content in recording_files.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_bytes(data.draw(mutated(content)) if name == target else content)
+    try:
+        rec = load_recording(root)
+        flight_statistics(rec.summary)
+        for defect in defects_of(rec):
+            thumbnail(rec, defect)
+    except (InputError, ConfigError) as exc:
+        assert "flight" in str(exc), f"the error does not name the recording: {exc}"

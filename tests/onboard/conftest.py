@@ -44,6 +44,13 @@ class Autopilot:
     def settle(self, seconds: float = 0.3) -> None:
         time.sleep(seconds)
 
+    def wait_for(self, poses: int, timeout: float = 30.0) -> None:
+        """Until ``poses`` poses have come in (the sender's own count): loopback UDP is
+        not instantaneous on a loaded machine, and no fixed wait is long enough."""
+        end = time.monotonic() + timeout
+        while len(self.poses) < poses and time.monotonic() < end:
+            time.sleep(0.02)
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join()

@@ -43,8 +43,8 @@ def test_euroc_replay_at_real_time_sends_one_pose_per_tracked_frame(
     result = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--mavlink",
                  autopilot.address, "--record", rec, "--json", out)  # fmt: skip
     assert result.code == 0, result.err
-    autopilot.settle()
     s = summary_of(out)
+    autopilot.wait_for(s["poses_sent"])
     assert s["frames_in"] == 50 and s["mode"] == "stereo" and s["losses"] == []
     check_latency_and_drops(s)
     usec = [m.usec for m in autopilot.poses]
@@ -75,8 +75,8 @@ def test_forced_tracking_loss_sends_nothing_and_bumps_the_reset_counter(
             "--json", out)  # fmt: skip
     result = run(*args)
     assert result.code == 2 and "tracking lost 1 time(s) (frames 4)" in result.err
-    autopilot.settle()
     s = summary_of(out)
+    autopilot.wait_for(s["poses_sent"])
     assert s["processed"] == 12 and s["dropped"] == 0 and s["losses"] == [4]
     check_latency_and_drops(s)
     assert s["resets"] == 1 and s["tracked"] == 10

@@ -14,7 +14,7 @@ import numpy as np
 
 from aeroinspect.detect.localise import Defect, Detection, merge
 from aeroinspect.detect.predict import COLOURS
-from aeroinspect.errors import InputError
+from aeroinspect.errors import InputError, read_text
 from aeroinspect.onboard.recorder import SUMMARY, event_counts
 from aeroinspect.report.flight import figure_png, html_report, series_figure
 from aeroinspect.trajectory import Trajectory, read_tum
@@ -29,40 +29,109 @@ class Recording:
     detections: list[dict]
 
 
-def _number(value: str) -> float:
+def _number(value: str | None) -> float:
     if value in ("True", "False"):
         return float(value == "True")
     try:
         return float(value)
-    except ValueError:
+    except (TypeError, ValueError):
         return float("nan")
+
+
+NUMBER, COUNT, TEXT = (int, float), int, str
+# what the report reads of a summary: key → the kinds its value may be (None: may be null)
+SUMMARY_FIELDS = {
+    "source": (TEXT,), "mode": (TEXT,), "frontend": (TEXT,), "seconds": NUMBER,
+    "frames_in": (COUNT,), "processed": (COUNT,), "dropped": (COUNT,), "tracked": (COUNT,),
+    "losses": (list,), "resets": (COUNT,), "poses_sent": (COUNT,),
+    "detector_runs": (COUNT,), "detections": (COUNT,), "error": (TEXT, None),
+    "interrupted": (bool,), "latency_ms": (dict,),
+}  # fmt: skip
+STATS_COLUMNS = ("timestamp", "ms_e2e", "ms_vo", "ms_wait", "features", "inliers")
+
+
+def _kind_ok(value: object, kinds: tuple) -> bool:
+    if value is None:
+        return None in kinds
+    if isinstance(value, bool) and bool not in kinds:
+        return False
+    return isinstance(value, tuple(k for k in kinds if k is not None))
+
+
+def _checked_summary(summary: object, path: Path) -> dict:
+    """The summary, or :class:`InputError` naming the field the report cannot read."""
+    if not isinstance(summary, dict):
+        raise InputError(f"{path}: not a summary (a JSON object)")
+    for key, kinds in SUMMARY_FIELDS.items():
+        if key not in summary or not _kind_ok(summary[key], kinds):
+            raise InputError(f"{path}: field {key!r} missing or of the wrong kind")
+    lat = summary["latency_ms"].get("end_to_end")
+    if not isinstance(lat, dict) or not all(
+        _kind_ok(lat.get(k), (*NUMBER, None)) for k in ("median", "p95")
+    ):
+        raise InputError(f"{path}: latency_ms.end_to_end needs a median and a p95")
+    recording = summary.get("recording", {})
+    if not isinstance(recording, dict) or (
+        recording.get("complete", True) is False
+        and not (_kind_ok(recording.get("frames"), (COUNT,)) and "error" in recording)
+    ):
+        raise InputError(f"{path}: field 'recording' is malformed")
+    events = summary.get("events", [])
+    if not isinstance(events, list) or not all(
+        isinstance(e, dict) and isinstance(e.get("kind"), str) for e in events
+    ):
+        raise InputError(f"{path}: field 'events' is malformed")
+    return summary
+
+
+def _detection(line: str) -> dict:
+    """One line of detections.jsonl, its fields checked (KeyError, TypeError, ValueError)."""
+    record = json.loads(line)
+    if not isinstance(record, dict):
+        raise TypeError("not a JSON object")
+    record["box"] = [float(v) for v in record["box"]]
+    x1, y1, x2, y2 = record["box"]  # (ValueError if not 4)
+    if not (np.all(np.isfinite(record["box"])) and x2 > x1 and y2 > y1):
+        raise ValueError("box: x1 y1 x2 y2, finite, x2 > x1 and y2 > y1 expected")
+    record["score"], record["frame"] = float(record["score"]), int(record["frame"])
+    record["class"], record["timestamp"] = str(record["class"]), float(record["timestamp"])
+    record["image"] = str(record["image"])
+    if Path(record["image"]).is_absolute() or ".." in Path(record["image"]).parts:
+        raise ValueError("image: a path inside the recording expected")
+    if record.get("position") is not None:
+        record["position"] = [float(v) for v in record["position"]]
+        if len(record["position"]) != 3 or not np.all(np.isfinite(record["position"])):
+            raise ValueError("position: 3 finite numbers expected")
+        width = record.get("width_m")
+        record["width_m"] = None if width is None else float(width)
+    return record
 
 
 def load_recording(root: Path) -> Recording:
     """Read what :class:`aeroinspect.onboard.recorder.Recorder` wrote; a folder without
-    its summary is not a finished recording."""
+    its summary is not a finished recording, and a file the report cannot read is an
+    :class:`InputError` naming it."""
     if not (root / SUMMARY).is_file():
         raise InputError(f"{root}: not a finished onboard recording (no {SUMMARY})")
     try:
-        summary = json.loads((root / SUMMARY).read_text())
+        summary = json.loads(read_text(root / SUMMARY))
     except json.JSONDecodeError as exc:
         raise InputError(f"{root / SUMMARY}: not JSON ({exc})") from None
+    summary = _checked_summary(summary, root / SUMMARY)
     poses = read_tum(root / "poses.txt")
     stats = []
     if (root / "stats.csv").is_file():
-        with (root / "stats.csv").open() as handle:
-            stats = list(csv.DictReader(handle))
+        stats = list(csv.DictReader(read_text(root / "stats.csv").splitlines()))
+        for number, row in enumerate(stats, start=2):
+            if None in row or any(row.get(k) is None for k in STATS_COLUMNS):
+                raise InputError(f"{root}/stats.csv:{number}: not the columns of a stats row")
     detections = []
-    lines = (root / "detections.jsonl").read_text().splitlines()
+    lines = read_text(root / "detections.jsonl").splitlines()
     for number, line in enumerate(lines, start=1):
         try:
-            record = json.loads(line)
-            record["box"] = [float(v) for v in record["box"]]
-            record["score"], record["frame"] = float(record["score"]), int(record["frame"])
-            record["class"], record["timestamp"] = str(record["class"]), float(record["timestamp"])
+            detections.append(_detection(line))
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{root}/detections.jsonl:{number}: bad detection ({exc})") from None
-        detections.append(record)
     return Recording(root, summary, poses, stats, detections)
 
 
@@ -136,6 +205,8 @@ def thumbnail(rec: Recording, defect: dict, size: int = 160) -> bytes:
     colour = COLOURS[sum(map(ord, defect["class"])) % len(COLOURS)]
     cv2.rectangle(image, (int(x1), int(y1)), (int(x2), int(y2)), colour, 2)
     crop = image[b:d, a:c]
+    if crop.size == 0:
+        raise InputError(f"{rec.root / defect['image']}: the box {defect['box']} lies outside it")
     scale = size / max(crop.shape[:2])
     crop = cv2.resize(
         crop, (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale)))
