@@ -243,3 +243,52 @@ def test_recordings(tmp_path: Path, recording_files: dict[str, bytes], data) -> 
             thumbnail(rec, defect)
     except (InputError, ConfigError) as exc:
         assert "flight" in str(exc), f"the error does not name the recording: {exc}"
+
+
+@pytest.fixture(scope="module")
+def listening_link():
+    """A MAVLink link listening on a loopback port, and a socket that writes to it."""
+    import socket
+
+    from aeroinspect.link import MavlinkLink
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}")
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    yield link, peer, ("127.0.0.1", port)
+    peer.close()
+    link.close()
+
+
+def _heartbeat() -> bytes:
+    from aeroinspect.link.mavlink import mavutil
+
+    encoder = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    return encoder.heartbeat_encode(mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                                    mavutil.mavlink.MAV_AUTOPILOT_PX4, 0, 0,
+                                    mavutil.mavlink.MAV_STATE_ACTIVE).pack(encoder)  # fmt: skip
+
+
+@FUZZ
+@given(data=mutated(_heartbeat()))
+def test_incoming_mavlink(listening_link, data: bytes) -> None:
+    """Datagrams from the autopilot's side, mutated heartbeats or noise: the link's
+    receiving thread lives on (what does not decode is counted, not raised)."""
+    link, peer, address = listening_link
+    if data:
+        peer.sendto(data, address)
+    assert link._thread.is_alive()
+
+
+def test_the_link_still_hears_a_valid_heartbeat_after_the_fuzzing(listening_link) -> None:
+    import time
+
+    link, peer, address = listening_link
+    heard = link.peer.heartbeats
+    end = time.monotonic() + 10
+    while link.peer.heartbeats == heard and time.monotonic() < end:
+        peer.sendto(_heartbeat(), address)
+        time.sleep(0.05)
+    assert link.peer.heartbeats > heard and link._thread.is_alive()

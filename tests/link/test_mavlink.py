@@ -173,3 +173,60 @@ def test_garbage_and_unknown_enums_from_the_autopilot_are_ignored_and_counted() 
         assert link._thread.is_alive()
     finally:
         link.close()
+
+
+def test_a_tcp_autopilot_that_goes_away_and_comes_back_is_reconnected() -> None:
+    """Fault injection on the link: the autopilot's TCP end closes, and listens again a
+    moment later on the same port. Sends meanwhile fail and are counted (none raises or
+    blocks), the link reconnects with back-off, and poses reach the new connection."""
+    import socket
+
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    server.listen(1)
+    link = MavlinkLink(f"tcp:127.0.0.1:{port}", reconnect=0.1, reconnect_max=0.4)
+    pose, cov = np.eye(4), np.eye(6) * 1e-4
+
+    def received(conn: socket.socket, wanted: int) -> int:
+        """ODOMETRY messages read from ``conn`` while poses are sent, until ``wanted``."""
+        parser = mavutil.mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        conn.settimeout(0.05)
+        got, end = 0, time.monotonic() + 10.0
+        while got < wanted and time.monotonic() < end:
+            link.send_pose(1, pose, cov, 0)
+            try:
+                data = conn.recv(4096)
+            except TimeoutError:
+                continue
+            got += sum(m.get_type() == "ODOMETRY" for m in parser.parse_buffer(data) or [])
+        return got
+
+    try:
+        first, _ = server.accept()
+        assert received(first, 3) >= 3
+        first.close()
+        server.close()  # the autopilot is gone: nobody listens on the port
+        end = time.monotonic() + 10.0
+        while link.connected and time.monotonic() < end:
+            link.send_pose(2, pose, cov, 0)  # closed, then reset: the link sees it
+            time.sleep(0.02)
+        assert not link.connected and link.connections_lost == 1
+        before = link.failed_sends
+        for _ in range(5):
+            link.send_pose(3, pose, cov, 0)  # while disconnected: counted, not raised
+        assert link.failed_sends >= before + 5
+        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(("127.0.0.1", port))
+        server.listen(1)
+        server.settimeout(10.0)
+        second, _ = server.accept()  # the link's service thread comes back by itself
+        assert received(second, 3) >= 3
+        assert link.connected and link.reconnects == 1 and link._thread.is_alive()
+        second.close()
+    finally:
+        link.close()
+        server.close()

@@ -136,6 +136,11 @@ def _table(summary: dict) -> Table:
         ("corrupt frames skipped", str(len(summary["corrupt_frames"]))),
         ("events", event_counts(summary["events"])),
     ]  # fmt: skip
+    if "mavlink" in summary:
+        m = summary["mavlink"]
+        rows.append(("MAVLink sent / failed / reconnects / garbage in",
+                     f"{m['sent']} / {m['failed_sends']} / {m['reconnects']} / "
+                     f"{m['garbage_received']}"))  # fmt: skip
     for k, v in rows:
         table.add_row(k, v)
     return table

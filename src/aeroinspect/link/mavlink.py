@@ -53,14 +53,49 @@ def _enum_name(enum: str, value: int) -> str:
     return entry.name if entry is not None else f"{enum}({value})"
 
 
+class _Stream(mavutil.mavtcp):
+    """pymavlink's TCP connection, except that a closed or reset connection is raised
+    (ConnectionError) instead of printed and retried in place, which would block the
+    sender; and a send the socket cannot take at once is an error, not a wait."""
+
+    def handle_disconnect(self) -> None:
+        raise ConnectionError("connection reset by the peer")
+
+    def handle_eof(self) -> None:
+        raise ConnectionError("connection closed by the peer")
+
+    def write(self, buf: bytes) -> None:
+        if self.port is None:
+            raise ConnectionError("not connected")
+        try:
+            sent = self.port.send(buf)
+        except BlockingIOError:
+            raise ConnectionError("the peer does not read (send buffer full)") from None
+        except OSError as exc:
+            raise ConnectionError(exc.strerror or str(exc)) from None
+        if sent != len(buf):
+            raise ConnectionError("the peer does not read (a partial send)")
+
+
+def _connect(address: str, system: int, component: int):
+    """A pymavlink connection; a TCP one as :class:`_Stream`, trying once."""
+    if address.startswith("tcp:"):
+        return _Stream(address[4:], source_system=system, source_component=component,
+                       retries=0)  # fmt: skip
+    return mavutil.mavlink_connection(address, source_system=system, source_component=component)
+
+
 class MavlinkLink:
-    """A pymavlink connection (``udpout:HOST:PORT`` and every other address pymavlink
-    takes) that speaks as a visual-odometry component. ``message``: ``odometry`` sends
-    ``ODOMETRY`` (local FRD pose, body FRD velocity, covariances, quality, reset counter;
-    what PX4's EKF2 prefers), ``vision`` sends ``VISION_POSITION_ESTIMATE``. Sending is
-    thread-safe; a thread sends the heartbeat at ``heartbeat_hz``, answers ``TIMESYNC``
-    and drains incoming messages without blocking (an absent peer costs nothing: UDP has
-    no handshake)."""
+    """A pymavlink connection (``udpout:HOST:PORT``, ``tcp:HOST:PORT``, a serial device and
+    every other address pymavlink takes) that speaks as a visual-odometry component.
+    ``message``: ``odometry`` sends ``ODOMETRY`` (local FRD pose, body FRD velocity,
+    covariances, quality, reset counter; what PX4's EKF2 prefers), ``vision`` sends
+    ``VISION_POSITION_ESTIMATE``. Sending is thread-safe and never blocks; a thread sends
+    the heartbeat at ``heartbeat_hz``, answers ``TIMESYNC`` and drains incoming messages
+    (an absent UDP peer costs nothing: UDP has no handshake). A connection that is lost
+    (TCP closed or reset, a serial device gone) is reopened by that thread with back-off,
+    ``reconnect`` s doubling up to ``reconnect_max``; meanwhile each pose is a failed send,
+    counted (``failed_sends``), and the losses and reconnections are logged and counted."""
 
     def __init__(
         self,
@@ -70,19 +105,27 @@ class MavlinkLink:
         component: int = VIO_COMPONENT,
         heartbeat_hz: float = 1.0,
         message: str = "odometry",
+        reconnect: float = 0.5,
+        reconnect_max: float = 8.0,
     ) -> None:
         if message not in MESSAGES:
             raise ConfigError(f"MAVLink message {message!r}: choose {' or '.join(MESSAGES)}")
         self.message = message
+        self._ids = (system, component)
         try:
-            self.conn = mavutil.mavlink_connection(
-                address, source_system=system, source_component=component
-            )
+            self.conn = _connect(address, system, component)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"MAVLink address {address!r}: {exc}") from None
         self.address, self.R_bc = address, R_bc
         self.peer = PeerStatus()
         self.sent_poses = 0
+        self.failed_sends = 0  # poses not sent: the connection was lost or would block
+        self.connections_lost = 0
+        self.reconnects = 0
+        self.connected = True
+        self._datagrams = address.startswith("udp")  # connectionless: never "lost"
+        self._backoff = (reconnect, reconnect_max)
+        self._delay, self._next_try = reconnect, 0.0
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._period = 1.0 / heartbeat_hz
@@ -105,8 +148,28 @@ class MavlinkLink:
         carries the camera's world-frame ``velocity`` (6,; linear in map units, scaled by
         ``scale``; None: unknown) and the VO's ``quality`` (0–100)."""
         if self.message == "odometry":
-            self._send_odometry(usec, T_wc, cov, reset_counter, scale, velocity, quality)
+            self._sending(self._send_odometry, usec, T_wc, cov, reset_counter, scale, velocity,
+                          quality)  # fmt: skip
+        else:
+            self._sending(self._send_vision, usec, T_wc, cov, reset_counter, scale)
+
+    def _sending(self, send, *args) -> None:
+        """One pose out, or counted as failed (never raised, never waited for)."""
+        if not self.connected:
+            self.failed_sends += 1
             return
+        try:
+            send(*args)
+        except (ConnectionError, OSError) as exc:
+            self.failed_sends += 1
+            if self._datagrams:
+                log.debug("MAVLink %s: a send failed (%s)", self.address, exc)
+            else:
+                self._lost(exc)
+
+    def _send_vision(
+        self, usec: int, T_wc: np.ndarray, cov: np.ndarray, reset_counter: int, scale: float
+    ) -> None:
         pose = camera_to_ned(T_wc, self.R_bc)
         x, y, z = (float(v) for v in pose.position)
         roll, pitch, yaw = (float(v) for v in pose.rpy)
@@ -149,6 +212,37 @@ class MavlinkLink:
                 0,
                 mavutil.mavlink.MAV_STATE_ACTIVE,
             )
+
+    def _lost(self, exc: BaseException) -> None:
+        """The connection is gone: close it; the service thread reopens it."""
+        with self._lock:
+            if not self.connected:
+                return
+            self.connected = False
+            self.connections_lost += 1
+            self._delay, self._next_try = self._backoff[0], time.monotonic() + self._backoff[0]
+            try:
+                self.conn.close()
+            except OSError:
+                log.debug("MAVLink %s: closing the lost connection failed", self.address)
+        log.warning("MAVLink %s: connection lost (%s); reconnecting", self.address, exc)
+
+    def _reconnect(self) -> None:
+        """One try at reopening a lost connection; the next after twice the wait."""
+        if time.monotonic() < self._next_try:
+            return
+        try:
+            conn = _connect(self.address, *self._ids)
+        except (OSError, ValueError) as exc:
+            self._delay = min(2 * self._delay, self._backoff[1])
+            self._next_try = time.monotonic() + self._delay
+            log.debug("MAVLink %s: reconnect failed (%s); next try in %.1f s",
+                      self.address, exc, self._delay)  # fmt: skip
+            return
+        with self._lock:
+            self.conn, self.connected = conn, True
+            self.reconnects += 1
+        log.warning("MAVLink %s: reconnected", self.address)
 
     def _read(self) -> None:
         while True:
@@ -193,17 +287,26 @@ class MavlinkLink:
         next_beat = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
-            try:
-                if now >= next_beat:
-                    self._heartbeat()
-                    next_beat = now + self._period
-                self._read()
-            except OSError as exc:  # e.g. ICMP port unreachable surfacing on a UDP socket
-                log.debug("MAVLink %s: %s", self.address, exc)
+            if not self.connected:
+                self._reconnect()
+            if self.connected:
+                try:
+                    if now >= next_beat:
+                        self._heartbeat()
+                        next_beat = now + self._period
+                    self._read()
+                except ConnectionError as exc:  # a stream closed or reset: reopen it
+                    self._lost(exc)
+                except OSError as exc:  # a serial device gone; on UDP a passing error
+                    if self._datagrams:  # e.g. ICMP port unreachable: the peer not up yet
+                        log.debug("MAVLink %s: %s", self.address, exc)
+                    else:
+                        self._lost(exc)
             self._stop.wait(0.05)
 
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
         with self._lock:
-            self.conn.close()
+            if self.connected:
+                self.conn.close()

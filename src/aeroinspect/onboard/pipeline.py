@@ -549,6 +549,10 @@ class Onboard:
             out["mavlink"] = {
                 "address": self.mavlink.address,
                 "sent": self.mavlink.sent_poses,
+                "failed_sends": self.mavlink.failed_sends,
+                "connections_lost": self.mavlink.connections_lost,
+                "reconnects": self.mavlink.reconnects,
+                "garbage_received": peer.garbage,
                 "autopilot_heartbeats": peer.heartbeats,
                 "autopilot": peer.autopilot,
                 "system_status": peer.system_status,
