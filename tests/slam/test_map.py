@@ -66,3 +66,33 @@ def test_a_keyframe_with_its_own_points_is_kept() -> None:
     # keyframe 1: 8 of its 10 points are seen by ≥ 3 others (80 % < 90 %) → kept
     world.cull_keyframes(window=5, protect=1)
     assert 1 in [kf.id for kf in world.keyframes]
+
+
+def test_appending_points_gives_the_concatenation_without_copying_the_map() -> None:
+    """Points added in 300 batches: the arrays equal the concatenation of the batches; an
+    edit in place (a BA update) survives later appends; the buffer behind the arrays was
+    reallocated only as it doubled (not once a batch); a deep copy owns its storage."""
+    import copy
+
+    rng = np.random.default_rng(0)
+    m = Map()
+    batches = [(rng.random((50, 3)), rng.integers(0, 255, (50, 32), dtype=np.uint8))
+               for _ in range(300)]  # fmt: skip
+    buffers = set()
+    for k, (xyz, desc) in enumerate(batches):
+        ids = m.add_points(xyz, desc, k)
+        assert list(ids) == list(range(50 * k, 50 * k + 50))
+        if k == 10:
+            m.positions[3] = (7.0, 8.0, 9.0)  # as local BA writes its result
+        buffers.add(id(m.positions.base))
+    expected = np.concatenate([xyz for xyz, _ in batches])
+    expected[3] = (7.0, 8.0, 9.0)
+    np.testing.assert_array_equal(m.positions, expected)
+    np.testing.assert_array_equal(m.descriptors, np.concatenate([d for _, d in batches]))
+    np.testing.assert_array_equal(m.origin, np.repeat(np.arange(300), 50))
+    assert m.positions.dtype == np.float64 and m.descriptors.dtype == np.uint8
+    assert len(m) == 15000 and not m.bad.any() and len(buffers) <= 8  # 256 → 16384 rows
+    twin = copy.deepcopy(m)
+    twin.add_points(np.zeros((1, 3)), np.zeros((1, 32), np.uint8), 300)
+    twin.positions[0] = -1.0
+    assert len(m.positions) == 15000 and m.positions[0, 0] != -1.0  # the original untouched

@@ -40,6 +40,7 @@ class Map:
     next_keyframe_id: int = 0
     culled_points: int = 0
     culled_keyframes: int = 0
+    _buffers: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
         """Map points in use (culled ones not counted)."""
@@ -48,19 +49,40 @@ class Map:
     def add_points(
         self, positions: np.ndarray, descriptors: np.ndarray, keyframe: int
     ) -> np.ndarray:
-        """Append points; their new ids."""
+        """Append points; their new ids. Each array is a view of a buffer with room to
+        spare, which doubles when full: appending costs the new points, not a copy of the
+        whole map (with ~1.6 M points after a 30-minute flight, a copy of ~130 MB at every
+        keyframe)."""
         start = len(self.positions)
         n = len(positions)
-        self.positions = np.vstack([self.positions, positions])
-        if len(self.descriptors):
-            self.descriptors = np.vstack([self.descriptors, descriptors])
-        else:  # the first points set the kind of descriptor (ORB's bits or learned floats)
-            self.descriptors = np.array(descriptors)
-        self.origin = np.concatenate([self.origin, np.full(n, keyframe, np.int64)])
-        self.visible = np.concatenate([self.visible, np.ones(n, np.int64)])
-        self.found = np.concatenate([self.found, np.ones(n, np.int64)])
-        self.bad = np.concatenate([self.bad, np.zeros(n, bool)])
+        if not len(self.descriptors):  # the first points set the kind of descriptor
+            self.descriptors = np.zeros(
+                (0, *np.shape(descriptors)[1:]), np.asarray(descriptors).dtype
+            )
+        self._append("positions", positions)
+        self._append("descriptors", descriptors)
+        self._append("origin", np.full(n, keyframe, np.int64))
+        self._append("visible", np.ones(n, np.int64))
+        self._append("found", np.ones(n, np.int64))
+        self._append("bad", np.zeros(n, bool))
         return np.arange(start, start + n)
+
+    def _append(self, name: str, rows: np.ndarray) -> None:
+        """The array ``name`` with ``rows`` after it: written into the spare room of the
+        buffer it is the head of, or into a new buffer of twice the size (the values are
+        those ``np.concatenate`` gives; only the storage differs). An array that is not
+        the head of this map's own buffer (one given to the constructor, or a deep copy's)
+        is copied into a new buffer first, never written past."""
+        array = getattr(self, name)
+        rows = np.asarray(rows, dtype=array.dtype).reshape(-1, *array.shape[1:])
+        start, end = len(array), len(array) + len(rows)
+        buffer = self._buffers.get(name)
+        if buffer is None or array.base is not buffer or len(buffer) < end:
+            grown = np.empty((max(end, 2 * start, 256), *array.shape[1:]), array.dtype)
+            grown[:start] = array
+            self._buffers[name] = buffer = grown
+        buffer[start:end] = rows
+        setattr(self, name, buffer[:end])
 
     def local_points(self, window: int, around: int | None = None) -> np.ndarray:
         """Ids of the good points observed by the last ``window`` keyframes, or with
