@@ -182,9 +182,9 @@ def rig_from_mapping(data: dict, where: str, size: tuple[int, int] | None = None
     or ill-typed entry is a :class:`ConfigError` naming ``where``."""
     try:
         return _rig(data, where, size)
+    except ConfigError:
+        raise
     except (AttributeError, KeyError, TypeError, ValueError, OverflowError) as exc:
-        if isinstance(exc, ConfigError):
-            raise
         what = f"no {exc}" if isinstance(exc, KeyError) else str(exc)
         raise ConfigError(f"{where}: not a camera file this reads ({what})") from None
 

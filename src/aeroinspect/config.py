@@ -36,13 +36,9 @@ def _node(node: cv2.FileNode) -> Any:
 def _load_opencv_yaml(path: Path) -> dict[str, Any]:
     """OpenCV-style YAML (``%YAML:1.0``; ``key:value`` without a space, ``!!opencv-matrix``),
     read by OpenCV itself, as ORB-SLAM and EuRoC settings files need."""
-    try:
+    storage = None
+    try:  # OpenCV's parse errors can surface as SystemError, opening or reading
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:  # (a parse error can surface as SystemError)
-        raise ConfigError(
-            f"{path}: not valid OpenCV YAML ({' '.join(str(exc).split())[:120]})"
-        ) from None
-    try:
         if not storage.isOpened():
             raise ConfigError(f"{path}: OpenCV cannot read this YAML file")
         root = storage.root()
@@ -54,7 +50,8 @@ def _load_opencv_yaml(path: Path) -> dict[str, Any]:
             f"{path}: not valid OpenCV YAML ({' '.join(str(exc).split())[:120]})"
         ) from None
     finally:
-        storage.release()
+        if storage is not None:
+            storage.release()
 
 
 def load_yaml(path: Path) -> dict[str, Any]:

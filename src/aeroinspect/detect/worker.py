@@ -97,19 +97,21 @@ class DetectorProcess:
             raise InputError(answer)
         self.names: tuple[str, ...] = tuple(answer)
 
+    def _stopped(self) -> DetectorError:
+        code = workers.exit_status(self._process)
+        return DetectorError(f"the detector process stopped (exit status {code})")
+
     def _receive(self) -> tuple:
         try:
             return self._conn.recv()
         except (EOFError, OSError):
-            code = workers.exit_status(self._process)
-            raise DetectorError(f"the detector process stopped (exit status {code})") from None
+            raise self._stopped() from None
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         try:
             self._conn.send(image)
-        except (BrokenPipeError, OSError):
-            code = workers.exit_status(self._process)
-            raise DetectorError(f"the detector process stopped (exit status {code})") from None
+        except OSError:  # (BrokenPipeError is one)
+            raise self._stopped() from None
         status, *rest = self._receive()
         if status == "error":
             raise DetectorError(f"detection failed: {rest[0]}")

@@ -122,7 +122,6 @@ class Counters:
     tracked: int = 0
     sent: int = 0
     stale: int = 0
-    corrupt: int = 0
     detector_runs: int = 0
     detections: int = 0
     e2e_ms: list[float] = field(default_factory=list)
@@ -240,7 +239,6 @@ class Onboard:
                 self._last_frame_at, self._last_index = now, cap.frame.index
                 problem = self._frame_problem(cap.frame)
                 if problem is not None:
-                    self.counters.corrupt += 1
                     self._corrupt_frames.append(cap.frame.index)
                     self._event("corrupt frame", f"frame {cap.frame.index}: {problem}; skipped")
                     continue
