@@ -96,3 +96,48 @@ def test_appending_points_gives_the_concatenation_without_copying_the_map() -> N
     twin.add_points(np.zeros((1, 3)), np.zeros((1, 32), np.uint8), 300)
     twin.positions[0] = -1.0
     assert len(m.positions) == 15000 and m.positions[0, 0] != -1.0  # the original untouched
+
+
+def test_a_bounded_map_retires_old_keyframes_and_the_points_only_they_observe() -> None:
+    world = Map()
+    positions = np.arange(18, dtype=float).reshape(6, 3)
+    descriptors = np.arange(6, dtype=np.uint8)[:, None].repeat(32, 1)
+    world.add_points(positions, descriptors, 0)
+    world.found[:] = [1, 2, 3, 4, 5, 6]
+    world.bad[5] = True  # culled: goes at the next compaction whatever observes it
+    world.keyframes = [
+        keyframe(0, [0, 1, -1]),
+        keyframe(1, [1, 2]),
+        keyframe(2, [2, 3, -1]),
+        keyframe(3, [3, 4]),
+    ]
+    before = world.positions.copy()
+    assert world.retire(keep=2) == 2  # keyframes 0 and 1 leave: points 0, 1 with them
+    assert [kf.id for kf in world.keyframes] == [2, 3]
+    assert [(r.id, r.frame) for r in world.retired] == [(0, 0), (1, 1)]
+    assert world.keyframes_made == 4 and world.compactions == 1
+    # points 2, 3, 4 are kept, renumbered 0, 1, 2 with their values; 5 (culled) is gone
+    np.testing.assert_array_equal(world.positions, before[[2, 3, 4]])
+    assert world.descriptors[:, 0].tolist() == [2, 3, 4] and world.found.tolist() == [3, 4, 5]
+    assert world.keyframes[0].point_ids.tolist() == [0, 1, -1]
+    assert world.keyframes[1].point_ids.tolist() == [1, 2]
+    assert len(world) == 3 and world.retire(keep=2) == 0
+    # the arrays were compacted into their own buffers: the next points append after them
+    ids = world.add_points(np.ones((2, 3)), np.zeros((2, 32), np.uint8), 4)
+    assert ids.tolist() == [3, 4] and world.positions[:3].tolist() == before[[2, 3, 4]].tolist()
+
+
+def test_compaction_waits_for_a_quarter_of_the_kept_keyframes() -> None:
+    world = Map()
+    world.add_points(np.zeros((10, 3)), np.zeros((10, 32), np.uint8), 0)
+    world.keyframes = [keyframe(k, [k]) for k in range(10)]
+    world.retire(keep=8)  # 2 retired: a quarter of 8 → compacted
+    assert world.compactions == 1 and len(world.positions) == 8
+    world.keyframes.append(keyframe(10, [7]))
+    world.retire(keep=8)  # 1 retired since: the points stay until a quarter has left
+    assert world.compactions == 1 and len(world.positions) == 8
+    assert world.keyframes[0].point_ids.tolist() == [1]  # still the old numbering
+    world.keyframes.append(keyframe(11, [7]))
+    world.retire(keep=8)
+    assert world.compactions == 2 and len(world.positions) == 6
+    assert [kf.point_ids[0] for kf in world.keyframes] == [0, 1, 2, 3, 4, 5, 5, 5]

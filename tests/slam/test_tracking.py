@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.datasets.room import photo_room
+from aeroinspect.errors import ConfigError
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.slam.system import VisualOdometry, run_mono, run_stereo
 from aeroinspect.slam.tracking import State, TrackerConfig
@@ -34,6 +35,27 @@ def test_culling_keeps_tracking_with_a_smaller_map(shared_data: Path) -> None:
     drift = np.linalg.norm(culled.trajectory.positions - culled.trajectory.positions[0], axis=1)
     assert drift.max() < 0.01
     assert culled.stats[-1]["map_points"] < plain.stats[-1]["map_points"]
+
+
+def test_a_bounded_map_gives_the_same_poses_with_fewer_points(shared_data: Path) -> None:
+    """A keyframe every other frame (25 in all), 12 kept: the poses are those of the whole
+    map (tracking and local BA read only the newest keyframes), the map is smaller."""
+    sequence = open_dataset(shared_data / "euroc_v101_micro")
+    often = TrackerConfig(max_keyframe_gap=2)
+    whole = run_stereo(sequence, "orb", often)
+    with VisualOdometry(sequence.rig, "orb", replace(often, max_keyframes=12)) as vo:
+        steps = [vo.process(sequence.frame(i)) for i in range(len(sequence))]
+        vo.tracker.finish_mapping()
+        bounded = vo.tracker.map
+    assert len(bounded.keyframes) == 12 and bounded.keyframes_made == 25
+    assert [r.frame for r in bounded.retired] == list(range(0, 26, 2))[:13]
+    assert bounded.compactions >= 3
+    np.testing.assert_array_equal(
+        np.array([s.T_wc[:3, 3] for s in steps]), whole.trajectory.positions
+    )
+    assert bounded.positions.shape[0] < 0.85 * whole.stats[-1]["map_points"]  # a still drone
+    with pytest.raises(ConfigError, match=r"max_keyframes must be 0 .* > 10"):
+        TrackerConfig(max_keyframes=10)
 
 
 @pytest.mark.slow

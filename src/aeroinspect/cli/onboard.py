@@ -7,6 +7,7 @@ import sys
 import tempfile
 import threading
 from contextlib import ExitStack, contextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -16,7 +17,7 @@ from rich.table import Table
 from rich.text import Text
 
 from aeroinspect.cli._common import console, err_console, write_json
-from aeroinspect.errors import InputError
+from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features import FRONTENDS
 
 log = logging.getLogger("aeroinspect.onboard")
@@ -204,6 +205,10 @@ def onboard_command(
     ] = 5.0,
     max_age: Annotated[float, typer.Option(help="Never send a pose older than this (s).")] = 0.5,
     allow_lost: Annotated[bool, typer.Option(help="Exit 0 even when tracking is lost.")] = False,
+    map_keyframes: Annotated[
+        int | None,
+        typer.Option(help="Keyframes the map keeps, older ones retired (0: all; default 200)."),
+    ] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
     """Run the onboard pipeline until the source ends, the camera is gone for longer than
@@ -216,6 +221,7 @@ def onboard_command(
     from aeroinspect.link.frames import parse_rotation
     from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
     from aeroinspect.onboard.recorder import Recorder
+    from aeroinspect.slam.tracking import TrackerConfig
 
     if bag and record is None:
         raise InputError("--bag needs --record DIR")
@@ -225,6 +231,11 @@ def onboard_command(
     source, monocular = _source(camera, calib, replay, mono, speed, camera_timeout)
     config = OnboardConfig(frontend, monocular, reinit, scale, detect_rate, duration=duration,
                            max_age=max_age, keypoint_model=keypoint_model)  # fmt: skip
+    if map_keyframes is not None:
+        try:
+            config = replace(config, tracker=TrackerConfig(max_keyframes=map_keyframes))
+        except ConfigError as exc:
+            raise InputError(f"--map-keyframes: {exc}") from None
     stop = threading.Event()
     with ExitStack() as stack:
         detector = _detector(detect, detect_threads, stack) if detect else None

@@ -66,6 +66,10 @@ class _Ready:
     t_ready: float
 
 
+MAP_KEYFRAMES = 200  # ~18 MB of map; round the rendered room ~45 s of flight (a keyframe
+# every ~4.5 frames at 20 Hz), far more than local BA's 10 and a relocalisation's reach
+
+
 @dataclass(frozen=True)
 class OnboardConfig:
     """``reinit``: start a new map after a loss (the MAVLink reset counter goes up).
@@ -84,7 +88,9 @@ class OnboardConfig:
     the other in one). ``stall_after``: a camera that gives no frame for this long (s) is
     reported stalled — an event in the log, the summary and the recording — and again
     when it resumes (poses older than ``max_age`` are never sent, so none goes out from
-    before the stall)."""
+    before the stall). ``tracker``: the odometry's settings; by default its map is
+    bounded to the newest ``MAP_KEYFRAMES`` keyframes (:attr:`TrackerConfig.max_keyframes`),
+    so that a flight of hours holds its memory."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -96,7 +102,9 @@ class OnboardConfig:
     max_age: float = 0.5
     detect_enhance: bool = True
     seed: int = 0
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    tracker: TrackerConfig = field(
+        default_factory=lambda: TrackerConfig(max_keyframes=MAP_KEYFRAMES)
+    )
     keypoint_model: Path | None = None
     detect_nice: int = 10
     detect_process: bool = True

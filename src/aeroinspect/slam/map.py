@@ -23,12 +23,26 @@ class KeyFrame:
     descriptors: np.ndarray
 
 
+@dataclass(frozen=True)
+class RetiredKeyFrame:
+    """What is left of a keyframe retired from a bounded map (:meth:`Map.retire`): which
+    frame it was and where, without its keypoints or the points only it observed."""
+
+    id: int
+    frame: int
+    timestamp: float
+    T_wc: np.ndarray
+
+
 @dataclass
 class Map:
     """Map points as growing arrays: world position, a representative descriptor, the
     keyframe that created it, how often tracking predicted it in view (``visible``) and
     found it (``found``), and whether culling removed it (``bad``). Keyframe ids are never
-    reused, so they stay valid after keyframes are culled."""
+    reused, so they stay valid after keyframes are culled. A bounded map
+    (:meth:`retire`) keeps the newest keyframes and the points they observe; the older
+    keyframes are listed in ``retired``, pose only, and point ids change when it compacts
+    (:attr:`compactions` counts them)."""
 
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 32), np.uint8))
@@ -40,6 +54,9 @@ class Map:
     next_keyframe_id: int = 0
     culled_points: int = 0
     culled_keyframes: int = 0
+    retired: list[RetiredKeyFrame] = field(default_factory=list)
+    compactions: int = 0
+    _retired_since: int = field(default=0, repr=False)
     _buffers: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
@@ -83,6 +100,55 @@ class Map:
             self._buffers[name] = buffer = grown
         buffer[start:end] = rows
         setattr(self, name, buffer[:end])
+
+    @property
+    def keyframes_made(self) -> int:
+        """Keyframes in the map and retired from it (culled ones not counted)."""
+        return len(self.keyframes) + len(self.retired)
+
+    def retire(self, keep: int) -> int:
+        """Bound the map to its newest ``keep`` keyframes, as sliding-window odometry
+        (OKVIS, VINS-Fusion) bounds its state: the older keyframes leave with their
+        keypoints, descriptors and observations (a pose stays in ``retired``), and the
+        points no kept keyframe observes leave the point arrays. Tracking, local BA and
+        relocalisation read only kept keyframes and the points they observe, so with
+        ``keep`` above the keyframes local BA reaches (window + fixed neighbours) the
+        poses are those of the unbounded map unless relocalisation would have found an
+        older keyframe. The arrays are compacted in place once a quarter of ``keep`` has
+        left since the last compaction (a pass over the kept map, its cost shared by
+        those keyframes), which renumbers the points; call it only when nothing else
+        holds point ids (no local BA in flight). Returns the keyframes retired."""
+        n = len(self.keyframes) - keep
+        if n <= 0:
+            return 0
+        gone, self.keyframes = self.keyframes[:n], self.keyframes[n:]
+        self.retired.extend(RetiredKeyFrame(k.id, k.frame, k.timestamp, k.T_wc) for k in gone)
+        self._retired_since += n
+        if self._retired_since >= max(1, keep // 4):
+            self._compact()
+        return n
+
+    def _compact(self) -> None:
+        """Drop the points that no kept keyframe observes and the culled ones, and
+        renumber the rest in order (the kept keyframes' observations follow)."""
+        observed = np.zeros(len(self.positions), bool)
+        for kf in self.keyframes:
+            observed[kf.point_ids[kf.point_ids >= 0]] = True
+        keep = observed & ~self.bad
+        new_id = np.cumsum(keep) - 1
+        for kf in self.keyframes:
+            claimed = kf.point_ids >= 0
+            kf.point_ids[claimed] = new_id[kf.point_ids[claimed]]
+        for name in ("positions", "descriptors", "origin", "visible", "found", "bad"):
+            array = getattr(self, name)
+            rows = array[keep]
+            buffer = self._buffers.get(name)
+            if buffer is not None and array.base is buffer:  # in place: the room stays
+                buffer[: len(rows)] = rows
+                rows = buffer[: len(rows)]
+            setattr(self, name, rows)
+        self._retired_since = 0
+        self.compactions += 1
 
     def local_points(self, window: int, around: int | None = None) -> np.ndarray:
         """Ids of the good points observed by the last ``window`` keyframes, or with

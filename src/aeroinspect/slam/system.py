@@ -276,7 +276,7 @@ class VisualOdometry:
             if not was_lost:
                 self.losses.append(frame.index)
                 self._lost_since = frame.timestamp
-            small = len(self.tracker.map.keyframes) <= RESET_KEYFRAMES
+            small = self.tracker.map.keyframes_made <= RESET_KEYFRAMES
             waited = frame.timestamp - self._lost_since >= self.config.reloc_window
             if self.reinit and (small or waited):
                 self.tracker, self._anchor = self._new_tracker(), self._last

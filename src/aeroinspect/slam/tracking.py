@@ -97,7 +97,12 @@ class TrackerConfig:
     tracking waits there only for a solve not yet finished, so runs are reproducible),
     or ``inline``, at the keyframe itself, before the next frame. With a delay of 1 a
     solve has the next frame's tracking time to finish: on 2 cores it waited at 0 of
-    KITTI stereo's 49 solves."""
+    KITTI stereo's 49 solves. ``max_keyframes``: a bounded map, its newest this many
+    keyframes kept (:meth:`Map.retire`; 0: unbounded, every keyframe kept, as ORB-SLAM
+    keeps them). Without place recognition a drone flying over the same ground keeps
+    adding keyframes (one every ~4.5 frames round the rendered room, ~90 KB each with
+    their points), so a long flight needs the bound; relocalisation then searches only
+    the kept keyframes."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -133,6 +138,7 @@ class TrackerConfig:
     max_acceleration: float = 20.0
     max_angular_acceleration: float = 20.0
     weak_motion_ratio: float = 0.5
+    max_keyframes: int = 0
 
     def __post_init__(self) -> None:
         if self.mapping not in MAPPING_MODES:
@@ -142,6 +148,12 @@ class TrackerConfig:
         delay = self.mapping_delay
         if type(delay) is not int or delay < 1:  # (a bool is not a number of frames)
             raise ConfigError(f"mapping delay must be a whole number of frames ≥ 1, got {delay!r}")
+        reach = self.local_window + self.ba_fixed_neighbours  # the keyframes local BA reads
+        if self.max_keyframes < 0 or 0 < self.max_keyframes <= reach:
+            raise ConfigError(
+                f"max_keyframes must be 0 (unbounded) or > {reach} (the local window and the"
+                f" keyframes local BA holds fixed), got {self.max_keyframes}"
+            )
 
 
 @dataclass(frozen=True)
@@ -538,6 +550,8 @@ class StereoTracker:
             self.map.cull_keyframes(
                 self.config.local_window, self.fixed_keyframes, self.config.keyframe_redundancy
             )
+        if self.config.max_keyframes and not self.mapper.busy:  # no point ids held elsewhere
+            self.map.retire(self.config.max_keyframes)
         if not self.config.local_ba:
             return
         if self.config.mapping == "inline":
