@@ -1,5 +1,6 @@
 """AMCD blocks, the loss, target assignment, training and export."""
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -136,6 +137,28 @@ def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_
         spec, tmp_path / "run", replace(cfg, epochs=42), resume=tmp_path / "run" / "last.pt"
     )
     assert more["epochs"] == 2
+    last = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    assert last["ema_updates"] == 42 * 2  # 16 images in batches of 8, the average resumed
+
+
+def test_the_moving_average_blends_the_weights_with_a_decay_that_ramps_up() -> None:
+    from aeroinspect.detect.train import ModelEMA
+
+    net = torch.nn.Sequential(torch.nn.Linear(2, 1), torch.nn.BatchNorm1d(1))
+    ema = ModelEMA(net, decay=0.9, tau=2.0)
+    start = net[0].weight.detach().clone()
+    with torch.no_grad():
+        net[0].weight.add_(1.0)
+    net.train()
+    net(torch.randn(4, 2))  # the batch norm's statistics move and its counter counts
+    ema.update(net)
+    d = 0.9 * (1 - math.exp(-1 / 2.0))
+    torch.testing.assert_close(ema.model[0].weight, d * start + (1 - d) * (start + 1.0))
+    assert int(ema.model[1].num_batches_tracked) == 1
+    assert not ema.model[0].weight.requires_grad
+    ema.update(net)  # the second update leans more on the average
+    d2 = 0.9 * (1 - math.exp(-2 / 2.0))
+    assert d2 > d and ema.updates == 2
 
 
 def test_onnx_matches_pytorch(tmp_path: Path) -> None:

@@ -78,6 +78,9 @@ def train_command(
         ),
     ] = "default",
     resume: Annotated[Path | None, typer.Option(help="Resume from last.pt.")] = None,
+    ema: Annotated[
+        bool, typer.Option(help="Validate and keep the weights' moving average (YOLO's EMA).")
+    ] = True,
 ) -> None:
     """Train AMCD; writes best.pt, last.pt, log.csv and loss.png into OUTPUT."""
     from dataclasses import replace
@@ -93,7 +96,7 @@ def train_command(
     spec = _dataset(data)
     cfg = TrainConfig(epochs=epochs, batch=batch, lr0=lr, momentum=momentum, input_size=imgsz,
                       width=width, seed=seed, augment=replace(Augment(), mosaic=mosaic),
-                      time_budget_s=budget, anchors=fitted)  # fmt: skip
+                      time_budget_s=budget, anchors=fitted, ema=ema)  # fmt: skip
     with progress_bar() as bar:
         task = bar.add_task("train", total=epochs)
 

@@ -1,5 +1,6 @@
 """``aeroinspect sim``: the simulated dark pressure vessel (MuJoCo)."""
 
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -8,7 +9,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from aeroinspect.cli._common import console, staged_output, write_json
+from aeroinspect.cli._common import console, err_console, progress_bar, staged_output, write_json
 from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.euroc import EurocWriter
 from aeroinspect.errors import ConfigError, InputError
@@ -292,3 +293,49 @@ def record_command(
         count = writer.finish(gt)
     outcome = result.outcome + (f": {result.reason}" if result.reason else "")
     console.print(f"wrote {count} stereo frames to {output} (mission {outcome})")
+
+
+@app.command("dataset")
+def dataset_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Dataset folder.")],
+    vessels: Annotated[int, typer.Option(help="Vessels (one seed each).")] = 40,
+    views: Annotated[int, typer.Option(help="Views a vessel.")] = 50,
+    first_seed: Annotated[int, typer.Option(help="The first vessel's seed.")] = 0,
+    patches: Annotated[int, typer.Option(help="Corrosion patches a vessel.")] = 14,
+    enhancer: Annotated[
+        str, typer.Option(help="Enhancement of the images, as the detector gets them onboard.")
+    ] = "afe",
+    width: Annotated[int, typer.Option(help="Image width (the 752×480 camera scaled).")] = 376,
+    held_out: Annotated[
+        bool,
+        typer.Option(help="A test split of the vessel seeds reserved for evaluation (1000–1099)."),
+    ] = False,
+) -> None:
+    """Render a labelled detector dataset from randomised vessels (patch layout, class,
+    size, rotation and colour; light, noise, blur and motion blur), labelled from the
+    patches' visible pixels, in YOLO and VOC form with a dataset YAML for `detect train`.
+    Vessel seeds 1000–1099 are kept for evaluation (--held-out) and never trained on."""
+    from aeroinspect.enhance.registry import METHODS
+    from aeroinspect.sim.dataset import DatasetConfig, write_dataset
+
+    if enhancer not in METHODS:
+        raise ConfigError(f"unknown enhancer {enhancer!r}; choose one of {', '.join(METHODS)}")
+    if width < 32:
+        raise ConfigError(f"--width must be at least 32 px, got {width}")
+    config = DatasetConfig(vessels, views, first_seed, patches, enhancer=enhancer, width=width,
+                           held_out=held_out)  # fmt: skip
+    with staged_output(output) as staging, progress_bar() as bar:
+        root = staging.path_for(output)
+        task = bar.add_task("views", total=vessels * views)
+        done = [0]
+
+        def advance(n: int) -> None:
+            bar.advance(task, n)
+            done[0] += n
+            if not err_console.is_terminal and done[0] % views == 0:
+                print(f"{done[0]} / {vessels * views} views", file=sys.stderr)
+
+        data = write_dataset(root, config, advance)
+        summary = data.read_text().splitlines()[0].lstrip("# ")
+    console.print(f"wrote {vessels * views} views to {output} ({summary}); train with:")
+    console.print(f"  aeroinspect detect train {output / 'data.yaml'}")

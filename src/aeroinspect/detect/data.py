@@ -4,7 +4,8 @@ txt folders, detected automatically; letterboxing and augmentation.
 Dataset YAML (Ultralytics' layout)::
 
     path: /data/corrosion        # root; the other paths are relative to it
-    train: images/train          # a folder of images, or a .txt file listing them
+    train: images/train          # a folder of images, a .txt file listing them, or a list
+                                 # of either (several datasets' images trained on together)
     val: images/val
     test: images/test            # optional
     names: [nubby, bar, fastener, exfoliation]   # or {0: nubby, 1: bar, …}
@@ -118,8 +119,14 @@ def load_dataset(path: Path) -> DatasetSpec:
     names = _names(data.get("names"), path)
     splits = {}
     for split in ("train", "val", "test"):
-        if data.get(split):
-            splits[split] = [label_for(img) for img in _images(root / str(data[split]), path)]
+        entries = data.get(split)
+        if not entries:
+            continue
+        if not isinstance(entries, list):
+            entries = [entries]
+        splits[split] = [
+            label_for(img) for entry in entries for img in _images(root / str(entry), path)
+        ]
     if "train" not in splits and "val" not in splits:
         raise ConfigError(f"{path}: needs a train or a val split")
     return DatasetSpec(root, names, splits)
@@ -184,6 +191,44 @@ def _checked(boxes: np.ndarray, size: tuple[int, int], path: Path) -> np.ndarray
         if np.any(clipped[:, 3] - clipped[:, 1] < 1) or np.any(clipped[:, 4] - clipped[:, 2] < 1):
             raise InputError(f"{path}: a box lies outside the {w}x{h} image")
     return clipped
+
+
+def write_labels(
+    root: Path,
+    split: str,
+    name: str,
+    image: str,
+    size: tuple[int, int],
+    boxes,
+    names: tuple[str, ...],
+    truncated=None,
+) -> None:
+    """The labels of one image in both layouts :func:`label_for` reads: YOLO
+    ``root/labels/<split>/<name>.txt`` and VOC ``root/annotations/<split>/<name>.xml``.
+    ``boxes``: rows (class index, x1, y1, x2, y2) in pixels of the ``size`` = (w, h)
+    ``image`` (its file name); ``truncated``: per box, whether the image cuts it off (VOC's
+    flag; all 0 when not given)."""
+    w, h = size
+    rows = [(int(c), float(x1), float(y1), float(x2), float(y2)) for c, x1, y1, x2, y2 in boxes]
+    lines = [
+        " ".join([str(c), *(f"{v:.6f}" for v in ((x1 + x2) / 2 / w, (y1 + y2) / 2 / h,
+                                                  (x2 - x1) / w, (y2 - y1) / h))])
+        for c, x1, y1, x2, y2 in rows
+    ]  # fmt: skip
+    (root / "labels" / split).mkdir(parents=True, exist_ok=True)
+    (root / "labels" / split / f"{name}.txt").write_text("\n".join(lines) + ("\n" if lines else ""))
+    flags = [0] * len(rows) if truncated is None else [int(bool(t)) for t in truncated]
+    objects = "".join(
+        f"<object><name>{names[c]}</name><truncated>{t}</truncated><difficult>0</difficult>"
+        f"<bndbox><xmin>{x1:.0f}</xmin><ymin>{y1:.0f}</ymin><xmax>{x2:.0f}</xmax>"
+        f"<ymax>{y2:.0f}</ymax></bndbox></object>"
+        for (c, x1, y1, x2, y2), t in zip(rows, flags, strict=True)
+    )
+    (root / "annotations" / split).mkdir(parents=True, exist_ok=True)
+    (root / "annotations" / split / f"{name}.xml").write_text(
+        f"<annotation><filename>{image}</filename><size><width>{w}</width><height>{h}"
+        f"</height><depth>3</depth></size>{objects}</annotation>\n"
+    )
 
 
 def load_sample(sample: Sample, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:

@@ -1,6 +1,18 @@
-"""Detections placed in the world and merged into defects: a box's centre at the stereo
-depth of the keypoints inside it, posed by the odometry; nearby detections merged, the
-class by majority vote. Shared by the simulated inspection and the onboard runtime."""
+"""Detections placed in the world and fused into defects. A detection's place is its box's
+centre at the median stereo depth of the keypoints inside it, posed by the odometry, with
+a covariance: across the ray, a tenth of the box's size (how far a detector's box centre
+strays); along the ray (a depth error δz moves the point by δz · (x/z, y/z, 1)), the
+spread of those depths and the stereo depth error z² σ_d / (f b) (a disparity error σ_d of
+half a pixel); and on every axis ``POSE_SIGMA``, the odometry's drift while a patch is in
+view (the default mission's RMS ATE is 0.7–4.4 cm), which every detection of a patch
+shares. Fusion (:class:`DefectMap`) is online, one detection at a time in flight order, as
+a tracker fuses measurements: a detection joins the defect whose estimate it fits best by
+Mahalanobis distance within the χ² gate (3 degrees of freedom, 99 %), whose position then
+fuses it by inverse-covariance weighting of the detections' own errors, the pose's part
+added once; otherwise it starts a defect. Each defect keeps its physical size (the median
+of its detections'), its class by score-weighted vote and a confidence (noisy-OR of its
+best score in each frame). Shared by the simulated inspection, the onboard runtime and the
+report; poses and depths come in as arrays."""
 
 from dataclasses import dataclass, field
 
@@ -18,19 +30,40 @@ class Detection:
     box: tuple[float, float, float, float]
     position: np.ndarray | None  # world (m), from stereo depth and the VO pose
     width_m: float | None
+    covariance: np.ndarray | None = None  # 3×3 world (m²); None: assumed_covariance(width)
+    height_m: float | None = None
 
 
-def localise(
+POSE_SIGMA = 0.03  # m: the least error a detection's place has (the odometry's drift)
+
+
+@dataclass(frozen=True)
+class Placed:
+    """Where a box lies in the world: its centre (m), covariance (3×3, m²), physical width
+    and height (m) and depth (m) along the camera's axis."""
+
+    position: np.ndarray
+    covariance: np.ndarray
+    width_m: float
+    height_m: float
+    depth: float
+
+
+def place(
     box: tuple[float, float, float, float],
     stereo: StereoFrame,
     K: np.ndarray,
     T_wc: np.ndarray | None,
+    baseline: float | None = None,
     min_points: int = 3,
-) -> tuple[np.ndarray | None, float | None]:
-    """World position of a box's centre at the median stereo depth of the keypoints inside
-    the box's middle 80 %, and its width in metres; None without a pose or enough depth."""
+    disparity_sigma: float = 0.5,
+) -> Placed | None:
+    """The box's centre at the median stereo depth of the keypoints inside its middle
+    80 %, posed by ``T_wc``, with its covariance (see the module's docstring; without a
+    ``baseline`` only the depths' spread counts along the ray). None without a pose or
+    with fewer than ``min_points`` depths."""
     if T_wc is None:
-        return None, None
+        return None
     x1, y1, x2, y2 = box
     mx, my = 0.1 * (x2 - x1), 0.1 * (y2 - y1)
     xy = stereo.features.xy
@@ -40,15 +73,48 @@ def localise(
         & (xy[:, 1] >= y1 + my) & (xy[:, 1] <= y2 - my)
     )  # fmt: skip
     if inside.sum() < min_points:
-        return None, None
-    z = float(np.median(stereo.points_c[inside, 2]))
+        return None
+    depths = stereo.points_c[inside, 2]
+    z = float(np.median(depths))
+    fx, fy = K[0, 0], K[1, 1]
     u, v = (x1 + x2) / 2, (y1 + y2) / 2
-    p_c = np.array([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z])
-    return T_wc[:3, :3] @ p_c + T_wc[:3, 3], (x2 - x1) / K[0, 0] * z
+    p_c = np.array([(u - K[0, 2]) / fx * z, (v - K[1, 2]) / fy * z, z])
+    width, height = (x2 - x1) / fx * z, (y2 - y1) / fy * z
+    spread = 1.4826 * float(np.median(np.abs(depths - z))) / np.sqrt(len(depths))
+    stereo_sigma = z * z * disparity_sigma / (fx * baseline) if baseline else 0.0
+    # in the camera's axes: the box centre's error across, and the depth's along the ray
+    # (a depth error δz moves the point by δz · (x/z, y/z, 1)), then the pose's
+    ray = p_c / z
+    cov_c = np.diag([(0.1 * width) ** 2, (0.1 * height) ** 2, 0.0])
+    cov_c += (spread**2 + stereo_sigma**2) * np.outer(ray, ray)
+    R = T_wc[:3, :3]
+    cov = R @ cov_c @ R.T + POSE_SIGMA**2 * np.eye(3)
+    return Placed(R @ p_c + T_wc[:3, 3], cov, float(width), float(height), z)
+
+
+def localise(
+    box: tuple[float, float, float, float],
+    stereo: StereoFrame,
+    K: np.ndarray,
+    T_wc: np.ndarray | None,
+    min_points: int = 3,
+) -> tuple[np.ndarray | None, float | None]:
+    """World position of a box's centre and its width in metres (:func:`place`); None
+    without a pose or enough depth."""
+    found = place(box, stereo, K, T_wc, min_points=min_points)
+    return (None, None) if found is None else (found.position, found.width_m)
+
+
+GATE_99 = 11.345  # χ² with 3 degrees of freedom, 99 %
 
 
 @dataclass
 class Defect:
+    """One defect fused from detections: class (by score-weighted vote), world position
+    and covariance, physical width and height (m, medians), ``score`` the best detection's,
+    ``confidence`` the noisy-OR of the best score in each frame, the frames it was seen
+    in, and its best detection's frame and box."""
+
     kind: str
     position: np.ndarray
     width_m: float
@@ -56,36 +122,88 @@ class Defect:
     detections: int
     best_frame: int
     best_box: tuple[float, float, float, float]
-    votes: dict[str, int] = field(default_factory=dict)
+    votes: dict[str, float] = field(default_factory=dict)
+    covariance: np.ndarray = field(default_factory=lambda: np.eye(3))
+    height_m: float = 0.0
+    confidence: float = 0.0
+    frames: list[int] = field(default_factory=list)
+    _information: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)), repr=False)
+    _information_x: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    _widths: list[float] = field(default_factory=list, repr=False)
+    _heights: list[float] = field(default_factory=list, repr=False)
+    _frame_scores: dict[int, float] = field(default_factory=dict, repr=False)
 
 
-def merge(detections: list[Detection], radius: float = 0.3) -> list[Defect]:
-    """Greedy, strongest first: a localised detection joins the nearest defect within
-    ``radius`` (its position becomes the running mean), or starts a new one; the class is
-    the majority vote."""
-    defects: list[Defect] = []
-    for d in sorted((d for d in detections if d.position is not None), key=lambda d: -d.score):
-        near = [(np.linalg.norm(f.position - d.position), f) for f in defects]
-        near = [(dist, f) for dist, f in near if dist < radius]
-        if near:
-            _, f = min(near, key=lambda x: x[0])
-            n = f.detections
-            f.position = (f.position * n + d.position) / (n + 1)
-            f.width_m = (f.width_m * n + (d.width_m or 0.0)) / (n + 1)
-            f.detections += 1
-            f.votes[d.kind] = f.votes.get(d.kind, 0) + 1
-            f.kind = max(f.votes, key=f.votes.get)
-        else:
-            defects.append(
-                Defect(
-                    d.kind,
-                    d.position.copy(),
-                    d.width_m or 0.0,
-                    d.score,
-                    1,
-                    d.frame,
-                    d.box,
-                    {d.kind: 1},
-                )
-            )
-    return defects
+def assumed_covariance(width_m: float | None) -> np.ndarray:
+    """The covariance given a detection placed without one (a recording made before they
+    were recorded): isotropic, a tenth of its width, and the pose's ``POSE_SIGMA``."""
+    return np.eye(3) * ((0.1 * (width_m or 0.0)) ** 2 + POSE_SIGMA**2)
+
+
+def _measurement_information(cov: np.ndarray) -> np.ndarray:
+    """The information of a detection's own error: its covariance without the pose's
+    part, which every detection of a defect shares and which fusing them cannot shrink
+    (at least a millimetre a side, so that it inverts)."""
+    own = cov - POSE_SIGMA**2 * np.eye(3)
+    values, vectors = np.linalg.eigh((own + own.T) / 2)
+    return (vectors / np.maximum(values, 1e-6)) @ vectors.T
+
+
+class DefectMap:
+    """Defects fused online from localised detections (see the module's docstring). A
+    defect's covariance is that of its fused measurements plus the pose's ``POSE_SIGMA``
+    (correlated across them, never averaged away); a second detection of one defect in
+    the same frame (the same patch boxed as two classes: NMS runs per class) adds its
+    class vote, not its place."""
+
+    def __init__(self, gate: float = GATE_99) -> None:
+        self.gate = gate
+        self.defects: list[Defect] = []
+
+    def add(self, d: Detection) -> Defect | None:
+        """Fuse one detection (ignored unless localised); the defect it joined or started."""
+        if d.position is None:
+            return None
+        x = np.asarray(d.position, float)
+        cov = d.covariance if d.covariance is not None else assumed_covariance(d.width_m)
+        best, best_m2 = None, self.gate
+        for f in self.defects:
+            e = x - f.position
+            m2 = float(e @ np.linalg.solve(f.covariance + cov, e))
+            if m2 < best_m2:
+                best, best_m2 = f, m2
+        if best is None:
+            best = Defect(d.kind, x.copy(), 0.0, d.score, 0, d.frame, d.box)
+            self.defects.append(best)
+        if d.frame not in best._frame_scores:
+            info = _measurement_information(cov)
+            best._information = best._information + info
+            best._information_x = best._information_x + info @ x
+            fused = np.linalg.inv(best._information)
+            best.position = fused @ best._information_x
+            best.covariance = fused + POSE_SIGMA**2 * np.eye(3)
+            if d.width_m:
+                best._widths.append(d.width_m)
+                best.width_m = float(np.median(best._widths))
+            if d.height_m:
+                best._heights.append(d.height_m)
+                best.height_m = float(np.median(best._heights))
+        best.detections += 1
+        best.votes[d.kind] = best.votes.get(d.kind, 0.0) + d.score
+        best.kind = max(best.votes, key=best.votes.get)
+        if d.score > best._frame_scores.get(d.frame, -1.0):
+            best._frame_scores[d.frame] = d.score
+        best.frames = sorted(best._frame_scores)
+        best.confidence = float(1.0 - np.prod([1.0 - s for s in best._frame_scores.values()]))
+        if d.score > best.score or best.detections == 1:
+            best.score, best.best_frame, best.best_box = d.score, d.frame, d.box
+        return best
+
+
+def merge(detections: list[Detection]) -> list[Defect]:
+    """The defects of a flight's detections, fused in flight order (:class:`DefectMap`);
+    strongest first."""
+    fused = DefectMap()
+    for d in sorted(detections, key=lambda d: (d.time, d.frame)):
+        fused.add(d)
+    return sorted(fused.defects, key=lambda f: -f.score)

@@ -12,6 +12,7 @@ import numpy as np
 import yaml
 
 from aeroinspect.datasets.media import write_image
+from aeroinspect.detect.data import write_labels
 from aeroinspect.textures import (
     CORROSION_CLASSES,
     corrosion_texture,
@@ -95,18 +96,6 @@ def synth_image(
     return np.clip(img, 0, 255).astype(np.uint8), boxes
 
 
-def _voc(name: str, size: int, boxes, names) -> str:
-    objects = "".join(
-        f"<object><name>{names[c]}</name><difficult>0</difficult><bndbox><xmin>{x1:.0f}</xmin>"
-        f"<ymin>{y1:.0f}</ymin><xmax>{x2:.0f}</xmax><ymax>{y2:.0f}</ymax></bndbox></object>"
-        for c, x1, y1, x2, y2 in boxes
-    )
-    return (
-        f"<annotation><filename>{name}</filename><size><width>{size}</width><height>{size}"
-        f"</height><depth>3</depth></size>{objects}</annotation>\n"
-    )
-
-
 def write_synth(root: Path, counts: dict[str, int], size: int = 320, seed: int = 0) -> Path:
     """Write ``counts`` images per split (e.g. {"train": 200, "val": 50}) under ``root``
     in YOLO layout (images/<split>, labels/<split>) with VOC XML beside the YOLO labels
@@ -118,26 +107,7 @@ def write_synth(root: Path, counts: dict[str, int], size: int = 320, seed: int =
             img, boxes = synth_image(rng, size)
             name = f"{split}_{i:05d}"
             write_image(root / "images" / split / f"{name}.png", img)
-            lines = [
-                " ".join(
-                    [
-                        str(c),
-                        *(
-                            f"{v / size:.6f}"
-                            for v in ((x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1)
-                        ),
-                    ]
-                )
-                for c, x1, y1, x2, y2 in boxes
-            ]
-            (root / "labels" / split).mkdir(parents=True, exist_ok=True)
-            (root / "labels" / split / f"{name}.txt").write_text(
-                "\n".join(lines) + ("\n" if lines else "")
-            )
-            (root / "annotations" / split).mkdir(parents=True, exist_ok=True)
-            (root / "annotations" / split / f"{name}.xml").write_text(
-                _voc(f"{name}.png", size, boxes, names)
-            )
+            write_labels(root, split, name, f"{name}.png", (size, size), boxes, names)
     spec = {"path": ".", "names": names} | {s: f"images/{s}" for s in counts}
     path = root / "data.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))

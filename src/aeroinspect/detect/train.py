@@ -1,7 +1,9 @@
 """Training AMCD: SGD with momentum and weight decay, linear warm-up then cosine decay,
-seeded; best and last checkpoints that carry their config and class names; resume; a CSV
-log and a loss-curve figure. Validation mAP@0.5 after every epoch picks the best."""
+an exponential moving average of the weights (validated, kept and exported), seeded; best
+and last checkpoints that carry their config and class names; resume; a CSV log and a
+loss-curve figure. Validation mAP@0.5 after every epoch picks the best."""
 
+import copy
 import csv
 import math
 import pickle
@@ -49,6 +51,32 @@ class TrainConfig:
     # "default" (SPEC.md's nine), "auto" (k-means on the train boxes at input_size, as
     # YOLOv5's autoanchor does for a new dataset) or nine (w, h) pairs at input_size
     anchors: str | tuple[tuple[float, float], ...] = "default"
+    ema: bool = True  # validate and keep the weights' moving average (ModelEMA)
+    ema_tau: float = 2000.0  # updates over which its decay ramps up
+
+
+class ModelEMA:
+    """An exponential moving average of a model's weights and batch-norm statistics, as
+    YOLOv5 and YOLOv8 keep one: after ``n`` updates the average takes ``1 − d(n)`` of the
+    new weights, ``d(n) = decay · (1 − exp(−n / tau))``, so that it follows the quickly
+    changing weights of the first steps and then smooths the noise of SGD's last ones."""
+
+    def __init__(self, model: torch.nn.Module, decay: float = 0.9999, tau: float = 2000.0) -> None:
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.decay, self.tau, self.updates = decay, tau, 0
+
+    def update(self, model: torch.nn.Module) -> None:
+        self.updates += 1
+        d = self.decay * (1.0 - math.exp(-self.updates / self.tau))
+        current = model.state_dict()
+        with torch.no_grad():
+            for key, value in self.model.state_dict().items():
+                if value.dtype.is_floating_point:
+                    value.mul_(d).add_(current[key].detach(), alpha=1.0 - d)
+                else:  # counters (num_batches_tracked)
+                    value.copy_(current[key])
 
 
 def to_tensor(images: list[np.ndarray]) -> torch.Tensor:
@@ -107,15 +135,24 @@ def _lr(step: int, total: int, warmup: int, cfg: TrainConfig, elapsed: float = 0
 
 
 def save_checkpoint(
-    path: Path, model: AMCD, optimizer, epoch: int, best: float, train: TrainConfig
+    path: Path,
+    model: AMCD,
+    optimizer,
+    epoch: int,
+    best: float,
+    train: TrainConfig,
+    ema: ModelEMA | None = None,
 ) -> None:
     """Weights, config (with the class names), epoch and score; with ``optimizer`` (for
-    resuming: last.pt) its state too, without it (best.pt) half the size."""
+    resuming: last.pt) its state and the moving average's too, without it (best.pt, the
+    weights given: the average's when there is one) half the size."""
     settings = {k: v for k, v in asdict(train).items() if k != "augment"}
     state = {"model": model.state_dict(), "config": asdict(model.config), "epoch": epoch,
              "best_map50": best, "train": settings}  # fmt: skip
     if optimizer is not None:
         state["optimizer"] = optimizer.state_dict()
+    if ema is not None:
+        state["ema"], state["ema_updates"] = ema.model.state_dict(), ema.updates
     torch.save(state, path)
 
 
@@ -186,11 +223,17 @@ def train(
         lr=cfg.lr0, momentum=cfg.momentum, nesterov=True,
     )  # fmt: skip
     start_epoch, best = 0, -1.0
+    ema = None
     if resume is not None:
         ckpt = torch.load(resume, map_location="cpu", weights_only=True)
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         start_epoch, best = int(ckpt["epoch"]) + 1, float(ckpt["best_map50"])
+    if cfg.ema:
+        ema = ModelEMA(model, tau=cfg.ema_tau)
+        if resume is not None and "ema" in ckpt:
+            ema.model.load_state_dict(ckpt["ema"])
+            ema.updates = int(ckpt["ema_updates"])
     steps_per_epoch = math.ceil(len(train_loader) / cfg.batch)
     total = cfg.epochs * steps_per_epoch
     warmup = max(1, int(cfg.warmup_epochs * steps_per_epoch))
@@ -211,19 +254,22 @@ def train(
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             optimizer.step()
+            if ema is not None:
+                ema.update(model)
             sums["loss"] += float(loss.detach())
             for k, v in parts.items():
                 sums[k] += v
             n += 1
-        result = evaluate(model, val_loader, spec.names)
+        kept = model if ema is None else ema.model
+        result = evaluate(kept, val_loader, spec.names)
         row = {"epoch": epoch, **{k: v / max(n, 1) for k, v in sums.items()},
                "val_map50": result.map50, "lr": optimizer.param_groups[0]["lr"],
                "seconds": time.perf_counter() - began}  # fmt: skip
         rows.append(row)
-        save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg)
+        save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg, ema)
         if result.map50 > best:
             best = result.map50
-            save_checkpoint(out / "best.pt", model, None, epoch, best, cfg)
+            save_checkpoint(out / "best.pt", kept, None, epoch, best, cfg)
         if progress is not None:
             progress(row)
         if cfg.time_budget_s is not None and time.perf_counter() - began > cfg.time_budget_s:

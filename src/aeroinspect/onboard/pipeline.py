@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ import numpy as np
 from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.synthetic import inspection_scene
 from aeroinspect.detect.deploy import OnnxDetector
-from aeroinspect.detect.localise import localise
+from aeroinspect.detect.localise import Placed, place
 from aeroinspect.detect.worker import DetectorProcess
 from aeroinspect.enhance import enhance
 from aeroinspect.errors import AeroinspectError, ConfigError
@@ -35,6 +35,7 @@ from aeroinspect.features import FRONTENDS
 from aeroinspect.link import MavlinkLink, UdpTextLink
 from aeroinspect.onboard.queues import DropOldest
 from aeroinspect.onboard.recorder import Recorder
+from aeroinspect.onboard.rows import PoseTrack, RowLog
 from aeroinspect.onboard.sources import Captured
 from aeroinspect.slam.system import Prepared, Step, VisualOdometry
 from aeroinspect.slam.tracking import State, TrackerConfig
@@ -163,8 +164,8 @@ class Onboard:
                                  where=source.name,
                                  keypoint_model=config.keypoint_model)  # fmt: skip
         self.counters = Counters()
-        self.stats: list[dict] = []
-        self.poses: dict[int, tuple[float, np.ndarray]] = {}
+        self.stats = RowLog()  # a row a processed frame, in columns (a flight of hours)
+        self.poses = PoseTrack()
         self.error: str | None = None
         self.state = "starting"
         self._dropped_frames: list[int] = []  # the indices, in the order they were dropped
@@ -346,10 +347,10 @@ class Onboard:
                 c.e2e_ms.append(1e3 * (t3 - cap.t_capture))
                 self.state = step.state.value
                 for index, T_wc in step.backfill:
-                    self.poses.setdefault(index, (np.nan, T_wc))
+                    self.poses.setdefault(index, np.nan, T_wc)
                 if step.T_wc is not None:
                     c.tracked += 1
-                    self.poses[cap.frame.index] = (cap.frame.timestamp, step.T_wc)
+                    self.poses.set(cap.frame.index, cap.frame.timestamp, step.T_wc)
                 self.stats.append({**step.row, "sent": sent, "ms_wait": c.wait_ms[-1],
                                    "ms_vo": c.vo_ms[-1], "ms_e2e": c.e2e_ms[-1]})  # fmt: skip
                 if step.state is State.LOST and self.vo.losses[-1] == cap.frame.index:
@@ -364,19 +365,21 @@ class Onboard:
             self._tracking_done.set()
             self._det_queue.close(drain=True)
 
-    def _place(self, box, step: Step):
-        """World position and width of a detection: the box's centre at the stereo depth of
+    def _place(self, box, step: Step) -> Placed | None:
+        """Where a detection lies (:func:`place`): the box's centre at the stereo depth of
         the keypoints inside it, or failing that of those in the box grown to twice its
-        size (a corroded patch is often too smooth for keypoints of its own)."""
+        size (a corroded patch is often too smooth for keypoints of its own), whose place
+        keeps the box's own size."""
         (u1, v1), (u2, v2) = self.vo.to_tracking_pixels([box[:2], box[2:]])
-        K = self.vo.camera.K
-        position, width = localise((u1, v1, u2, v2), step.frame, K, step.T_wc)
-        if position is None:
+        K, baseline = self.vo.camera.K, self.vo.camera.baseline
+        at = place((u1, v1, u2, v2), step.frame, K, step.T_wc, baseline)
+        if at is None:
             mx, my = 0.5 * (u2 - u1), 0.5 * (v2 - v1)
-            grown = (u1 - mx, v1 - my, u2 + mx, v2 + my)
-            position, width = localise(grown, step.frame, K, step.T_wc)
-            width = None if width is None else width / 2
-        return position, width
+            grown = place((u1 - mx, v1 - my, u2 + mx, v2 + my), step.frame, K, step.T_wc,
+                          baseline)  # fmt: skip
+            if grown is not None:
+                at = replace(grown, width_m=grown.width_m / 2, height_m=grown.height_m / 2)
+        return at
 
     def _detect(self) -> None:
         """Detection on the frames the tracking offers: a failure of the detector is logged
@@ -410,16 +413,18 @@ class Onboard:
             self.counters.detector_runs += 1
             records = []
             for x1, y1, x2, y2, score, cls in det:
-                position, width = None, None
+                at = None
                 if stereo and step.T_wc is not None:
-                    position, width = self._place((x1, y1, x2, y2), step)
+                    at = self._place((x1, y1, x2, y2), step)
                 records.append({
                     "frame": cap.frame.index, "timestamp": cap.frame.timestamp,
                     "class": names[int(cls)], "score": round(float(score), 4),
                     "box": [round(float(v), 1) for v in (x1, y1, x2, y2)],
                     "pose": None if step.T_wc is None else step.T_wc.round(6).tolist(),
-                    "position": None if position is None else position.round(4).tolist(),
-                    "width_m": None if width is None else round(float(width), 4),
+                    "position": None if at is None else at.position.round(4).tolist(),
+                    "width_m": None if at is None else round(at.width_m, 4),
+                    "height_m": None if at is None else round(at.height_m, 4),
+                    "covariance": None if at is None else at.covariance.round(8).tolist(),
                 })  # fmt: skip
             self.counters.detections += len(records)
             if records and self.recorder is not None:
@@ -516,12 +521,10 @@ class Onboard:
         return self.summary(seconds, interrupted=stop.is_set())
 
     def trajectory(self) -> Trajectory:
-        order = sorted(i for i in self.poses if np.isfinite(self.poses[i][0]))
-        if not order:
+        t, T = self.poses.timed()
+        if not len(t):
             return Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
-        return Trajectory.from_matrices(
-            np.array([self.poses[i][0] for i in order]), np.array([self.poses[i][1] for i in order])
-        )
+        return Trajectory.from_matrices(t, T)
 
     def summary(self, seconds: float, interrupted: bool = False) -> dict[str, object]:
         """Counts, drops (``frames_in − processed`` exactly), latencies (ms) and the bound

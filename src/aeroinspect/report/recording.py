@@ -102,8 +102,16 @@ def _detection(line: str) -> dict:
         record["position"] = [float(v) for v in record["position"]]
         if len(record["position"]) != 3 or not np.all(np.isfinite(record["position"])):
             raise ValueError("position: 3 finite numbers expected")
-        width = record.get("width_m")
-        record["width_m"] = None if width is None else float(width)
+        for key in ("width_m", "height_m"):
+            value = record.get(key)
+            record[key] = None if value is None else float(value)
+        if record.get("covariance") is not None:
+            cov = np.asarray(record["covariance"], float)  # (ValueError)
+            if not (cov.shape == (3, 3) and np.all(np.isfinite(cov))
+                    and np.allclose(cov, cov.T, rtol=1e-6, atol=1e-12)
+                    and np.linalg.eigvalsh((cov + cov.T) / 2).min() >= 1e-10):  # fmt: skip
+                raise ValueError("covariance: a symmetric positive-definite 3×3 expected")
+            record["covariance"] = (cov + cov.T) / 2
     return record
 
 
@@ -163,14 +171,16 @@ def _by_image_overlap(records: list[dict], gap: float = 1.0, min_iou: float = 0.
     return groups
 
 
-def defects_of(rec: Recording, radius: float = 0.3) -> list[dict]:
-    """De-duplicated defects: localised detections merged within ``radius`` metres
-    (:func:`merge`), the others grouped by image overlap; strongest first."""
+def defects_of(rec: Recording) -> list[dict]:
+    """De-duplicated defects: localised detections fused (:func:`merge`), the others
+    grouped by image overlap; strongest first."""
     placed = [r for r in rec.detections if r.get("position") is not None]
     by_frame = {(r["frame"], tuple(r["box"])): r for r in placed}
     merged: list[Defect] = merge([
         Detection(r["frame"], r["timestamp"], r["class"], r["score"], tuple(r["box"]),
-                  np.asarray(r["position"]), r.get("width_m"))
+                  np.asarray(r["position"]), r.get("width_m"),
+                  None if r.get("covariance") is None else np.asarray(r["covariance"]),
+                  r.get("height_m"))
         for r in placed
     ])  # fmt: skip
     out = []
@@ -180,7 +190,8 @@ def defects_of(rec: Recording, radius: float = 0.3) -> list[dict]:
             "class": d.kind, "score": round(d.score, 3), "detections": d.detections,
             "position_m": [round(float(v), 3) for v in d.position],
             "width_m": round(d.width_m, 3), "time_s": best["timestamp"], "frame": d.best_frame,
-            "box": best["box"], "image": best["image"],
+            "box": best["box"], "image": best["image"], "confidence": round(d.confidence, 3),
+            "frames": len(d.frames),
         })  # fmt: skip
     for g in _by_image_overlap([r for r in rec.detections if r.get("position") is None]):
         best = max(g, key=lambda r: r["score"])
@@ -188,6 +199,7 @@ def defects_of(rec: Recording, radius: float = 0.3) -> list[dict]:
             "class": best["class"], "score": round(best["score"], 3), "detections": len(g),
             "position_m": None, "width_m": None, "time_s": best["timestamp"],
             "frame": best["frame"], "box": best["box"], "image": best["image"],
+            "confidence": round(best["score"], 3), "frames": len({r["frame"] for r in g}),
         })  # fmt: skip
     return sorted(out, key=lambda d: -d["score"])
 

@@ -4,7 +4,7 @@ one list of defects, and scored against the patches' true centres."""
 
 import numpy as np
 
-from aeroinspect.detect.localise import Defect, Detection, localise, merge
+from aeroinspect.detect.localise import Defect, Detection, merge, place
 from aeroinspect.sim.world import CorrosionPatch
 
 
@@ -68,6 +68,7 @@ class DefectSurvey:
         conf: float = 0.25,
         max_range: float = 3.0,
         min_side: float = 12.0,
+        baseline: float | None = None,
     ) -> None:
         from aeroinspect.detect.evaluate import Evaluator
         from aeroinspect.errors import ConfigError
@@ -78,7 +79,7 @@ class DefectSurvey:
             raise ConfigError(f"the detector's classes {names} lack the vessel's {sorted(missing)}")
         self.model, self.patches, self.K, self.size = model, patches, K, size
         self.names, self.enhancer, self.every, self.conf = names, enhancer, every, conf
-        self.max_range, self.min_side = max_range, min_side
+        self.max_range, self.min_side, self.baseline = max_range, min_side, baseline
         self.evaluator = Evaluator(names)
         self.detections: list[Detection] = []
         self.seen: set[int] = set()
@@ -109,12 +110,14 @@ class DefectSurvey:
         strong = det[det[:, 4] >= self.conf]
         for x1, y1, x2, y2, score, cls in strong:
             box = (float(x1), float(y1), float(x2), float(y2))
-            pos, width = localise(box, images.stereo, self.K, record.vo_cam)
+            at = place(box, images.stereo, self.K, record.vo_cam, self.baseline)
             self.detections.append(
                 Detection(
-                    record.index, record.time, self.names[int(cls)], float(score), box, pos, width
+                    record.index, record.time, self.names[int(cls)], float(score), box,
+                    None if at is None else at.position, None if at is None else at.width_m,
+                    None if at is None else at.covariance, None if at is None else at.height_m,
                 )
-            )
+            )  # fmt: skip
         if len(strong):
             top = float(strong[:, 4].max())
             if len(self.best) < 3 or top > self.best[-1][0]:

@@ -9,7 +9,7 @@ Files written into ``out`` (a folder the caller stages):
 
 import csv
 import json
-from dataclasses import asdict
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from aeroinspect.report.flight import (
 from aeroinspect.sim.defects import Defect, DefectSurvey
 from aeroinspect.sim.loop import CameraImages, FlightConfig, FlightResult, FrameRecord, fly
 from aeroinspect.sim.mission import Mission, distance_to_plan
-from aeroinspect.sim.world import VesselConfig, VesselWorld, build_world
+from aeroinspect.sim.world import VesselWorld, build_world
 from aeroinspect.trajectory import Trajectory, write_tum
 
 RAW_EVERY = 5  # frames between ORB counts on the raw frame (the "without enhancement" curve)
@@ -48,14 +48,15 @@ def run_inspection(
     """Fly and write the outputs into ``out``; returns the summary (also in summary.json).
     ``detector``: an AMCD model run on every fifth frame (detections, defect map)."""
     out.mkdir(parents=True, exist_ok=True)
-    world = build_world(VesselConfig(**{**asdict(config.vessel), "light": config.light}))
+    world = build_world(replace(config.vessel, light=config.light))
     survey = None
     if detector is not None:
         rig = world.rig
         enhancer_name = FRONTENDS[config.frontend].enhancer
         survey = DefectSurvey(
-            detector, world.patches, rig.K, (rig.width, rig.height), enhancer_name
-        )
+            detector, world.patches, rig.K, (rig.width, rig.height), enhancer_name,
+            baseline=rig.baseline,
+        )  # fmt: skip
     raw_orb = ORBExtractor(ORBConfig())
     enhancer = FRONTENDS[config.frontend].enhancer
     raw_counts: dict[int, int] = {}
@@ -202,12 +203,19 @@ def _write_detections(out: Path, survey: DefectSurvey, defects: list[Defect], pe
             pos = None if d.position is None else [round(float(v), 4) for v in d.position]
             box = [round(v, 1) for v in d.box]
             row = {"frame": d.frame, "time": round(d.time, 3), "class": d.kind,
-                   "score": round(d.score, 4), "box": box, "position": pos}  # fmt: skip
+                   "score": round(d.score, 4), "box": box, "position": pos,
+                   "width_m": None if d.width_m is None else round(d.width_m, 4),
+                   "height_m": None if d.height_m is None else round(d.height_m, 4),
+                   "covariance": None if d.covariance is None
+                   else d.covariance.round(8).tolist()}  # fmt: skip
             handle.write(json.dumps(row) + "\n")
     listed = [
         {"class": f.kind, "position": [round(float(v), 4) for v in f.position],
-         "width_m": round(f.width_m, 3), "score": round(f.score, 4), "detections": f.detections,
-         "best_frame": f.best_frame, "votes": f.votes}
+         "position_sigma_m": [round(float(v), 4) for v in np.sqrt(np.diag(f.covariance))],
+         "width_m": round(f.width_m, 3), "height_m": round(f.height_m, 3),
+         "score": round(f.score, 4), "confidence": round(f.confidence, 4),
+         "detections": f.detections, "frames": f.frames, "best_frame": f.best_frame,
+         "votes": {k: round(v, 4) for k, v in f.votes.items()}}
         for f in defects
     ]  # fmt: skip
     (out / "defects.json").write_text(

@@ -72,11 +72,21 @@ class StereoCamera:
         right = self.colour(data, "right")
         return self._grey(left), self._grey(right), left
 
-    def segmentation(self, data: mujoco.MjData, camera: str = "left") -> np.ndarray:
-        """``(H, W) int32`` the geom id seen at each pixel (−1: nothing)."""
+    def segmentation(
+        self, data: mujoco.MjData, camera: str = "left", hide: tuple[int, ...] = ()
+    ) -> np.ndarray:
+        """``(H, W) int32`` the geom id seen at each pixel (−1: nothing); the geom groups
+        in ``hide`` are left out (the world's pipes and bars are group 1, the UAV's own
+        frame and propellers group 2)."""
+        option = self._option
+        if hide:
+            option = mujoco.MjvOption()
+            option.geomgroup[3] = 0
+            for group in hide:
+                option.geomgroup[group] = 0
         self._renderer.enable_segmentation_rendering()
         try:
-            self._renderer.update_scene(data, camera=camera, scene_option=self._option)
+            self._renderer.update_scene(data, camera=camera, scene_option=option)
             seg = self._renderer.render()
         finally:
             self._renderer.disable_segmentation_rendering()

@@ -31,6 +31,7 @@ class CorrosionPatch:
     v: np.ndarray
     half: tuple[float, float]
     normal: np.ndarray
+    tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def corners(self) -> np.ndarray:
         """``(4, 3)`` world corners."""
@@ -44,10 +45,32 @@ class CorrosionPatch:
 
 
 @dataclass(frozen=True)
+class PatchSpec:
+    """A corrosion patch to place on the shell: class, position along the axis (m) and
+    round it (``phi``, rad; 0 is +y, π/2 the ceiling), half-sizes (m) along and round the
+    shell before the in-plane rotation ``angle`` (rad), and the gain on the rust colour's
+    red, green and blue (``tint``)."""
+
+    kind: str
+    x: float
+    phi: float
+    half: tuple[float, float]
+    angle: float = 0.0
+    tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+LAYOUTS = ("mission", "random")
+
+
+@dataclass(frozen=True)
 class VesselConfig:
     """The vessel of SPEC.md §6 (7 m × 2.5 m × 2.5 m); ``light`` scales the spotlight
     (1.0 = the default dark level); ``texture`` scales the contrast of the shell and cap
-    plates (below 1: a low-texture vessel)."""
+    plates (below 1: a low-texture vessel). ``layout``: where the ``patches`` lie —
+    ``mission``, spread along the sides and the lower half where the missions look, or
+    ``random``, anywhere on the shell with random class, size, aspect, in-plane rotation
+    and rust colour (domain randomisation for training data); ``placed`` lists the
+    patches explicitly instead."""
 
     length: float = 7.0
     radius: float = 1.25
@@ -64,6 +87,12 @@ class VesselConfig:
     spot_cutoff: float = 80.0
     pipe_sides: int = 10
     seed: int = 0
+    layout: str = "mission"
+    placed: tuple[PatchSpec, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"unknown patch layout {self.layout!r}: one of {', '.join(LAYOUTS)}")
 
 
 @dataclass
@@ -81,7 +110,11 @@ def _fmt(values) -> str:
 
 
 def _patches(cfg: VesselConfig) -> list[CorrosionPatch]:
-    """Patches spread along the shell where the missions look: sides and lower half."""
+    """The configured layout's patches (see :class:`VesselConfig`)."""
+    if cfg.placed is not None:
+        return [_placed(f"patch{i}", spec, cfg) for i, spec in enumerate(cfg.placed)]
+    if cfg.layout == "random":
+        return [_placed(f"patch{i}", spec, cfg) for i, spec in enumerate(_random_layout(cfg))]
     rng = np.random.default_rng(cfg.seed + 1)
     out = []
     xs = np.linspace(1.0, cfg.length - 1.0, cfg.patches)
@@ -99,6 +132,60 @@ def _patches(cfg: VesselConfig) -> list[CorrosionPatch]:
             )
         )
     return out
+
+
+def _placed(name: str, spec: PatchSpec, cfg: VesselConfig) -> CorrosionPatch:
+    if spec.kind not in CORROSION_CLASSES:
+        raise ValueError(f"unknown corrosion class {spec.kind!r}")
+    r = cfg.radius - cfg.thickness / 2 - 0.012
+    radial = np.array([0.0, np.cos(spec.phi), np.sin(spec.phi)])
+    tangent = np.array([0.0, -np.sin(spec.phi), np.cos(spec.phi)])
+    ex = np.array([1.0, 0.0, 0.0])
+    c, s = np.cos(spec.angle), np.sin(spec.angle)
+    centre = np.array([spec.x, 0.0, 0.0]) + r * radial
+    return CorrosionPatch(
+        name, spec.kind, centre, c * ex + s * tangent, -s * ex + c * tangent,
+        spec.half, -radial, spec.tint,
+    )  # fmt: skip
+
+
+def texture_seed(cfg: VesselConfig, purpose: int, index: int = 0) -> int:
+    """The seed of one of the vessel's random draws (``purpose``: 0 plate, 1 cap, 2 pipe,
+    3 bar, 4 layout, 5 rust of patch ``index``). The mission layout keeps its historical
+    offsets of the vessel seed; the random layout hashes (seed, purpose, index), so that
+    no two vessels share a texture or a layout draw (the offsets make neighbouring seeds
+    share some: vessel 993's caps are vessel 1000's plates)."""
+    if cfg.layout == "mission" and cfg.placed is None:
+        return cfg.seed + (0, 7, 3, 4, 1, 100 + index)[purpose]
+    return int(np.random.SeedSequence([cfg.seed, purpose, index]).generate_state(1)[0])
+
+
+def _random_layout(cfg: VesselConfig) -> list[PatchSpec]:
+    """``cfg.patches`` patches anywhere on the shell, none overlapping another: class
+    uniform; half-size 4–18 cm (``bar`` 0.2–0.45 as wide as long, the others 0.6–1.4; a
+    larger flat patch would reach behind the next of the shell's flat plates); any
+    in-plane rotation; the rust 0.6–1.4 as bright, its red, green and blue each ±20 % on
+    top (from orange to dark brown)."""
+    rng = np.random.default_rng(texture_seed(cfg, 4))
+    specs: list[PatchSpec] = []
+    for _ in range(50 * cfg.patches):
+        if len(specs) == cfg.patches:
+            break
+        kind = str(rng.choice(CORROSION_CLASSES))
+        hu = float(rng.uniform(0.04, 0.18))
+        hv = hu * float(rng.uniform(0.2, 0.45) if kind == "bar" else rng.uniform(0.6, 1.4))
+        x = float(rng.uniform(0.3 + hu, cfg.length - 0.3 - hu))
+        phi = float(rng.uniform(-np.pi, np.pi))
+        angle = float(rng.uniform(-np.pi, np.pi))
+        gain = float(rng.uniform(0.6, 1.4)) * rng.uniform(0.8, 1.2, 3)
+        spec = PatchSpec(kind, x, phi, (hu, hv), angle, tuple(float(g) for g in gain))
+        arc = lambda a, b: abs(np.angle(np.exp(1j * (a - b)))) * cfg.radius  # noqa: E731
+        if all(
+            np.hypot(spec.x - o.x, arc(spec.phi, o.phi)) > np.hypot(*spec.half) + np.hypot(*o.half)
+            for o in specs
+        ):
+            specs.append(spec)
+    return specs
 
 
 def _uav(air: Airframe, rig: StereoRig, start: np.ndarray, cfg: VesselConfig) -> str:
@@ -145,10 +232,10 @@ def build_world(
     """The MJCF text, its texture assets and the corrosion patches."""
     cfg = config
     assets = {
-        "plate.png": png(plate_texture(cfg.seed, contrast=cfg.texture)),
-        "cap.png": png(plate_texture(cfg.seed + 7, contrast=cfg.texture)),
-        "pipe.png": png(paint_texture(cfg.seed + 3)),
-        "bar.png": png(paint_texture(cfg.seed + 4, rgb=(0.6, 0.55, 0.45))),
+        "plate.png": png(plate_texture(texture_seed(cfg, 0), contrast=cfg.texture)),
+        "cap.png": png(plate_texture(texture_seed(cfg, 1), contrast=cfg.texture)),
+        "pipe.png": png(paint_texture(texture_seed(cfg, 2))),
+        "bar.png": png(paint_texture(texture_seed(cfg, 3), rgb=(0.6, 0.55, 0.45))),
     }
     patches = _patches(cfg)
     textures = [
@@ -168,7 +255,10 @@ def build_world(
         ' shininess="0.05"/>',
     ]
     for i, p in enumerate(patches):
-        assets[f"{p.name}.png"] = png(corrosion_texture(p.kind, cfg.seed + 100 + i))
+        rust = corrosion_texture(p.kind, texture_seed(cfg, 5, i))
+        if p.tint != (1.0, 1.0, 1.0):
+            rust = np.clip(rust * np.asarray(p.tint), 0, 255).astype(np.uint8)
+        assets[f"{p.name}.png"] = png(rust)
         textures.append(f'<texture name="{p.name}" type="2d" file="{p.name}.png"/>')
         materials.append(f'<material name="{p.name}" texture="{p.name}" specular="0.05"/>')
     geoms = []
@@ -193,7 +283,7 @@ def build_world(
     for i, (y, z) in enumerate(cfg.bars):
         geoms.append(
             f'<geom name="bar{i}" type="box" size="{(x1 - x0) / 2} {cfg.bar_half} {cfg.bar_half}"'
-            f' pos="{(x0 + x1) / 2} {y} {z}" material="bar"/>'
+            f' pos="{(x0 + x1) / 2} {y} {z}" material="bar" group="1"/>'
         )
     for i, (x, y) in enumerate(cfg.pipes):
         geoms += _pipe(f"pipe{i}", x, y, cfg)
@@ -235,11 +325,15 @@ def _plate(
     half: tuple[float, float, float],
     material: str,
     collide: bool = True,
+    group: int = 0,
 ) -> str:
     """A thin box whose local x, y axes are given (z = x × y is its thin direction, the
-    side the texture is laid on as a plane: MuJoCo maps 2-D textures well on ±z faces)."""
+    side the texture is laid on as a plane: MuJoCo maps 2-D textures well on ±z faces).
+    ``group``: its geom group (pipes and bars are in 1, so that a render can leave out
+    what stands in front of the walls)."""
     R = np.column_stack([x_axis, y_axis, np.cross(x_axis, y_axis)])
     extra = "" if collide else ' contype="0" conaffinity="0"'
+    extra += f' group="{group}"' if group else ""
     return (
         f'<geom name="{name}" type="box" size="{_fmt(half)}" pos="{_fmt(centre)}"'
         f' quat="{_fmt(_mat_to_quat(R))}" material="{material}"{extra}/>'
@@ -260,9 +354,8 @@ def _pipe(name: str, x: float, y: float, cfg: VesselConfig) -> list[str]:
         tangent = np.array([-np.sin(phi), np.cos(phi), 0.0])
         centre = np.array([x, y, 0.0]) + cfg.pipe_radius * normal
         label = name if k == 0 else f"{name}_{k}"
-        out.append(
-            _plate(label, centre, tangent, np.array([0, 0, 1.0]), (face / 2, half, 0.004), "pipe")
-        )
+        size = (face / 2, half, 0.004)
+        out.append(_plate(label, centre, tangent, np.array([0, 0, 1.0]), size, "pipe", group=1))
     return out
 
 

@@ -135,7 +135,7 @@ class Map:
         for kf in self.keyframes:
             observed[kf.point_ids[kf.point_ids >= 0]] = True
         keep = observed & ~self.bad
-        new_id = np.cumsum(keep) - 1
+        new_id = np.where(keep, np.cumsum(keep) - 1, -1)
         for kf in self.keyframes:
             claimed = kf.point_ids >= 0
             kf.point_ids[claimed] = new_id[kf.point_ids[claimed]]

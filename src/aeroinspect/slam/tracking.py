@@ -15,7 +15,7 @@ Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on
    refuse that, a search by projection within ``wide_radius`` of the predicted (or last)
    pose through PnP-RANSAC and the local map. With no velocity that wide search from
    the last pose comes first, and is kept when well supported.
-3. **Relocalisation** against every keyframe (:meth:`StereoTracker._relocalise`):
+3. **Relocalisation** against every keyframe the map keeps (:meth:`StereoTracker._relocalise`):
    candidates by how many of their points match, PnP-RANSAC (≥ ``min_pnp_inliers``, as
    ORB-SLAM's 10), pose refinement, a search by projection around the candidate, ≥
    ``reloc_min_inliers``.
@@ -550,8 +550,7 @@ class StereoTracker:
             self.map.cull_keyframes(
                 self.config.local_window, self.fixed_keyframes, self.config.keyframe_redundancy
             )
-        if self.config.max_keyframes and not self.mapper.busy:  # no point ids held elsewhere
-            self.map.retire(self.config.max_keyframes)
+        self._bound_map()
         if not self.config.local_ba:
             return
         if self.config.mapping == "inline":
@@ -570,6 +569,12 @@ class StereoTracker:
             self._ba_pending = True
         else:
             self._start_mapping()
+
+    def _bound_map(self) -> None:
+        """Retire the keyframes beyond ``max_keyframes`` (:meth:`Map.retire`), when no
+        local BA is in flight (its problem holds point ids that a compaction renumbers)."""
+        if self.config.max_keyframes and not self.mapper.busy:
+            self.map.retire(self.config.max_keyframes)
 
     def _start_mapping(self) -> None:
         cfg = self.config
@@ -596,6 +601,7 @@ class StereoTracker:
                 self._motion = _Motion(R @ self._motion.omega, R @ self._motion.v)
         if self._ba_pending and not self.mapper.busy:
             self._ba_pending = False
+            self._bound_map()  # (a keyframe inserted while BA ran could not)
             self._start_mapping()
 
     def finish_mapping(self) -> None:

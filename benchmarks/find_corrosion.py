@@ -1,0 +1,188 @@
+"""Finding the corrosion in vessels no training saw: the default mission flown in the
+held-out vessels (seeds 1000–1009, reserved by ``sim dataset``), the detector run on every
+fifth frame, its detections fused into defects, scored against the patches.
+
+Issue 22's rules: a patch is *in view* when, from the true camera pose, it is unoccluded
+(≥ half of its in-frame pixels visible, MuJoCo's segmentation) with a box side ≥ 24 px
+within 2.5 m, in ≥ 3 of the detector's frames; a defect *matches* a patch within 0.15 m.
+Per mission: the share of patches in view found, class agreement of the matched ones,
+false defects (defects matching no patch; confirmed ones — seen in ≥ 3 frames — too),
+mean position error, size error (the defect's width against the patch's extent along the
+same axis, as a share of it), and detection mAP@0.5 on the detector's frames against the
+visible-pixel boxes. Gates: found ≥ 90 %, class ≥ 80 %, false ≤ 1 a mission, position
+≤ 5 cm, size ≤ 25 %, mAP@0.5 ≥ 0.6.
+
+Its anchor is the same run with the checkpoint ``--baseline`` (by default the one shipped
+before the simulator's dataset: ``amcd_synth.pt``), so each number is printed beside it.
+
+    python benchmarks/find_corrosion.py --model src/aeroinspect/detect/weights/amcd_vessel.pt
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from aeroinspect.detect.evaluate import Evaluator
+from aeroinspect.detect.localise import Detection, merge, place
+from aeroinspect.detect.predict import detect
+from aeroinspect.detect.train import load_model
+from aeroinspect.enhance import enhance
+from aeroinspect.features import FRONTENDS
+from aeroinspect.sim.dataset import HELD_OUT, label_view
+from aeroinspect.sim.loop import FlightConfig, fly
+from aeroinspect.sim.mission import load_mission
+from aeroinspect.sim.scene import Simulation
+from aeroinspect.sim.vehicle import StereoRig
+from aeroinspect.sim.world import VesselConfig
+
+WEIGHTS = Path(__file__).resolve().parents[1] / "src/aeroinspect/detect/weights"
+GATES = {"found_share": (">=", 0.9), "class_agreement": (">=", 0.8),
+         "false_defects": ("<=", 1.0), "position_error_m": ("<=", 0.05),
+         "size_error": ("<=", 0.25), "map50": (">=", 0.6)}  # fmt: skip
+
+
+def fly_and_detect(seed: int, models: dict, light: float, every: int = 5) -> dict:
+    """One mission in vessel ``seed``: per model its detections, and the frames' poses."""
+    import cv2
+
+    config = FlightConfig(vessel=VesselConfig(seed=seed), light=light)
+    enhancer = FRONTENDS[config.frontend].enhancer
+    frames: list[dict] = []
+    found = {name: [] for name in models}
+
+    def on_frame(record, images) -> None:
+        if record.index % every or images.stereo is None:
+            return
+        bgr = enhance(cv2.cvtColor(images.rgb, cv2.COLOR_RGB2BGR), enhancer)
+        frames.append({"index": record.index, "time": record.time,
+                       "true_cam": record.true_cam, "vo_cam": record.vo_cam})  # fmt: skip
+        for name, model in models.items():
+            det = detect(model, bgr, conf=0.01)
+            found[name].append((record, images.stereo, det))
+
+    result = fly(load_mission("default"), config, on_frame)
+    return {"result": result, "frames": frames, "found": found}
+
+
+def truth_per_frame(seed: int, light: float, frames: list[dict]) -> tuple[list[list], list]:
+    """The patches each detector frame sees from its true pose (visible-pixel labels)."""
+    out = []
+    with Simulation(VesselConfig(seed=seed, light=light)) as sim:
+        T_cam_body = np.linalg.inv(sim.world.rig.T_body_cam())
+        patches = sim.world.patches
+        for f in frames:
+            sim.set_pose(f["true_cam"] @ T_cam_body)
+            labels = label_view(sim, min_visible=0.5, min_side=1.0)
+            cam = f["true_cam"][:3, 3]
+            out.append([(lb, float(np.linalg.norm(patches[lb.index].centre - cam)))
+                        for lb in labels])  # fmt: skip
+    return out, patches
+
+
+def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
+    names = tuple(model.config.names)
+    ev = Evaluator(names)
+    dets: list[Detection] = []
+    counts: dict[int, int] = {}
+    rig = StereoRig()
+    for (record, stereo, det), labels in zip(flown["found"][name], truth, strict=True):
+        gt = [(names.index(lb.kind), *lb.box) for lb, _ in labels]
+        ev.update([torch.from_numpy(det).float()],
+                  [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)])  # fmt: skip
+        for lb, dist in labels:
+            side = min(lb.box[2] - lb.box[0], lb.box[3] - lb.box[1])
+            if side >= 24 and dist <= 2.5:
+                counts[lb.index] = counts.get(lb.index, 0) + 1
+        for x1, y1, x2, y2, s, cls in det[det[:, 4] >= conf]:
+            box = (float(x1), float(y1), float(x2), float(y2))
+            at = place(box, stereo, rig.K, record.vo_cam, rig.baseline)
+            if at is not None:
+                kind, t = names[int(cls)], record.time
+                dets.append(Detection(record.index, t, kind, float(s), box, at.position,
+                                      at.width_m, at.covariance, at.height_m))  # fmt: skip
+    in_view = sorted(i for i, n in counts.items() if n >= 3)
+    defects = merge(dets)
+    used, errors, sizes, agree = set(), [], [], 0
+    for i in in_view:
+        p = patches[i]
+        near = [(float(np.linalg.norm(d.position - p.centre)), k) for k, d in enumerate(defects)
+                if k not in used]  # fmt: skip
+        near = [c for c in near if c[0] <= 0.15]
+        if not near:
+            continue
+        dist, k = min(near)
+        used.add(k)
+        errors.append(dist)
+        agree += defects[k].kind == p.kind
+        extent = 2 * max(p.half)  # the patch's larger side (boxes are axis-aligned)
+        sizes.append(abs(max(defects[k].width_m, defects[k].height_m) - extent) / extent)
+    false = [d for k, d in enumerate(defects) if k not in used]
+    return {
+        "seed": seed, "model": name, "patches_in_view": len(in_view),
+        "found": len(errors), "found_share": len(errors) / len(in_view) if in_view else None,
+        "class_agreement": agree / len(errors) if errors else None,
+        "false_defects": len(false),
+        "false_confirmed": sum(len(d.frames) >= 3 for d in false),
+        "position_error_m": float(np.mean(errors)) if errors else None,
+        "size_error": float(np.mean(sizes)) if sizes else None,
+        "map50": ev.result().map50, "detector_frames": len(truth),
+        "outcome": flown["result"].outcome,
+    }  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, default=WEIGHTS / "amcd_vessel.pt")
+    parser.add_argument("--baseline", type=Path, default=WEIGHTS / "amcd_synth.pt")
+    parser.add_argument("--seeds", type=int, default=10, help="vessels from seed 1000")
+    parser.add_argument("--light", type=float, default=1.0)
+    parser.add_argument("--conf", type=float, default=0.25)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    console = Console(width=140)
+    models = {"model": load_model(args.model), "baseline": load_model(args.baseline)}
+    rows = []
+    for seed in list(HELD_OUT)[: args.seeds]:
+        t0 = time.perf_counter()
+        flown = fly_and_detect(seed, models, args.light)
+        truth, patches = truth_per_frame(seed, args.light, flown["frames"])
+        for name, model in models.items():
+            rows.append(score(seed, flown, truth, patches, name, model, args.conf))
+        console.log(f"vessel {seed}: {flown['result'].outcome}, {len(truth)} detector frames, "
+                    f"{time.perf_counter() - t0:.0f} s; " + "; ".join(
+                        f"{r['model']} {r['found']}/{r['patches_in_view']} found, "
+                        f"{r['false_defects']} false, mAP {r['map50']:.3f}"
+                        for r in rows[-2:]))  # fmt: skip
+    table = Table(title=f"held-out vessels {HELD_OUT.start}–{HELD_OUT.start + args.seeds - 1}, "
+                        f"default mission, light {args.light:g}")  # fmt: skip
+    table.add_column("")
+    for path in (args.model, args.baseline):
+        table.add_column(path.name, justify="right")
+    table.add_column("gate")
+    summary = {}
+    for key, (op, bound) in GATES.items():
+        means = {}
+        for name in models:
+            vals = [r[key] for r in rows if r["model"] == name and r[key] is not None]
+            means[name] = float(np.mean(vals)) if vals else None
+        summary[key] = means
+        ok = means["model"] is not None and (
+            means["model"] >= bound if op == ">=" else means["model"] <= bound
+        )
+        table.add_row(key, *(f"{means[n]:.3f}" if means[n] is not None else "–" for n in models),
+                      f"{op} {bound:g} {'holds' if ok else 'NOT met'}")  # fmt: skip
+    console.print(table)
+    if args.json:
+        args.json.write_text(json.dumps({"rows": rows, "summary": summary,
+                                         "model": str(args.model), "light": args.light,
+                                         "baseline": str(args.baseline)}, indent=2))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,125 @@
+"""Detections placed with a covariance and fused into defects across frames."""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from aeroinspect.detect.localise import (
+    GATE_99,
+    POSE_SIGMA,
+    DefectMap,
+    Detection,
+    merge,
+    place,
+)
+from aeroinspect.features.frame import StereoFrame
+from aeroinspect.features.orb import Features
+
+K = np.array([[376.0, 0, 375.5], [0, 376.0, 239.5], [0, 0, 1]])
+
+
+def frame_with_points(xy: np.ndarray, depth: np.ndarray) -> StereoFrame:
+    n = len(xy)
+    zeros = np.zeros(n, np.float32)
+    feats = Features(
+        xy.astype(np.float32), np.zeros(n, np.int32), np.ones(n, np.float32), zeros, zeros,
+        np.zeros((n, 32), np.uint8), np.zeros(n, bool), (20, 7), 0,
+    )  # fmt: skip
+    pts = np.column_stack(
+        [(xy[:, 0] - K[0, 2]) / K[0, 0] * depth, (xy[:, 1] - K[1, 2]) / K[1, 1] * depth, depth]
+    )
+    return StereoFrame(0, 0.0, feats, pts)
+
+
+def test_a_placed_box_is_uncertain_along_the_ray_by_the_stereo_depth_error() -> None:
+    rng = np.random.default_rng(1)
+    xy = np.column_stack([rng.uniform(300, 450, 60), rng.uniform(200, 280, 60)])
+    frame = frame_with_points(xy, np.full(60, 2.0))
+    T_wc = np.eye(4)
+    T_wc[:3, :3] = Rotation.from_euler("y", 90, degrees=True).as_matrix()  # looking along +x
+    at = place((300, 200, 452, 280), frame, K, T_wc, baseline=0.05)
+    assert abs(at.width_m - 152 / 376 * 2.0) < 1e-9 and abs(at.height_m - 80 / 376 * 2.0) < 1e-9
+    sx, sy, sz = np.sqrt(np.diag(at.covariance))
+    # along the ray (world x): z² σ_d / (f b) = 4 · 0.5 / 18.8 = 0.106 m, and the pose's
+    assert abs(sx - np.hypot(4 * 0.5 / (376 * 0.05), POSE_SIGMA)) < 1e-3
+    # across it (camera y is world y, camera x world −z): a tenth of the box, and the pose
+    assert abs(sy - np.hypot(0.1 * at.height_m, POSE_SIGMA)) < 1e-3
+    assert abs(sz - np.hypot(0.1 * at.width_m, POSE_SIGMA)) < 1e-3
+    assert place((300, 200, 452, 280), frame, K, None) is None
+
+
+def test_off_the_axis_the_depth_error_lies_along_the_ray() -> None:
+    rng = np.random.default_rng(2)
+    xy = np.column_stack([rng.uniform(660, 740, 40), rng.uniform(200, 280, 40)])
+    frame = frame_with_points(xy, np.full(40, 2.0))
+    at = place((660, 200, 740, 280), frame, K, np.eye(4), baseline=0.05)
+    _, vectors = np.linalg.eigh(at.covariance)
+    ray = at.position / np.linalg.norm(at.position)
+    # the largest error lies along the ray (within 5°: the box's own error tilts it a little)
+    assert abs(vectors[:, -1] @ ray) > np.cos(np.radians(5))
+    assert np.degrees(np.arccos(ray[2])) > 35  # 41° off the optical axis
+
+
+def observation(rng, centre, kind, frame, score=0.6, width=0.12, sigma=0.015) -> Detection:
+    """A detection of the patch at ``centre``: its place scattered by ``sigma`` (a box
+    centre's error and the pose's) with a covariance as :func:`place` gives one."""
+    cov = np.diag([(0.1 * width) ** 2] * 2 + [0.05**2]) + POSE_SIGMA**2 * np.eye(3)
+    return Detection(frame, 0.05 * frame, kind, score, (0, 0, 10, 10),
+                     centre + rng.normal(0, sigma, 3), width * rng.uniform(0.9, 1.1), cov,
+                     width * rng.uniform(0.9, 1.1))  # fmt: skip
+
+
+def test_ten_detections_of_one_patch_are_one_defect() -> None:
+    rng = np.random.default_rng(0)
+    centre = np.array([2.0, 1.2, -0.3])
+    kinds = ["nubby"] * 7 + ["fastener"] * 3
+    dets = [observation(rng, centre, kind, 5 * k) for k, kind in enumerate(kinds)]
+    (defect,) = merge(dets)
+    assert defect.detections == 10 and defect.kind == "nubby"
+    assert np.linalg.norm(defect.position - centre) < 0.02
+    assert abs(defect.width_m - 0.12) < 0.015 and abs(defect.height_m - 0.12) < 0.015
+    assert defect.frames == [5 * k for k in range(10)]
+    assert abs(defect.confidence - (1 - 0.4**10)) < 1e-9
+    # fused, its own error shrinks; the pose's, shared by every detection, stays
+    pose = 3 * POSE_SIGMA**2
+    assert np.trace(defect.covariance) - pose < (np.trace(dets[0].covariance) - pose) / 5
+    assert np.linalg.eigvalsh(defect.covariance).min() >= POSE_SIGMA**2 - 1e-12
+
+
+def test_one_patch_boxed_as_two_classes_in_a_frame_is_one_defect_placed_once() -> None:
+    cov = np.eye(3) * 0.04**2
+    box = (0, 0, 10, 10)
+    fused = DefectMap()
+    one = fused.add(Detection(4, 0.2, "bar", 0.7, box, np.zeros(3), 0.1, cov))
+    two = fused.add(Detection(4, 0.2, "nubby", 0.4, box, np.full(3, 0.01), 0.1, cov))
+    assert one is two and len(fused.defects) == 1 and two.detections == 2
+    assert np.allclose(two.position, 0.0) and two.frames == [4]  # placed by the first only
+    assert two.votes == {"bar": 0.7, "nubby": 0.4} and two.kind == "bar"
+
+
+def test_two_patches_twenty_centimetres_apart_stay_two() -> None:
+    rng = np.random.default_rng(3)
+    a, b = np.array([3.0, 1.2, 0.0]), np.array([3.2, 1.2, 0.0])
+    dets = []
+    for k in range(10):  # seen together in every frame
+        dets += [observation(rng, a, "bar", k, 0.7, 0.1), observation(rng, b, "nubby", k, 0.5, 0.1)]
+    defects = merge(dets)
+    assert len(defects) == 2
+    first, second = defects  # strongest first
+    assert first.kind == "bar" and np.linalg.norm(first.position - a) < 0.02
+    assert second.kind == "nubby" and np.linalg.norm(second.position - b) < 0.02
+    assert first.detections == second.detections == 10
+
+
+def test_the_gate_is_a_mahalanobis_distance() -> None:
+    cov = np.eye(3) * 0.03**2
+    fused = DefectMap()
+    fused.add(Detection(0, 0.0, "bar", 0.5, (0, 0, 1, 1), np.zeros(3), 0.1, cov))
+    # the combined σ is 0.03·√2 a side: inside the 99 % gate at 3.3σ, outside at 3.5σ
+    inside = 3.3 * 0.03 * np.sqrt(2) * np.array([1.0, 0, 0])
+    outside = 3.5 * 0.03 * np.sqrt(2) * np.array([0, 1.0, 0])
+    assert 3.3**2 < GATE_99 < 3.5**2
+    fused.add(Detection(1, 0.1, "bar", 0.5, (0, 0, 1, 1), outside, 0.1, cov))
+    assert len(fused.defects) == 2
+    joined = fused.add(Detection(2, 0.2, "bar", 0.5, (0, 0, 1, 1), inside, 0.1, cov))
+    assert joined is fused.defects[0] and joined.detections == 2
+    assert fused.add(Detection(3, 0.3, "bar", 0.5, (0, 0, 1, 1), None, None)) is None
