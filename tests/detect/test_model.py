@@ -21,6 +21,7 @@ from aeroinspect.detect.train import (
     model_config,
     train,
 )
+from aeroinspect.errors import ConfigError
 
 
 def test_block_shapes() -> None:
@@ -137,6 +138,10 @@ def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_
         spec, tmp_path / "run", replace(cfg, epochs=42), resume=tmp_path / "run" / "last.pt"
     )
     assert more["epochs"] == 2
+    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    assert len(log) == 1 + 42  # the epochs before the resume kept, two more after them
+    with pytest.raises(ConfigError, match="already trained"):
+        train(spec, tmp_path / "run", replace(cfg, epochs=42), resume=tmp_path / "run" / "last.pt")
     last = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert last["ema_updates"] == 42 * 2  # 16 images in batches of 8, the average resumed
 

@@ -1,13 +1,14 @@
 """``aeroinspect detect``: the AMCD corrosion detector, one grammar for every task."""
 
 import json
+import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
-from aeroinspect.cli._common import console, progress_bar, staged_output, write_json
+from aeroinspect.cli._common import console, err_console, progress_bar, staged_output, write_json
 from aeroinspect.errors import ConfigError, InputError
 
 app = typer.Typer(
@@ -104,6 +105,9 @@ def train_command(
             parts = ", ".join(f"{k} {row[k]:.3f}" for k in ("box", "obj", "cls"))
             text = f"train: loss {row['loss']:.3f} ({parts}), val mAP@0.5 {row['val_map50']:.3f}"
             bar.update(task, completed=row["epoch"] + 1, description=text)
+            if not err_console.is_terminal:  # a log line an epoch where no bar shows
+                print(f"epoch {row['epoch']} ({row['seconds']:.0f} s): {text[7:]}",
+                      file=sys.stderr, flush=True)  # fmt: skip
 
         summary = train(spec, output, cfg, resume, show)
     best = summary["best_map50"]

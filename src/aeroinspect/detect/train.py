@@ -240,6 +240,11 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "log.csv"
     rows: list[dict] = []
+    if resume is not None and log_path.is_file():  # the epochs before, continued
+        with log_path.open() as handle:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(handle)]
+        rows = [r for r in rows if r["epoch"] < start_epoch]
+    resumed_rows = len(rows)
     began = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
@@ -266,6 +271,7 @@ def train(
                "val_map50": result.map50, "lr": optimizer.param_groups[0]["lr"],
                "seconds": time.perf_counter() - began}  # fmt: skip
         rows.append(row)
+        _write_log(rows, log_path)  # every epoch: a run stopped early keeps its log
         save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg, ema)
         if result.map50 > best:
             best = result.map50
@@ -274,17 +280,24 @@ def train(
             progress(row)
         if cfg.time_budget_s is not None and time.perf_counter() - began > cfg.time_budget_s:
             break
-    with log_path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    if len(rows) == resumed_rows:
+        raise ConfigError(f"{resume}: already trained for {cfg.epochs} epochs; ask for more")
     _loss_figure(rows, out / "loss.png")
     return {
-        "epochs": len(rows),
+        "epochs": len(rows) - resumed_rows,  # this call's
         "best_map50": best,
         "final": rows[-1],
         "seconds": time.perf_counter() - began,
     }
+
+
+def _write_log(rows: list[dict], path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    with tmp.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
 
 
 def _loss_figure(rows: list[dict], path: Path) -> None:

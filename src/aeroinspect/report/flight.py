@@ -145,10 +145,10 @@ def _defect_table(defects: Sequence[Mapping[str, object]]) -> str:
     if not defects:
         return "<p>No defects detected.</p>"
     keys = [k for k in defects[0] if k != "thumbnail"]
-    head = "".join(f"<th>{html.escape(k.replace('_', ' '))}</th>" for k in keys)
+    head = "".join(f"<th>{html.escape(label(k))}</th>" for k in keys)
     body = ""
     for d in defects:
-        cells = "".join(f"<td>{html.escape(str(d[k]))}</td>" for k in keys)
+        cells = "".join(f"<td>{format_value(k, d[k])}</td>" for k in keys)
         thumb = d.get("thumbnail")
         img = (
             f'<td><img class="thumb" src="{_uri(thumb)}" alt="defect"></td>'
@@ -159,16 +159,61 @@ def _defect_table(defects: Sequence[Mapping[str, object]]) -> str:
     return f"<h2>Defects</h2><table><tr>{head}<th>best view</th></tr>{body}</table>"
 
 
+# a key's last word names its unit (``position_error_m``: metres)
+UNITS = {"m": "m", "mm": "mm", "cm": "cm", "ms": "ms", "s": "s", "hz": "Hz", "fps": "fps",
+         "mb": "MB", "deg": "°", "px": "px"}  # fmt: skip
+SHARES = ("share", "agreement", "ratio", "fraction", "rate")
+
+
+def label(key: str) -> str:
+    """``position_error_mean_m`` → ``position error mean (m)``."""
+    words = str(key).split("_")
+    unit = UNITS.get(words[-1].lower()) if len(words) > 1 else None
+    text = " ".join(words[:-1] if unit else words)
+    return f"{text} ({unit})" if unit else text
+
+
+def format_value(key: str, value: object) -> str:
+    """A summary value as a reader wants it, as HTML: numbers rounded (to 3 significant
+    figures, shares as per cent), a mapping as a small table (per-class AP), a long list
+    shortened, nothing as a dash."""
+    name = str(key).lower()
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        if not np.isfinite(v):
+            return html.escape(str(v))
+        if any(w in name for w in SHARES) and 0.0 <= v <= 1.0:
+            return f"{100 * v:.1f} %"
+        if v != 0 and (abs(v) >= 1e4 or abs(v) < 1e-3):
+            return f"{v:.3g}"
+        return f"{v:.4g}" if abs(v) >= 100 else f"{v:.3g}" if abs(v) >= 1 else f"{v:.3f}"
+    if isinstance(value, Mapping):
+        cells = "".join(
+            f"<tr><th>{html.escape(label(k))}</th><td>{format_value(k, v)}</td></tr>"
+            for k, v in value.items()
+        )
+        return f'<table class="inner">{cells}</table>'
+    if isinstance(value, list | tuple):
+        shown = ", ".join(format_value(key, v) for v in value[:8])
+        return f"{shown}, … ({len(value)} in all)" if len(value) > 8 else shown
+    return html.escape(str(value))
+
+
 def html_report(
     title: str,
     summary: Mapping[str, object],
     images: Mapping[str, bytes],
     defects: Sequence[Mapping[str, object]] | None = None,
 ) -> str:
-    """A self-contained HTML page: a summary table, optionally a table of defects with
-    thumbnails, and the images, all embedded as data URIs."""
+    """A self-contained HTML page: a summary table (values rounded, with units:
+    :func:`format_value`), optionally a table of defects with thumbnails, and the images,
+    all embedded as data URIs."""
     rows = "".join(
-        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
+        f"<tr><th>{html.escape(label(k))}</th><td>{format_value(k, v)}</td></tr>"
         for k, v in summary.items()
     )
     figures = "".join(
@@ -187,6 +232,7 @@ th, td {{ border: 1px solid #ccc; padding: 4px 10px; text-align: left; }}
 th {{ background: #f3f3f3; font-weight: normal; }}
 figure {{ margin: 0 0 2em 0; }} img {{ max-width: 100%; }}
 figcaption {{ color: #555; font-size: 0.9em; }} img.thumb {{ max-width: 160px; }}
+table.inner {{ margin: 0; }} table.inner th, table.inner td {{ padding: 1px 6px; }}
 </style></head>
 <body><h1>{html.escape(title)}</h1>
 <table>{rows}</table>

@@ -51,6 +51,24 @@ def score_defects(
     }
 
 
+def crop(image: np.ndarray, box, side: int = 128) -> np.ndarray:
+    """The box with a quarter of its size around it, the box drawn, scaled so that its
+    longer side is at most ``side`` px: a defect's picture in the report."""
+    import cv2
+
+    x1, y1, x2, y2 = box
+    mx, my = 0.25 * (x2 - x1) + 4, 0.25 * (y2 - y1) + 4
+    h, w = image.shape[:2]
+    a, b = int(max(0, x1 - mx)), int(max(0, y1 - my))
+    c, d = int(min(w, x2 + mx + 1)), int(min(h, y2 + my + 1))
+    out = image[b:d, a:c].copy()
+    cv2.rectangle(out, (int(x1) - a, int(y1) - b), (int(x2) - a, int(y2) - b), (0, 255, 0), 1)
+    scale = min(1.0, side / max(out.shape[:2]))
+    if scale < 1.0:
+        out = cv2.resize(out, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    return out
+
+
 class DefectSurvey:
     """Runs the detector on every ``every``-th frame of a flight (on the enhanced colour
     frame), scores it against the patches projected with the *true* camera pose (visible
@@ -84,6 +102,7 @@ class DefectSurvey:
         self.detections: list[Detection] = []
         self.seen: set[int] = set()
         self.best: list[tuple[float, int, np.ndarray]] = []  # (score, frame, drawn image)
+        self.crops: dict[tuple[int, tuple[float, ...]], np.ndarray] = {}  # (frame, box) → BGR
         self.frames = 0
 
     def __call__(self, record, images) -> None:
@@ -110,6 +129,7 @@ class DefectSurvey:
         strong = det[det[:, 4] >= self.conf]
         for x1, y1, x2, y2, score, cls in strong:
             box = (float(x1), float(y1), float(x2), float(y2))
+            self.crops[(record.index, box)] = crop(bgr, box)
             at = place(box, images.stereo, self.K, record.vo_cam, self.baseline)
             self.detections.append(
                 Detection(

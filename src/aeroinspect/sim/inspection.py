@@ -294,5 +294,31 @@ def _report(
         if survey.best:
             images["strongest_detections"] = image_strip([b[2] for b in survey.best])
     title = f"aeroinspect: simulated vessel inspection ({result.frontend}) — {result.outcome}"
-    shown = {k: v for k, v in summary.items() if k != "waypoint_closest_m"}
-    (out / "report.html").write_text(html_report(title, shown, images))
+    hidden = ("waypoint_closest_m", "defects_per_patch")
+    shown = {k: v for k, v in summary.items() if k not in hidden}
+    table = None if survey is None else defect_rows(defects, survey)
+    (out / "report.html").write_text(html_report(title, shown, images, table))
+
+
+def defect_rows(defects: list[Defect], survey: DefectSurvey) -> list[dict[str, object]]:
+    """The report's defect table: where each defect is on the vessel, its size, class,
+    confidence, the frames it was seen in, and its best view."""
+    import cv2
+
+    rows = []
+    for k, d in enumerate(defects, 1):
+        x, y, z = (float(v) for v in d.position)
+        sigma = float(np.sqrt(np.trace(d.covariance) / 3))
+        crop = survey.crops.get((d.best_frame, tuple(d.best_box)))
+        ok, png = cv2.imencode(".png", crop) if crop is not None else (False, None)
+        rows.append({
+            "id": k, "class": d.kind, "confidence": round(d.confidence, 2),
+            "along the vessel_m": round(x, 2),
+            "round the axis_deg": round(float(np.degrees(np.arctan2(z, y))), 0),
+            "position sigma_cm": round(100 * sigma, 1),
+            "size_cm": f"{100 * d.width_m:.0f} × {100 * d.height_m:.0f}",
+            "frames": len(d.frames),
+            "seen": f"{d.frames[0]}–{d.frames[-1]}" if d.frames else "–",
+            "thumbnail": png.tobytes() if ok else None,
+        })  # fmt: skip
+    return rows
