@@ -139,14 +139,21 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=WEIGHTS / "amcd_vessel.pt")
-    parser.add_argument("--baseline", type=Path, default=WEIGHTS / "amcd_synth.pt")
+    parser.add_argument(
+        "--baseline",
+        default=str(WEIGHTS / "amcd_synth.pt"),
+        help="the anchor checkpoint, or 'none'",
+    )
     parser.add_argument("--seeds", type=int, default=10, help="vessels from seed 1000")
     parser.add_argument("--light", type=float, default=1.0)
     parser.add_argument("--conf", type=float, default=0.25)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     console = Console(width=140)
-    models = {"model": load_model(args.model), "baseline": load_model(args.baseline)}
+    models = {"model": load_model(args.model)}
+    if args.baseline != "none":
+        args.baseline = Path(args.baseline)
+        models["baseline"] = load_model(args.baseline)
     rows = []
     for seed in list(HELD_OUT)[: args.seeds]:
         t0 = time.perf_counter()
@@ -158,12 +165,12 @@ def main() -> None:
                     f"{time.perf_counter() - t0:.0f} s; " + "; ".join(
                         f"{r['model']} {r['found']}/{r['patches_in_view']} found, "
                         f"{r['false_defects']} false, mAP {r['map50']:.3f}"
-                        for r in rows[-2:]))  # fmt: skip
+                        for r in rows[-len(models):]))  # fmt: skip
     table = Table(title=f"held-out vessels {HELD_OUT.start}–{HELD_OUT.start + args.seeds - 1}, "
                         f"default mission, light {args.light:g}")  # fmt: skip
     table.add_column("")
-    for path in (args.model, args.baseline):
-        table.add_column(path.name, justify="right")
+    for name in models:
+        table.add_column((args.model if name == "model" else args.baseline).name, justify="right")
     table.add_column("gate")
     summary = {}
     for key, (op, bound) in GATES.items():
@@ -179,9 +186,9 @@ def main() -> None:
                       f"{op} {bound:g} {'holds' if ok else 'NOT met'}")  # fmt: skip
     console.print(table)
     if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "summary": summary,
-                                         "model": str(args.model), "light": args.light,
-                                         "baseline": str(args.baseline)}, indent=2))  # fmt: skip
+        payload = {"rows": rows, "summary": summary, "model": str(args.model),
+                   "light": args.light, "baseline": str(args.baseline)}  # fmt: skip
+        args.json.write_text(json.dumps(payload, indent=2, default=str))
 
 
 if __name__ == "__main__":
