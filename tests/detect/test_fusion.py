@@ -8,6 +8,7 @@ from aeroinspect.detect.localise import (
     POSE_SIGMA,
     DefectMap,
     Detection,
+    localise,
     merge,
     place,
 )
@@ -28,6 +29,20 @@ def frame_with_points(xy: np.ndarray, depth: np.ndarray) -> StereoFrame:
         [(xy[:, 0] - K[0, 2]) / K[0, 0] * depth, (xy[:, 1] - K[1, 2]) / K[1, 1] * depth, depth]
     )
     return StereoFrame(0, 0.0, feats, pts)
+
+
+def test_localise_back_projects_the_box_centre_at_the_stereo_depth() -> None:
+    rng = np.random.default_rng(0)
+    xy = np.column_stack([rng.uniform(300, 450, 40), rng.uniform(200, 280, 40)])
+    frame = frame_with_points(xy, np.full(40, 1.5))
+    T_wc = np.eye(4)
+    T_wc[:3, 3] = [1.0, 2.0, 3.0]
+    pos, width = localise((300, 200, 452, 280), frame, K, T_wc)
+    expected = np.array([(376 - 375.5) / 376 * 1.5, (240 - 239.5) / 376 * 1.5, 1.5])
+    expected += np.array([1.0, 2.0, 3.0])
+    assert np.allclose(pos, expected, atol=1e-9) and abs(width - 152 / 376 * 1.5) < 1e-9
+    assert localise((0, 0, 50, 50), frame, K, T_wc) == (None, None)  # no depth inside
+    assert localise((300, 200, 452, 280), frame, K, None) == (None, None)  # no pose
 
 
 def test_a_placed_box_is_uncertain_along_the_ray_by_the_stereo_depth_error() -> None:
