@@ -10,7 +10,7 @@ import torch
 
 from aeroinspect.detect.data import Augment, load_dataset
 from aeroinspect.detect.deploy import export_onnx, gflops
-from aeroinspect.detect.loss import amcd_loss, assign, decode, focal_bce
+from aeroinspect.detect.loss import amcd_loss, assign, ciou, decode, focal_bce
 from aeroinspect.detect.model import AMCD, CBAM, AMCDConfig, DSConv, ImprovedSPP, parameter_count
 from aeroinspect.detect.synth import write_synth
 from aeroinspect.detect.train import (
@@ -111,6 +111,88 @@ def test_loss_is_finite_and_decoding_inverts_the_targets() -> None:
     assert torch.allclose(best, t[0][0, 1:], atol=1e-3)
 
 
+def test_multi_positive_assignment_gives_each_box_its_anchors_and_neighbour_cells() -> None:
+    """YOLOv5's rule on the 31×17 box centred at (100.5, 60): every anchor within 4× of it
+    (the three of stride 8 and 16, one of stride 32), in the centre's cell and the
+    neighbours nearest the centre; every positive decodes back to the box."""
+    config = AMCDConfig(2, xy_scale=2.0)
+    t = torch.tensor([[1.0, 85.0, 51.5, 116.0, 68.5]])
+    shapes = [(40, 40), (20, 20), (10, 10)]
+    tg = assign([t], config, shapes)
+    cells = [sorted(set(zip(tg.index[s][3].tolist(), tg.index[s][2].tolist(), strict=True)))
+             for s in range(3)]  # fmt: skip
+    assert cells[0] == [(12, 7), (13, 7)]  # g = (12.56, 7.5): the right neighbour only
+    assert cells[1] == [(5, 3), (6, 3), (6, 4)]  # g = (6.28, 3.75): left and below
+    assert cells[2] == [(2, 1), (3, 1), (3, 2)]
+    assert [sorted(set(tg.index[s][1].tolist())) for s in range(3)] == [[0, 1, 2], [0, 1, 2], [1]]
+    total = sum(len(tg.cls[s]) for s in range(3))
+    assert total == 6 + 9 + 3
+    assert sum(float(tg.share[s].sum()) for s in range(3)) == pytest.approx(1.0)
+    assert sum(float(tg.weight[s].sum()) for s in range(3)) == pytest.approx(2 - 31 * 17 / 320**2)
+    # every positive's raw values, put in an empty map alone, decode back to the box
+    for s in range(3):
+        for j in range(len(tg.cls[s])):
+            _, a, gy, gx = (int(v[j]) for v in tg.index[s])
+            off = tg.box[s][j]
+            assert -0.5 < float(off[0]) < 1.5 and -0.5 < float(off[1]) < 1.5
+            outs = [torch.full((1, 3, h, w, 7), -10.0) for h, w in shapes]
+            outs[s][0, a, gy, gx, :2] = torch.logit((off[:2] + 0.5) / 2)
+            outs[s][0, a, gy, gx, 2:4] = off[2:]
+            outs[s][0, a, gy, gx, 4:] = 10.0
+            d = decode(outs, config)[0]
+            assert torch.allclose(d[d[:, 4].argmax(), :4], t[0, 1:], atol=1e-3)
+    # YOLOv3's single rule (xy_scale 1) on the same box: one positive, its whole weight
+    single = assign([t], AMCDConfig(2), shapes)
+    assert [len(c) for c in single.cls] == [1, 0, 0] and float(single.share[0][0]) == 1.0
+
+
+def test_ciou_of_hand_made_boxes_and_the_soft_focal_term() -> None:
+    a = torch.tensor([[0.0, 0.0, 2.0, 2.0], [0.0, 0.0, 2.0, 2.0]])
+    b = torch.tensor([[0.0, 0.0, 2.0, 2.0], [1.0, 0.0, 2.0, 2.0]])
+    c = ciou(a, b)
+    # identical: 1; shifted by 1: IoU 2/6 less centre distance² / enclosing diagonal² (1/13)
+    assert c.tolist() == pytest.approx([1.0, 1 / 3 - 1 / 13], abs=1e-5)
+    wide = ciou(torch.tensor([[0.0, 0.0, 4.0, 1.0]]), torch.tensor([[0.0, 0.0, 1.0, 4.0]]))
+    iou = 1 / 7
+    assert float(wide) < iou  # the aspect-ratio term costs the crossed boxes more
+    # a soft target met exactly costs nothing; 0/1 targets keep the standard focal form
+    logit = torch.logit(torch.tensor([0.7]))
+    assert float(focal_bce(logit, torch.tensor([0.7]), 0.5, 2.0)) == pytest.approx(0.0)
+    assert float(focal_bce(logit, torch.tensor([1.0]), 0.5, 2.0)) == pytest.approx(
+        0.5 * 0.3**2 * -math.log(0.7), rel=1e-5
+    )
+
+
+def test_the_warm_up_lowers_the_bias_rate_and_raises_the_momentum() -> None:
+    from aeroinspect.detect.train import _epochs_left, _warm
+
+    cfg = TrainConfig(momentum=0.937, warmup_bias_lr=0.1, warmup_momentum=0.8)
+    assert _warm(0, 10, 0.001, "bias", cfg) == pytest.approx((0.1, 0.8))
+    assert _warm(0, 10, 0.001, "weight", cfg) == pytest.approx((0.001, 0.8))
+    lr, m = _warm(5, 10, 0.005, "bias", cfg)
+    assert lr == pytest.approx(0.1 + 0.5 * (0.005 - 0.1)) and m == pytest.approx(0.8685)
+    assert _warm(10, 10, 0.01, "bias", cfg) == (0.01, 0.937)
+    # the epochs left: by the count, and under a budget by the rate of those run so far
+    assert _epochs_left(TrainConfig(epochs=50), 45, 0.0, 0) == 5
+    timed = TrainConfig(epochs=1000, time_budget_s=100.0)
+    assert _epochs_left(timed, 0, 0.0, 0) == 1000  # no rate yet
+    assert _epochs_left(timed, 5, 50.0, 5) == pytest.approx(6.0)  # 50 s left at 10 s each
+    with pytest.raises(ConfigError, match="assign"):
+        TrainConfig(assign="many")
+
+
+def test_mosaic_closes_for_the_last_epochs(tiny: Path, tmp_path: Path) -> None:
+    spec = load_dataset(tiny)
+    cfg = TrainConfig(epochs=4, batch=8, input_size=160, close_mosaic=2,
+                      augment=replace(Augment(), mosaic=0.5))  # fmt: skip
+    train(spec, tmp_path / "run", cfg)
+    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    column = log[0].split(",").index("mosaic")
+    assert [float(line.split(",")[column]) for line in log[1:]] == [0.5, 0.5, 0.0, 0.0]
+    model = load_model(tmp_path / "run" / "best.pt")
+    assert model.config.xy_scale == 2.0  # the recipe's assignment rides in the checkpoint
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
     return write_synth(tmp_path_factory.mktemp("synth"), {"train": 16}, size=160, seed=2)
@@ -118,7 +200,8 @@ def tiny(tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_path: Path) -> None:
-    """Acceptance: well under a minute; the loss falls; mAP@0.5 ≥ 0.5 on the set."""
+    """Acceptance: about a minute; the loss falls; mAP@0.5 ≥ 0.5 on the set. (The default
+    recipe's loss has a floor above zero: its objectness targets are IoUs, soft.)"""
     spec = load_dataset(tiny)
     still = Augment(
         flip_lr=0, flip_ud=0, hue=0, saturation=0, value=0, darken=0, scale=(1, 1), translate=0
@@ -127,7 +210,7 @@ def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_
     summary = train(spec, tmp_path / "run", cfg)
     log = (tmp_path / "run" / "log.csv").read_text().splitlines()
     losses = [float(line.split(",")[1]) for line in log[1:]]
-    assert losses[-1] < 0.2 * losses[0]
+    assert losses[-1] < 0.5 * losses[0]
     assert summary["best_map50"] >= 0.5  # (about 20–30 s on 2 quiet cores; not a timed test)
     model = load_model(tmp_path / "run" / "best.pt")
     assert model.config.names == spec.names

@@ -45,6 +45,11 @@ def test_a_short_flight_on_the_vo_pose_writes_the_report(run, tmp_path: Path, mi
     assert len(trace["latency_ms"]) == summary["vo_frames_processed"]
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 4 and "http" not in page.replace("https://", "")
+    assert "coverage map" in page
+    # the coverage of the wall, from the VO's poses: some of it inspected, most of it not
+    assert summary["coverage_frames"] >= summary["frames_tracked"] // 5 - 1
+    assert 0 < summary["coverage_inspected_m2"] < 0.5 * summary["coverage_area_m2"]
+    assert summary["coverage_footprint_median_mm"] > 0
     assert (out / "left.mp4").stat().st_size > 10_000
     plan = np.loadtxt(out / "plan.csv", delimiter=",", skiprows=1)
     assert plan.shape == (3, 3)

@@ -70,6 +70,17 @@ def train_command(
     width: Annotated[float, typer.Option(help="Width multiplier.")] = 1.0,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
     mosaic: Annotated[float, typer.Option(help="Mosaic probability.")] = 0.0,
+    close_mosaic: Annotated[
+        int, typer.Option(help="The last epochs without mosaic (by the budget's rate).")
+    ] = 10,
+    assign: Annotated[
+        str,
+        typer.Option(
+            help="multi (YOLOv5's: every anchor within 4× of the box, three cells) or single "
+            "(YOLOv3's, the thesis')."
+        ),
+    ] = "multi",
+    box_loss: Annotated[str, typer.Option(help="ciou or mse (the thesis' Eq. 4.2).")] = "ciou",
     budget: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
     anchors: Annotated[
         str,
@@ -97,7 +108,8 @@ def train_command(
     spec = _dataset(data)
     cfg = TrainConfig(epochs=epochs, batch=batch, lr0=lr, momentum=momentum, input_size=imgsz,
                       width=width, seed=seed, augment=replace(Augment(), mosaic=mosaic),
-                      time_budget_s=budget, anchors=fitted, ema=ema)  # fmt: skip
+                      time_budget_s=budget, anchors=fitted, ema=ema, close_mosaic=close_mosaic,
+                      assign=assign, box_loss=box_loss)  # fmt: skip
     with progress_bar() as bar:
         task = bar.add_task("train", total=epochs)
 

@@ -30,6 +30,10 @@ class AMCDConfig:
     anchors: tuple[tuple[float, float], ...] = DEFAULT_ANCHORS
     anchor_size: int = 320  # the input size the anchors are given for
     names: tuple[str, ...] = field(default=())
+    # centre decoding, darknet's scale_x_y: x = (s·sigmoid(tx) − (s − 1)/2 + cell) · stride.
+    # 1 is YOLOv3's (the offset stays inside its cell); 2 is YOLOv4/v5's, which lets the two
+    # neighbouring cells nearest the centre predict a box too (multi-positive assignment)
+    xy_scale: float = 1.0
 
     def scaled_anchors(self) -> torch.Tensor:
         """``(3, 3, 2)`` anchors in pixels of ``input_size``, per scale (stride 8, 16, 32)."""

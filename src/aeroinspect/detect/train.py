@@ -1,7 +1,14 @@
 """Training AMCD: SGD with momentum and weight decay, linear warm-up then cosine decay,
 an exponential moving average of the weights (validated, kept and exported), seeded; best
 and last checkpoints that carry their config and class names; resume; a CSV log and a
-loss-curve figure. Validation mAP@0.5 after every epoch picks the best."""
+loss-curve figure. Validation mAP@0.5 after every epoch picks the best.
+
+The default recipe is the one YOLOv5 and YOLOv8 train with, on AMCD's unchanged network:
+multi-positive assignment (with the centre decoded at ``xy_scale`` 2), a CIoU box loss, an
+IoU objectness target, three warm-up epochs in which the biases' learning rate falls from
+``warmup_bias_lr`` and the momentum rises from ``warmup_momentum``, and mosaic switched off
+for the last ``close_mosaic`` epochs (counted from the time budget's rate when there is
+one). ``assign="single"`` with ``box_loss="mse"`` is the thesis' own (Eq. 4.2)."""
 
 import copy
 import csv
@@ -41,7 +48,9 @@ class TrainConfig:
     lr_final: float = 0.01  # × lr0 at the end of the cosine
     momentum: float = 0.937  # the thesis prints 0.9995, almost certainly a typo (SPEC.md §5)
     weight_decay: float = 5e-4
-    warmup_epochs: float = 1.0
+    warmup_epochs: float = 3.0
+    warmup_bias_lr: float = 0.1  # the biases' learning rate at the first step
+    warmup_momentum: float = 0.8  # the momentum at the first step
     input_size: int = 320
     width: float = 1.0
     seed: int = 0
@@ -53,6 +62,20 @@ class TrainConfig:
     anchors: str | tuple[tuple[float, float], ...] = "default"
     ema: bool = True  # validate and keep the weights' moving average (ModelEMA)
     ema_tau: float = 2000.0  # updates over which its decay ramps up
+    assign: str = "multi"  # "multi" (YOLOv5's, xy_scale 2) or "single" (YOLOv3's, the thesis')
+    box_loss: str = "ciou"  # "ciou" or "mse" (thesis Eq. 4.2)
+    iou_objectness: bool = True  # a positive's objectness target is its box's IoU
+    close_mosaic: int = 10  # the last epochs train without mosaic (YOLOv8's default)
+
+    def __post_init__(self) -> None:
+        if self.assign not in ("multi", "single") or self.box_loss not in ("ciou", "mse"):
+            raise ConfigError(
+                f"assign must be multi or single and box_loss ciou or mse, got "
+                f"{self.assign!r}, {self.box_loss!r}"
+            )
+
+    def loss(self) -> LossConfig:
+        return LossConfig(box=self.box_loss, iou_objectness=self.iou_objectness)
 
 
 class ModelEMA:
@@ -134,6 +157,28 @@ def _lr(step: int, total: int, warmup: int, cfg: TrainConfig, elapsed: float = 0
     return cfg.lr0 * (cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * progress)))
 
 
+def _warm(step: int, warmup: int, lr: float, kind: str, cfg: TrainConfig) -> tuple[float, float]:
+    """The learning rate and momentum of a parameter group at ``step``: over the warm-up
+    the biases' rate falls linearly from ``warmup_bias_lr`` to the schedule's ``lr`` (which
+    the other weights rise to from 0), and the momentum rises from ``warmup_momentum``."""
+    if step >= warmup:
+        return lr, cfg.momentum
+    f = step / warmup
+    momentum = cfg.warmup_momentum + f * (cfg.momentum - cfg.warmup_momentum)
+    if kind == "bias":
+        return cfg.warmup_bias_lr + f * (lr - cfg.warmup_bias_lr), momentum
+    return lr, momentum
+
+
+def _epochs_left(cfg: TrainConfig, epoch: int, elapsed: float, done: int) -> float:
+    """Epochs left, counting this one: by ``epochs``, and under a time budget by the rate of
+    the epochs this call has run (none yet: the budget is not counted)."""
+    left = float(cfg.epochs - epoch)
+    if cfg.time_budget_s is not None and done > 0:
+        left = min(left, max(cfg.time_budget_s - elapsed, 0.0) / (elapsed / done) + 1)
+    return left
+
+
 def save_checkpoint(
     path: Path,
     model: AMCD,
@@ -178,7 +223,8 @@ def model_config(spec: DatasetSpec, cfg: TrainConfig, loader: "Loader | None" = 
     """The network's config for a dataset: its classes, and the anchors ``cfg`` asks for
     (``auto`` fits them to ``loader``'s letterboxed boxes when given, so that the train
     images are not read again)."""
-    base = AMCDConfig(len(spec.names), cfg.width, cfg.input_size, names=spec.names)
+    base = AMCDConfig(len(spec.names), cfg.width, cfg.input_size, names=spec.names,
+                      xy_scale=2.0 if cfg.assign == "multi" else 1.0)  # fmt: skip
     if cfg.anchors == "default":
         return base
     if cfg.anchors == "auto" and loader is not None:
@@ -214,12 +260,13 @@ def train(
     train_loader = Loader(spec.split("train"), spec.names, cfg.input_size)
     val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names, cfg.input_size)
     model = AMCD(model_config(spec, cfg, train_loader))
-    decay, no_decay = [], []
+    decay, norm, bias = [], [], []
     for name, p in model.named_parameters():
-        (no_decay if p.ndim <= 1 or name.endswith(".bias") else decay).append(p)
+        (bias if name.endswith(".bias") else norm if p.ndim <= 1 else decay).append(p)
     optimizer = torch.optim.SGD(
-        [{"params": decay, "weight_decay": cfg.weight_decay},
-         {"params": no_decay, "weight_decay": 0.0}],
+        [{"params": decay, "weight_decay": cfg.weight_decay, "kind": "weight"},
+         {"params": norm, "weight_decay": 0.0, "kind": "weight"},
+         {"params": bias, "weight_decay": 0.0, "kind": "bias"}],
         lr=cfg.lr0, momentum=cfg.momentum, nesterov=True,
     )  # fmt: skip
     start_epoch, best = 0, -1.0
@@ -245,16 +292,25 @@ def train(
             rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(handle)]
         rows = [r for r in rows if r["epoch"] < start_epoch]
     resumed_rows = len(rows)
+    loss_config = cfg.loss()
     began = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         sums = {"loss": 0.0, "box": 0.0, "obj": 0.0, "cls": 0.0}
         n = 0
-        for i, (images, targets) in enumerate(train_loader.batches(cfg.batch, rng, cfg.augment)):
+        elapsed = time.perf_counter() - began
+        aug = cfg.augment
+        if (
+            aug.mosaic > 0
+            and _epochs_left(cfg, epoch, elapsed, epoch - start_epoch) <= cfg.close_mosaic
+        ):
+            aug = replace(aug, mosaic=0.0)
+        for i, (images, targets) in enumerate(train_loader.batches(cfg.batch, rng, aug)):
             step = epoch * steps_per_epoch + i
+            lr = _lr(step, total, warmup, cfg, time.perf_counter() - began)
             for group in optimizer.param_groups:
-                group["lr"] = _lr(step, total, warmup, cfg, time.perf_counter() - began)
-            loss, parts = amcd_loss(model(images), targets, model.config, LossConfig())
+                group["lr"], group["momentum"] = _warm(step, warmup, lr, group["kind"], cfg)
+            loss, parts = amcd_loss(model(images), targets, model.config, loss_config)
             optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
@@ -269,7 +325,7 @@ def train(
         result = evaluate(kept, val_loader, spec.names)
         row = {"epoch": epoch, **{k: v / max(n, 1) for k, v in sums.items()},
                "val_map50": result.map50, "lr": optimizer.param_groups[0]["lr"],
-               "seconds": time.perf_counter() - began}  # fmt: skip
+               "mosaic": aug.mosaic, "seconds": time.perf_counter() - began}  # fmt: skip
         rows.append(row)
         _write_log(rows, log_path)  # every epoch: a run stopped early keeps its log
         save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg, ema)

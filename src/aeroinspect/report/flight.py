@@ -161,7 +161,7 @@ def _defect_table(defects: Sequence[Mapping[str, object]]) -> str:
 
 # a key's last word names its unit (``position_error_m``: metres)
 UNITS = {"m": "m", "mm": "mm", "cm": "cm", "ms": "ms", "s": "s", "hz": "Hz", "fps": "fps",
-         "mb": "MB", "deg": "°", "px": "px"}  # fmt: skip
+         "mb": "MB", "deg": "°", "px": "px", "m2": "m²"}  # fmt: skip
 SHARES = ("share", "agreement", "ratio", "fraction", "rate")
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aeroinspect.coverage import CoverageMap
 from aeroinspect.datasets.media import VideoSink
 from aeroinspect.enhance import enhance
 from aeroinspect.evaluation.trajectory import Alignment, ape
@@ -29,11 +30,12 @@ from aeroinspect.report.flight import (
 from aeroinspect.sim.defects import Defect, DefectSurvey
 from aeroinspect.sim.loop import CameraImages, FlightConfig, FlightResult, FrameRecord, fly
 from aeroinspect.sim.mission import Mission, distance_to_plan
-from aeroinspect.sim.world import VesselWorld, build_world
+from aeroinspect.sim.world import VesselWorld, build_world, wall_surface
 from aeroinspect.trajectory import Trajectory, write_tum
 
 RAW_EVERY = 5  # frames between ORB counts on the raw frame (the "without enhancement" curve)
 SAMPLE_EVERY = 40  # frames between kept sample images
+COVERAGE_EVERY = 5  # frames between coverage updates (the detector's rate)
 
 
 def _trajectory(t: np.ndarray, poses: list[np.ndarray]) -> Trajectory:
@@ -58,6 +60,7 @@ def run_inspection(
             baseline=rig.baseline,
         )  # fmt: skip
     raw_orb = ORBExtractor(ORBConfig())
+    coverage = CoverageMap(wall_surface(world.config))
     enhancer = FRONTENDS[config.frontend].enhancer
     raw_counts: dict[int, int] = {}
     samples: list[tuple[float, np.ndarray, np.ndarray]] = []
@@ -76,13 +79,21 @@ def run_inspection(
             raw_counts[record.index] = len(raw_orb.extract(left))
         if survey is not None:
             survey(record, images)
+        if record.index % COVERAGE_EVERY == 0 and record.vo_cam is not None:
+            stereo = images.stereo  # the VO's pose and stereo points: what the drone knows
+            pixels = depths = None
+            if stereo is not None:
+                pixels = stereo.features.xy[stereo.has_depth]
+                depths = stereo.points_c[stereo.has_depth, 2]
+            coverage.add(record.vo_cam, world.rig.K, (world.rig.width, world.rig.height),
+                         pixels, depths)  # fmt: skip
 
     try:
         result = fly(mission, config, on_frame)
     finally:
         if sink is not None:
             sink.close()
-    summary = _write(result, config, out, raw_counts, samples, survey, world)
+    summary = _write(result, config, out, raw_counts, samples, survey, world, coverage)
     return summary
 
 
@@ -94,6 +105,7 @@ def _write(
     samples: list[tuple[float, np.ndarray, np.ndarray]],
     survey: DefectSurvey | None,
     world: VesselWorld,
+    coverage: CoverageMap,
 ) -> dict[str, object]:
     frames = result.frames
     t = np.array([f.time for f in frames])
@@ -154,6 +166,7 @@ def _write(
         aligned, *_ = ape(truth_cam, vo, Alignment.SE3, max_diff=1e-3)
         summary["vo_ate_rmse_m"] = raw.rmse
         summary["vo_ate_rmse_se3_m"] = aligned.rmse
+    summary |= coverage.summary()
     defects: list[Defect] = []
     if survey is not None:
         found, defects = survey.summary()
@@ -161,7 +174,9 @@ def _write(
         _write_detections(out, survey, defects, found["defects_per_patch"])
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "latency.json").write_text(json.dumps(result.latency_trace(), indent=1) + "\n")
-    _report(result, out, summary, raw_counts, samples, t, to_plan, est_err, survey, defects, world)
+    images = {"coverage_map": coverage.figure()}
+    _report(result, out, summary, raw_counts, samples, t, to_plan, est_err, survey, defects, world,
+            images)  # fmt: skip
     return summary
 
 
@@ -249,6 +264,7 @@ def _report(
     survey: DefectSurvey | None,
     defects: list[Defect],
     world: VesselWorld,
+    extra: dict[str, bytes],
 ) -> None:
     frames = result.frames
     T_cb = np.linalg.inv(world.rig.T_body_cam())
@@ -293,6 +309,7 @@ def _report(
         )
         if survey.best:
             images["strongest_detections"] = image_strip([b[2] for b in survey.best])
+    images |= extra
     title = f"aeroinspect: simulated vessel inspection ({result.frontend}) — {result.outcome}"
     hidden = ("waypoint_closest_m", "defects_per_patch")
     shown = {k: v for k, v in summary.items() if k not in hidden}

@@ -375,3 +375,37 @@ def _mat_to_quat(R: np.ndarray) -> np.ndarray:
     """MuJoCo quaternion (w, x, y, z) of a rotation matrix."""
     x, y, z, w = Rotation.from_matrix(R).as_quat()
     return np.array([w, x, y, z])
+
+
+def wall_surface(cfg: VesselConfig, cell: float = 0.1):
+    """The vessel's inner surface as coverage samples about ``cell`` apart: the shell
+    (charted unrolled: x along the axis, arc length round it from the +y wall, towards the
+    top) and the two end caps (charted in y, z), normals pointing inwards."""
+    from aeroinspect.coverage import Surface
+
+    r = cfg.radius - cfg.thickness / 2
+    nx = max(1, int(round(cfg.length / cell)))
+    na = max(8, int(round(2 * np.pi * r / cell)))
+    x = (np.arange(nx) + 0.5) * cfg.length / nx
+    ang = (np.arange(na) + 0.5) * 2 * np.pi / na - np.pi
+    X, A = np.meshgrid(x, ang, indexing="ij")
+    X, A = X.ravel(), A.ravel()
+    radial = np.stack([np.zeros_like(A), np.cos(A), np.sin(A)], 1)
+    shell = np.column_stack([X, r * radial[:, 1], r * radial[:, 2]])
+    parts = [(shell, -radial, np.full(len(X), (cfg.length / nx) * (2 * np.pi * r / na)),
+              np.zeros(len(X), int), np.column_stack([X, A * r]))]  # fmt: skip
+    g = np.arange(-r, r, cell) + cell / 2
+    Y, Z = (v.ravel() for v in np.meshgrid(g, g, indexing="ij"))
+    disc = np.hypot(Y, Z) <= r
+    Y, Z = Y[disc], Z[disc]
+    for k, (x0, nxs) in enumerate(
+        ((cfg.thickness / 2, 1.0), (cfg.length - cfg.thickness / 2, -1.0))
+    ):
+        pts = np.column_stack([np.full(len(Y), x0), Y, Z])
+        normals = np.tile([nxs, 0.0, 0.0], (len(Y), 1))
+        parts.append((pts, normals, np.full(len(Y), cell * cell), np.full(len(Y), k + 1),
+                      np.column_stack([Y, Z])))  # fmt: skip
+    cols = [np.concatenate([p[i] for p in parts]) for i in range(5)]
+    return Surface(
+        *cols, charts=("shell (unrolled)", "cap at x = 0", f"cap at x = {cfg.length:g} m")
+    )

@@ -1,0 +1,183 @@
+"""Inspection coverage: which parts of an asset's surface the camera saw, from how far, and at
+what pixel footprint; what was never inspected.
+
+The asset is given as surface samples (points with inward normals and the area each stands
+for, from its model: for the simulator the vessel's shell and caps), as an inspection
+planner takes the asset's CAD model. Each analysed frame adds a camera pose (the one the
+drone estimated, camera to map) and, optionally, the stereo points it measured. A sample
+counts as **seen** in a frame when it projects inside the image, lies in front of the camera
+within ``max_range``, faces it (incidence below ``max_incidence_deg``) and no measured stereo
+point near its pixel lies clearly in front of it (an occluder: a pipe, a bar). Its
+**footprint** there is the ground sample distance along the surface, distance / (f · cos θ)
+(metres a pixel, θ the incidence); its best footprint is the smallest over the frames.
+
+A sample is **inspected** when its best footprint shows the smallest defect the inspection
+must find, ``min_defect_m``, on at least ``min_pixels`` pixels (the detector's smallest box
+side): footprint ≤ min_defect_m / min_pixels. Seen but coarser is *seen only*; never seen
+is *not inspected*. Areas are summed per state and per chart (a flat map of one part of the
+surface, e.g. the shell unrolled and the two caps) for the report's figure.
+
+Poses and points come in as arrays, so the simulator and the onboard runtime use it alike.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class CoverageConfig:
+    max_range: float = 2.5  # m: farther is not inspected (the held-out evaluation's range)
+    min_defect_m: float = 0.10  # the smallest defect the inspection must show
+    min_pixels: float = 24.0  # … on at least this many pixels
+    max_incidence_deg: float = 75.0  # grazing views show nothing
+    occlusion_px: float = 8.0  # stereo points within this radius can hide a sample
+    occlusion_margin: float = 0.15  # … when nearer than the sample by this share of its depth
+
+    @property
+    def max_footprint(self) -> float:
+        """The coarsest footprint (m a pixel) that still inspects."""
+        return self.min_defect_m / self.min_pixels
+
+
+@dataclass
+class Surface:
+    """Surface samples: ``points`` (N, 3) in the map frame, unit ``normals`` (N, 3) pointing
+    to where the camera can be, ``areas`` (N,) m² each, and for the figure each sample's
+    ``chart`` index into ``charts`` (names) with its flat coordinates ``uv`` (N, 2) in m."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    areas: np.ndarray
+    chart: np.ndarray
+    uv: np.ndarray
+    charts: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        n = len(self.points)
+        shapes = (self.points.shape, self.normals.shape, self.areas.shape, self.chart.shape,
+                  self.uv.shape)  # fmt: skip
+        if shapes != ((n, 3), (n, 3), (n,), (n,), (n, 2)):
+            raise ValueError(f"surface samples of inconsistent shapes {shapes}")
+
+
+class CoverageMap:
+    """Accumulates what each surface sample's best view was (see the module's docstring)."""
+
+    def __init__(self, surface: Surface, config: CoverageConfig = CoverageConfig()) -> None:
+        self.surface, self.config = surface, config
+        n = len(surface.points)
+        self.views = np.zeros(n, np.int32)
+        self.footprint = np.full(n, np.inf)  # best (smallest), m a pixel
+        self.distance = np.full(n, np.inf)  # nearest, m
+        self.frames = 0
+
+    def add(
+        self,
+        T_wc: np.ndarray,
+        K: np.ndarray,
+        size: tuple[int, int],
+        pixels: np.ndarray | None = None,
+        depths: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One frame: its camera pose ``T_wc`` (4×4, camera to map), intrinsics ``K``, image
+        ``size`` (w, h), and optionally the stereo points it measured (``pixels`` (M, 2),
+        ``depths`` (M,) along the optical axis). Returns which samples it saw."""
+        cfg, s = self.config, self.surface
+        R, t = T_wc[:3, :3], T_wc[:3, 3]
+        p_c = (s.points - t) @ R
+        z = p_c[:, 2]
+        front = z > 0.05
+        uv = np.full((len(z), 2), -1.0)
+        uv[front] = (p_c[front, :2] / z[front, None]) @ K[:2, :2].T + K[:2, 2]
+        w, h = size
+        inside = front & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        dist = np.linalg.norm(p_c, axis=1)
+        ray_w = (s.points - t) / np.maximum(dist[:, None], 1e-9)
+        cos = -np.einsum("ij,ij->i", ray_w, s.normals)
+        seen = inside & (dist <= cfg.max_range) & (cos >= np.cos(np.radians(cfg.max_incidence_deg)))
+        if pixels is not None and depths is not None and len(pixels) and seen.any():
+            tree = cKDTree(np.asarray(pixels, float))
+            idx = np.flatnonzero(seen)
+            near = tree.query_ball_point(uv[idx], cfg.occlusion_px)
+            depths = np.asarray(depths, float)
+            for i, hits in zip(idx, near, strict=True):
+                if hits and depths[hits].min() < z[i] * (1.0 - cfg.occlusion_margin):
+                    seen[i] = False
+        f = float(K[0, 0])
+        gsd = dist / (f * np.maximum(cos, 1e-6))
+        self.views += seen
+        self.footprint[seen] = np.minimum(self.footprint[seen], gsd[seen])
+        self.distance[seen] = np.minimum(self.distance[seen], dist[seen])
+        self.frames += 1
+        return seen
+
+    def states(self) -> np.ndarray:
+        """Per sample: 2 inspected, 1 seen only (too coarse), 0 not seen."""
+        out = np.zeros(len(self.views), np.int8)
+        out[self.views > 0] = 1
+        out[self.footprint <= self.config.max_footprint] = 2
+        return out
+
+    def summary(self) -> dict[str, object]:
+        """Areas (m²) and shares per state, over the whole surface and per chart, and the
+        footprints and distances of what was seen."""
+        states, a = self.states(), self.surface.areas
+        total = float(a.sum())
+        seen = self.views > 0
+        out: dict[str, object] = {
+            "coverage_frames": self.frames,
+            "coverage_area_m2": total,
+            "coverage_inspected_m2": float(a[states == 2].sum()),
+            "coverage_seen_only_m2": float(a[states == 1].sum()),
+            "coverage_not_seen_m2": float(a[states == 0].sum()),
+            "coverage_inspected_share": float(a[states == 2].sum() / total) if total else 0.0,
+            "coverage_max_footprint_mm": 1000 * self.config.max_footprint,
+        }
+        if seen.any():
+            out["coverage_footprint_median_mm"] = 1000 * float(np.median(self.footprint[seen]))
+            out["coverage_distance_median_m"] = float(np.median(self.distance[seen]))
+        out["coverage_inspected_share_per_part"] = {
+            name: float(a[(self.surface.chart == k) & (states == 2)].sum()
+                        / max(a[self.surface.chart == k].sum(), 1e-12))
+            for k, name in enumerate(self.surface.charts)
+        }  # fmt: skip
+        return out
+
+    def figure(self) -> bytes:
+        """One panel a chart: each sample coloured by its best footprint (mm a pixel), the
+        seen-only ones hatched grey-blue, the unseen ones red: what was not inspected."""
+        import matplotlib.pyplot as plt
+        from matplotlib.colors import Normalize
+
+        from aeroinspect.report.flight import figure_png
+
+        s, states = self.surface, self.states()
+        widths = [float(np.ptp(s.uv[s.chart == k, 0])) + 0.2 for k in range(len(s.charts))]
+        fig, axes = plt.subplots(1, len(s.charts), figsize=(2.2 + 1.3 * sum(widths), 3.6),
+                                 gridspec_kw={"width_ratios": widths}, squeeze=False)  # fmt: skip
+        limit = 1000 * self.config.max_footprint
+        norm = Normalize(0.0, limit)
+        mark = 0.5 * float(np.sqrt(np.median(s.areas))) * 72 / 0.12  # points, roughly a cell
+        image = None
+        for k, (ax, name) in enumerate(zip(axes[0], s.charts, strict=True)):
+            m = s.chart == k
+            uv, st, fp = s.uv[m], states[m], 1000 * self.footprint[m]
+            good = st == 2
+            image = ax.scatter(uv[good, 0], uv[good, 1], c=fp[good], cmap="viridis_r", norm=norm,
+                               marker="s", s=mark**2, linewidths=0)  # fmt: skip
+            ax.scatter(uv[st == 1, 0], uv[st == 1, 1], c="#9fb3c8", marker="s", s=mark**2,
+                       linewidths=0, label="seen, too coarse")  # fmt: skip
+            ax.scatter(uv[st == 0, 0], uv[st == 0, 1], c="#d62728", marker="s", s=mark**2,
+                       linewidths=0, label="not seen")  # fmt: skip
+            share = s.areas[m & (states == 2)].sum() / max(s.areas[m].sum(), 1e-12)
+            ax.set_title(f"{name}: {100 * share:.0f} % inspected", fontsize=9)
+            ax.set_aspect("equal")
+            ax.set_xlabel("m")
+        axes[0][0].set_ylabel("m")
+        axes[0][0].legend(loc="upper left", fontsize=7, bbox_to_anchor=(0, -0.18), ncol=2)
+        if image is not None:
+            bar = fig.colorbar(image, ax=list(axes[0]), shrink=0.8)
+            bar.set_label(f"best footprint [mm/px] (inspected ≤ {limit:.1f})")
+        return figure_png(fig)
