@@ -18,6 +18,8 @@ $(STAMP): pyproject.toml apt-packages.txt
 	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -e '.[dev]'
+	@# Debian's ROS 1 (rospy and its messages) seen by the venv, after its own packages
+	echo /usr/lib/python3/dist-packages > "$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/aeroinspect-ros.pth"
 	touch $(STAMP)
 
 demo: $(STAMP)

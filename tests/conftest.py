@@ -1,6 +1,9 @@
 """Shared fixtures. Real data is reached only through ``shared_data``."""
 
 import os
+import re
+import shutil
+import subprocess
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,3 +92,42 @@ def _wall_sequence(
 def wall_sequence() -> Callable[..., Path]:
     """``wall_sequence(path, frames, rate=20, dark=range(0), start=0)`` (see above)."""
     return _wall_sequence
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+PROBE = """<script>
+window.addEventListener("load", () => {
+  const images = Array.from(document.images);
+  const decoded = images.filter((i) => i.complete && i.naturalWidth > 0);
+  document.body.setAttribute("data-images", images.length);
+  document.body.setAttribute("data-decoded", decoded.length);
+});
+</script></body>"""
+
+
+def _in_browser(page: Path) -> tuple[int, int, str]:
+    """(images, decoded, the DOM) of ``page`` as headless Chromium renders it."""
+    probed = page.with_name("probed.html")
+    probed.write_text(page.read_text().replace("</body>", PROBE))
+    out = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000",
+         "--dump-dom", probed.as_uri()],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    body = re.search(r'<body[^>]*data-images="(\d+)"[^>]*data-decoded="(\d+)"', out.stdout)
+    assert body, f"the page script did not run: {out.stdout[:300]!r}"
+    return int(body.group(1)), int(body.group(2)), out.stdout
+
+
+@pytest.fixture(scope="session")
+def browser() -> Callable[[Path], tuple[int, int, str]]:
+    """Headless Chromium (Debian's ``chromium``, which `make` installs): ``browser(page)``
+    gives (images, images decoded, the DOM) of an HTML page. Skipped where absent, a
+    failure under CI."""
+    if CHROMIUM is None:
+        message = "Debian's chromium is not installed (make installs it)"
+        if os.environ.get("CI"):
+            pytest.fail(message + "; CI always has it")
+        pytest.skip(message)
+    return _in_browser

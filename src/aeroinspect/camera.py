@@ -241,17 +241,17 @@ def rig_to_mapping(rig: CameraRig) -> dict:
 
     def cam(c: PinholeCamera) -> dict:
         return {
-            "fx": c.fx,
-            "fy": c.fy,
-            "cx": c.cx,
-            "cy": c.cy,
+            "fx": float(c.fx),
+            "fy": float(c.fy),
+            "cx": float(c.cx),
+            "cy": float(c.cy),
             "distortion": [float(v) for v in c.distortion],
         }
 
-    out = {
+    out = {  # plain floats and ints: a KITTI or EuRoC rig parses to NumPy scalars
         "model": "pinhole",
-        "width": rig.left.size[0],
-        "height": rig.left.size[1],
+        "width": int(rig.left.size[0]),
+        "height": int(rig.left.size[1]),
         **cam(rig.left),
     }
     if rig.rate is not None:

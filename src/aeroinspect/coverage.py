@@ -146,38 +146,57 @@ class CoverageMap:
         return out
 
     def figure(self) -> bytes:
-        """One panel a chart: each sample coloured by its best footprint (mm a pixel), the
-        seen-only ones hatched grey-blue, the unseen ones red: what was not inspected."""
+        """One panel a chart, drawn to scale: each sample's cell coloured by its best
+        footprint (mm a pixel) where it was inspected, grey-blue where it was seen too
+        coarsely, red where it was never seen: what was not inspected."""
         import matplotlib.pyplot as plt
+        from matplotlib import colormaps
+        from matplotlib.cm import ScalarMappable
         from matplotlib.colors import Normalize
+        from matplotlib.patches import Patch
 
         from aeroinspect.report.flight import figure_png
 
         s, states = self.surface, self.states()
-        widths = [float(np.ptp(s.uv[s.chart == k, 0])) + 0.2 for k in range(len(s.charts))]
-        fig, axes = plt.subplots(1, len(s.charts), figsize=(2.2 + 1.3 * sum(widths), 3.6),
-                                 gridspec_kw={"width_ratios": widths}, squeeze=False)  # fmt: skip
+        cell = float(np.sqrt(np.median(s.areas)))
         limit = 1000 * self.config.max_footprint
-        norm = Normalize(0.0, limit)
-        mark = 0.5 * float(np.sqrt(np.median(s.areas))) * 72 / 0.12  # points, roughly a cell
-        image = None
+        norm, cmap = Normalize(0.0, limit), colormaps["viridis_r"]
+        spans = [np.ptp(s.uv[s.chart == k], axis=0) + cell for k in range(len(s.charts))]
+        height = max(float(sp[1]) for sp in spans)
+        widths = [float(sp[0]) for sp in spans]
+        scale = 4.0 / height  # inches a metre
+        fig, axes = plt.subplots(
+            1, len(s.charts), figsize=(scale * sum(widths) + 1.2 * len(s.charts) + 1.5, 5.0),
+            gridspec_kw={"width_ratios": widths}, squeeze=False,
+        )  # fmt: skip
         for k, (ax, name) in enumerate(zip(axes[0], s.charts, strict=True)):
             m = s.chart == k
             uv, st, fp = s.uv[m], states[m], 1000 * self.footprint[m]
-            good = st == 2
-            image = ax.scatter(uv[good, 0], uv[good, 1], c=fp[good], cmap="viridis_r", norm=norm,
-                               marker="s", s=mark**2, linewidths=0)  # fmt: skip
-            ax.scatter(uv[st == 1, 0], uv[st == 1, 1], c="#9fb3c8", marker="s", s=mark**2,
-                       linewidths=0, label="seen, too coarse")  # fmt: skip
-            ax.scatter(uv[st == 0, 0], uv[st == 0, 1], c="#d62728", marker="s", s=mark**2,
-                       linewidths=0, label="not seen")  # fmt: skip
+            lo = uv.min(axis=0) - cell / 2
+            ij = np.floor((uv - lo) / cell).astype(int)
+            image = np.ones((ij[:, 1].max() + 1, ij[:, 0].max() + 1, 4))
+            image[..., 3] = 0.0  # outside the part: transparent
+            colours = np.empty((len(st), 4))
+            colours[st == 0] = (0.84, 0.15, 0.16, 1.0)
+            colours[st == 1] = (0.62, 0.70, 0.78, 1.0)
+            colours[st == 2] = cmap(norm(fp[st == 2]))
+            image[ij[:, 1], ij[:, 0]] = colours
+            hi = lo + cell * np.array(image.shape[1::-1])
+            ax.imshow(image, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]),
+                      interpolation="nearest")  # fmt: skip
             share = s.areas[m & (states == 2)].sum() / max(s.areas[m].sum(), 1e-12)
             ax.set_title(f"{name}: {100 * share:.0f} % inspected", fontsize=9)
-            ax.set_aspect("equal")
             ax.set_xlabel("m")
         axes[0][0].set_ylabel("m")
-        axes[0][0].legend(loc="upper left", fontsize=7, bbox_to_anchor=(0, -0.18), ncol=2)
-        if image is not None:
-            bar = fig.colorbar(image, ax=list(axes[0]), shrink=0.8)
-            bar.set_label(f"best footprint [mm/px] (inspected ≤ {limit:.1f})")
+        fig.legend(handles=[Patch(color=(0.84, 0.15, 0.16), label="not seen"),
+                            Patch(color=(0.62, 0.70, 0.78), label="seen, too coarse")],
+                   loc="lower center", fontsize=8, ncol=2)  # fmt: skip
+        fig.subplots_adjust(bottom=0.2)
+        bar = fig.colorbar(ScalarMappable(norm, cmap), ax=list(axes[0]), shrink=0.8)
+        bar.set_label(f"best footprint [mm/px] (inspected: ≤ {limit:.1f})")
+        fig.suptitle(
+            f"coverage: {self.config.min_defect_m * 100:.0f} cm defects on ≥ "
+            f"{self.config.min_pixels:.0f} px within {self.config.max_range:g} m",
+            fontsize=10,
+        )
         return figure_png(fig)

@@ -1,47 +1,18 @@
-"""The HTML reports in a real browser: headless Chromium (Debian's ``chromium``, which
-`make` installs) loads a report and a page script counts the images that decoded."""
+"""The HTML reports in a real browser: headless Chromium (the ``browser`` fixture) loads a
+report and a page script counts the images that decoded."""
 
 import re
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from aeroinspect.detect.localise import Defect
 from aeroinspect.report.flight import defect_figure, html_report, image_strip
 from aeroinspect.sim.defects import crop
 from aeroinspect.sim.world import build_world
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
-PROBE = """<script>
-window.addEventListener("load", () => {
-  const images = Array.from(document.images);
-  const decoded = images.filter((i) => i.complete && i.naturalWidth > 0);
-  document.body.setAttribute("data-images", images.length);
-  document.body.setAttribute("data-decoded", decoded.length);
-});
-</script></body>"""
-
-
-def in_browser(page: Path) -> tuple[int, int, str]:
-    """(images, decoded, the DOM) of ``page`` as headless Chromium renders it."""
-    probed = page.with_name("probed.html")
-    probed.write_text(page.read_text().replace("</body>", PROBE))
-    out = subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000",
-         "--dump-dom", probed.as_uri()],
-        capture_output=True, text=True, timeout=120, check=True,
-    )  # fmt: skip
-    body = re.search(r'<body[^>]*data-images="(\d+)"[^>]*data-decoded="(\d+)"', out.stdout)
-    assert body, f"the page script did not run: {out.stdout[:300]!r}"
-    return int(body.group(1)), int(body.group(2)), out.stdout
-
-
-@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (make does)")
-def test_every_image_of_a_report_decodes_in_chromium(tmp_path: Path) -> None:
+def test_every_image_of_a_report_decodes_in_chromium(browser, tmp_path: Path) -> None:
     world = build_world()
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 255, (480, 752, 3), dtype=np.uint8)
@@ -65,17 +36,16 @@ def test_every_image_of_a_report_decodes_in_chromium(tmp_path: Path) -> None:
                "detection_ap50_per_class": {"nubby": 0.1234567, "bar": None}}  # fmt: skip
     page = tmp_path / "report.html"
     page.write_text(html_report("test report", summary, images, rows))
-    count, decoded, dom = in_browser(page)
+    count, decoded, dom = browser(page)
     assert count == 2 + 3 and decoded == count
     # what the reader sees: rounded numbers with per cent, per-class AP as a table
     assert "0.065" in dom and "0.0647928" not in dom and "50.0 %" in dom
     assert re.search(r"<th>nubby</th><td>0.123</td>", dom)
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (make does)")
-def test_a_broken_image_is_caught(tmp_path: Path) -> None:
+def test_a_broken_image_is_caught(browser, tmp_path: Path) -> None:
     """The probe can fail: an image that does not decode is not counted."""
     page = tmp_path / "report.html"
     page.write_text(html_report("broken", {}, {"bad": b"not a png"}))
-    count, decoded, _ = in_browser(page)
+    count, decoded, _ = browser(page)
     assert count == 1 and decoded == 0

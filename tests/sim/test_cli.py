@@ -21,7 +21,9 @@ def rows(path: Path) -> list[str]:
 
 
 @pytest.mark.slow
-def test_a_short_flight_on_the_vo_pose_writes_the_report(run, tmp_path: Path, mission) -> None:
+def test_a_short_flight_on_the_vo_pose_writes_the_report(
+    run, browser, tmp_path: Path, mission
+) -> None:
     out = tmp_path / "flight"
     args = ("sim", "run", "-o", out, "--mission", mission, "--json", tmp_path / "s.json")
     result = run(*args)
@@ -46,6 +48,8 @@ def test_a_short_flight_on_the_vo_pose_writes_the_report(run, tmp_path: Path, mi
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 4 and "http" not in page.replace("https://", "")
     assert "coverage map" in page
+    images, decoded, _ = browser(out / "report.html")  # the real report in a real browser
+    assert images == decoded >= 4
     # the coverage of the wall, from the VO's poses: some of it inspected, most of it not
     assert summary["coverage_frames"] >= summary["frames_tracked"] // 5 - 1
     assert 0 < summary["coverage_inspected_m2"] < 0.5 * summary["coverage_area_m2"]

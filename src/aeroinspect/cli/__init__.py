@@ -16,6 +16,7 @@ from aeroinspect.cli.eval import app as eval_app
 from aeroinspect.cli.features import app as features_app
 from aeroinspect.cli.keypoints import app as keypoints_app
 from aeroinspect.cli.onboard import onboard_command, report_command
+from aeroinspect.cli.ros import ros_command
 from aeroinspect.cli.sim import app as sim_app
 from aeroinspect.cli.slam import app as slam_app
 from aeroinspect.errors import AeroinspectError
@@ -49,6 +50,7 @@ app.command("demo")(demo_command)
 app.command("calibrate")(calibrate_command)
 app.command("onboard")(onboard_command)
 app.command("report")(report_command)
+app.command("ros")(ros_command)
 app.add_typer(features_app, name="features")
 app.add_typer(keypoints_app, name="keypoints")
 app.add_typer(eval_app, name="eval")

@@ -151,14 +151,19 @@ class Onboard:
         udp: UdpTextLink | None = None,
         detector: OnnxDetector | None = None,
         recorder: Recorder | None = None,
+        sinks: tuple = (),
     ) -> None:
-        if config.mono and (mavlink or udp) and config.scale is None:
+        if config.mono and (mavlink or udp or sinks) and config.scale is None:
             raise ConfigError(
                 "a monocular run knows poses only up to scale: give --scale (metres per "
                 "map unit) to send them to the autopilot, or use a stereo camera"
             )
         self.source, self.config = source, config
         self.mavlink, self.udp, self.detector, self.recorder = mavlink, udp, detector, recorder
+        # more outputs (a ROS node's publishers): ``send_pose(stamp, T, step, resets, scale)``
+        # with each pose sent (metric ``T``), ``detections(cap, step, records)`` with each
+        # detector run's detections
+        self.sinks = tuple(sinks)
         self.vo = VisualOdometry(source.rig, config.frontend, config.tracker,
                                  mono=config.mono, reinit=config.reinit, seed=config.seed,
                                  where=source.name,
@@ -264,7 +269,7 @@ class Onboard:
             self._vo_queue.close(drain=True)
 
     def _send(self, cap: Captured, step: Step) -> bool:
-        if step.T_wc is None or not (self.mavlink or self.udp):
+        if step.T_wc is None or not (self.mavlink or self.udp or self.sinks):
             return False
         if time.monotonic() - cap.t_capture > self.config.max_age:
             self.counters.stale += 1
@@ -279,6 +284,8 @@ class Onboard:
             )
         if self.udp is not None:
             self.udp.send_pose(T)
+        for sink in self.sinks:
+            sink.send_pose(cap.frame.timestamp, T, step, self.vo.resets, scale)
         return True
 
     def _odometry_failed(self, exc: Exception) -> None:
@@ -427,6 +434,8 @@ class Onboard:
                     "covariance": None if at is None else at.covariance.round(8).tolist(),
                 })  # fmt: skip
             self.counters.detections += len(records)
+            for sink in self.sinks:
+                sink.detections(cap, step, records)
             if records and self.recorder is not None:
                 self.recorder.add_detections(cap.frame.index, image, records)
 
@@ -469,11 +478,11 @@ class Onboard:
         self._seen_and_detections(inspection_scene(h, w, seed=0))
 
     def run(self, stop: threading.Event, on_status: Callable[[dict], None] | None = None,
-            status_every: float = 1.0) -> dict[str, object]:  # fmt: skip
+            status_every: float = 1.0, warm: bool = True) -> dict[str, object]:  # fmt: skip
         """Run to the end, once (the odometry's and the detector's worker processes stop
         with it); returns the summary (see :meth:`summary`). Its ``seconds`` run
         from the stages' start to the moment the last of them ended, not to the status
-        loop's next tick after it."""
+        loop's next tick after it. ``warm``: warm up first (off: the caller did)."""
         stages = [self._capture, self._odometry]
         if self.config.pipelined:
             stages.insert(1, self._features)
@@ -496,7 +505,8 @@ class Onboard:
         threads = [threading.Thread(target=timed(fn), name=fn.__name__, daemon=True)
                    for fn in stages]  # fmt: skip
         try:
-            self.warm_up()
+            if warm:
+                self.warm_up()
             began = self._began = time.monotonic()
             for t in threads:
                 t.start()

@@ -406,6 +406,4 @@ def wall_surface(cfg: VesselConfig, cell: float = 0.1):
         parts.append((pts, normals, np.full(len(Y), cell * cell), np.full(len(Y), k + 1),
                       np.column_stack([Y, Z])))  # fmt: skip
     cols = [np.concatenate([p[i] for p in parts]) for i in range(5)]
-    return Surface(
-        *cols, charts=("shell (unrolled)", "cap at x = 0", f"cap at x = {cfg.length:g} m")
-    )
+    return Surface(*cols, charts=("shell (unrolled)", "cap x = 0", f"cap x = {cfg.length:g} m"))

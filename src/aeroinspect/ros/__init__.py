@@ -1,0 +1,2 @@
+"""aeroinspect on ROS 1: message conversions (:mod:`.convert`, no ROS import) and the node
+(:mod:`.node`, rospy)."""
