@@ -64,6 +64,9 @@ def ros_command(
     reinit: Annotated[
         bool, typer.Option(help="After a loss start a new map (the reset counter + 1).")
     ] = True,
+    scale: Annotated[
+        float | None, typer.Option(help="One camera: metres per map unit (needed to publish).")
+    ] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
     """Run the onboard pipeline as a ROS 1 node until ROS shuts down or SIGINT/SIGTERM:
@@ -83,7 +86,7 @@ def ros_command(
         raise InputError(f"--detect-rate must be > 0 (got {detect_rate:g})")
     node = NodeConfig(left, right, compressed, calib, slop, camera_to_body, pose_topic,
                       topic_timeout=topic_timeout)  # fmt: skip
-    config = OnboardConfig(frontend, not right, reinit, None, detect_rate, max_age=max_age)
+    config = OnboardConfig(frontend, not right, reinit, scale, detect_rate, max_age=max_age)
     if map_keyframes is not None:
         try:
             config = replace(config, tracker=TrackerConfig(max_keyframes=map_keyframes))

@@ -97,8 +97,11 @@ def _camera(info, where: str) -> tuple[PinholeCamera, np.ndarray, np.ndarray]:
         raise InputError(f"{where}: distortion model {model!r} with {len(D)} values is not "
                          "supported (plumb_bob: k1 k2 p1 p2 k3)")  # fmt: skip
     D = (D + [0.0] * 4)[:5] if D else [0.0] * 4
+    if len(D) == 5 and D[4] == 0.0:  # k3 = 0: the four-value model, as a CAM.yaml gives it
+        D = D[:4]
     size = (int(info.width), int(info.height))
-    cam = PinholeCamera(K[0, 0], K[1, 1], K[0, 2], K[1, 2], size, tuple(D[:5]))
+    cam = PinholeCamera(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), size,
+                        tuple(D))  # fmt: skip
     R = np.asarray(info.R, np.float64).reshape(3, 3)
     if not np.any(R):
         R = np.eye(3)

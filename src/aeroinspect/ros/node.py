@@ -385,7 +385,10 @@ def run_node(cfg: NodeConfig, onboard_cfg, detector=None, stop: threading.Event 
             except Exception as exc:  # the map is being compacted: next second
                 log.debug("map markers skipped: %s", exc)
 
-    summary = onboard.run(stop, on_status=status, warm=False)
+    try:
+        summary = onboard.run(stop, on_status=status, warm=False)
+    finally:
+        rospy.signal_shutdown("aeroinspect stopped")
     if failure:
         raise failure[0]
     summary["ros"] = {"images_received": camera.received, "images_dropped": camera.dropped,

@@ -52,12 +52,18 @@ def play(
     wait: float = 10.0,
     speed: float = 1.0,
     frames: int | None = None,
+    odometry: str | None = None,
+    child_frame: str = "base_link",
 ) -> dict[str, object]:
     """Publish ``sequence`` (rospy's node must be initialised); with ``lockstep`` (a
-    PoseStamped topic) each frame waits for its pose. The poses heard, by stamp."""
+    PoseStamped topic) each frame waits for its pose. The poses heard, by stamp (position,
+    quaternion x y z w); with ``odometry`` (a topic) also the Odometry poses and the tf
+    transforms to ``child_frame``, by stamp."""
     import rospy
     from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
     from sensor_msgs.msg import CameraInfo, Image
+    from tf2_msgs.msg import TFMessage
 
     stereo = sequence.rig.stereo and bool(right)
     topics = [left, right] if stereo else [left]
@@ -75,8 +81,24 @@ def play(
             heard[round(msg.header.stamp.to_sec(), 6)] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
             arrived.notify_all()
 
+    odom: dict[float, list[float]] = {}
+    tf: dict[float, list[float]] = {}
+
+    def odometry_heard(msg) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        odom[round(msg.header.stamp.to_sec(), 6)] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+
+    def tf_heard(msg) -> None:
+        for t in msg.transforms:
+            if t.child_frame_id == child_frame:
+                p, q = t.transform.translation, t.transform.rotation
+                tf[round(t.header.stamp.to_sec(), 6)] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+
     if lockstep:
         rospy.Subscriber(lockstep, PoseStamped, pose, queue_size=100)
+    if odometry:
+        rospy.Subscriber(odometry, Odometry, odometry_heard, queue_size=100)
+        rospy.Subscriber("/tf", TFMessage, tf_heard, queue_size=100)
     deadline = time.monotonic() + wait
     while any(p.get_num_connections() == 0 for p in pubs) and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -102,8 +124,10 @@ def play(
             with arrived:
                 if not arrived.wait_for(lambda key=key: key in heard, timeout=wait):
                     missing.append(i)
-    return {"frames": n, "poses": heard, "missing": missing,
-            "seconds": time.monotonic() - start}  # fmt: skip
+    seconds = time.monotonic() - start
+    time.sleep(0.5 if odometry else 0.0)  # the last frame's odometry and tf, sent before its pose
+    return {"frames": n, "poses": heard, "missing": missing, "seconds": seconds,
+            "odometry": odom, "tf": tf}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -118,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wait", type=float, default=10.0)
     ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--odometry", default=None, help="also record this Odometry topic and tf")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     import rospy
@@ -130,8 +155,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rospy.init_node("aeroinspect_play", disable_signals=True)
-    out = play(sequence, args.left, args.right, args.lockstep, args.wait, args.speed, args.frames)
-    text = json.dumps({**out, "poses": {str(k): v for k, v in out["poses"].items()}})
+    out = play(sequence, args.left, args.right, args.lockstep, args.wait, args.speed, args.frames,
+               args.odometry)  # fmt: skip
+    by_stamp = ("poses", "odometry", "tf")
+    text = json.dumps({k: {str(t): p for t, p in v.items()} if k in by_stamp else v
+                       for k, v in out.items()})  # fmt: skip
     if args.json:
         args.json.write_text(text + "\n")
     print(f"{out['frames']} frames, {len(out['poses'])} poses heard, {len(out['missing'])} "

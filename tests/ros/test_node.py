@@ -1,0 +1,158 @@
+"""The node on a real roscore: a recorded stereo sequence published in lockstep gives the
+poses of ``slam run`` on the same frames, on the MAVROS topic, in Odometry and in tf; a
+silent topic, a contradicting camera_info and an unreadable encoding are clear messages."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from scipy.spatial.transform import Rotation
+
+from aeroinspect.camera import rig_to_mapping
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.ros.convert import body_pose_enu
+from aeroinspect.trajectory import read_tum
+
+pytestmark = pytest.mark.slow
+
+NODE = [sys.executable, "-m", "aeroinspect", "ros"]
+
+
+def start(env: dict, *args: object, log: Path) -> subprocess.Popen:
+    return subprocess.Popen([*NODE, *map(str, args)], env=env, stdout=log.open("w"),
+                            stderr=subprocess.STDOUT)  # fmt: skip
+
+
+def stop(node: subprocess.Popen, timeout: float = 60) -> int:
+    node.send_signal(signal.SIGINT)
+    try:
+        return node.wait(timeout)
+    except subprocess.TimeoutExpired:
+        node.kill()
+        raise
+
+
+def wait_for(path: Path, text: str, node: subprocess.Popen, timeout: float = 120) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        out = path.read_text() if path.exists() else ""
+        if text in out or node.poll() is not None:
+            return out
+        time.sleep(0.2)
+    return path.read_text()
+
+
+def as_matrix(row: list[float]) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(row[3:]).as_matrix()
+    T[:3, 3] = row[:3]
+    return T
+
+
+def test_lockstep_poses_equal_slam_run_on_the_mavros_topic_odometry_and_tf(
+    ros_env, kitti: Path, tmp_path: Path
+) -> None:
+    rig = open_dataset(kitti).rig
+    cam = tmp_path / "cam.yaml"
+    cam.write_text(yaml.safe_dump(rig_to_mapping(rig)))
+    node = start(ros_env, "--calib", cam, "--map-keyframes", 0, "--topic-timeout", 60,
+                 "--json", tmp_path / "node.json", log=tmp_path / "node.log")  # fmt: skip
+    try:
+        played = subprocess.run(
+            [sys.executable, "-m", "aeroinspect.ros.play", kitti, "--lockstep", "--wait", "60",
+             "--odometry", "/aeroinspect/odom", "--json", tmp_path / "play.json"],
+            env=ros_env, capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert played.returncode == 0, played.stderr[-2000:]
+    finally:
+        code = stop(node)
+    log = (tmp_path / "node.log").read_text()
+    assert code == 0, log[-2000:]
+    play = json.loads((tmp_path / "play.json").read_text())
+    assert play["frames"] == 51 and play["missing"] == []
+    summary = json.loads((tmp_path / "node.json").read_text())
+    assert summary["processed"] == 51 and summary["dropped"] == 0
+    assert summary["ros"]["poses_published"] == 51
+    # the same frames through slam run (its own process)
+    subprocess.run([sys.executable, "-m", "aeroinspect", "slam", "run", kitti, "-o",
+                    tmp_path / "slam.txt", "--frontend", "afe"],
+                   env=ros_env, check=True, capture_output=True, timeout=600)  # fmt: skip
+    truth = read_tum(tmp_path / "slam.txt")
+    assert len(truth.timestamps) == 51
+    for t, T in zip(truth.timestamps, truth.matrices(), strict=True):
+        expected = body_pose_enu(T)
+        key = str(round(float(t), 6))
+        for source in ("poses", "odometry", "tf"):
+            got = as_matrix(play[source][key])
+            assert np.abs(got[:3, 3] - expected[:3, 3]).max() <= 1e-6, (source, key)
+            assert np.abs(got[:3, :3] - expected[:3, :3]).max() <= 1e-6, (source, key)
+
+
+def test_a_topic_that_never_publishes_is_a_warning_not_a_crash(ros_env, tmp_path: Path,
+                                                                kitti: Path) -> None:  # fmt: skip
+    cam = tmp_path / "cam.yaml"
+    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
+    log = tmp_path / "node.log"
+    node = start(ros_env, "--calib", cam, "--left", "/silent/left", "--right", "/silent/right",
+                 "--topic-timeout", 1, log=log)  # fmt: skip
+    try:
+        out = wait_for(log, "no Image on", node)
+    finally:
+        code = stop(node)
+    out = log.read_text()
+    assert code == 0, out[-2000:]
+    assert "no Image on /silent/left and /silent/right after 1 s" in out
+    assert "Traceback" not in out
+
+
+BAD = """
+import sys, time, numpy as np, rospy
+from sensor_msgs.msg import CameraInfo, Image
+mode = sys.argv[1]
+rospy.init_node("bad_camera", disable_signals=True)
+info = rospy.Publisher("/cam0/camera_info", CameraInfo, queue_size=1, latch=True)
+image = rospy.Publisher("/cam0/image_raw", Image, queue_size=1)
+msg = CameraInfo(width=320, height=240, distortion_model="plumb_bob", D=[0.0] * 5,
+                 K=[300, 0, 160, 0, 300, 120, 0, 0, 1], R=[1, 0, 0, 0, 1, 0, 0, 0, 1],
+                 P=[300, 0, 160, 0, 0, 300, 120, 0, 0, 0, 1, 0])
+info.publish(msg)
+w, h = (640, 480) if mode == "size" else (320, 240)
+enc, item = ("mono8", 1) if mode == "size" else ("32FC1", 4)
+for k in range(600):
+    img = Image(height=h, width=w, encoding=enc, step=w * item, data=bytes(w * h * item))
+    img.header.stamp = rospy.Time.from_sec(k * 0.05)
+    image.publish(img)
+    time.sleep(0.05)
+"""
+
+
+@pytest.mark.parametrize(
+    ("mode", "message"),
+    [("size", "/cam0/image_raw: a 640×480 image, but the calibration is for 320×240"),
+     ("encoding", "/cam0/image_raw: image encoding '32FC1' is not supported")],
+)  # fmt: skip
+def test_a_contradicting_camera_info_or_an_unreadable_encoding_is_one_clear_error(
+    ros_env, tmp_path: Path, mode: str, message: str
+) -> None:
+    camera = subprocess.Popen([sys.executable, "-c", BAD, mode], env=ros_env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        log = tmp_path / "node.log"
+        node = start(ros_env, "--right", "", "--scale", 1, "--topic-timeout", 30, log=log)
+        try:
+            code = node.wait(180)
+        except subprocess.TimeoutExpired:
+            stop(node)
+            raise
+    finally:
+        camera.kill()
+    out = log.read_text()
+    assert code == 2, out[-2000:]
+    assert f"aeroinspect: error: {message}" in out
+    assert "Traceback" not in out
