@@ -156,3 +156,33 @@ def test_a_contradicting_camera_info_or_an_unreadable_encoding_is_one_clear_erro
     assert code == 2, out[-2000:]
     assert f"aeroinspect: error: {message}" in out
     assert "Traceback" not in out
+
+
+def test_the_launch_file_starts_a_node_that_tracks(ros_env, kitti: Path, tmp_path: Path) -> None:
+    """roslaunch finds the package (ROS_PACKAGE_PATH), runs the node with the launch file's
+    arguments under the venv's Python, and the node answers in lockstep."""
+    import os
+
+    import aeroinspect.ros
+
+    cam = tmp_path / "cam.yaml"
+    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
+    env = {**ros_env, "ROS_PACKAGE_PATH": str(Path(aeroinspect.ros.__file__).parent)}
+    log = tmp_path / "launch.log"
+    launch = subprocess.Popen(
+        ["roslaunch", "aeroinspect", "aeroinspect.launch", "rviz:=false", f"calib:={cam}",
+         f"python:={sys.executable}"],
+        env=env, stdout=log.open("w"), stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    try:
+        played = subprocess.run(
+            [sys.executable, "-m", "aeroinspect.ros.play", kitti, "--lockstep", "--wait", "90",
+             "--frames", "10", "--json", tmp_path / "play.json"],
+            env=env, capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+    finally:
+        os.killpg(launch.pid, signal.SIGINT)
+        launch.wait(60)
+    assert played.returncode == 0, played.stderr[-2000:] + log.read_text()[-2000:]
+    play = json.loads((tmp_path / "play.json").read_text())
+    assert play["missing"] == [] and len(play["poses"]) == 10, log.read_text()[-2000:]

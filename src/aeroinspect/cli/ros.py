@@ -43,8 +43,8 @@ def ros_command(
     ] = 0.005,
     frontend: Annotated[str, typer.Option(help=f"One of {', '.join(FRONTENDS)}.")] = "afe",
     detect: Annotated[
-        Path | None, typer.Option(help="AMCD model: ONNX (detect export) or a checkpoint.")
-    ] = None,
+        str, typer.Option(help="AMCD model: ONNX (detect export) or a checkpoint; '': none.")
+    ] = "",
     detect_rate: Annotated[float, typer.Option(help="Detector runs per second.")] = 5.0,
     detect_threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 1,
     camera_to_body: Annotated[
@@ -94,7 +94,7 @@ def ros_command(
             raise InputError(f"--map-keyframes: {exc}") from None
     stop = threading.Event()
     with ExitStack() as stack:
-        detector = _detector(detect, detect_threads, stack) if detect else None
+        detector = _detector(Path(detect), detect_threads, stack) if detect else None
         with _stop_on_signals(stop), _logging():
             summary = run_node(node, config, detector, stop)
     console.print(_table(summary))

@@ -74,18 +74,19 @@ class RosCamera:
 
     def __init__(self, rig: CameraRig, name: str, period: float, depth: int = 4) -> None:
         self.rig, self.name, self.period = rig, name, period
-        self._queue: queue.Queue[Frame] = queue.Queue(maxsize=depth)
+        self._queue: queue.Queue[Captured] = queue.Queue(maxsize=depth)
         self.received = 0
         self.dropped = 0
         self._lock = threading.Lock()
 
     def push(self, stamp: float, left: np.ndarray, right: np.ndarray | None) -> None:
+        arrived = time.monotonic()  # the capture time: latency counts from the callback
         with self._lock:
-            frame = Frame(self.received, stamp, left, right)
+            cap = Captured(Frame(self.received, stamp, left, right), arrived)
             self.received += 1
             while True:
                 try:
-                    self._queue.put_nowait(frame)
+                    self._queue.put_nowait(cap)
                     return
                 except queue.Full:
                     try:
@@ -97,10 +98,9 @@ class RosCamera:
     def frames(self, stop: threading.Event):
         while not stop.is_set():
             try:
-                frame = self._queue.get(timeout=0.05)
+                yield self._queue.get(timeout=0.05)
             except queue.Empty:
                 continue
-            yield Captured(frame, time.monotonic())
 
 
 def _params(cfg, rospy):

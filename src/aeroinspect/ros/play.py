@@ -48,17 +48,20 @@ def play(
     sequence,
     left: str = "/cam0/image_raw",
     right: str = "/cam1/image_raw",
-    lockstep: str | None = None,
+    poses: str | None = "/mavros/vision_pose/pose",
+    lockstep: bool = False,
     wait: float = 10.0,
     speed: float = 1.0,
     frames: int | None = None,
     odometry: str | None = None,
     child_frame: str = "base_link",
 ) -> dict[str, object]:
-    """Publish ``sequence`` (rospy's node must be initialised); with ``lockstep`` (a
-    PoseStamped topic) each frame waits for its pose. The poses heard, by stamp (position,
-    quaternion x y z w); with ``odometry`` (a topic) also the Odometry poses and the tf
-    transforms to ``child_frame``, by stamp."""
+    """Publish ``sequence`` (rospy's node must be initialised) at its rate × ``speed``, or
+    with ``lockstep`` each frame after the pose of the one before (on ``poses``, a
+    PoseStamped topic) or ``wait`` s. The poses heard, by stamp (position, quaternion x y z
+    w), and each one's latency (ms from its images' publication to its arrival here); with
+    ``odometry`` (a topic) also the Odometry poses and the tf transforms to
+    ``child_frame``, by stamp."""
     import rospy
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
@@ -73,12 +76,18 @@ def play(
     for pub, info in zip(infos, camera_info_of(sequence.rig), strict=False):
         pub.publish(info)
     heard: dict[float, list[float]] = {}
+    sent_at: dict[float, float] = {}
+    latency: dict[float, float] = {}
     arrived = threading.Condition()
 
     def pose(msg) -> None:
+        now = time.monotonic()
         p, q = msg.pose.position, msg.pose.orientation
+        key = round(msg.header.stamp.to_sec(), 6)
         with arrived:
-            heard[round(msg.header.stamp.to_sec(), 6)] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+            heard[key] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+            if key in sent_at:
+                latency[key] = 1e3 * (now - sent_at[key])
             arrived.notify_all()
 
     odom: dict[float, list[float]] = {}
@@ -94,8 +103,8 @@ def play(
                 p, q = t.transform.translation, t.transform.rotation
                 tf[round(t.header.stamp.to_sec(), 6)] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
 
-    if lockstep:
-        rospy.Subscriber(lockstep, PoseStamped, pose, queue_size=100)
+    if poses:
+        rospy.Subscriber(poses, PoseStamped, pose, queue_size=100)
     if odometry:
         rospy.Subscriber(odometry, Odometry, odometry_heard, queue_size=100)
         rospy.Subscriber("/tf", TFMessage, tf_heard, queue_size=100)
@@ -113,21 +122,26 @@ def play(
         if not lockstep:
             release = start + (stamps[i] - stamps[0]) / speed
             time.sleep(max(0.0, release - time.monotonic()))
-        for k, (pub, image) in enumerate(zip(pubs, images, strict=True)):
+        msgs = []
+        for k, image in enumerate(images):
             msg = Image()
             convert.fill_image(msg, image)
             msg.header.stamp, msg.header.frame_id = stamp, f"camera{k}"
             msg.header.seq = i
+            msgs.append(msg)
+        with arrived:
+            sent_at[round(stamp.to_sec(), 6)] = time.monotonic()
+        for pub, msg in zip(pubs, msgs, strict=True):
             pub.publish(msg)
-        if lockstep:
+        if lockstep and poses:
             key = round(stamp.to_sec(), 6)
             with arrived:
                 if not arrived.wait_for(lambda key=key: key in heard, timeout=wait):
                     missing.append(i)
     seconds = time.monotonic() - start
-    time.sleep(0.5 if odometry else 0.0)  # the last frame's odometry and tf, sent before its pose
+    time.sleep(0.5 if odometry or not lockstep else 0.0)  # the last frames' outputs
     return {"frames": n, "poses": heard, "missing": missing, "seconds": seconds,
-            "odometry": odom, "tf": tf}  # fmt: skip
+            "latency_ms": latency, "odometry": odom, "tf": tf}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,8 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--left", default="/cam0/image_raw")
     ap.add_argument("--right", default="/cam1/image_raw")
-    ap.add_argument("--lockstep", nargs="?", const="/mavros/vision_pose/pose", default=None,
-                    help="wait for each frame's pose on this topic")  # fmt: skip
+    ap.add_argument("--poses", default="/mavros/vision_pose/pose", help="the node's poses")
+    ap.add_argument("--lockstep", action="store_true", help="wait for each frame's pose")
     ap.add_argument("--wait", type=float, default=10.0)
     ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("--frames", type=int, default=None)
@@ -155,9 +169,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rospy.init_node("aeroinspect_play", disable_signals=True)
-    out = play(sequence, args.left, args.right, args.lockstep, args.wait, args.speed, args.frames,
-               args.odometry)  # fmt: skip
-    by_stamp = ("poses", "odometry", "tf")
+    out = play(sequence, args.left, args.right, args.poses, args.lockstep, args.wait, args.speed,
+               args.frames, args.odometry)  # fmt: skip
+    by_stamp = ("poses", "latency_ms", "odometry", "tf")
     text = json.dumps({k: {str(t): p for t, p in v.items()} if k in by_stamp else v
                        for k, v in out.items()})  # fmt: skip
     if args.json:
