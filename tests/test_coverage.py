@@ -74,9 +74,12 @@ def test_behind_too_far_facing_away_or_hidden_is_not_seen() -> None:
         looking_along_x(), K, SIZE, pixels=np.array([[310.0, 230.0]]), depths=np.array([1.0])
     )
     hidden = free & ~blocked
-    assert np.flatnonzero(hidden).tolist() == np.flatnonzero(
-        np.all(np.isclose(cover.surface.points, [2.0, 0.05, 0.05]), axis=1)
-    ).tolist()
+    assert (
+        np.flatnonzero(hidden).tolist()
+        == np.flatnonzero(
+            np.all(np.isclose(cover.surface.points, [2.0, 0.05, 0.05]), axis=1)
+        ).tolist()
+    )
     # a stereo point on the wall itself (its own depth) hides nothing
     same = CoverageMap(wall(x=2.0)).add(
         looking_along_x(), K, SIZE, pixels=np.array([[310.0, 230.0]]), depths=np.array([2.0])
