@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import xmlrpc.client
 from pathlib import Path
 
 import numpy as np
@@ -94,17 +95,22 @@ def test_lockstep_poses_equal_slam_run_on_the_mavros_topic_odometry_and_tf(
             assert np.abs(got[:3, :3] - expected[:3, :3]).max() <= 1e-6, (source, key)
 
 
-def test_a_topic_that_never_publishes_is_a_warning_not_a_crash(ros_env, tmp_path: Path,
-                                                                kitti: Path) -> None:  # fmt: skip
+def test_a_silent_topic_is_a_warning_not_a_crash_and_a_parameter_wins(
+    ros_env, tmp_path: Path, kitti: Path
+) -> None:
     cam = tmp_path / "cam.yaml"
     cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
     log = tmp_path / "node.log"
+    # the parameter server's ~topic_timeout wins over the flag's
+    master = xmlrpc.client.ServerProxy(ros_env["ROS_MASTER_URI"])
+    master.setParam("/pytest", "/aeroinspect/topic_timeout", 1.0)
     node = start(ros_env, "--calib", cam, "--left", "/silent/left", "--right", "/silent/right",
-                 "--topic-timeout", 1, log=log)  # fmt: skip
+                 "--topic-timeout", 30, log=log)  # fmt: skip
     try:
         out = wait_for(log, "no Image on", node)
     finally:
         code = stop(node)
+        master.deleteParam("/pytest", "/aeroinspect/topic_timeout")
     out = log.read_text()
     assert code == 0, out[-2000:]
     assert "no Image on /silent/left and /silent/right after 1 s" in out
