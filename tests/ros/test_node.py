@@ -192,3 +192,41 @@ def test_the_launch_file_starts_a_node_that_tracks(ros_env, kitti: Path, tmp_pat
     assert played.returncode == 0, played.stderr[-2000:] + log.read_text()[-2000:]
     play = json.loads((tmp_path / "play.json").read_text())
     assert play["missing"] == [] and len(play["poses"]) == 10, log.read_text()[-2000:]
+
+
+CLOCK = """
+import sys, time, rospy
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+rospy.init_node("bag_clock", disable_signals=True)
+clock = rospy.Publisher("/clock", Clock, queue_size=1)
+stamps = []
+rospy.Subscriber("/diagnostics", DiagnosticArray, lambda m: stamps.append(m.header.stamp.to_sec()))
+deadline = time.monotonic() + 120
+while stamps.count(1000.0) < 3 and time.monotonic() < deadline:
+    clock.publish(Clock(clock=rospy.Time.from_sec(1000.0)))
+    time.sleep(0.1)
+print(" ".join(f"{s:.3f}" for s in stamps))
+"""
+
+
+def test_use_sim_time_stamps_the_outputs_in_the_bags_clock(ros_env, tmp_path: Path,
+                                                            kitti: Path) -> None:  # fmt: skip
+    """With /use_sim_time (``rosbag play --clock``) the node's own stamps follow /clock."""
+    cam = tmp_path / "cam.yaml"
+    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
+    master = xmlrpc.client.ServerProxy(ros_env["ROS_MASTER_URI"])
+    master.setParam("/pytest", "/use_sim_time", True)
+    try:
+        node = start(ros_env, "--calib", cam, log=tmp_path / "node.log")
+        try:
+            heard = subprocess.run([sys.executable, "-c", CLOCK], env=ros_env,
+                                   capture_output=True, text=True, timeout=180)  # fmt: skip
+        finally:
+            code = stop(node)
+    finally:
+        master.deleteParam("/pytest", "/use_sim_time")
+    assert code == 0, (tmp_path / "node.log").read_text()[-2000:]
+    stamps = [float(v) for v in heard.stdout.split()]
+    # the bag's time, never the wall's (0 only before the node heard the first /clock)
+    assert stamps.count(1000.0) >= 3 and set(stamps) <= {0.0, 1000.0}, heard.stderr
