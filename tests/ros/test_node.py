@@ -49,6 +49,23 @@ def wait_for(path: Path, text: str, node: subprocess.Popen, timeout: float = 120
     return path.read_text()
 
 
+def player(env: dict, dataset: Path, out: Path, *args: object) -> subprocess.CompletedProcess:
+    """``python -m aeroinspect.ros.play`` in lockstep, its JSON written to ``out``."""
+    return subprocess.run(
+        [sys.executable, "-m", "aeroinspect.ros.play", dataset, "--lockstep", *map(str, args),
+         "--json", out],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+
+
+@pytest.fixture
+def kitti_cam(kitti: Path, tmp_path: Path) -> Path:
+    """The KITTI snippet's calibration as a CAM.yaml."""
+    cam = tmp_path / "cam.yaml"
+    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
+    return cam
+
+
 def as_matrix(row: list[float]) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat(row[3:]).as_matrix()
@@ -57,19 +74,13 @@ def as_matrix(row: list[float]) -> np.ndarray:
 
 
 def test_lockstep_poses_equal_slam_run_on_the_mavros_topic_odometry_and_tf(
-    ros_env, kitti: Path, tmp_path: Path
+    ros_env, kitti: Path, kitti_cam: Path, tmp_path: Path
 ) -> None:
-    rig = open_dataset(kitti).rig
-    cam = tmp_path / "cam.yaml"
-    cam.write_text(yaml.safe_dump(rig_to_mapping(rig)))
-    node = start(ros_env, "--calib", cam, "--map-keyframes", 0, "--topic-timeout", 60,
+    node = start(ros_env, "--calib", kitti_cam, "--map-keyframes", 0, "--topic-timeout", 60,
                  "--json", tmp_path / "node.json", log=tmp_path / "node.log")  # fmt: skip
     try:
-        played = subprocess.run(
-            [sys.executable, "-m", "aeroinspect.ros.play", kitti, "--lockstep", "--wait", "60",
-             "--odometry", "/aeroinspect/odom", "--json", tmp_path / "play.json"],
-            env=ros_env, capture_output=True, text=True, timeout=600,
-        )  # fmt: skip
+        played = player(ros_env, kitti, tmp_path / "play.json", "--wait", 60, "--odometry",
+                        "/aeroinspect/odom")  # fmt: skip
         assert played.returncode == 0, played.stderr[-2000:]
     finally:
         code = stop(node)
@@ -96,10 +107,9 @@ def test_lockstep_poses_equal_slam_run_on_the_mavros_topic_odometry_and_tf(
 
 
 def test_a_silent_topic_is_a_warning_not_a_crash_and_a_parameter_wins(
-    ros_env, tmp_path: Path, kitti: Path
+    ros_env, tmp_path: Path, kitti_cam: Path
 ) -> None:
-    cam = tmp_path / "cam.yaml"
-    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
+    cam = kitti_cam
     log = tmp_path / "node.log"
     # the parameter server's ~topic_timeout wins over the flag's
     master = xmlrpc.client.ServerProxy(ros_env["ROS_MASTER_URI"])
@@ -164,28 +174,24 @@ def test_a_contradicting_camera_info_or_an_unreadable_encoding_is_one_clear_erro
     assert "Traceback" not in out
 
 
-def test_the_launch_file_starts_a_node_that_tracks(ros_env, kitti: Path, tmp_path: Path) -> None:
+def test_the_launch_file_starts_a_node_that_tracks(
+    ros_env, kitti: Path, kitti_cam: Path, tmp_path: Path
+) -> None:
     """roslaunch finds the package (ROS_PACKAGE_PATH), runs the node with the launch file's
     arguments under the venv's Python, and the node answers in lockstep."""
     import os
 
     import aeroinspect.ros
 
-    cam = tmp_path / "cam.yaml"
-    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
     env = {**ros_env, "ROS_PACKAGE_PATH": str(Path(aeroinspect.ros.__file__).parent)}
     log = tmp_path / "launch.log"
     launch = subprocess.Popen(
-        ["roslaunch", "aeroinspect", "aeroinspect.launch", "rviz:=false", f"calib:={cam}",
+        ["roslaunch", "aeroinspect", "aeroinspect.launch", "rviz:=false", f"calib:={kitti_cam}",
          f"python:={sys.executable}"],
         env=env, stdout=log.open("w"), stderr=subprocess.STDOUT, start_new_session=True,
     )  # fmt: skip
     try:
-        played = subprocess.run(
-            [sys.executable, "-m", "aeroinspect.ros.play", kitti, "--lockstep", "--wait", "90",
-             "--frames", "10", "--json", tmp_path / "play.json"],
-            env=env, capture_output=True, text=True, timeout=600,
-        )  # fmt: skip
+        played = player(env, kitti, tmp_path / "play.json", "--wait", 90, "--frames", 10)
     finally:
         os.killpg(launch.pid, signal.SIGINT)
         launch.wait(60)
@@ -210,11 +216,11 @@ print(" ".join(f"{s:.3f}" for s in stamps))
 """
 
 
-def test_use_sim_time_stamps_the_outputs_in_the_bags_clock(ros_env, tmp_path: Path,
-                                                            kitti: Path) -> None:  # fmt: skip
+def test_use_sim_time_stamps_the_outputs_in_the_bags_clock(
+    ros_env, tmp_path: Path, kitti_cam: Path
+) -> None:
     """With /use_sim_time (``rosbag play --clock``) the node's own stamps follow /clock."""
-    cam = tmp_path / "cam.yaml"
-    cam.write_text(yaml.safe_dump(rig_to_mapping(open_dataset(kitti).rig)))
+    cam = kitti_cam
     master = xmlrpc.client.ServerProxy(ros_env["ROS_MASTER_URI"])
     master.setParam("/pytest", "/use_sim_time", True)
     try:

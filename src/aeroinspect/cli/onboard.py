@@ -88,6 +88,18 @@ def _detector(model: Path, threads: int, stack: ExitStack):
     return OnnxDetector(tmp / "amcd.onnx", threads)
 
 
+def with_map_keyframes(config, map_keyframes: int | None):
+    """``config`` with its map bounded to ``--map-keyframes`` (None: the default bound)."""
+    from aeroinspect.slam.tracking import TrackerConfig
+
+    if map_keyframes is None:
+        return config
+    try:
+        return replace(config, tracker=TrackerConfig(max_keyframes=map_keyframes))
+    except ConfigError as exc:
+        raise InputError(f"--map-keyframes: {exc}") from None
+
+
 def _source(camera, calib, replay, mono, speed, camera_timeout):
     from aeroinspect.datasets.detect import load_rig, open_dataset
     from aeroinspect.onboard.sources import CameraSource, ReplaySource
@@ -221,7 +233,6 @@ def onboard_command(
     from aeroinspect.link.frames import parse_rotation
     from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
     from aeroinspect.onboard.recorder import Recorder
-    from aeroinspect.slam.tracking import TrackerConfig
 
     if bag and record is None:
         raise InputError("--bag needs --record DIR")
@@ -231,11 +242,7 @@ def onboard_command(
     source, monocular = _source(camera, calib, replay, mono, speed, camera_timeout)
     config = OnboardConfig(frontend, monocular, reinit, scale, detect_rate, duration=duration,
                            max_age=max_age, keypoint_model=keypoint_model)  # fmt: skip
-    if map_keyframes is not None:
-        try:
-            config = replace(config, tracker=TrackerConfig(max_keyframes=map_keyframes))
-        except ConfigError as exc:
-            raise InputError(f"--map-keyframes: {exc}") from None
+    config = with_map_keyframes(config, map_keyframes)
     stop = threading.Event()
     with ExitStack() as stack:
         detector = _detector(detect, detect_threads, stack) if detect else None

@@ -3,15 +3,20 @@
 import sys
 import threading
 from contextlib import ExitStack
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from aeroinspect.cli._common import console, write_json
-from aeroinspect.cli.onboard import _detector, _logging, _stop_on_signals, _table
-from aeroinspect.errors import ConfigError, InputError
+from aeroinspect.cli.onboard import (
+    _detector,
+    _logging,
+    _stop_on_signals,
+    _table,
+    with_map_keyframes,
+)
+from aeroinspect.errors import InputError
 from aeroinspect.features import FRONTENDS
 
 DIST_PACKAGES = "/usr/lib/python3/dist-packages"
@@ -79,7 +84,6 @@ def ros_command(
     """
     from aeroinspect.onboard.pipeline import OnboardConfig
     from aeroinspect.ros.node import NodeConfig, run_node
-    from aeroinspect.slam.tracking import TrackerConfig
 
     _rospy()
     if detect_rate <= 0:
@@ -87,11 +91,7 @@ def ros_command(
     node = NodeConfig(left, right, compressed, calib, slop, camera_to_body, pose_topic,
                       topic_timeout=topic_timeout)  # fmt: skip
     config = OnboardConfig(frontend, not right, reinit, scale, detect_rate, max_age=max_age)
-    if map_keyframes is not None:
-        try:
-            config = replace(config, tracker=TrackerConfig(max_keyframes=map_keyframes))
-        except ConfigError as exc:
-            raise InputError(f"--map-keyframes: {exc}") from None
+    config = with_map_keyframes(config, map_keyframes)
     stop = threading.Event()
     with ExitStack() as stack:
         detector = _detector(Path(detect), detect_threads, stack) if detect else None
