@@ -3,6 +3,7 @@ evaluation, deployment, synthetic data."""
 
 from pathlib import Path
 
-BUILTIN_WEIGHTS = Path(__file__).parent / "weights" / "amcd_synth.pt"
-"""The project's own checkpoint: AMCD trained by ``aeroinspect detect train`` on data from
-``aeroinspect detect synth`` only (see weights/README.md for the command and its scores)."""
+BUILTIN_WEIGHTS = Path(__file__).parent / "weights" / "amcd_vessel.pt"
+"""The project's own checkpoint: AMCD trained by ``aeroinspect detect train`` on views the
+simulator rendered of randomised vessels (``sim dataset``) and ``detect synth`` images, our
+own data only (see weights/README.md for the commands and its scores)."""
