@@ -12,14 +12,11 @@ import argparse
 import json
 from pathlib import Path
 
-import torch
 from rich.console import Console
 from rich.table import Table
 
 from aeroinspect.detect.data import load_dataset
-from aeroinspect.detect.evaluate import Evaluator, postprocess
-from aeroinspect.detect.loss import decode
-from aeroinspect.detect.train import Loader, load_model
+from aeroinspect.detect.train import Loader, evaluate, load_model
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 WEIGHTS = Path(__file__).resolve().parents[1] / "src/aeroinspect/detect/weights"
@@ -30,17 +27,8 @@ def agnostic_ap(model, root: Path, work: Path) -> dict[str, float]:
     spec_path = work / "rust.yaml"
     spec_path.write_text(f"path: {root}\ntrain: images/train\nval: images/val\nnames: [rust]\n")
     spec = load_dataset(spec_path)
-    samples = spec.split("train") + spec.split("val")
-    loader = Loader(samples, spec.names, model.config.input_size)
-    ev = Evaluator(("rust",))
-    model.eval()
-    with torch.no_grad():
-        for images, targets in loader.batches(16, None, None):
-            d = decode(model(images), model.config)
-            best = d[..., 5:].amax(dim=-1, keepdim=True)  # one class: the best of ours
-            one = torch.cat([d[..., :5], best], dim=-1)
-            ev.update(postprocess(one), [t.clone() for t in targets])
-    result = ev.result()
+    loader = Loader(spec.split("train") + spec.split("val"), spec.names, model.config.input_size)
+    result = evaluate(model, loader, ("rust",), agnostic=True)
     return {"ap50": result.map50, "images": result.images, "boxes": result.boxes}
 
 

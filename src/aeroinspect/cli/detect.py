@@ -134,6 +134,13 @@ def val_command(
     split: Annotated[str, typer.Option(help="Split to score.")] = "val",
     plot: Annotated[Path | None, typer.Option(help="PR-curve figure.")] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the metrics.")] = None,
+    agnostic: Annotated[
+        bool,
+        typer.Option(
+            help="One class: every box of the model against every label (a dataset "
+            "with one class of its own, e.g. real rust photos)."
+        ),
+    ] = False,
 ) -> None:
     """Per-class AP@0.5 and mAP@0.5 (torchmetrics, pycocotools backend)."""
     from aeroinspect.detect.evaluate import pr_figure
@@ -141,9 +148,12 @@ def val_command(
 
     net = load_model(model)
     spec = _dataset(data)
-    if tuple(spec.names) != tuple(net.config.names):
+    if agnostic and len(spec.names) != 1:
+        raise InputError(f"{data}: --agnostic scores a one-class dataset, not {spec.names}")
+    if not agnostic and tuple(spec.names) != tuple(net.config.names):
         raise InputError(f"{data}: classes {spec.names} differ from the model's {net.config.names}")
-    result = evaluate(net, Loader(spec.split(split), spec.names, net.config.input_size), spec.names)
+    loader = Loader(spec.split(split), spec.names, net.config.input_size)
+    result = evaluate(net, loader, spec.names, agnostic=agnostic)
     table = Table(title=f"{model.name} on {split}: {result.images} images, {result.boxes} boxes")
     table.add_column("class")
     table.add_column("AP@0.5", justify="right")

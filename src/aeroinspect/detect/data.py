@@ -127,8 +127,8 @@ def load_dataset(path: Path) -> DatasetSpec:
         splits[split] = [
             label_for(img) for entry in entries for img in _images(root / str(entry), path)
         ]
-    if "train" not in splits and "val" not in splits:
-        raise ConfigError(f"{path}: needs a train or a val split")
+    if not splits:  # (a held-out evaluation set has a test split alone)
+        raise ConfigError(f"{path}: needs a train, val or test split")
     return DatasetSpec(root, names, splits)
 
 

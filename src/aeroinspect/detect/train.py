@@ -137,12 +137,20 @@ class Loader:
             yield to_tensor(images), targets
 
 
-def evaluate(model: AMCD, loader: Loader, names: tuple[str, ...], batch: int = 16) -> EvalResult:
+def evaluate(
+    model: AMCD, loader: Loader, names: tuple[str, ...], batch: int = 16, agnostic: bool = False
+) -> EvalResult:
+    """AP@0.5 of ``model`` on ``loader``'s samples; ``agnostic``: one class (``names`` has
+    one name, every label is it), each box scored by objectness × its best class and NMS
+    across classes (a model's boxes scored on a dataset with other labels)."""
     model.eval()
     ev = Evaluator(names)
     with torch.no_grad():
         for images, targets in loader.batches(batch, None, None):
-            ev.update(postprocess(decode(model(images), model.config)), targets)
+            d = decode(model(images), model.config)
+            if agnostic:
+                d = torch.cat([d[..., :5], d[..., 5:].amax(dim=-1, keepdim=True)], dim=-1)
+            ev.update(postprocess(d), targets)
     return ev.result()
 
 
