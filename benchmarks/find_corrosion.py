@@ -148,7 +148,12 @@ def main() -> None:
     parser.add_argument("--light", type=float, default=1.0)
     parser.add_argument("--conf", type=float, default=0.25)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--from", dest="saved", type=Path,
+                        help="print the README row of a saved --json; run nothing")  # fmt: skip
     args = parser.parse_args()
+    if args.saved is not None:
+        print(readme_row(json.loads(args.saved.read_text())))
+        return
     console = Console(width=140)
     models = {"model": load_model(args.model)}
     if args.baseline != "none":
@@ -189,6 +194,33 @@ def main() -> None:
         payload = {"rows": rows, "summary": summary, "model": str(args.model),
                    "light": args.light, "baseline": str(args.baseline)}  # fmt: skip
         args.json.write_text(json.dumps(payload, indent=2, default=str))
+    print(readme_row({"rows": rows, "summary": summary, "light": args.light}))
+
+
+def readme_row(payload: dict) -> str:
+    """The README's numbers of a run: the model's means against the gates, the anchor's
+    beside them."""
+    summary, rows = payload["summary"], payload["rows"]
+    seeds = sorted({r["seed"] for r in rows})
+    units = {"found_share": ("{:.0%}", 1), "class_agreement": ("{:.0%}", 1),
+             "false_defects": ("{:.1f}", 1), "position_error_m": ("{:.1f} cm", 100),
+             "size_error": ("{:.0%}", 1), "map50": ("{:.3f}", 1)}  # fmt: skip
+    parts = []
+    for key, (op, bound) in GATES.items():
+        fmt, k = units[key]
+        model, base = summary[key].get("model"), summary[key].get("baseline")
+        ok = model is not None and (model >= bound if op == ">=" else model <= bound)
+        text = "–" if model is None else fmt.format(model * k)
+        anchor = "" if base is None else f" (anchor {fmt.format(base * k)})"
+        parts.append(f"{key.replace('_', ' ')} {text}{anchor}: {'holds' if ok else 'not met'}")
+    confirmed = np.mean([r["false_confirmed"] for r in rows if r["model"] == "model"])
+    outcomes = sorted({r["outcome"] for r in rows})
+    return (
+        f"vessels {seeds[0]}–{seeds[-1]} ({len(seeds)}), light {payload['light']:g}, "
+        f"missions {'/'.join(outcomes)}: "
+        + "; ".join(parts)
+        + f"; confirmed false defects (≥ 3 frames) {confirmed:.1f} a mission"
+    )
 
 
 if __name__ == "__main__":

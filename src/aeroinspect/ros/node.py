@@ -41,6 +41,8 @@ from aeroinspect.ros import convert
 
 log = logging.getLogger(__name__)
 
+IMAGE_BUFFER = 2**24  # bytes: a subscriber's receive buffer, larger than an image
+
 
 @dataclass(frozen=True)
 class NodeConfig:
@@ -356,11 +358,15 @@ def run_node(cfg: NodeConfig, onboard_cfg, detector=None, stop: threading.Event 
         camera.push(msgs[0].header.stamp.to_sec(), images[0], images[1] if stereo else None)
 
     if stereo:
-        subs = [message_filters.Subscriber(t, kind) for t in (cfg.left, cfg.right)]
+        # a receive buffer that holds a whole image (rospy's 64 KB default reads a 752×480
+        # frame in pieces, late) and no Nagle delay on the images' connections
+        subs = [message_filters.Subscriber(t, kind, buff_size=IMAGE_BUFFER, tcp_nodelay=True)
+                for t in (cfg.left, cfg.right)]  # fmt: skip
         sync = message_filters.ApproximateTimeSynchronizer(subs, queue_size=10, slop=cfg.slop)
         sync.registerCallback(frame)
     else:
-        rospy.Subscriber(cfg.left, kind, frame, queue_size=4, buff_size=2**24)
+        rospy.Subscriber(cfg.left, kind, frame, queue_size=4, buff_size=IMAGE_BUFFER,
+                         tcp_nodelay=True)  # fmt: skip
     rospy.on_shutdown(stop.set)
     began, warned = time.monotonic(), False
     last_markers = 0.0
