@@ -282,6 +282,15 @@ class RosOutputs:
         self.diagnostics.publish(arr)
 
 
+def map_points(vo) -> np.ndarray:
+    """``(n, 3)`` the odometry's map points in use, copied (the tracking thread may compact
+    the arrays meanwhile: each is read once, and an old array stays whole)."""
+    m = vo.tracker.map
+    positions, bad = m.positions, m.bad
+    n = min(len(positions), len(bad))
+    return np.array(positions[:n][~bad[:n]], dtype=float).reshape(-1, 3)
+
+
 def _rig(cfg: NodeConfig, rospy, stereo: bool) -> CameraRig:
     """The calibration: the CAM.yaml given, or the topics' camera_info (waited for)."""
     if cfg.calib:
@@ -384,12 +393,7 @@ def run_node(cfg: NodeConfig, onboard_cfg, detector=None, stop: threading.Event 
             )
         if time.monotonic() - last_markers >= 1.0:
             last_markers = time.monotonic()
-            try:
-                m = onboard.vo.tracker.map
-                points = m.points[: len(m.points)] if hasattr(m, "points") else np.zeros((0, 3))
-                outputs.markers(np.asarray(points, float).reshape(-1, 3))
-            except Exception as exc:  # the map is being compacted: next second
-                log.debug("map markers skipped: %s", exc)
+            outputs.markers(map_points(onboard.vo))
 
     try:
         summary = onboard.run(stop, on_status=status, warm=False)
