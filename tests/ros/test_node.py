@@ -76,10 +76,12 @@ def as_matrix(row: list[float]) -> np.ndarray:
 def test_lockstep_poses_equal_slam_run_on_the_mavros_topic_odometry_and_tf(
     ros_env, kitti: Path, kitti_cam: Path, tmp_path: Path
 ) -> None:
+    # --max-age: a loaded machine must not turn a slow frame's pose stale (not under test)
     node = start(ros_env, "--calib", kitti_cam, "--map-keyframes", 0, "--topic-timeout", 60,
+                 "--max-age", 30,
                  "--json", tmp_path / "node.json", log=tmp_path / "node.log")  # fmt: skip
     try:
-        played = player(ros_env, kitti, tmp_path / "play.json", "--wait", 60, "--odometry",
+        played = player(ros_env, kitti, tmp_path / "play.json", "--wait", 180, "--odometry",
                         "/aeroinspect/odom")  # fmt: skip
         assert played.returncode == 0, played.stderr[-2000:]
     finally:
@@ -187,11 +189,11 @@ def test_the_launch_file_starts_a_node_that_tracks(
     log = tmp_path / "launch.log"
     launch = subprocess.Popen(
         ["roslaunch", "aeroinspect", "aeroinspect.launch", "rviz:=false", f"calib:={kitti_cam}",
-         f"python:={sys.executable}"],
+         f"python:={sys.executable}", "max_age:=30"],
         env=env, stdout=log.open("w"), stderr=subprocess.STDOUT, start_new_session=True,
     )  # fmt: skip
     try:
-        played = player(env, kitti, tmp_path / "play.json", "--wait", 90, "--frames", 10)
+        played = player(env, kitti, tmp_path / "play.json", "--wait", 180, "--frames", 10)
     finally:
         os.killpg(launch.pid, signal.SIGINT)
         launch.wait(60)

@@ -10,6 +10,7 @@
   <arg name="slop" default="0.005"/>
   <arg name="camera_to_body" default="forward"/>
   <arg name="map_keyframes" default="200"/>
+  <arg name="max_age" default="0.5"/>             <!-- s: an older pose is not published -->
   <arg name="rviz" default="true"/>
   <!-- the Python that has aeroinspect installed ("": python3 on the PATH, an activated venv) -->
   <arg name="python" default=""/>
@@ -18,7 +19,8 @@
         launch-prefix="$(arg python)"
         args="--left '$(arg left)' --right '$(arg right)' --calib '$(arg calib)'
               --frontend $(arg frontend) --slop $(arg slop) --camera-to-body $(arg camera_to_body)
-              --map-keyframes $(arg map_keyframes) --detect '$(arg detect)'"/>
+              --map-keyframes $(arg map_keyframes) --max-age $(arg max_age)
+              --detect '$(arg detect)'"/>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz"
         args="-d $(find aeroinspect)/rviz/aeroinspect.rviz"/>
