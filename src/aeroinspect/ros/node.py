@@ -21,7 +21,6 @@ conversions (:mod:`.convert`) and the pipeline know nothing of ROS, so a ROS 2 n
 file again over rclpy.
 """
 
-import logging
 import queue
 import socket
 import threading
@@ -38,8 +37,6 @@ from aeroinspect.errors import InputError
 from aeroinspect.link.frames import parse_rotation
 from aeroinspect.onboard.sources import Captured
 from aeroinspect.ros import convert
-
-log = logging.getLogger(__name__)
 
 IMAGE_BUFFER = 2**24  # bytes: a subscriber's receive buffer, larger than an image
 
@@ -267,10 +264,9 @@ class RosOutputs:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
         state = str(status.get("state"))
-        level = DiagnosticStatus.OK if state == "tracking" else DiagnosticStatus.WARN
+        ok = camera.received and state == "tracking"
+        level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
         message = state if camera.received else "no images yet"
-        if not camera.received:
-            level = DiagnosticStatus.WARN
         values = {**status, "images_received": camera.received,
                   "images_dropped_before_the_pipeline": camera.dropped}  # fmt: skip
         pairs = [KeyValue(str(k), str(v)) for k, v in values.items()]
