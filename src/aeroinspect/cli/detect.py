@@ -93,10 +93,18 @@ def train_command(
     ema: Annotated[
         bool, typer.Option(help="Validate and keep the weights' moving average (YOLO's EMA).")
     ] = True,
+    threads: Annotated[
+        int, typer.Option(help="Threads on this machine, shared by its torchrun processes.")
+    ] = 2,
 ) -> None:
-    """Train AMCD; writes best.pt, last.pt, log.csv and loss.png into OUTPUT."""
+    """Train AMCD; writes best.pt, last.pt, log.csv and loss.png into OUTPUT.
+
+    Data-parallel over N processes: torchrun --nproc-per-node N -m aeroinspect detect train
+    … (--batch is each process's; rank 0 validates and writes).
+    """
     from dataclasses import replace
 
+    from aeroinspect import distributed
     from aeroinspect.detect.data import Augment
     from aeroinspect.detect.train import TrainConfig, train
 
@@ -109,9 +117,13 @@ def train_command(
     cfg = TrainConfig(epochs=epochs, batch=batch, lr0=lr, momentum=momentum, input_size=imgsz,
                       width=width, seed=seed, augment=replace(Augment(), mosaic=mosaic),
                       time_budget_s=budget, anchors=fitted, ema=ema, close_mosaic=close_mosaic,
-                      assign=assign, box_loss=box_loss)  # fmt: skip
-    with progress_bar() as bar:
+                      assign=assign, box_loss=box_loss, threads=threads)  # fmt: skip
+    with distributed.session() as ctx, progress_bar() as bar:
         task = bar.add_task("train", total=epochs)
+        if ctx.distributed and ctx.main:
+            each = f"{ctx.threads(threads)} thread(s) each"
+            print(f"data-parallel over {ctx.world} processes ({ctx.backend}), {each}",
+                  file=sys.stderr, flush=True)  # fmt: skip
 
         def show(row: dict) -> None:
             parts = ", ".join(f"{k} {row[k]:.3f}" for k in ("box", "obj", "cls"))
@@ -122,6 +134,8 @@ def train_command(
                       file=sys.stderr, flush=True)  # fmt: skip
 
         summary = train(spec, output, cfg, resume, show)
+    if not ctx.main:
+        return
     best = summary["best_map50"]
     done = f"{summary['epochs']} epochs in {summary['seconds']:.0f} s"
     console.print(f"{done}; best val mAP@0.5 {best:.4f}; wrote {output / 'best.pt'}")

@@ -164,12 +164,24 @@ def train_command(
         typer.Option(help="A teacher whose heatmaps the network also learns (soft targets)."),
     ] = None,
     distill_weight: Annotated[float, typer.Option(help="Weight of the soft term.")] = 1.0,
+    resume: Annotated[
+        Path | None, typer.Option(help="Go on from this run's last.pt (same options).")
+    ] = None,
+    threads: Annotated[
+        int, typer.Option(help="Threads on this machine, shared by its torchrun processes.")
+    ] = 2,
 ) -> None:
     """Train the lightweight network on image pairs under random homographies with
     photometric augmentation; writes last.pt, log.csv and loss.png.
 
     Example: aeroinspect keypoints train labels.npz -o runs/kp --seconds 1800
+
+    Data-parallel over N processes: torchrun --nproc-per-node N -m aeroinspect keypoints
+    train … (--batch is each process's; rank 0 writes).
     """
+    import torch
+
+    from aeroinspect import distributed
     from aeroinspect.features.learned.train import TrainConfig, check_training, train
 
     images, points = [], []
@@ -183,14 +195,20 @@ def train_command(
                          seconds=seconds, seed=seed, darkest=darkest,
                          distill_weight=distill_weight)  # fmt: skip
     check_training(images, points, config)
+    if resume is not None and init is not None:
+        raise InputError("--init and --resume: give one")
     heats = None if distill is None else _teacher_heatmaps(distill, images)
-    with progress_bar() as bar:
+    with distributed.session() as ctx, progress_bar() as bar:
+        torch.set_num_threads(ctx.threads(threads))
         task = bar.add_task("training", total=steps)
 
         def show(step: int, row: dict) -> None:
             bar.update(task, completed=step, description=f"training, loss {row['loss']:.3f}")
 
-        rows = train(images, points, output, config, progress=show, init=init, heats=heats)
+        rows = train(images, points, output, config, progress=show, init=init, heats=heats,
+                     resume=resume)  # fmt: skip
+    if not ctx.main:
+        return
     console.print(f"{rows[-1]['step']} steps, loss {rows[0]['loss']:.3f} → {rows[-1]['loss']:.3f};"
                   f" wrote {output / 'last.pt'}")  # fmt: skip
 

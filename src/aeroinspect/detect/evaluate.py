@@ -49,6 +49,7 @@ class Evaluator:
         self.metric = MeanAveragePrecision(
             box_format="xyxy", iou_thresholds=[0.5], class_metrics=True, backend="pycocotools",
             extended_summary=True,
+            sync_on_compute=False,  # one process scores (in DDP, rank 0 alone validates)
         )  # fmt: skip
         self.images = 0
         self.boxes = 0

@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
+from aeroinspect import distributed
 from aeroinspect.detect.data import (
     Augment,
     DatasetSpec,
@@ -121,11 +122,20 @@ class Loader:
     def __len__(self) -> int:
         return len(self.items)
 
-    def batches(self, batch: int, rng: np.random.Generator | None, cfg: Augment | None):
-        order = rng.permutation(len(self.items)) if rng is not None else np.arange(len(self.items))
-        for start in range(0, len(order), batch):
+    def batches(
+        self,
+        order: int | list[np.ndarray],
+        rng: np.random.Generator | None = None,
+        cfg: Augment | None = None,
+    ):
+        """Batches of ``order``'s index arrays (an int: every sample in turn, that many a
+        batch), augmented with ``cfg`` when ``rng`` is given."""
+        if isinstance(order, int):
+            everything = np.arange(len(self.items))
+            order = [everything[i : i + order] for i in range(0, len(everything), order)]
+        for indices in order:
             images, targets = [], []
-            for i in order[start : start + batch]:
+            for i in indices:
                 img, boxes = self.items[i]
                 if cfg is not None and rng is not None:
                     if cfg.mosaic > 0 and rng.random() < cfg.mosaic:
@@ -146,7 +156,7 @@ def evaluate(
     model.eval()
     ev = Evaluator(names)
     with torch.no_grad():
-        for images, targets in loader.batches(batch, None, None):
+        for images, targets in loader.batches(batch):
             d = decode(model(images), model.config)
             if agnostic:
                 d = torch.cat([d[..., :5], d[..., 5:].amax(dim=-1, keepdim=True)], dim=-1)
@@ -195,6 +205,7 @@ def save_checkpoint(
     best: float,
     train: TrainConfig,
     ema: ModelEMA | None = None,
+    random: list | None = None,
 ) -> None:
     """Weights, config (with the class names), epoch and score; with ``optimizer`` (for
     resuming: last.pt) its state and the moving average's too, without it (best.pt, the
@@ -206,7 +217,11 @@ def save_checkpoint(
         state["optimizer"] = optimizer.state_dict()
     if ema is not None:
         state["ema"], state["ema_updates"] = ema.model.state_dict(), ema.updates
-    torch.save(state, path)
+    if random is not None:
+        state["random"] = random
+    staging = path.with_name(f".{path.name}.partial")
+    torch.save(state, staging)
+    staging.replace(path)  # a reader (or a resume after a crash) never sees half a file
 
 
 def load_model(path: Path) -> AMCD:
@@ -261,12 +276,24 @@ def train(
     progress: Callable[[dict], None] | None = None,
 ) -> dict[str, object]:
     """Train on ``spec``'s train split, validate on its val split (or train when absent);
-    write ``best.pt``, ``last.pt``, ``log.csv`` and ``loss.png`` into ``out``."""
+    write ``best.pt``, ``last.pt``, ``log.csv`` and ``loss.png`` into ``out``.
+
+    In a process group (torchrun, :mod:`aeroinspect.distributed`) each rank trains on its
+    share of every epoch (:func:`~aeroinspect.distributed.shard`) with ``cfg.batch``
+    images a step, so the step's batch is ``world × batch``; the ranks agree on the
+    clock, so the learning rate, the closing of mosaic and a time budget's stop fall on
+    the same step everywhere. Rank 0 alone validates, logs, calls ``progress`` and writes
+    files. ``last.pt`` keeps every rank's random state: resuming with as many ranks
+    continues exactly where the run stopped."""
+    ctx = distributed.current()
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    rng = np.random.default_rng(cfg.seed)
+    torch.set_num_threads(ctx.threads(cfg.threads))
+    rng = np.random.default_rng((cfg.seed, ctx.rank))  # augmentation: each rank its own
     train_loader = Loader(spec.split("train"), spec.names, cfg.input_size)
-    val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names, cfg.input_size)
+    val_loader = None
+    if ctx.main:
+        val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names,
+                            cfg.input_size)  # fmt: skip
     model = AMCD(model_config(spec, cfg, train_loader))
     decay, norm, bias = [], [], []
     for name, p in model.named_parameters():
@@ -280,45 +307,50 @@ def train(
     start_epoch, best = 0, -1.0
     ema = None
     if resume is not None:
-        ckpt = torch.load(resume, map_location="cpu", weights_only=True)
+        ckpt = _read_resume(resume)
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         start_epoch, best = int(ckpt["epoch"]) + 1, float(ckpt["best_map50"])
+        _restore_random(ckpt, rng, ctx)
     if cfg.ema:
         ema = ModelEMA(model, tau=cfg.ema_tau)
         if resume is not None and "ema" in ckpt:
             ema.model.load_state_dict(ckpt["ema"])
             ema.updates = int(ckpt["ema_updates"])
-    steps_per_epoch = math.ceil(len(train_loader) / cfg.batch)
+    net = distributed.wrap(model, ctx)
+    steps_per_epoch = len(distributed.shard(len(train_loader), ctx, cfg.batch, cfg.seed, 0))
     total = cfg.epochs * steps_per_epoch
     warmup = max(1, int(cfg.warmup_epochs * steps_per_epoch))
-    out.mkdir(parents=True, exist_ok=True)
     log_path = out / "log.csv"
     rows: list[dict] = []
-    if resume is not None and log_path.is_file():  # the epochs before, continued
-        with log_path.open() as handle:
-            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(handle)]
-        rows = [r for r in rows if r["epoch"] < start_epoch]
-    resumed_rows = len(rows)
+    if ctx.main:
+        out.mkdir(parents=True, exist_ok=True)
+        if resume is not None and log_path.is_file():  # the epochs before, continued
+            with log_path.open() as handle:
+                rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(handle)]
+            rows = [r for r in rows if r["epoch"] < start_epoch]
     loss_config = cfg.loss()
     began = time.perf_counter()
+    run = 0  # epochs this call has trained
+    row: dict = {}
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         sums = {"loss": 0.0, "box": 0.0, "obj": 0.0, "cls": 0.0}
         n = 0
-        elapsed = time.perf_counter() - began
+        elapsed = distributed.agree_max(time.perf_counter() - began)
         aug = cfg.augment
-        if (
-            aug.mosaic > 0
-            and _epochs_left(cfg, epoch, elapsed, epoch - start_epoch) <= cfg.close_mosaic
-        ):
+        if aug.mosaic > 0 and _epochs_left(cfg, epoch, elapsed, run) <= cfg.close_mosaic:
             aug = replace(aug, mosaic=0.0)
-        for i, (images, targets) in enumerate(train_loader.batches(cfg.batch, rng, aug)):
+        order = distributed.shard(len(train_loader), ctx, cfg.batch, cfg.seed, epoch)
+        for i, (images, targets) in enumerate(train_loader.batches(order, rng, aug)):
             step = epoch * steps_per_epoch + i
-            lr = _lr(step, total, warmup, cfg, time.perf_counter() - began)
+            clock = time.perf_counter() - began
+            if cfg.time_budget_s is not None and ctx.distributed:
+                clock = distributed.agree_max(clock)
+            lr = _lr(step, total, warmup, cfg, clock)
             for group in optimizer.param_groups:
                 group["lr"], group["momentum"] = _warm(step, warmup, lr, group["kind"], cfg)
-            loss, parts = amcd_loss(model(images), targets, model.config, loss_config)
+            loss, parts = amcd_loss(net(images), targets, model.config, loss_config)
             optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
@@ -329,30 +361,77 @@ def train(
             for k, v in parts.items():
                 sums[k] += v
             n += 1
-        kept = model if ema is None else ema.model
-        result = evaluate(kept, val_loader, spec.names)
-        row = {"epoch": epoch, **{k: v / max(n, 1) for k, v in sums.items()},
-               "val_map50": result.map50, "lr": optimizer.param_groups[0]["lr"],
-               "mosaic": aug.mosaic, "seconds": time.perf_counter() - began}  # fmt: skip
-        rows.append(row)
-        _write_log(rows, log_path)  # every epoch: a run stopped early keeps its log
-        save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50), cfg, ema)
-        if result.map50 > best:
-            best = result.map50
-            save_checkpoint(out / "best.pt", kept, None, epoch, best, cfg)
-        if progress is not None:
-            progress(row)
-        if cfg.time_budget_s is not None and time.perf_counter() - began > cfg.time_budget_s:
+        run += 1
+        means = distributed.mean_over_ranks([v / max(n, 1) for v in sums.values()])
+        if ctx.distributed:
+            distributed.check_in_step(model)
+        states = distributed.gather(_random_state(rng))
+        if ctx.main:
+            kept = model if ema is None else ema.model
+            result = evaluate(kept, val_loader, spec.names)
+            row = {"epoch": epoch, **dict(zip(sums, means, strict=True)),
+                   "val_map50": result.map50, "lr": optimizer.param_groups[0]["lr"],
+                   "mosaic": aug.mosaic, "seconds": time.perf_counter() - began}  # fmt: skip
+            rows.append(row)
+            _write_log(rows, log_path)  # every epoch: a run stopped early keeps its log
+            save_checkpoint(out / "last.pt", model, optimizer, epoch, max(best, result.map50),
+                            cfg, ema, states)  # fmt: skip
+            if result.map50 > best:
+                best = result.map50
+                save_checkpoint(out / "best.pt", kept, None, epoch, best, cfg)
+            if progress is not None:
+                progress(row)
+        over = cfg.time_budget_s is not None and time.perf_counter() - began > cfg.time_budget_s
+        if distributed.agree_max(float(over)) > 0:  # one rank out of time: all stop here
             break
-    if len(rows) == resumed_rows:
+    if run == 0:
         raise ConfigError(f"{resume}: already trained for {cfg.epochs} epochs; ask for more")
-    _loss_figure(rows, out / "loss.png")
+    if ctx.main:
+        _loss_figure(rows, out / "loss.png")
+    best = float(distributed.gather(best)[0])
     return {
-        "epochs": len(rows) - resumed_rows,  # this call's
+        "epochs": run,  # this call's
         "best_map50": best,
-        "final": rows[-1],
+        "final": row,  # rank 0's (the others': empty)
         "seconds": time.perf_counter() - began,
+        "world": ctx.world,
+        "steps_per_epoch": steps_per_epoch,
+        "weights": distributed.digest(model),
     }
+
+
+def _random_state(rng: np.random.Generator) -> dict:
+    """This rank's random state, as ``last.pt`` keeps it (plain numbers: weights-only)."""
+    state = rng.bit_generator.state
+    return {"numpy": {"bit_generator": state["bit_generator"],
+                      "state": {k: str(v) for k, v in state["state"].items()},
+                      "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]},
+            "torch": torch.get_rng_state()}  # fmt: skip
+
+
+def _restore_random(ckpt: dict, rng: np.random.Generator, ctx: distributed.Context) -> None:
+    """Continue this rank's random streams from ``ckpt`` (a checkpoint of an older
+    version, or of a run with another number of ranks, keeps the fresh ones)."""
+    states = ckpt.get("random")
+    if not states or len(states) != ctx.world:
+        return
+    mine = states[ctx.rank]
+    numpy_state = dict(mine["numpy"])
+    numpy_state["state"] = {k: int(v) for k, v in numpy_state["state"].items()}
+    rng.bit_generator.state = numpy_state
+    torch.set_rng_state(mine["torch"])
+
+
+def _read_resume(path: Path) -> dict:
+    if not path.is_file():
+        raise InputError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
+        raise InputError(f"{path}: not an AMCD checkpoint ({exc})") from None
+    if not isinstance(ckpt, dict) or not {"model", "optimizer", "epoch"} <= set(ckpt):
+        raise InputError(f"{path}: not a last.pt to resume from (no optimizer state)")
+    return ckpt
 
 
 def _write_log(rows: list[dict], path: Path) -> None:

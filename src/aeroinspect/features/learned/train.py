@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
+from aeroinspect import distributed
 from aeroinspect.errors import InputError
 from aeroinspect.features.learned.extract import sample_map
 from aeroinspect.features.learned.homography import (
@@ -248,7 +249,7 @@ def cosine_lr(
     """Set and return the learning rate at ``step`` of ``steps`` (or ``elapsed`` of
     ``seconds``, whichever is further on): a cosine from ``base`` to ``base × floor``."""
     done = step / steps if seconds is None else max(step / steps, elapsed / seconds)
-    lr = base * (floor + (1 - floor) * 0.5 * (1 + np.cos(np.pi * min(done, 1.0))))
+    lr = float(base * (floor + (1 - floor) * 0.5 * (1 + np.cos(np.pi * min(done, 1.0)))))
     for group in opt.param_groups:
         group["lr"] = lr
     return lr
@@ -275,9 +276,9 @@ def random_crop(
     return image[window], shifted[keep], None if heat is None else heat[window]
 
 
-def _batch(images, labels, heats, rng, generator, c: TrainConfig):
+def _batch(indices, images, labels, heats, rng, generator, c: TrainConfig):
     pairs = []
-    for i in rng.integers(0, len(images), c.batch):
+    for i in indices:
         im, xy, heat = random_crop(images[i], labels[i], c.crop, rng,
                                    None if heats is None else heats[i])  # fmt: skip
         pairs.append(make_pair(im, xy, rng, c.darkest, heat))
@@ -346,40 +347,69 @@ def train(
     progress: Callable[[int, dict], None] | None = None,
     init: Path | None = None,
     heats: list[np.ndarray] | None = None,
+    resume: Path | None = None,
 ) -> list[dict]:
     """Train on grey uint8 images (all one size, multiples of 8) with their pseudo ground
-    truth keypoints; writes ``out/last.pt`` (weights and config), ``log.csv`` and
-    ``loss.png``. ``init``: a ``last.pt`` to start from (its network shape replaces
-    ``model_config``). ``heats``: the teacher's heatmap of each image
+    truth keypoints; writes ``out/last.pt`` (weights, config, and the optimiser's and the
+    random streams' state for ``resume``), ``log.csv`` and ``loss.png``. ``init``: a
+    ``last.pt`` whose weights to start from (its network shape replaces
+    ``model_config``; a fresh optimiser). ``resume``: a ``last.pt`` of this run to go on
+    from, exactly where it stopped. ``heats``: the teacher's heatmap of each image
     (:func:`~aeroinspect.features.learned.adaptation.teacher_heatmap`), which adds the
-    soft detector term at ``config.distill_weight``. Returns the log rows."""
+    soft detector term at ``config.distill_weight``. Returns the log rows.
+
+    The images are taken in epochs, each image once an epoch in a shuffled order. In a
+    process group (torchrun) each rank takes its share of every epoch
+    (:func:`~aeroinspect.distributed.shard`), ``config.batch`` pairs a step, the ranks
+    agree on the clock (one out of time: all stop at that step), and rank 0 alone writes
+    files and calls ``progress``."""
     check_training(images, labels, config, heats)
+    ctx = distributed.current()
     torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    generator = torch.Generator().manual_seed(config.seed)
-    if init is None:
+    rng = np.random.default_rng((config.seed, ctx.rank))
+    generator = torch.Generator().manual_seed(config.seed * 1000 + ctx.rank)
+    if init is not None and resume is not None:
+        raise InputError("give init or resume, not both")
+    start = 0
+    rows: list[dict] = []
+    if init is None and resume is None:
         model = LightKeypointNet(model_config).train()
     else:
-        model = load_keypoint_model(init).train()
+        model = load_keypoint_model(init or resume).train()
         model_config = model.config
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
-    out.mkdir(parents=True, exist_ok=True)
-    rows: list[dict] = []
+    if resume is not None:
+        start, rows = _restore(resume, opt, rng, generator, ctx)
+        if start >= config.steps:
+            raise InputError(f"{resume}: already trained for {start} steps; ask for more")
+    net = distributed.wrap(model, ctx)
+    per_epoch = len(distributed.shard(len(images), ctx, config.batch, config.seed, 0))
+    if ctx.main:
+        out.mkdir(parents=True, exist_ok=True)
+    epoch, order = -1, []
     began = time.perf_counter()
-    for step in range(1, config.steps + 1):
+    for step in range(start + 1, config.steps + 1):
+        elapsed = time.perf_counter() - began
+        if config.seconds is not None and ctx.distributed:
+            elapsed = distributed.agree_max(elapsed)
         lr = cosine_lr(opt, config.lr, config.lr_floor, step, config.steps, config.seconds,
-                       time.perf_counter() - began)  # fmt: skip
-        ia, ib, la, lb, valid_b, H, pts, soft = _batch(images, labels, heats, rng, generator,
-                                                       config)  # fmt: skip
-        semi_a, desc_a = model(ia)
-        semi_b, desc_b = model(ib)
+                       elapsed)  # fmt: skip
+        if (step - 1) // per_epoch != epoch:
+            epoch = (step - 1) // per_epoch
+            order = distributed.shard(len(images), ctx, config.batch, config.seed, epoch)
+        indices = order[(step - 1) % per_epoch]
+        ia, ib, la, lb, valid_b, H, pts, soft = _batch(indices, images, labels, heats, rng,
+                                                       generator, config)  # fmt: skip
+        semi, desc = net(torch.cat([ia, ib]))  # one forward: DDP reduces once a step
+        semi_a, semi_b = semi.chunk(2)
+        desc_a, desc_b = desc.chunk(2)
         every = torch.ones_like(valid_b)
         det = detector_loss(semi_a, la, every) + detector_loss(semi_b, lb, valid_b)
         if config.desc_loss == "nce":
-            desc = contrastive_loss(desc_a, desc_b, pts, H, config, generator)
+            desc_term = contrastive_loss(desc_a, desc_b, pts, H, config, generator)
         else:
-            desc = descriptor_loss(desc_a, desc_b, H, valid_b, config)
-        loss = det + config.desc_weight * desc
+            desc_term = descriptor_loss(desc_a, desc_b, H, valid_b, config)
+        loss = det + config.desc_weight * desc_term
         kl = None
         if soft is not None:
             kl = distill_loss(semi_a, soft[0], every) + distill_loss(semi_b, soft[1], valid_b)
@@ -387,33 +417,72 @@ def train(
         opt.zero_grad()
         loss.backward()
         opt.step()
-        out_of_time = config.seconds is not None and time.perf_counter() - began > config.seconds
+        over = config.seconds is not None and time.perf_counter() - began > config.seconds
+        out_of_time = distributed.agree_max(float(over)) > 0 if ctx.distributed else over
         if step % config.log_every == 0 or step in (1, config.steps) or out_of_time:
+            values = [loss.item(), det.item(), desc_term.item()]
+            values = distributed.mean_over_ranks([*values, 0.0 if kl is None else kl.item()])
             row = {
                 "step": step,
                 "seconds": round(time.perf_counter() - began, 2),
-                "loss": loss.item(),
-                "detector": det.item(),
-                "descriptor": desc.item(),
+                "loss": values[0],
+                "detector": values[1],
+                "descriptor": values[2],
                 "lr": lr,
             }
             if kl is not None:
-                row["distill"] = kl.item()
+                row["distill"] = values[3]
             rows.append(row)
-            if progress is not None:
+            if progress is not None and ctx.main:
                 progress(step, row)
         if out_of_time:
             break
         if step % config.save_every == 0:
-            _save(out, model, model_config, config, rows)
-    _save(out, model, model_config, config, rows)
+            _save(out, model, model_config, config, rows, opt, step, rng, generator, ctx)
+    _save(out, model, model_config, config, rows, opt, step, rng, generator, ctx)
     return rows
 
 
-def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows) -> None:
-    """``last.pt``, the log and the loss curve."""
+def _restore(path: Path, opt, rng, generator, ctx) -> tuple[int, list[dict]]:
+    """The step a ``last.pt`` was saved at and its log rows; the optimiser's state and, when
+    it was written by as many ranks as there are now, this rank's random streams."""
+    ckpt = read_checkpoint(path, "keypoint checkpoint")
+    if "optimizer" not in ckpt or "step" not in ckpt:
+        raise InputError(f"{path}: no optimiser state to resume from (written before resume)")
+    opt.load_state_dict(ckpt["optimizer"])
+    states = ckpt.get("random") or []
+    if len(states) == ctx.world:
+        mine = states[ctx.rank]
+        numpy_state = dict(mine["numpy"])
+        numpy_state["state"] = {k: int(v) for k, v in numpy_state["state"].items()}
+        rng.bit_generator.state = numpy_state
+        generator.set_state(mine["generator"])
+        torch.set_rng_state(mine["torch"])
+    rows = [dict(r) for r in ckpt.get("rows", [])]
+    return int(ckpt["step"]), rows
+
+
+def _random_state(rng: np.random.Generator, generator: torch.Generator) -> dict:
+    state = rng.bit_generator.state
+    return {"numpy": {"bit_generator": state["bit_generator"],
+                      "state": {k: str(v) for k, v in state["state"].items()},
+                      "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]},
+            "generator": generator.get_state(), "torch": torch.get_rng_state()}  # fmt: skip
+
+
+def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows, opt, step,
+          rng, generator, ctx) -> None:  # fmt: skip
+    """``last.pt``, the log and the loss curve (rank 0; every rank gives its random state)."""
+    if ctx.distributed:
+        distributed.check_in_step(model)
+    states = distributed.gather(_random_state(rng, generator))
+    if not ctx.main:
+        return
     payload = {"model": model.state_dict(), "config": asdict(model_config),
-               "train": asdict(config)}  # fmt: skip
+               "train": asdict(config), "optimizer": opt.state_dict(), "step": step,
+               "random": states,
+               "rows": [{k: v if isinstance(v, int) else float(v) for k, v in r.items()}
+                        for r in rows]}  # fmt: skip
     write_checkpoint(out, payload, rows)
 
 
