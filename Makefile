@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml apt-packages.txt
 	  else echo "not root: make sure these Debian packages are installed: $$missing"; fi; \
 	fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,scale]'
 	@# Debian's ROS 1 (rospy and its messages) seen by the venv, after its own packages
 	echo /usr/lib/python3/dist-packages > "$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/aeroinspect-ros.pth"
 	touch $(STAMP)
@@ -26,7 +26,7 @@ demo: $(STAMP)
 	MPLBACKEND=Agg MUJOCO_GL=egl $(VENV)/bin/aeroinspect demo -o out/demo
 
 test: $(STAMP)
-	MPLBACKEND=Agg MUJOCO_GL=egl $(PY) -m pytest
+	RAY_USAGE_STATS_ENABLED=0 MPLBACKEND=Agg MUJOCO_GL=egl $(PY) -m pytest
 
 # the suite with every core busy with another process (tests must hold on a loaded machine)
 test-loaded: $(STAMP)

@@ -10,25 +10,27 @@ running anything). Exit status 1 when a row is lost or worse.
     python benchmarks/accuracy.py                 # every case, seeds 0 1 2 (~15 min)
     python benchmarks/accuracy.py --quick         # the subset `make test` reruns
     python benchmarks/accuracy.py --cases kitti_seq1/stereo/afe --seeds 0
+    python benchmarks/accuracy.py --ray local     # each (case, seed) a Ray task
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-import cv2
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
+from aeroinspect.evaluation.batch import execute
 from aeroinspect.evaluation.vo_accuracy import (
     CASES,
     QUICK,
     SEEDS,
+    assemble,
     judge,
     metres,
     read_table,
-    run_case,
+    run_seed,
     write_table,
 )
 
@@ -66,6 +68,8 @@ def main() -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--write-baseline", action="store_true")
     parser.add_argument("--markdown", action="store_true", help="print the README rows")
+    parser.add_argument("--ray", help="run each (case, seed) as a Ray task: 'local' or HOST:PORT")
+    parser.add_argument("--cpus-per-task", type=float, default=1.0)
     parser.add_argument(
         "--from",
         dest="source",
@@ -76,7 +80,6 @@ def main() -> int:
     if args.source is not None:
         print(markdown(list(read_table(args.source).values())))
         return 0
-    cv2.setNumThreads(2)
     known = {c.key: c for c in CASES}
     keys = args.cases.split(",") if args.cases else list(QUICK if args.quick else known)
     unknown = [k for k in keys if k not in known]
@@ -85,16 +88,25 @@ def main() -> int:
         return 2
     baseline = read_table(args.baseline) if args.baseline.is_file() else {}
     seeds = tuple(args.seeds)
-    rows = []
+    tasks = [(known[key], args.data, seed) for key in keys for seed in seeds]
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task("VO accuracy", total=len(keys))
-        for key in keys:
-            progress.update(task, description=key)
-            rows.append(run_case(known[key], args.data, seeds))
+        bar = progress.add_task("VO accuracy", total=len(tasks))
+
+        def show(done: int, total: int, what: str) -> None:
+            progress.update(bar, completed=done, description=what)
             if not console.is_terminal:
-                r = rows[-1]
-                print(f"{key}: tracked {r.tracked}/{r.frames}, ATE {metres(r.ate)}", flush=True)
-            progress.advance(task)
+                print(f"[{done}/{total}] {what}", flush=True)
+
+        outcomes = execute(run_seed, tasks, ray=args.ray, cpus=args.cpus_per_task,
+                           threads=None if args.ray else 2, progress=show,
+                           describe=lambda t: f"{t[0].key} seed {t[2]}")  # fmt: skip
+    records: dict[str, list[dict]] = {key: [] for key in keys}
+    for (case, _, seed), outcome in zip(tasks, outcomes, strict=True):
+        value = outcome.value if outcome.error is None else {"seed": seed, "error": outcome.error}
+        records[case.key].append(value)
+        if outcome.error is not None:
+            print(f"{case.key} seed {seed}: {outcome.error}", file=sys.stderr)
+    rows = [assemble(known[key], records[key]) for key in keys]
     table = Table(title=f"VO accuracy, median of seeds {' '.join(map(str, seeds))}")
     for col in ("case", "tracked", "baseline", "RMS ATE", "baseline", "% path", "verdict"):
         table.add_column(col, justify="left" if col in ("case", "verdict") else "right")

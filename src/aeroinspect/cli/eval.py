@@ -87,6 +87,84 @@ def table_command(
     typer.echo(markdown(load_records(results), digits))
 
 
+Ray = Annotated[
+    str | None,
+    typer.Option(
+        help="Run each job as a Ray task: 'local' (a cluster of this machine) or the "
+        "address of a running cluster (HOST:PORT). Default: one after another, here."
+    ),
+]
+CpusPerTask = Annotated[float, typer.Option(help="CPUs each Ray task asks for.")]
+Threads = Annotated[
+    int | None,
+    typer.Option(help="Threads each run uses (default: the task's CPUs; serially, all cores)."),
+]
+
+
+def run_batch(jobs: list, ray: str | None, cpus: float, threads: int | None) -> list[dict]:
+    """The jobs' records (:mod:`aeroinspect.evaluation.batch`), with a progress bar over them
+    (a log line each where no bar shows)."""
+    import sys
+
+    from aeroinspect.cli._common import err_console, progress_bar
+    from aeroinspect.evaluation.batch import execute, records, run_job
+
+    with progress_bar() as bar:
+        task = bar.add_task("runs", total=len(jobs))
+
+        def show(done: int, total: int, what: str) -> None:
+            bar.update(task, completed=done, description=f"done: {what}")
+            if not err_console.is_terminal:
+                print(f"[{done}/{total}] {what}", file=sys.stderr, flush=True)
+
+        outcomes = execute(run_job, jobs, ray=ray, cpus=cpus, threads=threads, progress=show,
+                           describe=lambda job: job.describe())  # fmt: skip
+    return records(jobs, outcomes)
+
+
+def runs_table(rows: list[dict]) -> Table:
+    table = Table(title="runs")
+    for col in ("sequence", "front end", "seed", "tracked", "RMS ATE (m)", "s", "error"):
+        table.add_column(col, justify="left" if col in ("sequence", "error") else "right")
+    for r in rows:
+        tracked = "—" if r["frames"] is None else f"{r['tracked']}/{r['frames']}"
+        ate = "lost" if r["rmse"] is None and r["error"] is None else (
+            "—" if r["rmse"] is None else f"{r['rmse']:.4f}")  # fmt: skip
+        table.add_row(r["sequence"], r["method"], str(r["seed"]), tracked, ate,
+                      f"{r['seconds']:.1f}", r["error"] or "")  # fmt: skip
+    return table
+
+
+@app.command("batch")
+def batch_command(
+    jobs_file: Annotated[Path, typer.Argument(metavar="JOBS_YAML", help="The runs to make.")],
+    ray: Ray = None,
+    cpus_per_task: CpusPerTask = 1.0,
+    threads: Threads = None,
+    json_path: Json = None,
+    digits: Annotated[int, typer.Option(help="Decimals of the table.")] = 3,
+) -> None:
+    """VO runs over sequences × front ends × seeds (× modes) from a YAML file; prints each
+    run and the median RMS ATE table ('-': most runs lost or failed), serially or on Ray.
+    Exit status 1 when a run failed (its row says why; the others are kept).
+
+    JOBS_YAML: sequences (folders), frontends, seeds or runs, modes (stereo, mono, auto).
+    """
+    from aeroinspect.evaluation.batch import load_jobs
+
+    jobs = load_jobs(jobs_file)
+    rows = run_batch(jobs, ray, cpus_per_task, threads)
+    console.print(runs_table(rows))
+    typer.echo(markdown(rows, digits))
+    if json_path is not None:
+        write_json(json_path, {"jobs": str(jobs_file), "engine": "ray" if ray else "serial",
+                               "ray": ray, "runs": rows})  # fmt: skip
+    failed = [r for r in rows if r["error"] is not None]
+    if failed:
+        console.print(f"[red]{len(failed)} of {len(rows)} runs failed")
+        raise typer.Exit(1)
+
+
 @app.command("ape")
 def ape_command(
     gt: Gt,

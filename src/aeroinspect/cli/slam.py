@@ -12,6 +12,7 @@ import typer
 from rich.progress import Progress
 
 from aeroinspect.cli._common import console, progress_bar, staged_output, write_json
+from aeroinspect.cli.eval import CpusPerTask, Ray, Threads, run_batch
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.errors import InputError
 from aeroinspect.evaluation.table import markdown
@@ -204,9 +205,15 @@ def ablation_command(
     json_path: Annotated[
         Path | None, typer.Option("--json", help="Write every run's record.")
     ] = None,
+    ray: Ray = None,
+    cpus_per_task: CpusPerTask = 1.0,
+    threads: Threads = None,
 ) -> None:
     """The thesis-style table: median RMS ATE per dataset and front end over N runs,
-    '-' where most runs lost track (SE3 alignment for stereo, Sim3 for monocular)."""
+    '-' where most runs lost track (SE3 alignment for stereo, Sim3 for monocular); each
+    run a Ray task with --ray."""
+    from aeroinspect.evaluation.batch import Job
+
     names = [f.strip() for f in frontends.split(",") if f.strip()]
     unknown = [n for n in names if n not in FRONTENDS]
     if unknown:
@@ -215,38 +222,27 @@ def ablation_command(
         )
     if runs < 1:
         raise InputError("--runs must be at least 1")
-    sequences = [open_dataset(d) for d in datasets]  # check every dataset before running any
-    records = []
-    with progress_bar() as bar:
-        task = bar.add_task("ablation", total=len(sequences) * len(names) * runs)
-        for path, sequence in zip(datasets, sequences, strict=True):
-            monocular = (not sequence.rig.stereo) if mono is None else mono
-            if sequence.groundtruth is None:
-                raise InputError(f"{path}: no ground truth; the table needs it")
-            run = run_mono if monocular else run_stereo
-            alignment = Alignment.SIM3 if monocular else Alignment.SE3
-            for name in names:
-                for i in range(runs):
-                    model = keypoint_model if FRONTENDS[name].detector == "learned" else None
-                    result = run(sequence, name, seed=seed + i, keypoint_model=model)
-                    rmse = None
-                    if result.lost_at is None and len(result.trajectory) >= 3:
-                        err, *_ = ape(
-                            sequence.groundtruth, result.trajectory, alignment, max_diff=0.02
-                        )
-                        rmse = err.rmse
-                    records.append(
-                        {
-                            "sequence": path.name,
-                            "method": name,
-                            "run": i,
-                            "rmse": rmse,
-                            "tracked": len(result.trajectory),
-                            "frames": len(sequence),
-                            "lost_at": result.lost_at,
-                        }
-                    )
-                    bar.advance(task)
+    for path in datasets:  # check every dataset before running any
+        sequence = open_dataset(path)
+        if sequence.groundtruth is None:
+            raise InputError(f"{path}: no ground truth; the table needs it")
+        if mono is False and not sequence.rig.stereo:
+            raise InputError(f"{path}: no right camera; use --mono")
+    mode = "auto" if mono is None else "mono" if mono else "stereo"
+    jobs = [
+        Job(str(path.resolve()), name, seed + i, mode, path.name,
+            None if keypoint_model is None or FRONTENDS[name].detector != "learned"
+            else str(keypoint_model.resolve()), i)
+        for path in datasets
+        for name in names
+        for i in range(runs)
+    ]  # fmt: skip
+    records = run_batch(jobs, ray, cpus_per_task, threads)
     typer.echo(markdown(records))
     if json_path is not None:
         write_json(json_path, {"runs": records})
+    failed = [r for r in records if r["error"] is not None]
+    for r in failed:
+        console.print(f"[red]{r['sequence']} {r['method']} run {r['run']}: {r['error']}")
+    if failed:
+        raise typer.Exit(1)

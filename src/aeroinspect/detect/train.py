@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
@@ -288,6 +289,7 @@ def train(
     ctx = distributed.current()
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(ctx.threads(cfg.threads))
+    cv2.setNumThreads(ctx.threads(cfg.threads))  # the augmentation's
     rng = np.random.default_rng((cfg.seed, ctx.rank))  # augmentation: each rank its own
     train_loader = Loader(spec.split("train"), spec.names, cfg.input_size)
     val_loader = None

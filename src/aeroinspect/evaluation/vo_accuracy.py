@@ -118,35 +118,53 @@ class Row:
         }
 
 
-def run_case(case: Case, data: Path, seeds: tuple[int, ...] = SEEDS) -> Row:
+def run_seed(task: tuple[Case, Path, int]) -> dict:
+    """One seed of a case (``task``: case, data folder, seed): its record, with the
+    sequence's ``frames`` (the batch engine's unit of work)."""
+    case, data, seed = task
     opener, max_diff = SEQUENCES[case.sequence]
     sequence = opener(data)
     if sequence.groundtruth is None:
         raise InputError(f"{sequence.path}: no ground truth to score the VO against")
     run = run_stereo if case.mode == "stereo" else run_mono
     alignment = Alignment.SE3 if case.mode == "stereo" else Alignment.SIM3
-    row = Row(case.key, len(sequence))
-    for seed in seeds:
-        result = run(sequence, case.frontend, seed=seed)
-        traj = result.trajectory
-        first = next((r["frame"] for r in result.stats if r["state"] == "tracking"), None)
-        record: dict = {
-            "seed": seed,
-            "tracked": len(traj),
-            "lost_at": result.lost_at,
-            "first": None if first is None else int(first),
-            "ate": None,
-            "ate_pct": None,
-            "seconds": round(result.seconds, 2),
-        }
-        if len(traj) >= 3:
-            stats, *_ = ape(sequence.groundtruth, traj, alignment, max_diff=max_diff)
-            path = sequence.groundtruth.between(traj.timestamps[0], traj.timestamps[-1])
-            length = path.path_length()
-            record["ate"] = float(stats.rmse)
-            record["ate_pct"] = float(100 * stats.rmse / length) if length > 0.5 else None
-        row.runs.append(record)
+    result = run(sequence, case.frontend, seed=seed)
+    traj = result.trajectory
+    first = next((r["frame"] for r in result.stats if r["state"] == "tracking"), None)
+    record: dict = {
+        "seed": seed,
+        "tracked": len(traj),
+        "lost_at": result.lost_at,
+        "first": None if first is None else int(first),
+        "ate": None,
+        "ate_pct": None,
+        "seconds": round(result.seconds, 2),
+        "frames": len(sequence),
+    }
+    if len(traj) >= 3:
+        stats, *_ = ape(sequence.groundtruth, traj, alignment, max_diff=max_diff)
+        path = sequence.groundtruth.between(traj.timestamps[0], traj.timestamps[-1])
+        length = path.path_length()
+        record["ate"] = float(stats.rmse)
+        record["ate_pct"] = float(100 * stats.rmse / length) if length > 0.5 else None
+    return record
+
+
+def assemble(case: Case, records: list[dict]) -> Row:
+    """A case's row from its seeds' records (a failed seed, ``{"seed", "error"}``, counts
+    as tracking nothing)."""
+    frames = next((r["frames"] for r in records if r.get("frames") is not None), 0)
+    row = Row(case.key, frames)
+    for r in records:
+        if r.get("error") is not None:
+            r = {"seed": r["seed"], "tracked": 0, "lost_at": None, "first": None, "ate": None,
+                 "ate_pct": None, "seconds": None, "error": r["error"]}  # fmt: skip
+        row.runs.append({k: v for k, v in r.items() if k != "frames"})
     return row
+
+
+def run_case(case: Case, data: Path, seeds: tuple[int, ...] = SEEDS) -> Row:
+    return assemble(case, [run_seed((case, data, seed)) for seed in seeds])
 
 
 def write_table(path: Path, rows: list[Row], seeds: tuple[int, ...]) -> None:

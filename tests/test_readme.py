@@ -1,0 +1,17 @@
+"""The README's generated result rows match the committed benchmark JSON they come from."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_scale_rows_are_the_committed_results() -> None:
+    rows = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks/scale.py"), "--from",
+         str(ROOT / "benchmarks/scale_results.json")],
+        capture_output=True, text=True, check=True,
+    ).stdout.splitlines()  # fmt: skip
+    readme = (ROOT / "README.md").read_text().splitlines()
+    assert len(rows) == 2 and all(row in readme for row in rows)
