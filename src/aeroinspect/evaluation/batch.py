@@ -294,7 +294,7 @@ def load_jobs(path: Path) -> list[Job]:
             label if len(modes) == 1 else f"{label}/{mode}",
             model if FRONTENDS[f].detector == "learned" else None,
             i,
-        )  # fmt: skip
+        )
         for folder, label in sequences
         for mode in modes
         for f in frontends
