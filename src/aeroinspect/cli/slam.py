@@ -111,6 +111,13 @@ def run_command(
         ),
     ] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
+    save_map: Annotated[
+        Path | None, typer.Option(help="Save the map at the end (stereo; a versioned zip).")
+    ] = None,
+    load_map: Annotated[
+        Path | None,
+        typer.Option(help="Start in a saved map, in its world frame: relocalise, then extend it."),
+    ] = None,
 ) -> None:
     """Track a dataset (stereo, or monocular up to scale); write the trajectory up to where
     tracking stopped (with --reinit: every tracked frame, each new map placed at the last
@@ -124,17 +131,26 @@ def run_command(
     monocular = (not sequence.rig.stereo) if mono is None else mono
     if not monocular and not sequence.rig.stereo:
         raise InputError(f"{dataset}: no right camera; use --mono")
+    if monocular and (save_map or load_map):
+        raise InputError("--save-map and --load-map need stereo (a monocular map has no scale)")
+    if load_map is not None:
+        from aeroinspect.slam.mapfile import read_manifest
+
+        read_manifest(load_map)  # a bad file fails before any frame is tracked
     track = run_mono if monocular else run_stereo
+    maps = {} if save_map is None and load_map is None else {"load_map": load_map}
     results: list[RunResult] = []
-    with progress_bar() as bar:
-        for i in range(runs):
-            show = _live(bar, f"slam ({frontend}) run {i}", len(sequence))
-            config = TrackerConfig(culling=culling, mapping=mapping)
-            result = track(sequence, frontend, config, progress=show, seed=seed + i,
-                           reinit=reinit, keypoint_model=keypoint_model)  # fmt: skip
-            results.append(result)
-    summaries = [_summary(r, sequence, monocular, seed + i) for i, r in enumerate(results)]
     with staged_output(output) as staging:
+        with progress_bar() as bar:
+            for i in range(runs):
+                show = _live(bar, f"slam ({frontend}) run {i}", len(sequence))
+                config = TrackerConfig(culling=culling, mapping=mapping)
+                if save_map is not None:
+                    maps["save_map"] = staging.path_for(_numbered(save_map, i, runs))
+                result = track(sequence, frontend, config, progress=show, seed=seed + i,
+                               reinit=reinit, keypoint_model=keypoint_model, **maps)  # fmt: skip
+                results.append(result)
+        summaries = [_summary(r, sequence, monocular, seed + i) for i, r in enumerate(results)]
         for i, result in enumerate(results):
             write_tum(staging.path_for(_numbered(output, i, runs)), result.trajectory)
             if stats is not None:
@@ -143,6 +159,8 @@ def run_command(
                     writer = csv.DictWriter(handle, fieldnames=list(result.stats[0]))
                     writer.writeheader()
                     writer.writerows(result.stats)
+    if save_map is not None:
+        console.print(f"wrote the map {save_map}" + (" (one a run)" if runs > 1 else ""))
     failures = [_failure(r, reinit) for r in results]
     for i, (summary, failure) in enumerate(zip(summaries, failures, strict=True)):
         line = f"run {i}: " if runs > 1 else ""

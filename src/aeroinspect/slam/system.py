@@ -131,6 +131,54 @@ class VisualOdometry:
         self.losses: list[int] = []
         self._resets, self._lost_since = 0, 0.0
         self._anchor = self._last = np.eye(4)
+        self.frontend = frontend
+        self.localising = False  # a loaded map not yet localised in
+        self._map_descriptors: int | None = None
+        self._map_path: Path | None = None
+
+    def load_map(self, path: Path) -> dict:
+        """Localise in the map saved at ``path`` (:mod:`aeroinspect.slam.mapfile`), in its
+        world frame (ORB-SLAM's localisation mode): each frame tries relocalisation in it
+        until one succeeds (those frames are not losses); then tracking follows the map,
+        its local map the keyframes around the reference keyframe, and adds nothing to
+        it. The map must be of this camera and of descriptors of this front end's kind.
+        Returns its manifest."""
+        from aeroinspect.slam import mapfile
+
+        if self.mono:
+            raise InputError(f"{path}: localisation in a saved map needs a stereo camera")
+        m, manifest = mapfile.load_map(path)
+        binary = FRONTENDS[self.frontend].detector != "learned"
+        mapfile.check_camera(manifest, self.camera, path, binary)
+        tracker = self._new_tracker()
+        tracker.map, tracker.state = m, State.LOST
+        tracker.localisation_only = True
+        self.tracker, self._anchor, self._last = tracker, np.eye(4), np.eye(4)
+        self.localising = True
+        self._map_descriptors = int(m.descriptors.shape[1]) if m.descriptors.ndim == 2 else None
+        self._map_path = path
+        return manifest
+
+    def save_map(self, path: Path, source: str = "") -> dict:
+        """Save the map (after the local BA in flight) to ``path`` in the world frame of
+        the trajectory (:mod:`aeroinspect.slam.mapfile`); returns its manifest."""
+        import copy
+
+        from aeroinspect.slam import mapfile
+
+        if self.mono:
+            raise InputError(f"{path}: saving a map needs stereo (a monocular map has no scale)")
+        self.tracker.finish_mapping()
+        m = self.tracker.map
+        if not np.allclose(self._anchor, np.eye(4)):  # after a reset: into the world frame
+            m = copy.deepcopy(m)
+            R, t = self._anchor[:3, :3], self._anchor[:3, 3]
+            m.positions = m.positions @ R.T + t
+            for kf in [*m.keyframes]:
+                kf.T_wc = self._anchor @ kf.T_wc
+            m.retired = [type(r)(r.id, r.frame, r.timestamp, self._anchor @ r.T_wc)
+                         for r in m.retired]  # fmt: skip
+        return mapfile.save_map(path, m, self.camera, self.frontend, source)
 
     def warm_up(self) -> None:
         """Compile and cache what the first frames would otherwise pay for (JIT kernels,
@@ -150,8 +198,8 @@ class VisualOdometry:
         disparity, step, n = 16, 40, 6
         scene = inspection_scene(h, w + disparity + step * (n - 1), seed=0)
         saved = (self.tracker, list(self.losses), self._resets, self._lost_since,
-                 self._anchor, self._last)  # fmt: skip
-        self.tracker = self._new_tracker()
+                 self._anchor, self._last, self.localising)  # fmt: skip
+        self.tracker, self.localising = self._new_tracker(), False
         try:
             for i in range(n):
                 x = step * i  # contiguous, as a camera's frames are (the kernels' types)
@@ -164,7 +212,7 @@ class VisualOdometry:
             self.tracker.finish_mapping()
         finally:
             (self.tracker, self.losses, self._resets, self._lost_since,
-             self._anchor, self._last) = saved  # fmt: skip
+             self._anchor, self._last, self.localising) = saved  # fmt: skip
             cv2.setRNGSeed(self.seed)
 
     def close(self) -> None:
@@ -247,7 +295,14 @@ class VisualOdometry:
         """The second half of :meth:`process`: track a prepared frame (frames in order)."""
         frame, tf, image = prepared.frame, prepared.tracking, prepared.image
         counts, timings = prepared.counts, dict(prepared.timings)
-        was_lost = self.tracker.state is State.LOST
+        if self.localising and self._map_descriptors is not None:
+            size = tf.features.descriptors.shape[1] if tf.features.descriptors.ndim == 2 else 0
+            if size and size != self._map_descriptors:
+                raise InputError(
+                    f"{self._map_path}: the map's descriptors are {self._map_descriptors} long, "
+                    f"this front end's {size}"
+                )
+        was_lost = self.tracker.state is State.LOST or self.localising
         mapper = getattr(self.tracker, "mapper", None)  # stereo: local BA on its thread
         waited = 0.0 if mapper is None else mapper.waited
         start = time.perf_counter()
@@ -278,11 +333,12 @@ class VisualOdometry:
                 self._lost_since = frame.timestamp
             small = self.tracker.map.keyframes_made <= RESET_KEYFRAMES
             waited = frame.timestamp - self._lost_since >= self.config.reloc_window
-            if self.reinit and (small or waited):
+            if self.reinit and (small or waited) and not self.localising:
                 self.tracker, self._anchor = self._new_tracker(), self._last
                 self._resets += 1
         elif result.T_wc is not None:
             T_wc = self._last = self._anchor @ result.T_wc
+            self.localising = False
         cov, velocity = result.covariance, result.velocity
         if T_wc is not None:  # both into the anchored world frame
             A = np.kron(np.eye(2), self._anchor[:3, :3])
@@ -329,7 +385,7 @@ def _track(
         stats.append(step.row)
         if progress is not None:
             progress(step.row)
-        if step.state is State.LOST and not vo.reinit:
+        if step.state is State.LOST and not vo.reinit and not vo.localising:
             break
         if step.T_wc is not None:
             posed[frame.index] = (frame.timestamp, step.T_wc)
@@ -355,18 +411,26 @@ def run_stereo(
     reinit: bool = False,
     keypoint_model: Path | None = None,
     warm_up: bool = False,
+    load_map: Path | None = None,
+    save_map: Path | None = None,
 ) -> RunResult:
     """Track a stereo sequence with the named front end; stops at the first loss, or
     with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC;
     ``keypoint_model``: the network of the ``learned`` front end (None: the shipped one).
     ``warm_up``: :meth:`VisualOdometry.warm_up` before the first frame, as onboard does
     (the same poses; the result's ``seconds``, the frames' time, then holds no JIT
-    compilation or first inference)."""
+    compilation or first inference). ``load_map``: start in a saved map, in its world
+    frame (:meth:`VisualOdometry.load_map`); ``save_map``: save the map at the end."""
     where = str(sequence.path)
     with VisualOdometry(
         sequence.rig, frontend, config, orb, False, reinit, seed, where, keypoint_model
     ) as vo:
-        return _track(sequence, vo, progress, warm_up)
+        if load_map is not None:
+            vo.load_map(load_map)
+        result = _track(sequence, vo, progress, warm_up)
+        if save_map is not None:
+            vo.save_map(save_map, where)
+        return result
 
 
 def run_mono(

@@ -199,6 +199,7 @@ class _Candidate:
     estimate: PoseEstimate
     how: str
     considered: int = 0
+    around: int | None = None  # the keyframe (number) a relocalisation found it near
 
 
 def _centre(T_cw: np.ndarray) -> np.ndarray:
@@ -221,6 +222,11 @@ class StereoTracker:
         self.mapper = LocalMapper(config.ba_solver, config.ba_reject)
         self._ba_pending = False
         self._frames = 0  # frames given to track(): local mapping's clock
+        # localisation in a map made before (ORB-SLAM's localisation mode): no keyframe is
+        # added, and the local map is the keyframes around the reference keyframe, the one
+        # sharing most points with the last frame, not the newest ones
+        self.localisation_only = False
+        self._ref_index: int | None = None
 
     def track(self, frame: StereoFrame) -> TrackResult:
         self._frames += 1
@@ -322,7 +328,7 @@ class StereoTracker:
                 and self._refusal(frame, wide, dt) is None
             ):
                 return wide, ""
-        ref = self.map.keyframes[-1]
+        ref = self.map.keyframes[-1 if self._around() is None else self._ref_index]
         found = self._against_keyframes(frame, [ref], self.config.reference_ratio)
         if not isinstance(found, str):
             found = self._local_refine(frame, found, "reference")
@@ -374,6 +380,7 @@ class StereoTracker:
                 why = f"relocalisation: {found}"
                 continue
             found = self._local_refine(frame, found, "relocalised", around=int(k))
+            found.around = int(k)
             if best is None or found.estimate.inliers > best.estimate.inliers:
                 best = found
         if best is None:
@@ -491,10 +498,12 @@ class StereoTracker:
         self.state = State.TRACKING
         self._T_cw, self._time = est.T_cw, frame.timestamp
         n_in = self._last_inliers = est.inliers
-        keyframe = (
+        keyframe = not self.localisation_only and (
             n_in < self.config.keyframe_ratio * self._ref_inliers
             or frame.index - self.map.keyframes[-1].frame >= self.config.max_keyframe_gap
         )
+        if self.localisation_only:
+            self._update_reference(ids[inlier], found.around)
         if keyframe:
             self._insert_keyframe(frame, ids[inlier], kp[inlier])
         return TrackResult(
@@ -624,12 +633,33 @@ class StereoTracker:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(close, frame.features.xy[:, 0] - cam.fx * cam.baseline / z, np.nan)
 
+    def _around(self) -> int | None:
+        """The keyframe (number) the local map is centred on: None (the newest keyframes)
+        unless localising in a map made before."""
+        return self._ref_index if self.localisation_only else None
+
+    def _update_reference(self, inliers: np.ndarray, around: int | None) -> None:
+        """The reference keyframe after a pose in localisation mode: of the keyframes
+        around the last reference (or the relocalisation's candidate), the one that
+        observes most of the pose's inlier points (ORB-SLAM's reference keyframe)."""
+        centre = around if around is not None else self._ref_index
+        if centre is None:
+            return
+        kfs = self.map.keyframes
+        w = self.config.local_window
+        lo = max(0, min(centre - w // 2, len(kfs) - w))
+        shared = [np.isin(kf.point_ids, inliers).sum() for kf in kfs[lo : lo + w]]
+        self._ref_index = lo + int(np.argmax(shared))
+
     def _search(
         self, frame: StereoFrame, T_cw: np.ndarray, radius: float, around: int | None = None
     ):
         """Map point ids and the keypoint index each matched, by projection; and the ids
         of every local point predicted in view. The local map: the last ``local_window``
-        keyframes, or those around keyframe number ``around`` (after relocalisation)."""
+        keyframes, or those around keyframe number ``around`` (after relocalisation; in
+        localisation mode, the reference keyframe)."""
+        if around is None:
+            around = self._around()
         ids = self.map.local_points(self.config.local_window, around)
         uv, z = project(T_cw, self.map.positions[ids], self.K)
         cam = self.camera
