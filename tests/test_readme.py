@@ -15,3 +15,13 @@ def test_the_scale_rows_are_the_committed_results() -> None:
     ).stdout.splitlines()  # fmt: skip
     readme = (ROOT / "README.md").read_text().splitlines()
     assert len(rows) == 2 and all(row in readme for row in rows)
+
+
+def test_the_relocalisation_row_is_the_committed_results() -> None:
+    row = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks/relocalise.py"), "--from",
+         str(ROOT / "benchmarks/relocalise_afe.json"),
+         str(ROOT / "benchmarks/relocalise_learned.json")],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    assert row in (ROOT / "README.md").read_text().splitlines()

@@ -1,0 +1,144 @@
+"""Relocalisation in a saved map (issue 23): a glide through the simulated vessel is
+mapped and saved; then short glides start from poses drawn from a seed, each at least
+``--offset`` m off the mapped path, and each localises in the saved map
+(``VisualOdometry.load_map``). A start counts as localised when, within ``--frames``
+frames of its first, a pose lies within 5 cm and 2° of the truth (the truth taken into
+the map's frame through the first flight's first camera pose).
+
+    python benchmarks/relocalise.py [--starts 5 --seed 0 --frontend afe --json out.json]
+    python benchmarks/relocalise.py --from A.json B.json      # the README row of saved runs
+"""
+
+import argparse
+import json
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.sim.glide import Glide, render_glide
+from aeroinspect.sim.world import VesselConfig
+from aeroinspect.slam.system import VisualOdometry, _track
+from aeroinspect.slam.tracking import State, TrackerConfig
+
+MAPPING = Glide(start=(1.0, 0.0, 0.0), heading=0.0, velocity=(0.3, 0.0, 0.0), yaw_rate=0.0,
+                frames=80)  # fmt: skip
+
+
+def _distance_to_path(p: np.ndarray, path: np.ndarray) -> float:
+    return float(np.min(np.linalg.norm(path - p, axis=1)))
+
+
+def starts(rng: np.random.Generator, path: np.ndarray, n: int, offset: float) -> list[Glide]:
+    """``n`` glides of a few frames, each starting ``offset`` to 2 × ``offset`` m off the
+    mapped ``path`` (camera centres), heading within ±20° of the mapping glide's, drifting
+    slowly."""
+    out = []
+    while len(out) < n:
+        base = path[rng.integers(0, len(path))]
+        direction = rng.normal(size=3)
+        direction[0] *= 0.5  # mostly sideways and up or down: the vessel is a tube along x
+        p = base + direction / np.linalg.norm(direction) * rng.uniform(offset, 2 * offset)
+        if _distance_to_path(p, path) < offset or np.hypot(p[1], p[2]) > 0.8:
+            continue
+        v = rng.normal(0, 0.05, 3)
+        out.append(Glide(start=tuple(map(float, p)), heading=float(rng.uniform(-20, 20)),
+                         velocity=tuple(map(float, v)), yaw_rate=float(rng.uniform(-3, 3)),
+                         frames=0))  # fmt: skip
+    return out
+
+
+def pose_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
+    dt = float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]))
+    dR = T_est[:3, :3].T @ T_true[:3, :3]
+    return dt, float(np.degrees(Rotation.from_matrix(dR).magnitude()))
+
+
+def readme_row(results: list[dict]) -> str:
+    """The README row of saved runs (one per front end)."""
+    first = results[0]
+    parts, wrong = [], []
+    for r in results:
+        parts.append(f"`{r['frontend']}` {r['localised']}/{len(r['starts'])}")
+        bad = [s for s in r["starts"] if s["error_m"] is not None and not s["ok"]]
+        if bad:
+            wrong.append(f"`{r['frontend']}` gave {len(bad)} wrong pose(s), " + ", ".join(
+                f"{100 * s['error_m']:.0f} cm / {s['error_deg']:.1f}°" for s in bad))  # fmt: skip
+    note = f" ({'; '.join(wrong)})" if wrong else ""
+    return (f"| relocalisation in a saved map of a vessel glide: {len(first['starts'])} starts "
+            f"{first['offset_m']:g}–{2 * first['offset_m']:g} m off the mapped path (seed "
+            f"{first['seed']}), localised within 5 cm and 2° in {first['frames']} frames "
+            f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
+            f"--frontend F` |")  # fmt: skip
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--from", dest="sources", type=Path, nargs="+",
+                        help="print the README row of saved --json runs")  # fmt: skip
+    parser.add_argument("--starts", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--offset", type=float, default=0.5)
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--frontend", default="afe")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    if args.sources:
+        print(readme_row([json.loads(p.read_text()) for p in args.sources]))
+        return 0
+    vessel = VesselConfig()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        render_glide(root / "map", MAPPING, vessel)
+        first = open_dataset(root / "map")
+        config = TrackerConfig(mapping="inline")
+        with VisualOdometry(first.rig, args.frontend, config, where="map glide") as vo:
+            mapped = _track(first, vo, None)
+            vo.save_map(root / "vessel.aimap")
+        truth = first.groundtruth
+        T0 = truth.matrices()[0]  # the map's frame: the first camera pose
+        path = truth.positions
+        print(f"mapping glide: {len(mapped.trajectory)}/{len(first)} frames tracked, "
+              f"{len(vo.tracker.map.keyframes)} keyframes", flush=True)  # fmt: skip
+        rng = np.random.default_rng(args.seed)
+        for k, glide in enumerate(starts(rng, path, args.starts, args.offset)):
+            folder = root / f"start{k}"
+            render_glide(folder, replace(glide, frames=args.frames), vessel)
+            seq = open_dataset(folder)
+            truth_map = np.linalg.inv(T0) @ seq.groundtruth.matrices()
+            row = {"start": glide.start, "heading": glide.heading,
+                   "off_path_m": _distance_to_path(np.asarray(glide.start), path),
+                   "localised_at": None, "error_m": None, "error_deg": None}  # fmt: skip
+            with VisualOdometry(seq.rig, args.frontend, config, where=str(folder)) as second:
+                second.load_map(root / "vessel.aimap")
+                for i, frame in enumerate(seq):
+                    step = second.process(frame)
+                    if step.state is State.TRACKING and step.T_wc is not None:
+                        dt, dr = pose_error(step.T_wc, truth_map[i])
+                        row.update(localised_at=i, error_m=dt, error_deg=dr)
+                        break
+            row["ok"] = row["error_m"] is not None and row["error_m"] <= 0.05 and \
+                row["error_deg"] <= 2.0  # fmt: skip
+            rows.append(row)
+            where = "not localised" if row["localised_at"] is None else (
+                f"localised at frame {row['localised_at']}, {100 * row['error_m']:.1f} cm, "
+                f"{row['error_deg']:.2f}°")  # fmt: skip
+            print(f"start {k}: {row['off_path_m']:.2f} m off the path, heading "
+                  f"{glide.heading:+.0f}°: {where}", flush=True)  # fmt: skip
+    good = sum(r["ok"] for r in rows)
+    print(f"localised within 5 cm and 2° in {args.frames} frames: {good}/{len(rows)} "
+          f"(gate ≥ {int(np.ceil(0.8 * len(rows)))})")  # fmt: skip
+    if args.json is not None:
+        result = {"seed": args.seed, "offset_m": args.offset, "frames": args.frames,
+                  "frontend": args.frontend, "localised": good, "starts": rows}  # fmt: skip
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
