@@ -6,8 +6,8 @@ a world of 1, and every helper here is then a no-op), wraps its network with :fu
 takes each epoch's batches from :func:`shard` and agrees with the other ranks through
 :func:`agree_max` and :func:`gather`. Only rank 0 writes files. The command line opens the
 group with :func:`session`, from the variables torchrun sets (``RANK``, ``WORLD_SIZE``,
-``LOCAL_RANK``, ``LOCAL_WORLD_SIZE``, ``MASTER_ADDR``, ``MASTER_PORT``): gloo on CPUs,
-NCCL when the processes train on GPUs.
+``LOCAL_RANK``, ``LOCAL_WORLD_SIZE``, ``MASTER_ADDR``, ``MASTER_PORT``), over gloo: the
+trainers run on CPUs (GPU training, with NCCL and SyncBatchNorm, is not built yet).
 """
 
 import contextlib
@@ -65,13 +65,8 @@ def current() -> Context:
     )
 
 
-def backend_for(device: str) -> str:
-    """NCCL for processes on GPUs, gloo on CPUs."""
-    return "nccl" if device.startswith("cuda") else "gloo"
-
-
 @contextlib.contextmanager
-def session(device: str = "cpu", timeout_s: float = 1800.0) -> Iterator[Context]:
+def session(timeout_s: float = 1800.0) -> Iterator[Context]:
     """Join the group torchrun started (``WORLD_SIZE`` > 1), leave it at the end; without
     torchrun, a world of 1. ``timeout_s``: how long a rank waits for the others at a
     collective before it fails (rank 0 validating an epoch is the longest wait)."""
@@ -84,7 +79,7 @@ def session(device: str = "cpu", timeout_s: float = 1800.0) -> Iterator[Context]
         raise ConfigError(
             f"WORLD_SIZE is {world} but {', '.join(missing)} not set: launch with torchrun"
         )
-    dist.init_process_group(backend_for(device), timeout=timedelta(seconds=timeout_s))
+    dist.init_process_group("gloo", timeout=timedelta(seconds=timeout_s))
     try:
         yield current()
     finally:
@@ -94,16 +89,11 @@ def session(device: str = "cpu", timeout_s: float = 1800.0) -> Iterator[Context]
 def wrap(model: torch.nn.Module, ctx: Context) -> torch.nn.Module:
     """The network to train: ``model`` itself in a single process, else wrapped in
     DistributedDataParallel (gradients averaged over the ranks in backward, batch-norm
-    buffers broadcast from rank 0 at each forward). On GPUs its batch norms become
-    SyncBatchNorm, which computes the statistics over every rank's batch (PyTorch's
-    SyncBatchNorm runs on GPUs only; on CPUs each rank normalises its own batch, as
-    YOLOv5 and YOLOv8 do on CPUs). The parameters stay shared with ``model``."""
+    buffers broadcast from rank 0 at each forward). Each rank normalises its own batch:
+    PyTorch's SyncBatchNorm runs on GPUs only, and YOLOv5 and YOLOv8 train on CPUs
+    without it too. The parameters stay shared with ``model``."""
     if not ctx.distributed:
         return model
-    device = next(model.parameters()).device
-    if device.type == "cuda":
-        model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
-        return torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index])
     return torch.nn.parallel.DistributedDataParallel(model)
 
 
