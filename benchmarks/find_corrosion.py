@@ -14,6 +14,10 @@ visible-pixel boxes. Gates: found ≥ 90 %, class ≥ 80 %, false ≤ 1 a missio
 
 Its anchor is the same run with the checkpoint ``--baseline`` (by default the one shipped
 before the simulator's dataset: ``amcd_synth.pt``), so each number is printed beside it.
+``--classifier CKPT`` names each of the model's boxes by the crop classifier
+(:mod:`aeroinspect.detect.classify`) on the full-resolution frame, its score the
+detector's times the classifier's probability (the anchor keeps the detector's classes:
+``--baseline`` the same checkpoint compares the two).
 
     python benchmarks/find_corrosion.py --model src/aeroinspect/detect/weights/amcd_vessel.pt
 """
@@ -28,6 +32,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from aeroinspect.detect.classify import classify, load_classifier
 from aeroinspect.detect.evaluate import Evaluator
 from aeroinspect.detect.localise import Detection, merge, place
 from aeroinspect.detect.predict import detect
@@ -47,8 +52,11 @@ GATES = {"found_share": (">=", 0.9), "class_agreement": (">=", 0.8),
          "size_error": ("<=", 0.25), "map50": (">=", 0.6)}  # fmt: skip
 
 
-def fly_and_detect(seed: int, models: dict, light: float, every: int = 5) -> dict:
-    """One mission in vessel ``seed``: per model its detections, and the frames' poses."""
+def fly_and_detect(
+    seed: int, models: dict, light: float, every: int = 5, classifier=None
+) -> dict:
+    """One mission in vessel ``seed``: per model its detections (with the classifier's
+    probabilities of the model's boxes, when given), and the frames' poses."""
     import cv2
 
     config = FlightConfig(vessel=VesselConfig(seed=seed), light=light)
@@ -64,7 +72,10 @@ def fly_and_detect(seed: int, models: dict, light: float, every: int = 5) -> dic
                        "true_cam": record.true_cam, "vo_cam": record.vo_cam})  # fmt: skip
         for name, model in models.items():
             det = detect(model, bgr, conf=0.01)
-            found[name].append((record, images.stereo, det))
+            probs = None
+            if classifier is not None and name == "model":
+                probs = classify(classifier, bgr, det)
+            found[name].append((record, images.stereo, det, probs))
 
     result = fly(load_mission("default"), config, on_frame)
     return {"result": result, "frames": frames, "found": found}
@@ -91,7 +102,11 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
     dets: list[Detection] = []
     counts: dict[int, int] = {}
     rig = StereoRig()
-    for (record, stereo, det), labels in zip(flown["found"][name], truth, strict=True):
+    for (record, stereo, det, probs), labels in zip(flown["found"][name], truth, strict=True):
+        detector_score = det[:, 4].copy()  # the threshold is the detector's
+        if probs is not None:  # the classifier's class, scored with the detector's score
+            det = det.copy()
+            det[:, 5], det[:, 4] = probs.argmax(1), det[:, 4] * probs.max(1)
         gt = [(names.index(lb.kind), *lb.box) for lb, _ in labels]
         ev.update([torch.from_numpy(det).float()],
                   [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)])  # fmt: skip
@@ -99,7 +114,7 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
             side = min(lb.box[2] - lb.box[0], lb.box[3] - lb.box[1])
             if side >= 24 and dist <= 2.5:
                 counts[lb.index] = counts.get(lb.index, 0) + 1
-        for x1, y1, x2, y2, s, cls in det[det[:, 4] >= conf]:
+        for x1, y1, x2, y2, s, cls in det[detector_score >= conf]:
             box = (float(x1), float(y1), float(x2), float(y2))
             at = place(box, stereo, rig.K, record.vo_cam, rig.baseline)
             if at is not None:
@@ -147,6 +162,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10, help="vessels from seed 1000")
     parser.add_argument("--light", type=float, default=1.0)
     parser.add_argument("--conf", type=float, default=0.25)
+    parser.add_argument("--classifier", type=Path, help="a crop classifier for the model's boxes")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--from", dest="saved", type=Path,
                         help="print the README row of a saved --json; run nothing")  # fmt: skip
@@ -159,10 +175,11 @@ def main() -> None:
     if args.baseline != "none":
         args.baseline = Path(args.baseline)
         models["baseline"] = load_model(args.baseline)
+    classifier = None if args.classifier is None else load_classifier(args.classifier)
     rows = []
     for seed in list(HELD_OUT)[: args.seeds]:
         t0 = time.perf_counter()
-        flown = fly_and_detect(seed, models, args.light)
+        flown = fly_and_detect(seed, models, args.light, classifier=classifier)
         truth, patches = truth_per_frame(seed, args.light, flown["frames"])
         for name, model in models.items():
             rows.append(score(seed, flown, truth, patches, name, model, args.conf))
@@ -192,7 +209,8 @@ def main() -> None:
     console.print(table)
     if args.json:
         payload = {"rows": rows, "summary": summary, "model": str(args.model),
-                   "light": args.light, "baseline": str(args.baseline)}  # fmt: skip
+                   "light": args.light, "baseline": str(args.baseline),
+                   "classifier": args.classifier and str(args.classifier)}  # fmt: skip
         args.json.write_text(json.dumps(payload, indent=2, default=str))
     print(readme_row({"rows": rows, "summary": summary, "light": args.light}))
 

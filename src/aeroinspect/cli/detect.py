@@ -141,6 +141,46 @@ def train_command(
     console.print(f"{done}; best val mAP@0.5 {best:.4f}; wrote {output / 'best.pt'}")
 
 
+@app.command("train-classifier")
+def train_classifier_command(
+    data: Annotated[Path, typer.Argument(help="Dataset YAML (its boxes are the examples).")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Run folder.")],
+    epochs: Annotated[int, typer.Option(help="Epochs.")] = 60,
+    batch: Annotated[int, typer.Option(help="Crops a step.")] = 64,
+    lr: Annotated[float, typer.Option(help="Peak learning rate (AdamW, one cycle).")] = 2e-3,
+    size: Annotated[int, typer.Option(help="Crop side given to the network (px).")] = 64,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    budget: Annotated[float | None, typer.Option(help="Stop after this many seconds.")] = None,
+) -> None:
+    """Train the crop classifier, the detector's second stage: it names the class of a
+    box from the full-resolution frame. Writes best.pt, log.csv and accuracy.png."""
+    from aeroinspect.detect.classify import (
+        ClassifierConfig,
+        ClassifierTrainConfig,
+        train_classifier,
+    )
+
+    if size < 16 or size % 8:
+        raise ConfigError("--size must be a multiple of 8, at least 16")
+    spec = _dataset(data)
+    cfg = ClassifierTrainConfig(epochs=epochs, batch=batch, lr=lr, seed=seed,
+                                time_budget_s=budget)  # fmt: skip
+    with progress_bar() as bar:
+        task = bar.add_task("train", total=epochs)
+
+        def show(row: dict) -> None:
+            text = f"loss {row['loss']:.3f}, val accuracy {row['val_accuracy']:.3f}"
+            bar.update(task, completed=row["epoch"] + 1, description=text)
+            if not err_console.is_terminal:
+                print(f"epoch {row['epoch']}: {text}", file=sys.stderr, flush=True)
+
+        summary = train_classifier(spec, output, ClassifierConfig(spec.names, size=size), cfg,
+                                   show)  # fmt: skip
+    done = f"{summary['epochs']} epochs on {summary['train_boxes']} boxes"
+    console.print(f"{done}; best val accuracy {summary['best_accuracy']:.3f}; "
+                  f"wrote {output / 'best.pt'}")  # fmt: skip
+
+
 @app.command("val")
 def val_command(
     model: Annotated[Path, typer.Argument(help="Checkpoint (best.pt).")],
