@@ -52,9 +52,7 @@ GATES = {"found_share": (">=", 0.9), "class_agreement": (">=", 0.8),
          "size_error": ("<=", 0.25), "map50": (">=", 0.6)}  # fmt: skip
 
 
-def fly_and_detect(
-    seed: int, models: dict, light: float, every: int = 5, classifier=None
-) -> dict:
+def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classifier=None) -> dict:
     """One mission in vessel ``seed``: per model its detections (with the classifier's
     probabilities of the model's boxes, when given), and the frames' poses."""
     import cv2

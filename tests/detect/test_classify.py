@@ -76,7 +76,8 @@ def test_training_learns_the_classes_and_the_checkpoint_round_trips(
 ) -> None:
     spec = load_dataset(patches)
     cfg = ClassifierConfig(spec.names, size=32)
-    summary = train_classifier(spec, tmp_path / "run", cfg, ClassifierTrainConfig(epochs=25, batch=8))
+    train = ClassifierTrainConfig(epochs=25, batch=8)
+    summary = train_classifier(spec, tmp_path / "run", cfg, train)
     log = (tmp_path / "run" / "log.csv").read_text().splitlines()
     losses = [float(line.split(",")[1]) for line in log[1:]]
     assert len(losses) == 25 and losses[-1] < 0.7 * losses[0]
