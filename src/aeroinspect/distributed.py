@@ -163,3 +163,18 @@ def check_in_step(model: torch.nn.Module) -> None:
     digests = gather(digest(model))
     if len(set(digests)) > 1:
         raise RuntimeError(f"the ranks' weights diverged: {digests}")
+
+
+def random_state(rng: np.random.Generator) -> dict:
+    """A numpy generator's state as plain numbers (its 128-bit words as text), which a
+    weights-only checkpoint can hold; :func:`set_random_state` puts it back."""
+    state = rng.bit_generator.state
+    return {"bit_generator": state["bit_generator"],
+            "state": {k: str(v) for k, v in state["state"].items()},
+            "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]}  # fmt: skip
+
+
+def set_random_state(rng: np.random.Generator, saved: dict) -> None:
+    state = dict(saved)
+    state["state"] = {k: int(v) for k, v in saved["state"].items()}
+    rng.bit_generator.state = state

@@ -404,11 +404,7 @@ def train(
 
 def _random_state(rng: np.random.Generator) -> dict:
     """This rank's random state, as ``last.pt`` keeps it (plain numbers: weights-only)."""
-    state = rng.bit_generator.state
-    return {"numpy": {"bit_generator": state["bit_generator"],
-                      "state": {k: str(v) for k, v in state["state"].items()},
-                      "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]},
-            "torch": torch.get_rng_state()}  # fmt: skip
+    return {"numpy": distributed.random_state(rng), "torch": torch.get_rng_state()}
 
 
 def _restore_random(ckpt: dict, rng: np.random.Generator, ctx: distributed.Context) -> None:
@@ -418,9 +414,7 @@ def _restore_random(ckpt: dict, rng: np.random.Generator, ctx: distributed.Conte
     if not states or len(states) != ctx.world:
         return
     mine = states[ctx.rank]
-    numpy_state = dict(mine["numpy"])
-    numpy_state["state"] = {k: int(v) for k, v in numpy_state["state"].items()}
-    rng.bit_generator.state = numpy_state
+    distributed.set_random_state(rng, mine["numpy"])
     torch.set_rng_state(mine["torch"])
 
 

@@ -453,9 +453,7 @@ def _restore(path: Path, opt, rng, generator, ctx) -> tuple[int, list[dict]]:
     states = ckpt.get("random") or []
     if len(states) == ctx.world:
         mine = states[ctx.rank]
-        numpy_state = dict(mine["numpy"])
-        numpy_state["state"] = {k: int(v) for k, v in numpy_state["state"].items()}
-        rng.bit_generator.state = numpy_state
+        distributed.set_random_state(rng, mine["numpy"])
         generator.set_state(mine["generator"])
         torch.set_rng_state(mine["torch"])
     rows = [dict(r) for r in ckpt.get("rows", [])]
@@ -463,11 +461,8 @@ def _restore(path: Path, opt, rng, generator, ctx) -> tuple[int, list[dict]]:
 
 
 def _random_state(rng: np.random.Generator, generator: torch.Generator) -> dict:
-    state = rng.bit_generator.state
-    return {"numpy": {"bit_generator": state["bit_generator"],
-                      "state": {k: str(v) for k, v in state["state"].items()},
-                      "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]},
-            "generator": generator.get_state(), "torch": torch.get_rng_state()}  # fmt: skip
+    return {"numpy": distributed.random_state(rng), "generator": generator.get_state(),
+            "torch": torch.get_rng_state()}  # fmt: skip
 
 
 def _save(out: Path, model, model_config: LightConfig, config: TrainConfig, rows, opt, step,
