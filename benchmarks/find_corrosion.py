@@ -32,7 +32,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from aeroinspect.detect.classify import classify, load_classifier
+from aeroinspect.detect.classify import load_classifier, reclassify
 from aeroinspect.detect.evaluate import Evaluator
 from aeroinspect.detect.localise import Detection, merge, place
 from aeroinspect.detect.predict import detect
@@ -70,10 +70,10 @@ def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classi
                        "true_cam": record.true_cam, "vo_cam": record.vo_cam})  # fmt: skip
         for name, model in models.items():
             det = detect(model, bgr, conf=0.01)
-            probs = None
+            detector_score = det[:, 4].copy()  # its threshold is the detector's
             if classifier is not None and name == "model":
-                probs = classify(classifier, bgr, det)
-            found[name].append((record, images.stereo, det, probs))
+                det, detector_score = reclassify(classifier, bgr, det)
+            found[name].append((record, images.stereo, det, detector_score))
 
     result = fly(load_mission("default"), config, on_frame)
     return {"result": result, "frames": frames, "found": found}
@@ -100,11 +100,8 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
     dets: list[Detection] = []
     counts: dict[int, int] = {}
     rig = StereoRig()
-    for (record, stereo, det, probs), labels in zip(flown["found"][name], truth, strict=True):
-        detector_score = det[:, 4].copy()  # the threshold is the detector's
-        if probs is not None:  # the classifier's class, scored with the detector's score
-            det = det.copy()
-            det[:, 5], det[:, 4] = probs.argmax(1), det[:, 4] * probs.max(1)
+    for (record, stereo, det, detector_score), labels in zip(flown["found"][name], truth,
+                                                              strict=True):  # fmt: skip
         gt = [(names.index(lb.kind), *lb.box) for lb, _ in labels]
         ev.update([torch.from_numpy(det).float()],
                   [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)])  # fmt: skip

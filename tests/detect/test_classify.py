@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from aeroinspect.detect.classify import (
     ClassifierConfig,
@@ -110,3 +111,20 @@ def test_the_command(run, synth: Path, tmp_path: Path) -> None:
     assert "best val accuracy" in result.out and (out / "best.pt").is_file()
     bad = run("detect", "train-classifier", synth, "-o", out, "--size", "30")
     assert bad.code == 2 and "multiple of 8" in bad.err
+
+
+def test_reclassify_names_the_class_and_keeps_the_detectors_score_apart() -> None:
+    from aeroinspect.detect.classify import reclassify
+
+    cfg = ClassifierConfig(("a", "b", "c"), size=32)
+    model = CropClassifier(cfg)
+    with torch.no_grad():  # a head that always says "c", surely
+        model.head.weight.zero_()
+        model.head.bias.copy_(torch.tensor([0.0, 0.0, 20.0]))
+    image = np.full((80, 80, 3), 100, np.uint8)
+    det = np.array([[10, 10, 50, 50, 0.8, 0], [0, 0, 1, 1, 0.3, 1]], np.float32)
+    out, detector_score = reclassify(model, image, det)
+    assert out[0, 5] == 2 and out[0, 4] == pytest.approx(0.8, rel=1e-6)
+    assert out[1, 5] == 0 and out[1, 4] == pytest.approx(0.1)  # too small: uniform, 0.3 × ⅓
+    assert detector_score.tolist() == pytest.approx([0.8, 0.3])
+    assert det[0, 5] == 0  # the input is left as it was

@@ -140,6 +140,13 @@ def run_command(
         ),
     ] = None,
     no_detect: Annotated[bool, typer.Option("--no-detect", help="Run no detector.")] = False,
+    classifier: Annotated[
+        Path | None,
+        typer.Option(help="Crop classifier naming the boxes' classes (default: the built-in)."),
+    ] = None,
+    no_classifier: Annotated[
+        bool, typer.Option("--no-classifier", help="Keep the detector's own classes.")
+    ] = False,
     allow_fail: Annotated[bool, typer.Option(help="Exit 0 even when the mission fails.")] = False,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
     lockstep: Annotated[
@@ -175,11 +182,12 @@ def run_command(
     effects = _effects(noise, blur, flicker_depth, seed)
     config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping)
     model = None if no_detect else _detector(detector)
+    second = None if no_detect or no_classifier else _classifier(classifier)
     with staged_output(output) as staging:
         folder = staging.path_for(output)
         what = f"{plan.length():.1f} m, {len(plan.waypoints)} waypoints"
         console.print(f"flying mission {plan.name!r} ({what}) with {frontend} …")
-        summary = run_inspection(plan, config, folder, video, model)
+        summary = run_inspection(plan, config, folder, video, model, second)
     _print_summary(summary, output)
     if json_path is not None:
         write_json(json_path, summary)
@@ -190,6 +198,18 @@ def run_command(
         if not allow_fail:
             raise InputError(message + "; pass --allow-fail to exit 0")
         console.print(f"[yellow]{message}")
+
+
+def _classifier(path: Path | None):
+    from aeroinspect.detect import BUILTIN_CLASSIFIER
+    from aeroinspect.detect.classify import load_classifier
+
+    if path is None and not BUILTIN_CLASSIFIER.is_file():
+        raise InputError(
+            f"{BUILTIN_CLASSIFIER}: the built-in classifier is missing; pass --classifier or "
+            "--no-classifier"
+        )
+    return load_classifier(BUILTIN_CLASSIFIER if path is None else path)
 
 
 def _detector(path: Path | None):

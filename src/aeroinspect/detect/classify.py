@@ -106,6 +106,19 @@ def classify(model: CropClassifier, image: np.ndarray, boxes: np.ndarray) -> np.
     return out
 
 
+def reclassify(
+    model: CropClassifier, image: np.ndarray, det: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Detections (rows x1, y1, x2, y2, score, class) with their class named by the
+    classifier and their score the detector's times the classifier's probability (the
+    two stages' joint score), and the detector's own scores (for its threshold)."""
+    out = det.copy()
+    if len(det):
+        probs = classify(model, image, det)
+        out[:, 5], out[:, 4] = probs.argmax(1), det[:, 4] * probs.max(1)
+    return out, det[:, 4].copy()
+
+
 def dataset_crops(
     spec: DatasetSpec, split: str, config: ClassifierConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -71,9 +71,10 @@ def crop(image: np.ndarray, box, side: int = 128) -> np.ndarray:
 
 class DefectSurvey:
     """Runs the detector on every ``every``-th frame of a flight (on the enhanced colour
-    frame), scores it against the patches projected with the *true* camera pose (visible
-    corners ≥ half, nearer than ``max_range``, sides ≥ ``min_side`` px; occlusion ignored),
-    and localises the detections with the VO pose."""
+    frame), with the crop ``classifier`` naming each box's class when one is given; scores
+    it against the patches projected with the *true* camera pose (visible corners ≥ half,
+    nearer than ``max_range``, sides ≥ ``min_side`` px; occlusion ignored), and localises
+    the detections with the VO pose."""
 
     def __init__(
         self,
@@ -87,6 +88,7 @@ class DefectSurvey:
         max_range: float = 3.0,
         min_side: float = 12.0,
         baseline: float | None = None,
+        classifier=None,
     ) -> None:
         from aeroinspect.detect.evaluate import Evaluator
         from aeroinspect.errors import ConfigError
@@ -98,6 +100,12 @@ class DefectSurvey:
         self.model, self.patches, self.K, self.size = model, patches, K, size
         self.names, self.enhancer, self.every, self.conf = names, enhancer, every, conf
         self.max_range, self.min_side, self.baseline = max_range, min_side, baseline
+        if classifier is not None and tuple(classifier.config.names) != names:
+            raise ConfigError(
+                f"the classifier's classes {tuple(classifier.config.names)} are not the "
+                f"detector's {names}"
+            )
+        self.classifier = classifier
         self.evaluator = Evaluator(names)
         self.detections: list[Detection] = []
         self.seen: set[int] = set()
@@ -118,6 +126,11 @@ class DefectSurvey:
         self.frames += 1
         bgr = enhance(cv2.cvtColor(images.rgb, cv2.COLOR_RGB2BGR), self.enhancer)
         det = detect(self.model, bgr, conf=0.01)
+        detector_score = det[:, 4]
+        if self.classifier is not None:  # the second stage names the class
+            from aeroinspect.detect.classify import reclassify
+
+            det, detector_score = reclassify(self.classifier, bgr, det)
         truth = [
             p for p in project_patches(self.patches, record.true_cam, self.K, self.size)
             if p.fraction >= 0.5 and p.distance < self.max_range
@@ -126,7 +139,7 @@ class DefectSurvey:
         self.seen.update(p.index for p in truth)
         gt = torch.tensor([[self.names.index(p.kind), *p.box] for p in truth], dtype=torch.float32)
         self.evaluator.update([torch.from_numpy(det).float()], [gt.reshape(-1, 5)])
-        strong = det[det[:, 4] >= self.conf]
+        strong = det[detector_score >= self.conf]
         for x1, y1, x2, y2, score, cls in strong:
             box = (float(x1), float(y1), float(x2), float(y2))
             self.crops[(record.index, box)] = crop(bgr, box)

@@ -45,10 +45,16 @@ def _trajectory(t: np.ndarray, poses: list[np.ndarray]) -> Trajectory:
 
 
 def run_inspection(
-    mission: Mission, config: FlightConfig, out: Path, video: bool = True, detector=None
+    mission: Mission,
+    config: FlightConfig,
+    out: Path,
+    video: bool = True,
+    detector=None,
+    classifier=None,
 ) -> dict[str, object]:
     """Fly and write the outputs into ``out``; returns the summary (also in summary.json).
-    ``detector``: an AMCD model run on every fifth frame (detections, defect map)."""
+    ``detector``: an AMCD model run on every fifth frame (detections, defect map);
+    ``classifier``: the crop classifier that names its boxes' classes."""
     out.mkdir(parents=True, exist_ok=True)
     world = build_world(replace(config.vessel, light=config.light))
     survey = None
@@ -57,7 +63,7 @@ def run_inspection(
         enhancer_name = FRONTENDS[config.frontend].enhancer
         survey = DefectSurvey(
             detector, world.patches, rig.K, (rig.width, rig.height), enhancer_name,
-            baseline=rig.baseline,
+            baseline=rig.baseline, classifier=classifier,
         )  # fmt: skip
     raw_orb = ORBExtractor(ORBConfig())
     coverage = CoverageMap(wall_surface(world.config))
