@@ -51,9 +51,14 @@ class Context:
         return max(1, requested // self.local_world)
 
 
+def _grouped() -> bool:
+    """Whether this process is in a process group (else every helper is a no-op)."""
+    return dist.is_available() and dist.is_initialized()
+
+
 def current() -> Context:
     """The context of the process group this process is in (a world of 1 when none)."""
-    if not (dist.is_available() and dist.is_initialized()):
+    if not _grouped():
         return Context()
     world = dist.get_world_size()
     return Context(
@@ -71,7 +76,7 @@ def session(timeout_s: float = 1800.0) -> Iterator[Context]:
     torchrun, a world of 1. ``timeout_s``: how long a rank waits for the others at a
     collective before it fails (rank 0 validating an epoch is the longest wait)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1 or (dist.is_initialized()):
+    if world <= 1 or _grouped():
         yield current()
         return
     missing = [k for k in ("RANK", "MASTER_ADDR", "MASTER_PORT") if k not in os.environ]
@@ -120,7 +125,7 @@ def shard(n: int, ctx: Context, batch: int, seed: int, epoch: int) -> list[np.nd
 def agree_max(value: float) -> float:
     """The largest ``value`` of all ranks, on every rank (a clock or a stop flag that all
     ranks then act on alike)."""
-    if not (dist.is_available() and dist.is_initialized()):
+    if not _grouped():
         return float(value)
     t = torch.tensor([float(value)], dtype=torch.float64)
     dist.all_reduce(t, op=dist.ReduceOp.MAX)
@@ -129,7 +134,7 @@ def agree_max(value: float) -> float:
 
 def mean_over_ranks(values: list[float]) -> list[float]:
     """Each of ``values`` averaged over the ranks (the epoch's losses rank 0 logs)."""
-    if not (dist.is_available() and dist.is_initialized()):
+    if not _grouped():
         return [float(v) for v in values]
     t = torch.tensor([float(v) for v in values], dtype=torch.float64)
     dist.all_reduce(t, op=dist.ReduceOp.SUM)
@@ -138,7 +143,7 @@ def mean_over_ranks(values: list[float]) -> list[float]:
 
 def gather(obj: object) -> list[object]:
     """Every rank's ``obj`` (picklable), in rank order, on every rank."""
-    if not (dist.is_available() and dist.is_initialized()):
+    if not _grouped():
         return [obj]
     out: list[object] = [None] * dist.get_world_size()
     dist.all_gather_object(out, obj)

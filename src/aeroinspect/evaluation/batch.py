@@ -61,11 +61,12 @@ def pin_threads(threads: int) -> None:
 
 
 def guarded(fn: Callable[[Any], Any], item: Any, threads: int) -> Outcome:
-    """``fn(item)`` with the threads pinned; an exception becomes the outcome's error."""
+    """``fn(item)`` with the threads pinned (not timed); an exception becomes the
+    outcome's error."""
     began = time.perf_counter()
     try:
         pin_threads(threads)
-        began = time.perf_counter()
+        began = time.perf_counter()  # the run's seconds, without the imports above
         value = fn(item)
     except Exception as exc:  # a failed row, with the reason, instead of a lost batch
         last = traceback.extract_tb(exc.__traceback__)[-1]

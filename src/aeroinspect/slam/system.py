@@ -4,7 +4,7 @@ runs it over a dataset: trajectory, per-frame statistics, loss reporting."""
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
@@ -133,8 +133,7 @@ class VisualOdometry:
         self._anchor = self._last = np.eye(4)
         self.frontend = frontend
         self.localising = False  # a loaded map not yet localised in
-        self._map_descriptors: int | None = None
-        self._map_path: Path | None = None
+        self._map_path: Path | None = None  # the map loaded, for messages
 
     def load_map(self, path: Path) -> dict:
         """Localise in the map saved at ``path`` (:mod:`aeroinspect.slam.mapfile`), in its
@@ -155,7 +154,6 @@ class VisualOdometry:
         tracker.localisation_only = True
         self.tracker, self._anchor, self._last = tracker, np.eye(4), np.eye(4)
         self.localising = True
-        self._map_descriptors = int(m.descriptors.shape[1]) if m.descriptors.ndim == 2 else None
         self._map_path = path
         return manifest
 
@@ -174,10 +172,9 @@ class VisualOdometry:
             m = copy.deepcopy(m)
             R, t = self._anchor[:3, :3], self._anchor[:3, 3]
             m.positions = m.positions @ R.T + t
-            for kf in [*m.keyframes]:
+            for kf in m.keyframes:
                 kf.T_wc = self._anchor @ kf.T_wc
-            m.retired = [type(r)(r.id, r.frame, r.timestamp, self._anchor @ r.T_wc)
-                         for r in m.retired]  # fmt: skip
+            m.retired = [replace(r, T_wc=self._anchor @ r.T_wc) for r in m.retired]
         return mapfile.save_map(path, m, self.camera, self.frontend, source)
 
     def warm_up(self) -> None:
@@ -295,12 +292,12 @@ class VisualOdometry:
         """The second half of :meth:`process`: track a prepared frame (frames in order)."""
         frame, tf, image = prepared.frame, prepared.tracking, prepared.image
         counts, timings = prepared.counts, dict(prepared.timings)
-        if self.localising and self._map_descriptors is not None:
-            size = tf.features.descriptors.shape[1] if tf.features.descriptors.ndim == 2 else 0
-            if size and size != self._map_descriptors:
+        if self.localising:
+            theirs, ours = self.tracker.map.descriptors.shape[-1], tf.features.descriptors.shape[-1]
+            if len(tf.features) and ours != theirs:
                 raise InputError(
-                    f"{self._map_path}: the map's descriptors are {self._map_descriptors} long, "
-                    f"this front end's {size}"
+                    f"{self._map_path}: the map's descriptors are {theirs} long, "
+                    f"this front end's {ours}"
                 )
         was_lost = self.tracker.state is State.LOST or self.localising
         mapper = getattr(self.tracker, "mapper", None)  # stereo: local BA on its thread
