@@ -14,11 +14,12 @@ from aeroinspect.datasets.base import Frame
 from aeroinspect.datasets.euroc import EurocWriter
 from aeroinspect.errors import ConfigError, InputError
 from aeroinspect.features import FRONTENDS
-from aeroinspect.sim.glide import Glide, render_glide, stereo_rig
+from aeroinspect.sim.glide import Glide, loop_route, render_glide, render_route, stereo_rig
 from aeroinspect.sim.loop import CameraImages, FlightConfig, FrameRecord, fly
 from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.render import ImageEffects, flicker
 from aeroinspect.sim.scene import Simulation, stereo_features
+from aeroinspect.sim.vehicle import StereoRig
 from aeroinspect.sim.world import VesselConfig
 from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import Trajectory
@@ -268,6 +269,32 @@ def glide_command(
     with staged_output(output) as staging:
         count = render_glide(staging.path_for(output), glide, vessel, _effects(noise, 0, 0, seed))
     console.print(f"wrote {count} stereo frames to {output}")
+
+
+@app.command("loop")
+def loop_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Dataset folder (EuRoC).")],
+    laps: Annotated[int, typer.Option(help="Rounds of the 4 m × 1 m rectangle (10 m each).")] = 4,
+    speed: Annotated[float, typer.Option(help="Speed along the sides (m/s).")] = 0.35,
+    light: Annotated[float, typer.Option(help="Spotlight level (1.0: the dark vessel).")] = 1.0,
+    noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
+    seed: Annotated[int, typer.Option(help="Seed of the noise and textures.")] = 0,
+) -> None:
+    """Render the loop mission open loop: laps of a rectangle in the vessel, looking along
+    each side, back to the start each lap (for loop closure: its true closures are at the
+    start), as an EuRoC stereo dataset with true poses.
+
+    Example: aeroinspect sim loop -o out/loop && aeroinspect slam run out/loop -o t --loop-closure
+    """
+    if laps < 1 or speed <= 0 or light <= 0 or noise < 0:
+        raise ConfigError("--laps must be ≥ 1, --speed and --light > 0, --noise ≥ 0")
+    route = loop_route(laps, speed=speed)
+    vessel = VesselConfig(light=light, seed=seed)
+    with staged_output(output) as staging, progress_bar() as bar:
+        task = bar.add_task("rendering", total=route.frames(StereoRig().rate))
+        count = render_route(staging.path_for(output), route, vessel, _effects(noise, 0, 0, seed),
+                             lambda: bar.advance(task))  # fmt: skip
+    console.print(f"wrote {count} stereo frames ({route.length():.1f} m) to {output}")
 
 
 def _triple(text: str, option: str) -> tuple[float, float, float]:

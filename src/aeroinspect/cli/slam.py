@@ -4,6 +4,7 @@ import csv
 import itertools
 import time
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated
 
@@ -18,6 +19,7 @@ from aeroinspect.errors import InputError
 from aeroinspect.evaluation.table import markdown
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.features import FRONTENDS
+from aeroinspect.slam.loop import LoopConfig
 from aeroinspect.slam.system import RunResult, run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import write_tum
@@ -44,7 +46,11 @@ def _live(bar: Progress, label: str, total: int) -> Callable[[dict], None]:
     return show
 
 
-def _summary(result: RunResult, sequence, monocular: bool, seed: int) -> dict[str, object]:
+def _summary(
+    result: RunResult, sequence, monocular: bool, seed: int, corrected: bool = False
+) -> dict[str, object]:
+    """The run's record; with ``corrected`` its ATE is the final map's trajectory's."""
+    traj = result.corrected if corrected else result.trajectory
     summary: dict[str, object] = {
         "seed": seed,
         "processed": result.frames,
@@ -54,10 +60,11 @@ def _summary(result: RunResult, sequence, monocular: bool, seed: int) -> dict[st
         "resets": result.resets,
         "keyframes": sum(r["keyframe"] for r in result.stats),
         "fps": len(result.stats) / max(result.seconds, 1e-9),
+        "loops": [asdict(c) for c in result.closures],
     }
-    if sequence.groundtruth is not None and len(result.trajectory) >= 3:
+    if sequence.groundtruth is not None and len(traj) >= 3:
         alignment = Alignment.SIM3 if monocular else Alignment.SE3
-        err, *_ = ape(sequence.groundtruth, result.trajectory, alignment, max_diff=0.02)
+        err, *_ = ape(sequence.groundtruth, traj, alignment, max_diff=0.02)
         summary["ate_rmse"] = err.rmse
         summary["ate_alignment"] = alignment.value
         summary["ate_matched"] = err.matched
@@ -118,6 +125,17 @@ def run_command(
         Path | None,
         typer.Option(help="Start in a saved map, in its world frame: relocalise, then extend it."),
     ] = None,
+    loop_closure: Annotated[
+        bool,
+        typer.Option(
+            help="Place recognition and loop closure (stereo); the trajectory written is then "
+            "the one the final map gives (every frame on its keyframe)."
+        ),
+    ] = False,
+    vocabulary: Annotated[
+        Path | None,
+        typer.Option(help="Vocabulary of --loop-closure (default: the shipped one)."),
+    ] = None,
 ) -> None:
     """Track a dataset (stereo, or monocular up to scale); write the trajectory up to where
     tracking stopped (with --reinit: every tracked frame, each new map placed at the last
@@ -133,6 +151,13 @@ def run_command(
         raise InputError(f"{dataset}: no right camera; use --mono")
     if monocular and (save_map or load_map):
         raise InputError("--save-map and --load-map need stereo (a monocular map has no scale)")
+    if monocular and loop_closure:
+        raise InputError("--loop-closure needs stereo (monocular Sim(3) closure is not built)")
+    loop = LoopConfig(vocabulary=vocabulary)
+    if loop_closure and vocabulary is not None:
+        from aeroinspect.slam.places import Vocabulary
+
+        Vocabulary.load(vocabulary)  # a bad file fails before any frame is tracked
     if load_map is not None:
         from aeroinspect.slam.mapfile import read_manifest
 
@@ -144,15 +169,19 @@ def run_command(
         with progress_bar() as bar:
             for i in range(runs):
                 show = _live(bar, f"slam ({frontend}) run {i}", len(sequence))
-                config = TrackerConfig(culling=culling, mapping=mapping)
+                config = TrackerConfig(culling=culling, mapping=mapping,
+                                       loop_closure=loop_closure, loop=loop)  # fmt: skip
                 if save_map is not None:
                     maps["save_map"] = staging.path_for(_numbered(save_map, i, runs))
                 result = track(sequence, frontend, config, progress=show, seed=seed + i,
                                reinit=reinit, keypoint_model=keypoint_model, **maps)  # fmt: skip
                 results.append(result)
-        summaries = [_summary(r, sequence, monocular, seed + i) for i, r in enumerate(results)]
+        summaries = [
+            _summary(r, sequence, monocular, seed + i, loop_closure) for i, r in enumerate(results)
+        ]
         for i, result in enumerate(results):
-            write_tum(staging.path_for(_numbered(output, i, runs)), result.trajectory)
+            traj = result.corrected if loop_closure else result.trajectory
+            write_tum(staging.path_for(_numbered(output, i, runs)), traj)
             if stats is not None:
                 path = staging.path_for(_numbered(stats, i, runs))
                 with path.open("w", newline="") as handle:
@@ -168,6 +197,8 @@ def run_command(
         line += f"{summary['keyframes']} keyframes, {summary['fps']:.1f} fps"
         if reinit:
             line += f", {summary['resets']} reset(s)"
+        if loop_closure:
+            line += f", {len(summary['loops'])} loop(s) closed"
         if "ate_rmse" in summary:
             line += f", ATE ({summary['ate_alignment']}) {summary['ate_rmse']:.4f} m"
         console.print(line + (f" [yellow]({failure})" if failure else ""))
@@ -264,3 +295,63 @@ def ablation_command(
         console.print(f"[red]{r['sequence']} {r['method']} run {r['run']}: {r['error']}")
     if failed:
         raise typer.Exit(1)
+
+
+@app.command("vocabulary")
+def vocabulary_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Vocabulary file (.npz).")],
+    images: Annotated[
+        list[Path] | None, typer.Argument(metavar="[IMAGES]...", help="Image files or folders.")
+    ] = None,
+    vessel_views: Annotated[
+        int, typer.Option(help="Also render this many random views of simulated vessels.")
+    ] = 0,
+    frontend: Annotated[
+        str, typer.Option(help="Front end whose descriptors the words are for.")
+    ] = "afe",
+    words: Annotated[int, typer.Option(help="Words in the vocabulary.")] = 1000,
+    iterations: Annotated[int, typer.Option(help="Clustering iterations.")] = 15,
+    seed: Annotated[int, typer.Option(help="Seed of the views and of the clustering.")] = 0,
+    width: Annotated[
+        int, typer.Option(help="Width of the rendered views (4:3 … the rig's).")
+    ] = 752,
+) -> None:
+    """Train the bag-of-words vocabulary of place recognition (loop closure) on the
+    descriptors of the front end: k-majority for ORB's binary descriptors, spherical
+    k-means for the learned ones.
+
+    Example: aeroinspect slam vocabulary -o vocab.npz --vessel-views 400 leaves/
+    """
+    from aeroinspect.datasets.media import read_image, resolve_inputs
+    from aeroinspect.features import make_runner
+    from aeroinspect.slam.places import train_vocabulary
+
+    if frontend not in FRONTENDS:
+        raise InputError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
+    files: list[Path] = []
+    for source in resolve_inputs(images) if images else []:
+        if source.kind == "video":
+            raise InputError(f"{source.path}: a video; pass its frames as images")
+        files.extend(source.images or (source.path,))
+    if not files and vessel_views <= 0:
+        raise InputError("no images: pass image files or folders, or --vessel-views N")
+    runner = make_runner(FRONTENDS[frontend])
+    descriptors: list[np.ndarray] = []
+    with progress_bar() as bar:
+        task = bar.add_task("descriptors", total=len(files) + max(vessel_views, 0))
+        for path in files:
+            descriptors.append(runner(read_image(path))[1].descriptors)
+            bar.advance(task)
+        if vessel_views > 0:
+            from aeroinspect.sim.views import vessel_views as views
+
+            for grey in views(vessel_views, seed, (width, width * 480 // 752)):
+                descriptors.append(runner(grey)[1].descriptors)
+                bar.advance(task)
+    total = sum(len(d) for d in descriptors)
+    console.print(f"{len(descriptors)} images, {total} descriptors; clustering {words} words")
+    vocab = train_vocabulary(descriptors, words, iterations, seed)
+    with staged_output(output) as staging, staging.path_for(output).open("wb") as handle:
+        vocab.save(handle)
+    used = int((vocab.idf < np.log(len(descriptors))).sum())
+    console.print(f"wrote {output}: {len(vocab)} {vocab.kind} words ({used} seen in the images)")

@@ -280,7 +280,13 @@ class Onboard:
         if self.mavlink is not None:
             usec = round(cap.frame.timestamp * 1e6)
             self.mavlink.send_pose(
-                usec, T, step.covariance, self.vo.resets, scale, step.velocity, step.row["quality"]
+                usec,
+                T,
+                step.covariance,
+                self.vo.reset_counter,
+                scale,
+                step.velocity,
+                step.row["quality"],
             )
         if self.udp is not None:
             self.udp.send_pose(T)

@@ -14,6 +14,19 @@ def invert(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def rigid(T: np.ndarray) -> np.ndarray:
+    """``T`` with its rotation projected back onto SO(3) (the nearest rotation, by SVD):
+    a pose corrected again and again by products of transforms keeps its rotation a
+    rotation (a correction computed with :func:`invert`, which assumes one, otherwise
+    doubles any error of orthogonality each time)."""
+    out = np.array(T, np.float64, copy=True)
+    U, _, Vt = np.linalg.svd(out[:3, :3])
+    if np.linalg.det(U @ Vt) < 0:
+        U[:, -1] *= -1
+    out[:3, :3] = U @ Vt
+    return out
+
+
 def to_rvec(T_cw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rvec, _ = cv2.Rodrigues(T_cw[:3, :3])
     return rvec, T_cw[:3, 3:4].copy()

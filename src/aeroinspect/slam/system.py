@@ -19,6 +19,7 @@ from aeroinspect.features import FRONTENDS, ORBConfig, make_runner
 from aeroinspect.features.frame import StereoFrame
 from aeroinspect.features.pair import RightImageWorker, RunnerSpec
 from aeroinspect.slam.frame import StereoCamera, make_stereo_frame
+from aeroinspect.slam.geometry import invert
 from aeroinspect.slam.mono import MonoTracker, make_mono_frame
 from aeroinspect.slam.tracking import State, StereoTracker, TrackerConfig
 from aeroinspect.trajectory import Trajectory
@@ -94,6 +95,8 @@ class VisualOdometry:
             )
         if not mono and not rig.stereo:
             raise InputError(f"{where}: not a stereo dataset (no right camera)")
+        if mono and config.loop_closure:
+            raise InputError("loop closure needs stereo (monocular Sim(3) closure is not built)")
         if keypoint_model is not None and FRONTENDS[frontend].detector != "learned":
             raise InputError(f"a keypoint model is for the learned front end, not {frontend}")
         cv2.setRNGSeed(seed)
@@ -134,6 +137,9 @@ class VisualOdometry:
         self.frontend = frontend
         self.localising = False  # a loaded map not yet localised in
         self._map_path: Path | None = None  # the map loaded, for messages
+        # each tracked frame's pose relative to the newest keyframe then, in this map,
+        # for the trajectory as the final map puts it (:meth:`corrected_poses`)
+        self._relative: dict[int, tuple[int, np.ndarray]] = {}
 
     def load_map(self, path: Path) -> dict:
         """Localise in the map saved at ``path`` (:mod:`aeroinspect.slam.mapfile`), in its
@@ -214,6 +220,9 @@ class VisualOdometry:
 
     def close(self) -> None:
         """Stop the extraction thread and process (the VO can no longer process frames)."""
+        loops = getattr(self.tracker, "loops", None)
+        if loops is not None:
+            loops.close()
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
@@ -242,8 +251,32 @@ class VisualOdometry:
 
     @property
     def resets(self) -> int:
-        """New maps started after losses (the autopilot's reset counter)."""
+        """New maps started after losses."""
         return self._resets
+
+    @property
+    def loops_closed(self) -> int:
+        loops = getattr(self.tracker, "loops", None)
+        return 0 if loops is None else len(loops.closures)
+
+    @property
+    def reset_counter(self) -> int:
+        """The autopilot's reset counter: the pose jumps, at new maps and loop closures."""
+        return self._resets + self.loops_closed
+
+    def corrected_poses(self) -> dict[int, np.ndarray]:
+        """Every stereo frame tracked in the current map, as its final keyframes put it
+        (ORB-SLAM's saved trajectory: each frame's pose relative to the newest keyframe
+        when it was tracked, on that keyframe's pose now, after local BA and loop
+        closures). Frames of earlier maps (``reinit``) and of culled keyframes are
+        left out."""
+        m = self.tracker.map
+        poses = {r.id: r.T_wc for r in m.retired} | {k.id: k.T_wc for k in m.keyframes}
+        return {
+            i: self._anchor @ poses[kf] @ T
+            for i, (gen, kf, T) in self._relative.items()
+            if gen == self._resets and kf in poses
+        }
 
     def _prepare(self, frame: Frame) -> tuple[StereoFrame, np.ndarray, dict, dict]:
         grey = to_grey(frame.image)
@@ -336,6 +369,13 @@ class VisualOdometry:
         elif result.T_wc is not None:
             T_wc = self._last = self._anchor @ result.T_wc
             self.localising = False
+            if not self.mono and self.tracker.map.keyframes:
+                newest = self.tracker.map.keyframes[-1]
+                self._relative[frame.index] = (
+                    self._resets,
+                    newest.id,
+                    invert(newest.T_wc) @ result.T_wc,
+                )
         cov, velocity = result.covariance, result.velocity
         if T_wc is not None:  # both into the anchored world frame
             A = np.kron(np.eye(2), self._anchor[:3, :3])
@@ -348,7 +388,10 @@ class VisualOdometry:
 class RunResult:
     """Poses of the tracked frames (in order, up to where tracking stopped), one stats row
     per processed frame, where tracking was first lost (None if never) and, with
-    ``reinit``, every frame where it was lost and a new map was started."""
+    ``reinit``, every frame where it was lost and a new map was started. Stereo:
+    ``corrected``, the frames of the last map as its final keyframes put them
+    (:meth:`VisualOdometry.corrected_poses`), and the loops closed (``closures``,
+    :class:`~aeroinspect.slam.loop.Closure`)."""
 
     trajectory: Trajectory
     stats: list[dict] = field(default_factory=list)
@@ -357,6 +400,8 @@ class RunResult:
     losses: list[int] = field(default_factory=list)
     resets: int = 0
     seconds: float = 0.0
+    corrected: Trajectory | None = None
+    closures: list = field(default_factory=list)
 
 
 def _track(
@@ -386,16 +431,26 @@ def _track(
             break
         if step.T_wc is not None:
             posed[frame.index] = (frame.timestamp, step.T_wc)
-    order = sorted(posed)
-    if not order:
-        traj = Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
-    else:
-        traj = Trajectory.from_matrices(
-            np.array([posed[i][0] for i in order]), np.array([posed[i][1] for i in order])
-        )
-    first = vo.losses[0] if vo.losses else None
     seconds = time.perf_counter() - began
-    return RunResult(traj, stats, first, len(stats), list(vo.losses), vo.resets, seconds)
+    traj = _trajectory({i: posed[i] for i in sorted(posed)})
+    corrected, closures = None, []
+    if not vo.mono:
+        vo.tracker.finish_mapping()
+        fixed = vo.corrected_poses()
+        corrected = _trajectory({i: (stamps[i], fixed[i]) for i in sorted(fixed)})
+        loops = vo.tracker.loops
+        closures = [] if loops is None else list(loops.closures)
+    first = vo.losses[0] if vo.losses else None
+    return RunResult(
+        traj, stats, first, len(stats), list(vo.losses), vo.resets, seconds, corrected, closures
+    )
+
+
+def _trajectory(posed: dict[int, tuple[float, np.ndarray]]) -> Trajectory:
+    if not posed:
+        return Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
+    stamps = np.array([t for t, _ in posed.values()])
+    return Trajectory.from_matrices(stamps, np.array([T for _, T in posed.values()]))
 
 
 def run_stereo(

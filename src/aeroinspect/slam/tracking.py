@@ -43,7 +43,7 @@ limits are equal (80 baselines), so every stereo point is a 3-D constraint: at O
 40 the 5 cm rig's dark room lost accuracy threefold (see :class:`TrackerConfig`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 
 import cv2
@@ -56,8 +56,10 @@ from aeroinspect.features.frame import StereoFrame
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
 from aeroinspect.slam.frame import StereoCamera
 from aeroinspect.slam.geometry import from_rvec, invert, project
+from aeroinspect.slam.loop import LoopCloser, LoopConfig
 from aeroinspect.slam.map import KeyFrame, Map
 from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper
+from aeroinspect.slam.places import descriptor_kind
 from aeroinspect.slam.pose import PoseEstimate, optimise_pose
 
 
@@ -102,7 +104,9 @@ class TrackerConfig:
     keeps them). Without place recognition a drone flying over the same ground keeps
     adding keyframes (one every ~4.5 frames round the rendered room, ~90 KB each with
     their points), so a long flight needs the bound; relocalisation then searches only
-    the kept keyframes."""
+    the kept keyframes. ``loop_closure``: place recognition and loop correction on a
+    thread of their own (:mod:`aeroinspect.slam.loop`, settings in ``loop``); off by
+    default."""
 
     min_init_points: int = 100
     min_inliers: int = 15
@@ -139,6 +143,8 @@ class TrackerConfig:
     max_angular_acceleration: float = 20.0
     weak_motion_ratio: float = 0.5
     max_keyframes: int = 0
+    loop_closure: bool = False
+    loop: LoopConfig = field(default_factory=LoopConfig)
 
     def __post_init__(self) -> None:
         if self.mapping not in MAPPING_MODES:
@@ -227,10 +233,13 @@ class StereoTracker:
         # sharing most points with the last frame, not the newest ones
         self.localisation_only = False
         self._ref_index: int | None = None
+        self.loops: LoopCloser | None = None  # made at the first keyframe (its descriptors)
 
     def track(self, frame: StereoFrame) -> TrackResult:
         self._frames += 1
         self._collect_mapping()
+        if self.loops is not None:
+            self.loops.before_frame(self)
         if self.state is State.INITIALISING:
             return self._initialise(frame)
         dt = frame.timestamp - self._time
@@ -390,10 +399,11 @@ class StereoTracker:
         return best, ""
 
     def _against_keyframes(
-        self, frame: StereoFrame, kfs: list[KeyFrame], ratio: float
+        self, frame: StereoFrame, kfs: list[KeyFrame], ratio: float, iterations: int = 0
     ) -> _Candidate | str:
         """Descriptor matches of the frame to the points of ``kfs`` (ratio test),
-        PnP-RANSAC and pose optimisation; a reason when it fails."""
+        PnP-RANSAC (``iterations``; 0: ``pnp_iterations``) and pose optimisation; a
+        reason when it fails."""
         ids_all = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in kfs]))
         ids_all = ids_all[~self.map.bad[ids_all]]
         pairs, _ = descriptor_matches(
@@ -404,9 +414,11 @@ class StereoTracker:
         )
         if len(pairs) < self.config.min_inliers:
             return f"{len(pairs)} matches"
-        return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1])
+        return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1], iterations)
 
-    def _pnp(self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray) -> _Candidate | str:
+    def _pnp(
+        self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray, iterations: int = 0
+    ) -> _Candidate | str:
         if len(ids) < self.config.min_inliers:
             return f"{len(ids)} matches"
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
@@ -415,7 +427,7 @@ class StereoTracker:
             self.K,
             None,
             reprojectionError=3.0,
-            iterationsCount=self.config.pnp_iterations,
+            iterationsCount=iterations or self.config.pnp_iterations,
             confidence=0.999,
             flags=cv2.SOLVEPNP_EPNP,
         )
@@ -506,6 +518,8 @@ class StereoTracker:
             self._update_reference(ids[inlier], found.around)
         if keyframe:
             self._insert_keyframe(frame, ids[inlier], kp[inlier])
+        if self.loops is not None:
+            self.loops.after_pose(self, frame, ids[inlier], kp[inlier])
         return TrackResult(
             State.TRACKING,
             invert(self._T_cw),
@@ -560,6 +574,11 @@ class StereoTracker:
                 self.config.local_window, self.fixed_keyframes, self.config.keyframe_redundancy
             )
         self._bound_map()
+        if self.config.loop_closure:
+            if self.loops is None:
+                kind = descriptor_kind(kf.descriptors)
+                self.loops = LoopCloser(self.config.loop, kind, self.camera, self.config)
+            self.loops.keyframe(self.map, self._frames)
         if not self.config.local_ba:
             return
         if self.config.mapping == "inline":
@@ -572,6 +591,7 @@ class StereoTracker:
                 self.config.ba_fixed_neighbours,
                 self.config.ba_solver,
                 self.config.ba_reject,
+                self.config.loop_closure,
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
         elif self.mapper.busy:  # optimised by the next solve, once this one is collected
@@ -594,6 +614,7 @@ class StereoTracker:
             cfg.ba_iterations,
             self.fixed_keyframes,
             cfg.ba_fixed_neighbours,
+            cfg.loop_closure,
         )
         if problem is not None:
             self.mapper.submit(self.map, problem, self._frames + cfg.mapping_delay)
@@ -603,21 +624,30 @@ class StereoTracker:
         the current pose and the velocity move with the window's newest keyframe; start
         the solve a keyframe inserted meanwhile is waiting for."""
         C = self.mapper.collect(self.map, self._frames if at is None else at)
-        if C is not None and self._T_cw is not None:
-            self._T_cw = invert(C @ invert(self._T_cw))
-            if self._motion is not None:
-                R = C[:3, :3]
-                self._motion = _Motion(R @ self._motion.omega, R @ self._motion.v)
+        if C is not None:
+            self._correct(C)
         if self._ba_pending and not self.mapper.busy:
             self._ba_pending = False
             self._bound_map()  # (a keyframe inserted while BA ran could not)
             self._start_mapping()
 
+    def _correct(self, C: np.ndarray) -> None:
+        """Carry the current pose and velocity along with a correction ``C`` of the map
+        (world to world) made by local BA or a loop closure."""
+        if self._T_cw is None:
+            return
+        self._T_cw = invert(C @ invert(self._T_cw))
+        if self._motion is not None:
+            R = C[:3, :3]
+            self._motion = _Motion(R @ self._motion.omega, R @ self._motion.v)
+
     def finish_mapping(self) -> None:
-        """Wait for local mapping to finish and apply it (the end of a sequence, before
-        the map is read or saved)."""
+        """Wait for local mapping, and a loop correction under way, to finish and apply
+        them (the end of a sequence, before the map is read or saved)."""
         while self.mapper.busy:
             self._collect_mapping(at=self.mapper.due)
+        if self.loops is not None:
+            self.loops.finish(self)
 
     def _new_points(self, frame: StereoFrame, kf: KeyFrame) -> None:
         """Stereo: every keypoint with depth that no map point claims becomes a point."""

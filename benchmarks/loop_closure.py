@@ -1,0 +1,150 @@
+"""Loop closure (issue 23): the loop mission — laps of a rectangle in the simulated
+vessel, 40 m, back to the start each lap — tracked with and without loop closure (stereo,
+same frames, same seed), and the rendered room and KITTI_sequence_1, whose paths never
+come back, tracked with it.
+
+For each run: RMS ATE (SE3-aligned) of the trajectory as tracked and of the final map's
+(each frame on its keyframe, as ORB-SLAM saves it: ``RunResult.corrected``); the loops
+closed, each called true when the relative pose it measured between its two keyframes is
+within 5 cm and 2° of the truth;
+frames per second. The gate: the final map's ATE with closure ≤ 0.6 × without, and no
+closure on the room or KITTI.
+
+    python benchmarks/loop_closure.py [--laps 4 --noise 2 --json out.json]
+    python benchmarks/loop_closure.py --from out.json        # the README rows
+"""
+
+import argparse
+import json
+import sys
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from aeroinspect.datasets.detect import open_dataset
+from aeroinspect.datasets.room import photo_room
+from aeroinspect.evaluation.trajectory import Alignment, ape
+from aeroinspect.sim.glide import loop_route, render_route
+from aeroinspect.sim.render import ImageEffects
+from aeroinspect.sim.world import VesselConfig
+from aeroinspect.slam.system import run_stereo
+from aeroinspect.slam.tracking import TrackerConfig
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def _ate(sequence, trajectory) -> float | None:
+    if trajectory is None or len(trajectory) < 3:
+        return None
+    err, *_ = ape(sequence.groundtruth, trajectory, Alignment.SE3, max_diff=0.02)
+    return float(err.rmse)
+
+
+def _truth(sequence, frame_times: dict[int, float], frame: int) -> np.ndarray:
+    """The true camera pose (4×4) at a frame."""
+    gt = sequence.groundtruth
+    return gt.matrices()[int(np.argmin(np.abs(gt.timestamps - frame_times[frame])))]
+
+
+def run(sequence, frontend: str, loop_closure: bool, seed: int) -> dict:
+    result = run_stereo(sequence, frontend, TrackerConfig(loop_closure=loop_closure), seed=seed,
+                        warm_up=True)  # fmt: skip
+    times = {f["frame"]: f["timestamp"] for f in result.stats}
+    loops = []
+    for c in result.closures:
+        row = asdict(c)
+        a, b = _truth(sequence, times, c.keyframe_frame), _truth(sequence, times, c.candidate_frame)
+        row["places_apart_m"] = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+        error = np.linalg.inv(np.linalg.inv(a) @ b) @ np.asarray(c.edge)
+        row["edge_error_m"] = float(np.linalg.norm(error[:3, 3]))
+        row["edge_error_deg"] = float(
+            np.degrees(np.arccos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
+        )
+        row["true"] = row["edge_error_m"] <= 0.05 and row["edge_error_deg"] <= 2.0
+        loops.append(row)
+    return {
+        "loop_closure": loop_closure,
+        "frames": result.frames,
+        "tracked": len(result.trajectory),
+        "lost_at": result.lost_at,
+        "ate_tracked_m": _ate(sequence, result.trajectory),
+        "ate_final_m": _ate(sequence, result.corrected),
+        "loops": loops,
+        "fps": result.frames / max(result.seconds, 1e-9),
+    }
+
+
+def _describe(name: str, r: dict) -> str:
+    true = sum(lp["true"] for lp in r["loops"])
+    return (f"{name}: {r['tracked']}/{r['frames']} tracked, ATE as tracked "
+            f"{100 * r['ate_tracked_m']:.2f} cm, final map {100 * r['ate_final_m']:.2f} cm, "
+            f"{len(r['loops'])} loop(s) ({true} true), {r['fps']:.1f} fps")  # fmt: skip
+
+
+def readme_rows(result: dict) -> str:
+    on, off = result["loop"]["on"], result["loop"]["off"]
+    ratio = on["ate_final_m"] / off["ate_final_m"]
+    true = sum(lp["true"] for lp in on["loops"])
+    worst = max((lp["edge_error_m"] for lp in on["loops"]), default=float("nan"))
+    others = "; ".join(
+        f"{name} {len(r['loops'])} loop(s)" for name, r in result["negatives"].items()
+    )
+    held = ratio <= 0.6 and true == len(on["loops"]) and not any(
+        r["loops"] for r in result["negatives"].values())  # fmt: skip
+    return (
+        f"| loop closure, the loop mission ({result['laps']} laps, {result['length_m']:.0f} m, "
+        f"noise σ {result['noise']:g}, stereo `{result['frontend']}`): RMS ATE (SE3) of the "
+        f"final map with / without closure (as tracked in brackets); loops closed (true: the "
+        f"relative pose measured within 5 cm and 2° of the truth); fps; closures on paths that never come back "
+        f"| {100 * on['ate_final_m']:.2f} / {100 * off['ate_final_m']:.2f} cm = "
+        f"**{ratio:.2f}×** ({100 * on['ate_tracked_m']:.2f} / {100 * off['ate_tracked_m']:.2f}"
+        f" cm); {len(on['loops'])} loops, {true} true (worst edge {100 * worst:.1f} cm off the truth); "
+        f"{on['fps']:.1f} / {off['fps']:.1f} fps; {others} (gates ≤ 0.6×, none: "
+        f"**{'hold' if held else 'not met'}**) | `python benchmarks/loop_closure.py` |"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--from", dest="source", type=Path, help="README rows of a saved run")
+    parser.add_argument("--laps", type=int, default=4)
+    parser.add_argument("--noise", type=float, default=2.0)
+    parser.add_argument("--frontend", default="afe")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data", type=Path, default=DATA)
+    parser.add_argument("--keep", type=Path, help="render the mission here (and reuse it)")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    if args.source:
+        print(readme_rows(json.loads(args.source.read_text())))
+        return 0
+    route = loop_route(args.laps)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = args.keep or Path(tmp) / "loop"
+        if not (root / "mav0").is_dir():
+            effects = ImageEffects(noise=args.noise, seed=args.seed)
+            render_route(root, route, VesselConfig(seed=args.seed), effects)
+        sequence = open_dataset(root)
+        loop = {}
+        for on in (False, True):
+            loop["on" if on else "off"] = r = run(sequence, args.frontend, on, args.seed)
+            print(_describe(f"loop mission, closure {'on' if on else 'off'}", r), flush=True)
+    negatives = {}
+    for name, make in (("room", lambda: photo_room(args.data)),
+                       ("KITTI_sequence_1", lambda: open_dataset(
+                           args.data / "kitti_odom_snippets/KITTI_sequence_1"))):  # fmt: skip
+        negatives[name] = r = run(make(), args.frontend, True, args.seed)
+        print(_describe(name, r), flush=True)
+    result = {"laps": args.laps, "length_m": route.length(), "noise": args.noise,
+              "frontend": args.frontend, "seed": args.seed, "loop": loop,
+              "negatives": negatives}  # fmt: skip
+    print(readme_rows(result))
+    if args.json is not None:
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
