@@ -49,3 +49,22 @@ def test_a_broken_image_is_caught(browser, tmp_path: Path) -> None:
     page.write_text(html_report("broken", {}, {"bad": b"not a png"}))
     count, decoded, _ = browser(page)
     assert count == 1 and decoded == 0
+
+
+def test_a_re_inspection_page_decodes_in_chromium(browser, tmp_path: Path, run) -> None:
+    """`report compare`'s page: both views of every pair, one of a new or gone defect."""
+    import json
+
+    import cv2
+
+    for name, xs in (("a", (1.0, 2.0)), ("b", (1.02, 3.0))):
+        root = tmp_path / name
+        (root / "crops").mkdir(parents=True)
+        defects = [{"class": "nubby", "position": [x, 0.0, -1.2], "width_m": 0.1} for x in xs]
+        (root / "defects.json").write_text(json.dumps({"defects": defects}))
+        for k in (1, 2):
+            cv2.imwrite(str(root / "crops" / f"defect_{k}.png"), np.full((20, 20, 3), 99, np.uint8))
+    assert run("report", "compare", tmp_path / "a", tmp_path / "b").code == 0
+    count, decoded, dom = browser(tmp_path / "b" / "compare.html")
+    assert count == 4 and decoded == count  # unchanged: 2; new: 1; gone: 1
+    assert "unchanged" in dom and "gone" in dom

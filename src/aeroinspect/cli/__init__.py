@@ -15,7 +15,7 @@ from aeroinspect.cli.enhance import enhance_command
 from aeroinspect.cli.eval import app as eval_app
 from aeroinspect.cli.features import app as features_app
 from aeroinspect.cli.keypoints import app as keypoints_app
-from aeroinspect.cli.onboard import onboard_command, report_command
+from aeroinspect.cli.onboard import compare_command, onboard_command, report_command
 from aeroinspect.cli.ros import ros_command
 from aeroinspect.cli.sim import app as sim_app
 from aeroinspect.cli.slam import app as slam_app
@@ -50,6 +50,7 @@ app.command("demo")(demo_command)
 app.command("calibrate")(calibrate_command)
 app.command("onboard")(onboard_command)
 app.command("report")(report_command)
+app.command("report-compare", hidden=True)(compare_command)  # `report compare A B`
 app.command("ros")(ros_command)
 app.add_typer(features_app, name="features")
 app.add_typer(keypoints_app, name="keypoints")
@@ -68,6 +69,8 @@ def _fail(message: str) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; bad input ends with one line on stderr and exit status 2."""
     args = list(sys.argv[1:] if argv is None else argv) or ["--help"]
+    if args[:2] == ["report", "compare"]:  # a sub-command beside `report RECORDING`
+        args = ["report-compare", *args[2:]]
     command = typer.main.get_command(app)
     try:
         result = command.main(args=args, prog_name="aeroinspect", standalone_mode=False)

@@ -304,6 +304,7 @@ def report_command(
 ) -> None:
     """The post-flight inspection report: trajectory, de-duplicated defects (class, 3-D
     position, best view) and flight statistics, as one self-contained HTML file plus JSON.
+    Two inspections of one asset: aeroinspect report compare BEFORE AFTER.
 
     Example: aeroinspect report out/flight1
     """
@@ -316,3 +317,46 @@ def report_command(
         payload = build_report(recording, staging.path_for(html_path), staging.path_for(json_file))
     n = len(payload["defects"])
     console.print(f"{n} defect(s); wrote {html_path} and {json_file}")
+
+
+def compare_command(
+    before: Annotated[Path, typer.Argument(help="The earlier inspection (a folder).")],
+    after: Annotated[Path, typer.Argument(help="The later inspection of the same asset.")],
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="HTML file (default AFTER/compare.html)."),
+    ] = None,
+    json_path: Annotated[
+        Path | None, typer.Option("--json", help="JSON file (default AFTER/compare.json).")
+    ] = None,
+    radius: Annotated[
+        float, typer.Option(help="Pairing radius (m): farther apart, two defects differ.")
+    ] = 0.15,
+    grow_ratio: Annotated[
+        float, typer.Option(help="Grown: size up by at least this share …")
+    ] = 0.2,
+    grow_min: Annotated[float, typer.Option(help="… and at least this much (m).")] = 0.01,
+) -> None:
+    """Compare two inspections of one asset: each defect new, grown, unchanged or gone,
+    with its views before and after. Each folder is a `sim run` output or an onboard
+    recording after `aeroinspect report`; both in the asset's frame.
+
+    Example: aeroinspect report compare out/first out/second
+    """
+    import json
+
+    from aeroinspect.cli._common import staged_output
+    from aeroinspect.report.compare import compare, html_page, load_inspection, payload
+
+    if radius <= 0 or grow_ratio < 0 or grow_min < 0:
+        raise InputError("--radius must be > 0, --grow-ratio and --grow-min ≥ 0")
+    a, b = load_inspection(before), load_inspection(after)
+    changes = compare(a.defects, b.defects, radius, grow_ratio, grow_min)
+    html_path = output or after / "compare.html"
+    json_file = json_path or after / "compare.json"
+    data = payload(a, b, changes, radius)
+    with staged_output(html_path) as staging:
+        staging.path_for(html_path).write_text(html_page(a, b, changes, radius))
+        staging.path_for(json_file).write_text(json.dumps(data, indent=2) + "\n")
+    counts = ", ".join(f"{n} {s}" for s, n in data["counts"].items())
+    console.print(f"{counts}; wrote {html_path} and {json_file}")

@@ -1,6 +1,7 @@
 """``aeroinspect sim``: the simulated dark pressure vessel (MuJoCo)."""
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -61,6 +62,39 @@ def _config(
         frontend=frontend, light=light, effects=effects, seed=seed, lockstep=lockstep,
         cpu_factor=cpu_factor, latency_trace=latencies, tracker=TrackerConfig(mapping=mapping),
     )  # fmt: skip
+
+
+def _changed_vessel(vessel: VesselConfig, grow: list[str], add: list[str]) -> VesselConfig:
+    """The vessel with ``--grow I:F`` and ``--add CLASS:X:ANGLE:HALF`` applied."""
+    from aeroinspect.sim.world import PatchSpec, patch_layout
+    from aeroinspect.textures import CORROSION_CLASSES
+
+    grown = []
+    for text in grow:
+        try:
+            i, f = text.split(":")
+            grown.append((int(i), float(f)))
+        except ValueError:
+            raise ConfigError(f"--grow {text!r}: expected I:F (patch index, factor)") from None
+        if grown[-1][1] <= 0:
+            raise ConfigError(f"--grow {text!r}: the factor must be > 0")
+    added = []
+    for text in add:
+        try:
+            kind, x, angle, half = text.split(":")
+            spec = PatchSpec(kind, float(x), float(np.radians(float(angle))),
+                             (float(half) / 100, float(half) / 100))  # fmt: skip
+        except ValueError:
+            raise ConfigError(f"--add {text!r}: expected CLASS:X:ANGLE:HALF") from None
+        if kind not in CORROSION_CLASSES:
+            raise ConfigError(f"--add {text!r}: class one of {', '.join(CORROSION_CLASSES)}")
+        added.append(spec)
+    changed = replace(vessel, grow=tuple(grown), add=tuple(added))
+    try:
+        patch_layout(changed)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    return changed
 
 
 def read_latency_trace(path: Path) -> dict[int, float]:
@@ -168,6 +202,17 @@ def run_command(
     mapping: Annotated[
         str, typer.Option(help="The VO's local BA: 'thread' (off the tracking path) or 'inline'.")
     ] = "thread",
+    grow: Annotated[
+        list[str] | None,
+        typer.Option(help="Re-inspection: patch I's sides × F (I:F; repeat for more)."),
+    ] = None,
+    add: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Re-inspection: a new patch CLASS:X:ANGLE:HALF (x along the vessel in m, "
+            "the angle round it in degrees, 0 = +y, 90 = the ceiling; half side in cm)."
+        ),
+    ] = None,
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
@@ -182,6 +227,7 @@ def run_command(
     plan = load_mission(mission)
     effects = _effects(noise, blur, flicker_depth, seed)
     config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping)
+    config = replace(config, vessel=_changed_vessel(config.vessel, grow or [], add or []))
     model = None if no_detect else _detector(detector)
     second = None if no_detect or no_classifier else _classifier(classifier)
     with staged_output(output) as staging:

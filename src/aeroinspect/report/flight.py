@@ -140,23 +140,32 @@ def _uri(data: bytes) -> str:
     return f"data:image/png;base64,{base64.b64encode(data).decode()}"
 
 
-def _defect_table(defects: Sequence[Mapping[str, object]]) -> str:
-    """A table of defects; a ``thumbnail`` entry (PNG bytes) becomes an embedded image."""
+def _defect_table(defects: Sequence[Mapping[str, object]], heading: str = "Defects") -> str:
+    """A table of defects; an entry of PNG bytes (``thumbnail``: the best view; any other
+    key likewise, such as a re-inspection's ``before`` and ``after``) becomes an embedded
+    image."""
     if not defects:
         return "<p>No defects detected.</p>"
-    keys = [k for k in defects[0] if k != "thumbnail"]
+    images = [k for k in defects[0] if k == "thumbnail" or any(
+        isinstance(d.get(k), bytes) for d in defects)]  # fmt: skip
+    keys = [k for k in defects[0] if k not in images]
     head = "".join(f"<th>{html.escape(label(k))}</th>" for k in keys)
+    head += "".join(
+        "<th>best view</th>" if k == "thumbnail" else f"<th>{html.escape(label(k))}</th>"
+        for k in images
+    )
     body = ""
     for d in defects:
         cells = "".join(f"<td>{format_value(k, d[k])}</td>" for k in keys)
-        thumb = d.get("thumbnail")
-        img = (
-            f'<td><img class="thumb" src="{_uri(thumb)}" alt="defect"></td>'
-            if thumb
-            else "<td></td>"
-        )
-        body += f"<tr>{cells}<td>{img}</td></tr>"
-    return f"<h2>Defects</h2><table><tr>{head}<th>best view</th></tr>{body}</table>"
+        for k in images:
+            data = d.get(k)
+            cells += (
+                f'<td><img class="thumb" src="{_uri(data)}" alt="{html.escape(k)}"></td>'
+                if data
+                else "<td>–</td>"
+            )
+        body += f"<tr>{cells}</tr>"
+    return f"<h2>{html.escape(heading)}</h2><table><tr>{head}</tr>{body}</table>"
 
 
 # a key's last word names its unit (``position_error_m``: metres)
@@ -208,10 +217,11 @@ def html_report(
     summary: Mapping[str, object],
     images: Mapping[str, bytes],
     defects: Sequence[Mapping[str, object]] | None = None,
+    heading: str = "Defects",
 ) -> str:
     """A self-contained HTML page: a summary table (values rounded, with units:
-    :func:`format_value`), optionally a table of defects with thumbnails, and the images,
-    all embedded as data URIs."""
+    :func:`format_value`), optionally a table of defects (under ``heading``) with
+    thumbnails, and the images, all embedded as data URIs."""
     rows = "".join(
         f"<tr><th>{html.escape(label(k))}</th><td>{format_value(k, v)}</td></tr>"
         for k, v in summary.items()
@@ -236,7 +246,7 @@ table.inner {{ margin: 0; }} table.inner th, table.inner td {{ padding: 1px 6px;
 </style></head>
 <body><h1>{html.escape(title)}</h1>
 <table>{rows}</table>
-{"" if defects is None else _defect_table(defects)}
+{"" if defects is None else _defect_table(defects, heading)}
 {figures}
 </body></html>
 """

@@ -242,6 +242,13 @@ def _write_detections(out: Path, survey: DefectSurvey, defects: list[Defect], pe
     (out / "defects.json").write_text(
         json.dumps({"defects": listed, "patches": per_patch}, indent=2) + "\n"
     )
+    import cv2
+
+    for k, f in enumerate(defects, 1):  # each defect's best view, for `report compare`
+        crop = survey.crops.get((f.best_frame, tuple(f.best_box)))
+        if crop is not None:
+            (out / "crops").mkdir(exist_ok=True)
+            cv2.imwrite(str(out / "crops" / f"defect_{k}.png"), crop)
 
 
 def _waypoint_check(result: FlightResult, truth_body: Trajectory) -> dict[str, object]:

@@ -4,7 +4,7 @@ horizontal bars, vertical pipes and corrosion patches whose 3-D extents are know
 quadrotor with its stereo camera, IMU and the spotlight under it. No ambient light and no
 headlight: the spotlight is the only light (SPEC.md §6)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -89,10 +89,14 @@ class VesselConfig:
     seed: int = 0
     layout: str = "mission"
     placed: tuple[PatchSpec, ...] | None = None
+    grow: tuple[tuple[int, float], ...] = ()
+    add: tuple[PatchSpec, ...] = ()
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
             raise ValueError(f"unknown patch layout {self.layout!r}: one of {', '.join(LAYOUTS)}")
+        if any(f <= 0 for _, f in self.grow):
+            raise ValueError("a patch grows by a factor > 0")
 
 
 @dataclass
@@ -109,8 +113,19 @@ def _fmt(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
 
 
-def _patches(cfg: VesselConfig) -> list[CorrosionPatch]:
-    """The configured layout's patches (see :class:`VesselConfig`)."""
+def patch_layout(cfg: VesselConfig) -> list[CorrosionPatch]:
+    """The configured layout's patches, grown and added to (see :class:`VesselConfig`)."""
+    out = _layout(cfg)
+    for i, f in cfg.grow:
+        if not 0 <= i < len(out):
+            raise ValueError(f"no patch {i} to grow: the vessel has {len(out)}")
+        hu, hv = out[i].half
+        out[i] = replace(out[i], half=(hu * f, hv * f))
+    out += [_placed(f"patch{len(out) + k}", spec, cfg) for k, spec in enumerate(cfg.add)]
+    return out
+
+
+def _layout(cfg: VesselConfig) -> list[CorrosionPatch]:
     if cfg.placed is not None:
         return [_placed(f"patch{i}", spec, cfg) for i, spec in enumerate(cfg.placed)]
     if cfg.layout == "random":
@@ -237,7 +252,7 @@ def build_world(
         "pipe.png": png(paint_texture(texture_seed(cfg, 2))),
         "bar.png": png(paint_texture(texture_seed(cfg, 3), rgb=(0.6, 0.55, 0.45))),
     }
-    patches = _patches(cfg)
+    patches = patch_layout(cfg)
     textures = [
         '<texture name="plate" type="2d" file="plate.png"/>',
         '<texture name="cap" type="2d" file="cap.png"/>',

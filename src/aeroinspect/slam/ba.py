@@ -73,22 +73,23 @@ def window_problem(
     iterations: int = 10,
     fixed: int = 1,
     outside: int = 0,
-    origins: bool = False,
+    anchored: np.ndarray | None = None,
 ) -> WindowProblem | None:
     """The last ``window`` keyframes and the points they observe, and (held fixed, with
     their observations of those points only) up to ``outside`` keyframes before the
-    window: ORB-SLAM's fixed keyframes that see local points. With ``origins`` also the
-    keyframe that made each of those points, wherever it lies (loop closure: points of
-    the old map fused into the window stay tied to the old keyframes that saw them).
-    None when the window has no free keyframe."""
+    window: ORB-SLAM's fixed keyframes that see local points. For the point ids in
+    ``anchored`` (sorted) also the keyframe that made each, wherever it lies (loop
+    closure: points of the old map fused into the window stay tied to the old keyframes
+    that saw them). None when the window has no free keyframe."""
     local = world.keyframes[-window:]
     if len(local) <= fixed:
         return None
     older = world.keyframes[max(0, len(world.keyframes) - window - outside) : -window]
     inside = np.unique(np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in local]))
-    if origins:
+    if anchored is not None and len(anchored):
         have = {kf.id for kf in older + local}
-        makers = set(np.unique(world.origin[inside]).tolist()) - have
+        old = inside[np.isin(inside, anchored, assume_unique=True)]
+        makers = set(np.unique(world.origin[old]).tolist()) - have
         older = [kf for kf in world.keyframes[: -window] if kf.id in makers] + [
             kf for kf in older
         ]  # fmt: skip
@@ -508,13 +509,13 @@ def local_bundle_adjustment(
     outside: int = 0,
     solver: str = "schur",
     reject: bool = False,
-    origins: bool = False,
+    anchored: np.ndarray | None = None,
 ) -> float:
     """Optimise the last ``window`` keyframes and their points in place, the oldest
     ``fixed`` of them held (1 for stereo; 2 for monocular, whose scale is free too), with
     up to ``outside`` earlier keyframes held as well (:func:`window_problem`); returns the
     final graph error (for logging)."""
-    problem = window_problem(world, camera, window, iterations, fixed, outside, origins)
+    problem = window_problem(world, camera, window, iterations, fixed, outside, anchored)
     if problem is None:
         return 0.0
     solution = solve(problem, solver, reject=reject)

@@ -11,24 +11,29 @@ path.
    within 75 % of the best are kept, and a group must be found again by
    ``consistency`` consecutive keyframes (their groups overlapping) before its best
    keyframe is returned as a loop candidate.
-2. **Geometric check**, on the tracking thread, on the first frame tracked after the
-   detection is due: the frame is matched to the points of the candidate and its
+2. **Geometric check**, on the loop thread, for the first frame tracked after the
+   detection is due, against a copy of the candidate's neighbourhood taken then
+   (:func:`submap`): the frame is matched to the points of the candidate and its
    neighbours (ratio test), PnP-RANSAC and the pose optimisation give its pose in the
-   map as it was when the candidate was made, and the candidate's local map searched by
-   projection must confirm it with ``min_inliers`` inliers (with the tracker's guards on
-   the share of inliers and of strong matches).
+   map, and the candidate's local map searched by projection must confirm it with
+   ``min_inliers`` inliers (and tracking's guards on the share of inliers and of strong
+   matches). The loop's pose must then agree with the odometry's within its drift
+   (``LoopConfig.drift``).
 3. **Pose graph**, on the loop thread: every keyframe a node (GTSAM ``Pose3``), edges
-   between consecutive keyframes, between a keyframe and those whose points it observes
-   (ORB-SLAM's essential graph), every loop found so far, and the new one, from the
-   newest keyframe to the candidate; the first keyframe fixed. Levenberg–Marquardt.
-4. **Correction**, on the tracking thread, ``delay`` frames after the graph was handed
+   between consecutive keyframes, between a keyframe and the recent ones whose points
+   it tracked (ORB-SLAM's essential graph), every loop found so far, and the new one,
+   from the newest keyframe to the candidate; the first keyframe fixed.
+   Levenberg–Marquardt.
+4. **Correction**, on the tracking thread, ``delay`` frames after the check was handed
    over and with no local BA in flight (whose result, computed before the loop, would
    undo it): every keyframe moves by its correction ``C_k = T'_k · T_k⁻¹`` (applied to
-   its current pose, so a local BA applied meanwhile is carried along), every point by
-   its creating keyframe's, keyframes and points made since by the newest keyframe's,
-   as do the tracker's pose and velocity. Then the points the frame matched in the old
-   map are fused: each new point the frame tracked at the same keypoint is replaced by
-   the old one in every keyframe, so tracking goes on in the old map.
+   its current pose, so a local BA applied meanwhile is carried along; the rotation
+   kept a rotation, :func:`~aeroinspect.slam.geometry.rigid`), every point by its
+   creating keyframe's, keyframes and points made since by the newest keyframe's, as do
+   the tracker's pose and velocity. Then the points the frame matched in the old map
+   are fused: each new point the frame tracked at the same keypoint is replaced by the
+   old one in every keyframe, so tracking goes on in the old map (and local BA holds
+   the old keyframes that made them fixed, ``window_problem(origins=True)``).
 
 Every result is applied at a fixed frame (waiting for the thread only if it is not done
 by then), so a run is reproducible whatever the machine's load, as local mapping's is
@@ -58,19 +63,19 @@ class LoopConfig:
     ``consistency``: consecutive keyframes that must find the same place; ``group``:
     neighbours each side pooled with a candidate; ``min_inliers``: of the geometric
     check; ``gap``: keyframes after a closure before the next detection counts;
-    ``ransac_iterations``: the check's PnP-RANSAC's (ORB-SLAM's Sim(3) RANSAC's 300;
-    it runs on the tracking thread, and a candidate that fails costs all of them);
+    ``ransac_iterations``: the check's PnP-RANSAC's (ORB-SLAM's Sim(3) RANSAC's 300; a
+    candidate that fails costs all of them);
     ``delay``: frames from handing work to the loop thread to applying its result;
     ``rotation_sigma`` (rad) and ``translation_sigma`` (m): every pose-graph edge's.
     ``drift`` (share of the distance flown), ``drift_floor`` (m), ``rotation_drift``
     (deg/m) and ``rotation_floor`` (deg): the odometry's drift the loop must agree with.
-    Between the candidate and now the odometry flew a path of length ``s``; a loop whose
-    pose differs from the odometry's by more than 3σ, σ = floor + rate · s, is refused —
-    the aliasing guard of a vessel whose plates and seams repeat, where a view down the
-    axis matches the view from a seam-length further on with a hundred inliers (the
-    loop mission: at 3.1 m from the start the first keyframe "matched" with 172 inliers
-    and a pose 3.3 m off). The rates are well above this odometry's drift on every
-    benchmark (≤ 1 %)."""
+    Between the candidate and the newest keyframe the graph holds a path of length ``s``
+    (along the odometry, or shorter through loops closed before); a loop whose pose
+    differs from the odometry's by more than 3σ, σ = floor + rate · s, is refused. This
+    is the aliasing guard of a vessel whose plates and seams repeat: on the loop mission
+    the view down the axis from 3.1 m "matched" the first keyframe with 172 inliers and a
+    pose 3.3 m off. The default rate is six times the odometry's drift there (6.7 cm in
+    40 m without closure)."""
 
     vocabulary: Path | None = None
     consistency: int = 3
@@ -294,6 +299,8 @@ class LoopCloser:
         self.edges: list[tuple[int, int, np.ndarray]] = []  # loops closed (keyframe ids)
         self.closures: list[Closure] = []
         self.rejected: list[str] = []
+        self._fused = np.zeros(0, np.int64)  # old point ids fused in (sorted)
+        self._fused_at = 0  # the map's compactions then (ids change at one)
 
     def _submit(self, fn, *args) -> Future:
         if self._pool is None:
@@ -308,6 +315,13 @@ class LoopCloser:
     @property
     def busy(self) -> bool:
         return self._check is not None
+
+    def fused_points(self, world: Map) -> np.ndarray:
+        """The ids of the old points fused in by closures (sorted; none once a bounded
+        map has renumbered its points since)."""
+        if world.compactions != self._fused_at:
+            self._fused, self._fused_at = np.zeros(0, np.int64), world.compactions
+        return self._fused
 
     def keyframe(self, world: Map, frame_count: int) -> None:
         """A keyframe was inserted (the map's newest): detect on the loop thread."""
@@ -493,6 +507,8 @@ class LoopCloser:
         record.rotation = _angle(newest[:3, :3])
         if world.compactions == v.check.compactions:
             record.fused = self._fuse(world, v.fusion)
+            old = np.array([o for _, o in v.fusion], np.int64)
+            self._fused = np.union1d(self.fused_points(world), old[~world.bad[old]])
         self.closures.append(record)
         self._quiet_until = world.next_keyframe_id + self.config.gap
 
@@ -505,7 +521,10 @@ class LoopCloser:
         new, old = np.array(pairs).T
         lookup = np.arange(len(world.positions))
         lookup[new] = old
+        first = int(world.origin[new].min())  # no keyframe before it observes a new point
         for kf in world.keyframes:
+            if kf.id < first:
+                continue
             seen = kf.point_ids >= 0
             kf.point_ids[seen] = lookup[kf.point_ids[seen]]
         world.bad[new] = True

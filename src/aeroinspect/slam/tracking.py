@@ -591,7 +591,7 @@ class StereoTracker:
                 self.config.ba_fixed_neighbours,
                 self.config.ba_solver,
                 self.config.ba_reject,
-                self.config.loop_closure,
+                self._anchored(),
             )
             self._T_cw = invert(self.map.keyframes[-1].T_wc)
         elif self.mapper.busy:  # optimised by the next solve, once this one is collected
@@ -614,7 +614,7 @@ class StereoTracker:
             cfg.ba_iterations,
             self.fixed_keyframes,
             cfg.ba_fixed_neighbours,
-            cfg.loop_closure,
+            self._anchored(),
         )
         if problem is not None:
             self.mapper.submit(self.map, problem, self._frames + cfg.mapping_delay)
@@ -630,6 +630,11 @@ class StereoTracker:
             self._ba_pending = False
             self._bound_map()  # (a keyframe inserted while BA ran could not)
             self._start_mapping()
+
+    def _anchored(self) -> np.ndarray | None:
+        """The old points loop closures fused into the map (local BA holds the keyframes
+        that made them fixed); None without loop closure."""
+        return None if self.loops is None else self.loops.fused_points(self.map)
 
     def _correct(self, C: np.ndarray) -> None:
         """Carry the current pose and velocity along with a correction ``C`` of the map
