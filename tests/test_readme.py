@@ -34,3 +34,12 @@ def test_the_loop_closure_row_is_the_committed_results() -> None:
         capture_output=True, text=True, check=True,
     ).stdout.strip()  # fmt: skip
     assert row in (ROOT / "README.md").read_text().splitlines()
+
+
+def test_the_re_inspection_row_is_the_committed_results() -> None:
+    row = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks/reinspect.py"), "--from",
+         str(ROOT / "benchmarks/reinspect_results.json")],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    assert row in (ROOT / "README.md").read_text().splitlines()

@@ -93,8 +93,8 @@ def test_bad_inspections_are_one_line_and_leave_nothing(tmp_path: Path, run) -> 
 
 def test_the_vessel_inspected_again_has_grown_and_added_patches() -> None:
     base = patch_layout(VesselConfig())
-    later = patch_layout(VesselConfig(grow=((2, 1.5), (6, 1.4)),
-                                      add=(PatchSpec("nubby", 2.4, np.radians(-60), (0.1, 0.1)),)))  # fmt: skip
+    new = PatchSpec("nubby", 2.4, np.radians(-60), (0.1, 0.1))
+    later = patch_layout(VesselConfig(grow=((2, 1.5), (6, 1.4)), add=(new,)))
     assert len(later) == len(base) + 1
     assert later[2].half == pytest.approx(tuple(1.5 * h for h in base[2].half))
     assert later[6].half == pytest.approx(tuple(1.4 * h for h in base[6].half))

@@ -1,0 +1,114 @@
+"""Re-inspection (issue 23): the default mission flown in the simulated vessel, then again
+in the same vessel with two of the patches it found grown by half and one patch added;
+`aeroinspect report compare` between the two, checked against the truth: the added patch
+must be called new, the grown ones grown, and the unchanged ones matched within 5 cm.
+
+    python benchmarks/reinspect.py [--keep DIR --json out.json]   # DIR/first, DIR/second
+    python benchmarks/reinspect.py --from out.json                # the README row
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from aeroinspect.sim.world import PatchSpec, VesselConfig, patch_layout
+
+GROW = ((7, 1.5), (8, 1.5))  # two patches the default mission finds
+ADD = ("nubby", 4.55, -115.0, 10.0)  # class, x (m), angle round the axis (deg), half (cm)
+
+
+def _fly(folder: Path, extra: list[str]) -> None:
+    if (folder / "summary.json").is_file():
+        return
+    cmd = [sys.executable, "-m", "aeroinspect", "sim", "run", "-o", str(folder), "--no-video",
+           *extra]  # fmt: skip
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+
+
+def _nearest(position: list[float], centres: np.ndarray) -> tuple[int, float]:
+    d = np.linalg.norm(centres - np.asarray(position), axis=1)
+    return int(np.argmin(d)), float(d.min())
+
+
+def evaluate(compare: dict) -> dict:
+    """Each change against the true patches of the second vessel."""
+    kind, x, angle, half = ADD
+    added = PatchSpec(kind, x, float(np.radians(angle)), (half / 100, half / 100))
+    later = patch_layout(VesselConfig(grow=GROW, add=(added,)))
+    centres = np.array([p.centre for p in later])
+    new_index, grown = len(later) - 1, {i for i, _ in GROW}
+    rows = []
+    for c in compare["changes"]:
+        side = c["after"] if c["after"]["id"] is not None else c["before"]
+        patch, off = _nearest(side["position_m"], centres)
+        truth = "new" if patch == new_index else "grown" if patch in grown else "unchanged"
+        if off > 0.15:
+            truth = "no patch"
+        rows.append({"status": c["status"], "truth": truth, "patch": patch, "off_m": off,
+                     "moved_m": c["moved_m"], "growth": c["growth"]})  # fmt: skip
+    unchanged = [r["moved_m"] for r in rows if r["status"] == "unchanged"]
+    return {
+        "changes": rows,
+        "right": sum(r["status"] == r["truth"] for r in rows),
+        "new_found": any(r["status"] == "new" and r["truth"] == "new" for r in rows),
+        "grown_found": sum(r["status"] == "grown" and r["truth"] == "grown" for r in rows),
+        "unchanged_max_moved_m": max(unchanged) if unchanged else None,
+    }
+
+
+def readme_row(result: dict) -> str:
+    ev = result["evaluation"]
+    counts = result["compare"]["counts"]
+    held = ev["new_found"] and ev["grown_found"] == len(GROW) and ev["right"] == len(
+        ev["changes"]) and (ev["unchanged_max_moved_m"] or 0) <= 0.05  # fmt: skip
+    moved = ", ".join(f"{100 * r['moved_m']:.1f}" for r in ev["changes"]
+                      if r["status"] == "unchanged")  # fmt: skip
+    grown = ", ".join(f"+{100 * r['growth']:.0f} %" for r in ev["changes"]
+                      if r["status"] == "grown")  # fmt: skip
+    return (
+        f"| re-inspection: the default mission, then again with patches "
+        f"{' and '.join(str(i) for i, _ in GROW)} grown × 1.5 and a {ADD[0]} added "
+        f"(`sim run --grow --add`), `report compare`: new / grown / unchanged / gone; "
+        f"called as the truth is; unchanged pairs' position difference "
+        f"| {counts['new']} / {counts['grown']} / {counts['unchanged']} / {counts['gone']}; "
+        f"{ev['right']}/{len(ev['changes'])} (grown {grown}); {moved} cm (gates: the added "
+        f"new, the grown grown, unchanged ≤ 5 cm: **{'hold' if held else 'not met'}**) "
+        f"| `python benchmarks/reinspect.py` |"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--from", dest="source", type=Path, help="the README row of a saved run")
+    parser.add_argument("--keep", type=Path, help="fly into DIR/first and DIR/second (reused)")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    if args.source:
+        print(readme_row(json.loads(args.source.read_text())))
+        return 0
+    with tempfile.TemporaryDirectory() as tmp:
+        root = args.keep or Path(tmp)
+        first, second = root / "first", root / "second"
+        _fly(first, [])
+        changes = [a for i, f in GROW for a in ("--grow", f"{i}:{f}")]
+        changes += ["--add", ":".join(f"{v:g}" if not isinstance(v, str) else v for v in ADD)]
+        _fly(second, changes)
+        out = root / "compare.json"
+        subprocess.run([sys.executable, "-m", "aeroinspect", "report", "compare", str(first),
+                        str(second), "-o", str(root / "compare.html"), "--json", str(out)],
+                       check=True)  # fmt: skip
+        compare = json.loads(out.read_text())
+    result = {"grow": GROW, "add": ADD, "compare": compare, "evaluation": evaluate(compare)}
+    print(readme_row(result))
+    if args.json is not None:
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
