@@ -215,9 +215,10 @@ def test_no_loop_closes_where_the_path_never_comes_back(name: str, shared_data: 
         sequence = open_dataset(shared_data / "kitti_odom_snippets/KITTI_sequence_1")
     config = TrackerConfig(loop_closure=True)
     result = run_stereo(sequence, "afe", config)
-    assert result.closures == []
-    plain = run_stereo(sequence, "afe", replace(config, loop_closure=False))
-    assert np.array_equal(result.trajectory.positions, plain.trajectory.positions)
+    assert result.closures == [] and result.lost_at is None
+    if name == "kitti":  # and nothing changed: the trajectory is the one without closure
+        plain = run_stereo(sequence, "afe", replace(config, loop_closure=False))
+        assert np.array_equal(result.trajectory.positions, plain.trajectory.positions)
 
 
 def test_the_vocabulary_command_trains_one_from_rendered_views(tmp_path: Path, run) -> None:

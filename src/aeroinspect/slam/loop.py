@@ -238,6 +238,20 @@ def pose_graph(
     return np.array([result.atPose3(i).matrix() for i in range(len(poses))])
 
 
+def _fusion(c: _Check, found) -> list[tuple[int, int]]:
+    """(new point id, old point id): where the frame tracked a new point at a keypoint
+    the check matched to an old one (each old point once)."""
+    inl = found.estimate.inlier
+    old_of = dict(zip(found.kp[inl].tolist(), c.point_ids[found.ids[inl]].tolist(), strict=True))
+    pairs, taken = [], set()
+    for j, n_id in c.tracked.items():
+        o_id = old_of.get(j)
+        if o_id is not None and o_id != n_id and o_id not in taken:
+            pairs.append((n_id, o_id))
+            taken.add(o_id)
+    return pairs
+
+
 def _angle(R: np.ndarray) -> float:
     """The rotation angle of ``R`` (deg)."""
     return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
@@ -380,25 +394,11 @@ class LoopCloser:
     # -- on the loop thread --------------------------------------------------------------
 
     def _verify(self, c: _Check) -> _Verdict:
-        """The check (PnP-RANSAC, the local map, the guards, the drift) by a tracker of
-        the copied neighbourhood; then the pose graph."""
-        from aeroinspect.slam.tracking import StereoTracker
-
-        cfg = self.config
-        checker = StereoTracker(self._camera, self._tracking)
-        checker.map = c.submap
-        near = c.submap.keyframes[max(0, c.at - cfg.group) : c.at + cfg.group + 1]
-        found = checker._against_keyframes(c.frame, near, 0.75, cfg.ransac_iterations)
+        """The geometric check, the drift guard, then the pose graph."""
         name = f"keyframe {c.key} → {c.candidate}"
+        found = self._located(c)
         if isinstance(found, str):
             return _Verdict(f"{name}: {found}")
-        found = checker._local_refine(c.frame, found, "loop", around=c.at)
-        why = checker._refusal(c.frame, found, 0.0)
-        n = found.estimate.inliers
-        if why is None and n < cfg.min_inliers:
-            why = f"{n} inliers < {cfg.min_inliers}"
-        if why is not None:
-            return _Verdict(f"{name}: {why}")
         # the newest keyframe as the loop puts it (its pose relative to the frame kept)
         newest = len(c.ids) - 1
         T_wc_loop = invert(found.estimate.T_cw) @ c.T_cw @ c.poses[newest]
@@ -412,22 +412,32 @@ class LoopCloser:
         edges += [
             (where[a], where[b], T) for a, b, T in [*c.loops, edge] if a in where and b in where
         ]
+        cfg = self.config
         optimised = pose_graph(c.poses, edges, cfg.rotation_sigma, cfg.translation_sigma)
-        inl = found.estimate.inlier
-        old_of = dict(
-            zip(found.kp[inl].tolist(), c.point_ids[found.ids[inl]].tolist(), strict=True)
-        )
-        fusion, taken = [], set()
-        for j, n_id in c.tracked.items():
-            o_id = old_of.get(j)
-            if o_id is not None and o_id != n_id and o_id not in taken:
-                fusion.append((n_id, o_id))
-                taken.add(o_id)
         record = Closure(
             c.frame.index, c.ids[newest], c.newest_frame, c.candidate,
-            c.submap.keyframes[c.at].frame, n, edge[2].tolist(),
+            c.submap.keyframes[c.at].frame, found.estimate.inliers, edge[2].tolist(),
         )  # fmt: skip
-        return _Verdict(None, edge, optimised, fusion, record, c)
+        return _Verdict(None, edge, optimised, _fusion(c, found), record, c)
+
+    def _located(self, c: _Check):
+        """The frame's pose in the candidate's neighbourhood (PnP-RANSAC, the local map,
+        tracking's guards, ``min_inliers``) by a tracker of the copy; why not."""
+        from aeroinspect.slam.tracking import StereoTracker
+
+        cfg = self.config
+        checker = StereoTracker(self._camera, self._tracking)
+        checker.map = c.submap
+        near = c.submap.keyframes[max(0, c.at - cfg.group) : c.at + cfg.group + 1]
+        found = checker._against_keyframes(c.frame, near, 0.75, cfg.ransac_iterations)
+        if isinstance(found, str):
+            return found
+        found = checker._local_refine(c.frame, found, "loop", around=c.at)
+        why = checker._refusal(c.frame, found, 0.0)
+        n = found.estimate.inliers
+        if why is None and n < cfg.min_inliers:
+            why = f"{n} inliers < {cfg.min_inliers}"
+        return found if why is None else why
 
     def _disagreement(self, c: _Check, old: int, T_wc_loop: np.ndarray) -> str | None:
         """Why the loop's pose of the newest keyframe disagrees with the odometry's

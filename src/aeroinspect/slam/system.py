@@ -59,6 +59,13 @@ class Step:
     velocity: np.ndarray | None = None
 
 
+def _close_loops(tracker) -> None:
+    """Stop a tracker's loop-closing thread, if it has one."""
+    loops = getattr(tracker, "loops", None)
+    if loops is not None:
+        loops.close()
+
+
 RESET_KEYFRAMES = 5  # ORB-SLAM resets a lost map this small rather than relocalise in it
 
 
@@ -214,15 +221,15 @@ class VisualOdometry:
                 self.process(Frame(i, 0.05 * i, left, None if self.mono else right))
             self.tracker.finish_mapping()
         finally:
+            _close_loops(self.tracker)  # the throwaway tracker's loop thread
             (self.tracker, self.losses, self._resets, self._lost_since,
              self._anchor, self._last, self.localising) = saved  # fmt: skip
             cv2.setRNGSeed(self.seed)
 
     def close(self) -> None:
-        """Stop the extraction thread and process (the VO can no longer process frames)."""
-        loops = getattr(self.tracker, "loops", None)
-        if loops is not None:
-            loops.close()
+        """Stop the extraction thread and process, and the loop-closing thread (the VO
+        can no longer process frames)."""
+        _close_loops(self.tracker)
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
@@ -364,6 +371,7 @@ class VisualOdometry:
             small = self.tracker.map.keyframes_made <= RESET_KEYFRAMES
             waited = frame.timestamp - self._lost_since >= self.config.reloc_window
             if self.reinit and (small or waited) and not self.localising:
+                _close_loops(self.tracker)
                 self.tracker, self._anchor = self._new_tracker(), self._last
                 self._resets += 1
         elif result.T_wc is not None:
