@@ -1,5 +1,7 @@
 """Re-inspection (issue 23): the default mission flown in the simulated vessel, then again
-in the same vessel with two of the patches it found grown by half and one patch added;
+in the same vessel with two of the patches it found grown by half and one patch added,
+from another start (the default mission's waypoints from ``SECOND_START``: the take-off
+pose is known to both flights, as a surveyed pad or a fiducial would make it);
 `aeroinspect report compare` between the two, checked against the truth: the added patch
 must be called new, the grown ones grown, and the unchanged ones matched within 5 cm.
 
@@ -20,6 +22,20 @@ from aeroinspect.sim.world import PatchSpec, VesselConfig, patch_layout
 
 GROW = ((7, 1.5), (8, 1.5))  # two patches the default mission finds
 ADD = ("nubby", 4.55, -115.0, 10.0)  # class, x (m), angle round the axis (deg), half (cm)
+SECOND_START = ((1.6, 0.3, 0.1), 15.0)  # m, deg: the second flight's take-off pose
+
+
+def second_mission(path: Path) -> Path:
+    """The default mission's waypoints from the second start, as a mission file."""
+    from aeroinspect.sim.mission import square_then_helix
+
+    m = square_then_helix()
+    (x, y, z), yaw = SECOND_START
+    lines = [f"start: [{x}, {y}, {z}]", f"start_yaw: {yaw}", "waypoints:"]
+    lines += [f"  - [{w.position[0]:.4f}, {w.position[1]:.4f}, {w.position[2]:.4f}, "
+              f"{np.degrees(w.yaw):.3f}]" for w in m.waypoints]  # fmt: skip
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 def _fly(folder: Path, extra: list[str]) -> None:
@@ -71,7 +87,9 @@ def readme_row(result: dict) -> str:
     grown = ", ".join(f"+{100 * r['growth']:.0f} %" for r in ev["changes"]
                       if r["status"] == "grown")  # fmt: skip
     return (
-        f"| re-inspection: the default mission, then again with patches "
+        f"| re-inspection: the default mission, then again from another start "
+        f"({', '.join(f'{v:g}' for v in result['second_start'][0])} m, "
+        f"{result['second_start'][1]:g}°) with patches "
         f"{' and '.join(str(i) for i, _ in GROW)} grown × 1.5 and a {ADD[0]} added "
         f"(`sim run --grow --add`), `report compare`: new / grown / unchanged / gone; "
         f"called as the truth is; unchanged pairs' position difference "
@@ -97,13 +115,15 @@ def main() -> int:
         _fly(first, [])
         changes = [a for i, f in GROW for a in ("--grow", f"{i}:{f}")]
         changes += ["--add", ":".join(f"{v:g}" if not isinstance(v, str) else v for v in ADD)]
+        changes += ["--mission", str(second_mission(root / "second.yaml"))]
         _fly(second, changes)
         out = root / "compare.json"
         subprocess.run([sys.executable, "-m", "aeroinspect", "report", "compare", str(first),
                         str(second), "-o", str(root / "compare.html"), "--json", str(out)],
                        check=True)  # fmt: skip
         compare = json.loads(out.read_text())
-    result = {"grow": GROW, "add": ADD, "compare": compare, "evaluation": evaluate(compare)}
+    result = {"grow": GROW, "add": ADD, "second_start": SECOND_START, "compare": compare,
+              "evaluation": evaluate(compare)}  # fmt: skip
     print(readme_row(result))
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
