@@ -84,6 +84,10 @@ def load_inspection(root: Path) -> Inspection:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise InputError(f"{path}: not a defect list ({exc})") from None
     recording = None
+    if path == onboard:  # the views are cut from the recording's frames
+        from aeroinspect.report.recording import load_recording, thumbnail
+
+        recording = load_recording(root)
     defects, unplaced = [], 0
     for k, row in enumerate(rows, 1):
         where = f"{path}: defect {k}"
@@ -100,12 +104,9 @@ def load_inspection(root: Path) -> Inspection:
         sides = [_number(v, where) for v in sides if v is not None]
         if not sides:
             raise InputError(f"{where}: no size (width_m)")
-        if path == sim:
+        if recording is None:
             view = _view(root / "crops" / f"defect_{k}.png")
         else:
-            from aeroinspect.report.recording import load_recording, thumbnail
-
-            recording = recording or load_recording(root)
             view = thumbnail(recording, row)
         defects.append({
             "id": k, "class": str(row["class"]), "position": xyz, "size_m": max(sides),

@@ -12,6 +12,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from aeroinspect.coverage import CoverageMap
@@ -242,8 +243,6 @@ def _write_detections(out: Path, survey: DefectSurvey, defects: list[Defect], pe
     (out / "defects.json").write_text(
         json.dumps({"defects": listed, "patches": per_patch}, indent=2) + "\n"
     )
-    import cv2
-
     for k, f in enumerate(defects, 1):  # each defect's best view, for `report compare`
         crop = survey.crops.get((f.best_frame, tuple(f.best_box)))
         if crop is not None:
@@ -333,8 +332,6 @@ def _report(
 def defect_rows(defects: list[Defect], survey: DefectSurvey) -> list[dict[str, object]]:
     """The report's defect table: where each defect is on the vessel, its size, class,
     confidence, the frames it was seen in, and its best view."""
-    import cv2
-
     rows = []
     for k, d in enumerate(defects, 1):
         x, y, z = (float(v) for v in d.position)

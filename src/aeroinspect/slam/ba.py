@@ -90,9 +90,7 @@ def window_problem(
         have = {kf.id for kf in older + local}
         old = inside[np.isin(inside, anchored, assume_unique=True)]
         makers = set(np.unique(world.origin[old]).tolist()) - have
-        older = [kf for kf in world.keyframes[: -window] if kf.id in makers] + [
-            kf for kf in older
-        ]  # fmt: skip
+        older = [kf for kf in world.keyframes[:-window] if kf.id in makers] + older
     keyframes, fixed = older + local, fixed + len(older)
     rows, pids, kps = [], [], []
     for k, kf in enumerate(keyframes):
