@@ -5,8 +5,12 @@ pose is known to both flights, as a surveyed pad or a fiducial would make it);
 `aeroinspect report compare` between the two, checked against the truth: the added patch
 must be called new, the grown ones grown, and the unchanged ones matched within 5 cm.
 
-    python benchmarks/reinspect.py [--keep DIR --json out.json]   # DIR/first, DIR/second
-    python benchmarks/reinspect.py --from out.json                # the README row
+With ``--via-map`` the take-off pose is known to the first flight only: it saves its
+map (``sim run --save-map``, in the vessel's frame) and the second flies in it
+(``--load-map``), hovering until it has localised.
+
+    python benchmarks/reinspect.py [--via-map --keep DIR --json out.json]  # DIR/first, second
+    python benchmarks/reinspect.py --from out.json                         # the README row
 """
 
 import argparse
@@ -86,8 +90,13 @@ def readme_row(result: dict) -> str:
                       if r["status"] == "unchanged")  # fmt: skip
     grown = ", ".join(f"+{100 * r['growth']:.0f} %" for r in ev["changes"]
                       if r["status"] == "grown")  # fmt: skip
+    how = ("the second flight localising in the first one's saved map (`--save-map` / "
+           "`--load-map`; localised "
+           f"{result['localised_at_s']:.1f} s after take-off)") if result.get("via_map") else (
+           "both flights knowing their take-off pose")  # fmt: skip
+    command = "python benchmarks/reinspect.py" + (" --via-map" if result.get("via_map") else "")
     return (
-        f"| re-inspection: the default mission, then again from another start "
+        f"| re-inspection, {how}: the default mission, then again from another start "
         f"({', '.join(f'{v:g}' for v in result['second_start'][0])} m, "
         f"{result['second_start'][1]:g}°) with patches "
         f"{' and '.join(str(i) for i, _ in GROW)} grown × 1.5 and a {ADD[0]} added "
@@ -96,7 +105,7 @@ def readme_row(result: dict) -> str:
         f"| {counts['new']} / {counts['grown']} / {counts['unchanged']} / {counts['gone']}; "
         f"{ev['right']}/{len(ev['changes'])} (grown {grown}); {moved} cm (gates: the added "
         f"new, the grown grown, unchanged ≤ 5 cm: **{'hold' if held else 'not met'}**) "
-        f"| `python benchmarks/reinspect.py` |"
+        f"| `{command}` |"
     )
 
 
@@ -105,6 +114,8 @@ def main() -> int:
     parser.add_argument("--from", dest="source", type=Path, help="the README row of a saved run")
     parser.add_argument("--keep", type=Path, help="fly into DIR/first and DIR/second (reused)")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--via-map", action="store_true",
+                        help="the second flight localises in the first's saved map")  # fmt: skip
     args = parser.parse_args()
     if args.source:
         print(readme_row(json.loads(args.source.read_text())))
@@ -112,8 +123,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         root = args.keep or Path(tmp)
         first, second = root / "first", root / "second"
-        _fly(first, [])
-        changes = [a for i, f in GROW for a in ("--grow", f"{i}:{f}")]
+        saved = root / "first.aimap"
+        _fly(first, ["--save-map", str(saved)] if args.via_map else [])
+        changes = ["--load-map", str(saved)] if args.via_map else []
+        changes += [a for i, f in GROW for a in ("--grow", f"{i}:{f}")]
         changes += ["--add", ":".join(f"{v:g}" if not isinstance(v, str) else v for v in ADD)]
         changes += ["--mission", str(second_mission(root / "second.yaml"))]
         _fly(second, changes)
@@ -122,8 +135,10 @@ def main() -> int:
                         str(second), "-o", str(root / "compare.html"), "--json", str(out)],
                        check=True)  # fmt: skip
         compare = json.loads(out.read_text())
+        flown = json.loads((second / "summary.json").read_text())
     result = {"grow": GROW, "add": ADD, "second_start": SECOND_START, "compare": compare,
-              "evaluation": evaluate(compare)}  # fmt: skip
+              "evaluation": evaluate(compare), "via_map": args.via_map,
+              "localised_at_s": flown.get("localised_at_s")}  # fmt: skip
     print(readme_row(result))
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=1) + "\n")

@@ -112,16 +112,18 @@ def test_a_bad_map_file_is_one_line_with_exit_2(run, mapped, shared_data: Path,
 def test_a_second_flight_localises_in_the_saved_map(mapped, shared_data: Path) -> None:
     """The same frames in the saved map, which keeps only the keyframes of the flight's
     second half: the frames before them find nothing to localise in (and are not
-    losses); from there on every frame is tracked, none adds a keyframe, and every pose
-    lies in the first flight's world frame: where the map has a keyframe of the same
-    frame (refined by local BA), within 2 cm of it (KITTI's car moves ~1 m a frame)."""
+    losses); from there on, once ``reloc_confirm`` relocalisations in a row agree,
+    every frame is tracked, none adds a keyframe, and every pose lies in the first
+    flight's world frame: where the map has a keyframe of the same frame (refined by
+    local BA), within 2 cm of it (KITTI's car moves ~1 m a frame)."""
     path, _, vo = mapped
     kept_from = vo.tracker.map.keyframes[0].frame
     sequence = open_dataset(shared_data / KITTI)
     again = run_stereo(sequence, "afe", TrackerConfig(mapping="inline"), load_map=path)
     states = [r["state"] for r in again.stats]
     start = states.index("tracking")
-    assert kept_from - 10 <= start <= kept_from and again.lost_at is None
+    confirm = TrackerConfig().reloc_confirm
+    assert kept_from - 10 <= start <= kept_from + confirm - 1 and again.lost_at is None
     assert set(states[start:]) == {"tracking"} and again.stats[start]["how"] == "relocalised"
     assert sum(r["keyframe"] for r in again.stats) == 0
     assert len(again.trajectory) == 51 - start

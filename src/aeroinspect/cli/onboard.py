@@ -154,6 +154,17 @@ def _table(summary: dict) -> Table:
         rows.append(("MAVLink sent / failed / reconnects / garbage in",
                      f"{m['sent']} / {m['failed_sends']} / {m['reconnects']} / "
                      f"{m['garbage_received']}"))  # fmt: skip
+    if summary.get("map_loaded"):
+        rows.append(
+            (
+                "map loaded / localised in it",
+                f"{summary['map_loaded']} / {'yes' if summary['localised'] else 'no'}",
+            )
+        )
+    if summary.get("map_saved"):
+        rows.append(("map saved", summary["map_saved"]))
+    if summary.get("loops_closed"):
+        rows.append(("loops closed", str(summary["loops_closed"])))
     for k, v in rows:
         table.add_row(k, v)
     return table
@@ -221,6 +232,16 @@ def onboard_command(
         int | None,
         typer.Option(help="Keyframes the map keeps, older ones retired (0: all; default 200)."),
     ] = None,
+    load_map: Annotated[
+        Path | None,
+        typer.Option(help="Localise in this saved map (its world frame) instead of a new one."),
+    ] = None,
+    save_map: Annotated[
+        Path | None, typer.Option(help="Write the map here when the run ends (stereo).")
+    ] = None,
+    loop_closure: Annotated[
+        bool, typer.Option(help="Place recognition and loop correction (stereo).")
+    ] = False,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the summary.")] = None,
 ) -> None:
     """Run the onboard pipeline until the source ends, the camera is gone for longer than
@@ -240,9 +261,20 @@ def onboard_command(
         raise InputError(f"--detect-rate must be > 0 (got {detect_rate:g})")
     R_bc = parse_rotation(camera_to_body)
     source, monocular = _source(camera, calib, replay, mono, speed, camera_timeout)
+    if monocular and (save_map or load_map or loop_closure):
+        raise InputError(
+            "--save-map, --load-map and --loop-closure need stereo (a monocular map has no scale)"
+        )
+    if load_map is not None:
+        from aeroinspect.slam.mapfile import read_manifest
+
+        read_manifest(load_map)  # a bad file fails before the camera opens
     config = OnboardConfig(frontend, monocular, reinit, scale, detect_rate, duration=duration,
-                           max_age=max_age, keypoint_model=keypoint_model)  # fmt: skip
+                           max_age=max_age, keypoint_model=keypoint_model, load_map=load_map,
+                           save_map=save_map)  # fmt: skip
     config = with_map_keyframes(config, map_keyframes)
+    if loop_closure:
+        config = replace(config, tracker=replace(config.tracker, loop_closure=True))
     stop = threading.Event()
     with ExitStack() as stack:
         detector = _detector(detect, detect_threads, stack) if detect else None

@@ -213,6 +213,16 @@ def run_command(
             "the angle round it in degrees, 0 = +y, 90 = the ceiling; half side in cm)."
         ),
     ] = None,
+    save_map: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the VO's map here, in the vessel's frame, if the mission completes."
+        ),
+    ] = None,
+    load_map: Annotated[
+        Path | None,
+        typer.Option(help="Localise in a map an earlier flight saved (hover until localised)."),
+    ] = None,
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
@@ -227,7 +237,12 @@ def run_command(
     plan = load_mission(mission)
     effects = _effects(noise, blur, flicker_depth, seed)
     config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping)
-    config = replace(config, vessel=_changed_vessel(config.vessel, grow or [], add or []))
+    config = replace(config, vessel=_changed_vessel(config.vessel, grow or [], add or []),
+                     load_map=load_map, save_map=save_map)  # fmt: skip
+    if load_map is not None:
+        from aeroinspect.slam.mapfile import read_manifest
+
+        read_manifest(load_map)  # a bad file fails before the flight
     model = None if no_detect else _detector(detector)
     second = None if no_detect or no_classifier else _classifier(classifier)
     with staged_output(output) as staging:
@@ -278,9 +293,12 @@ def _print_summary(summary: dict, output: Path) -> None:
             "frames", "frames_tracked", "vo_frames_dropped", "vo_rate_hz", "latency_ms_median",
             "latency_ms_p95", "latency_ms_max", "tracking_error_rms_m", "estimator_error_rms_m",
             "vo_ate_rmse_m", "vo_ate_rmse_se3_m", "real_time_factor", "detection_map50", "defects",
-            "defects_found_share", "defects_position_error_mean_m")  # fmt: skip
+            "defects_found_share", "defects_position_error_mean_m", "map_loaded",
+            "localised_at_s", "map_saved")  # fmt: skip
     for key in keys:
         value = summary.get(key)
+        if value is None and key.startswith(("map_", "localised")):
+            continue  # a flight without maps
         table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
     console.print(table)
     console.print(f"report: {output / 'report.html'}")

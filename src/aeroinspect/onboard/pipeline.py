@@ -91,7 +91,10 @@ class OnboardConfig:
     when it resumes (poses older than ``max_age`` are never sent, so none goes out from
     before the stall). ``tracker``: the odometry's settings; by default its map is
     bounded to the newest ``MAP_KEYFRAMES`` keyframes (:attr:`TrackerConfig.max_keyframes`),
-    so that a flight of hours holds its memory."""
+    so that a flight of hours holds its memory. ``load_map``: localise in a map saved
+    before (:meth:`VisualOdometry.load_map`: poses in its world frame, none sent until
+    the first relocalisation is confirmed); ``save_map``: write the map there when the
+    run ends without an error (:meth:`VisualOdometry.save_map`; stereo only)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -111,6 +114,8 @@ class OnboardConfig:
     detect_process: bool = True
     pipelined: bool = True
     stall_after: float = 0.5
+    load_map: Path | None = None
+    save_map: Path | None = None
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -168,6 +173,9 @@ class Onboard:
                                  mono=config.mono, reinit=config.reinit, seed=config.seed,
                                  where=source.name,
                                  keypoint_model=config.keypoint_model)  # fmt: skip
+        if config.mono and (config.load_map or config.save_map):
+            raise ConfigError("saving or loading a map needs stereo (a monocular map has no scale)")
+        self.map_manifest = None if config.load_map is None else self.vo.load_map(config.load_map)
         self.counters = Counters()
         self.stats = RowLog()  # a row a processed frame, in columns (a flight of hours)
         self.poses = PoseTrack()
@@ -366,7 +374,7 @@ class Onboard:
                     self.poses.set(cap.frame.index, cap.frame.timestamp, step.T_wc)
                 self.stats.append({**step.row, "sent": sent, "ms_wait": c.wait_ms[-1],
                                    "ms_vo": c.vo_ms[-1], "ms_e2e": c.e2e_ms[-1]})  # fmt: skip
-                if step.state is State.LOST and self.vo.losses[-1] == cap.frame.index:
+                if step.state is State.LOST and self.vo.losses[-1:] == [cap.frame.index]:
                     log.warning("tracking lost at frame %d%s", cap.frame.index,
                                 "; starting a new map" if self.config.reinit else "")  # fmt: skip
                 if self.detector is not None and cap.t_capture >= next_detect:
@@ -529,6 +537,8 @@ class Onboard:
             if on_status is not None:
                 on_status(self.status())
             seconds = max(ended) - began
+            if self.config.save_map is not None and self.error is None:
+                self.vo.save_map(self.config.save_map, self.source.name)
         finally:  # the worker processes end with the run (a runtime runs once)
             self.vo.close()
             if self._detector_process is not None:
@@ -568,6 +578,11 @@ class Onboard:
             "detector_runs": c.detector_runs, "detector_dropped": self._det_queue.dropped,
             "detections": c.detections, "detector_error": self.detector_error,
             "camera_reconnects": getattr(self.source, "reconnects", 0),
+            "loops_closed": self.vo.loops_closed,
+            "map_loaded": None if self.config.load_map is None else str(self.config.load_map),
+            "localised": None if self.config.load_map is None else not self.vo.localising,
+            "map_saved": None if self.config.save_map is None or self.error is not None
+            else str(self.config.save_map),
         }  # fmt: skip
         if self.mavlink is not None:
             peer = self.mavlink.peer

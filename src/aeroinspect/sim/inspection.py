@@ -166,6 +166,9 @@ def _write(
         "tracking_error_rms_m": float(np.sqrt(np.mean(to_plan**2))) if len(frames) else None,
         "tracking_error_max_m": float(to_plan.max()) if len(frames) else None,
         "estimator_error_rms_m": float(np.sqrt(np.mean(est_err**2))) if len(frames) else None,
+        "map_loaded": None if config.load_map is None else str(config.load_map),
+        "localised_at_s": result.localised_at,
+        "map_saved": None if result.map_saved is None else str(result.map_saved),
     }
     summary |= _waypoint_check(result, truth_body)
     if len(tracked) >= 3:

@@ -100,6 +100,8 @@ class FlightResult:
     cpu_factor: float = 1.0
     replayed: int = 0  # latencies taken from the trace
     replay_missing: int = 0  # processed frames the trace had no latency for (measured)
+    localised_at: float | None = None  # s: when a loaded map's first pose arrived
+    map_saved: Path | None = None
 
     @property
     def processed(self) -> list[FrameRecord]:
@@ -137,6 +139,9 @@ class FlightConfig:
     cpu_factor: float = 1.0  # latency = the VO thread's CPU time × this
     latency_trace: dict[int, float] | None = None  # frame index → ms, replayed
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    load_map: Path | None = None  # localise in this map (saved by a flight: the vessel's frame)
+    save_map: Path | None = None  # written, in the vessel's frame, when the mission completes
+    localise_timeout: float = 5.0  # s for the VO to localise in a loaded map
 
 
 def fly(
@@ -165,6 +170,8 @@ def fly(
         stereo_rig(), config.frontend, tracker_config, seed=config.seed,
         where="the simulated camera", keypoint_model=config.keypoint_model,
     )  # fmt: skip
+    if config.load_map is not None:
+        vo.load_map(config.load_map)
     vo.warm_up()  # the drone's software is up before take-off
     started = time.perf_counter()
     with vo, Simulation(vessel, tuple(mission.start), config.effects) as sim:
@@ -176,8 +183,9 @@ def fly(
         sim.hover()
         rig = sim.world.rig
         T_bc = rig.T_body_cam()
-        # the local frame is fixed at take-off: the start pose is known by definition
-        T_w_vo = T_wb0 @ T_bc
+        # the local frame is fixed at take-off: the start pose is known by definition; a
+        # loaded map is in the vessel's frame (a flight saves it there), and so its poses
+        T_w_vo = np.eye(4) if config.load_map is not None else T_wb0 @ T_bc
         imu = Imu(config.imu, config.seed)
         est = Estimator(T_wb0)
         ctl = Controller(sim.world.airframe)
@@ -188,20 +196,29 @@ def fly(
         thrusts = np.full(4, sim.world.airframe.mass * 9.81 / 4)
         last_vo = 0.0
         busy_until = -np.inf  # simulated time at which the VO takes the next frame
-        in_flight: tuple[float, FrameRecord, State] | None = None  # due, record, state
+        # due, record, state, whether it was still localising in a loaded map
+        in_flight: tuple[float, FrameRecord, State, bool] | None = None
         vo_state = State.INITIALISING  # the VO's state as the estimator has heard it
+        localising = config.load_map is not None  # no pose in the loaded map yet
         waiting: tuple[FrameRecord, CameraImages] | None = None  # came while it was busy
 
         def arrive(t: float) -> tuple[str, str] | None:
             """Fuse the pose in flight if it is due; the mission's end if it says so."""
-            nonlocal in_flight, vo_state, last_vo
+            nonlocal in_flight, vo_state, last_vo, localising
             if in_flight is None or t < in_flight[0] - 1e-9:
                 return None
-            _, record, vo_state = in_flight
+            _, record, vo_state, localising = in_flight
             in_flight = None
             record.ms_age = 1e3 * (t - record.time)
-            if record.vo_cam is None and vo_state is State.LOST:
+            if localising and t >= config.localise_timeout:
+                return "no_init", (
+                    f"the VO did not localise in the map {config.load_map} in "
+                    f"{config.localise_timeout:.1f} s"
+                )
+            if record.vo_cam is None and vo_state is State.LOST and not localising:
                 return "lost", f"VO lost track at t = {record.time:.2f} s"
+            if record.vo_cam is not None and result.localised_at is None and config.load_map:
+                result.localised_at = t
             if vo_state is State.INITIALISING and t >= config.init_timeout:
                 return "no_init", (
                     f"the VO did not initialise in {config.init_timeout:.1f} s: "
@@ -217,7 +234,7 @@ def fly(
             nonlocal busy_until, in_flight
             latency = _process(vo, record, images, T_w_vo, t, config, result)
             busy_until = t + latency
-            in_flight = (t + latency, record, vo.tracker.state)
+            in_flight = (t + latency, record, vo.tracker.state, vo.localising)
             if on_frame is not None:
                 on_frame(record, images)
             return arrive(t)
@@ -247,7 +264,7 @@ def fly(
                 result.outcome, result.reason = ended
                 break
             if step % POSITION_EVERY == 0:
-                if vo_state is State.INITIALISING:  # no position fix yet: hold the start
+                if vo_state is State.INITIALISING or localising:  # no fix yet: hold the start
                     sp = PositionSetpoint(mission.start.copy(), mission.start_yaw)
                 else:
                     sp = manager(t, est.position, POSITION_EVERY * dt)
@@ -271,6 +288,9 @@ def fly(
             on_frame(*waiting)
         result.reached = list(manager.reached)
         result.sim_time = step * dt
+        if config.save_map is not None and result.completed:
+            vo.save_map(config.save_map, f"sim run of mission {mission.name!r}", frame=T_w_vo)
+            result.map_saved = config.save_map
     result.wall_time = time.perf_counter() - started
     return result
 

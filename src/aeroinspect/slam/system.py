@@ -170,9 +170,11 @@ class VisualOdometry:
         self._map_path = path
         return manifest
 
-    def save_map(self, path: Path, source: str = "") -> dict:
+    def save_map(self, path: Path, source: str = "", frame: np.ndarray | None = None) -> dict:
         """Save the map (after the local BA in flight) to ``path`` in the world frame of
-        the trajectory (:mod:`aeroinspect.slam.mapfile`); returns its manifest."""
+        the trajectory (:mod:`aeroinspect.slam.mapfile`), or with ``frame`` (4×4, the
+        trajectory's world frame in another one: an asset's) in that frame, so that
+        whoever localises in it has poses there; returns its manifest."""
         import copy
 
         from aeroinspect.slam import mapfile
@@ -181,13 +183,15 @@ class VisualOdometry:
             raise InputError(f"{path}: saving a map needs stereo (a monocular map has no scale)")
         self.tracker.finish_mapping()
         m = self.tracker.map
-        if not np.allclose(self._anchor, np.eye(4)):  # after a reset: into the world frame
+        # after a reset, into the world frame; with ``frame``, on into that one
+        A = self._anchor if frame is None else np.asarray(frame, float) @ self._anchor
+        if not np.allclose(A, np.eye(4)):
             m = copy.deepcopy(m)
-            R, t = self._anchor[:3, :3], self._anchor[:3, 3]
+            R, t = A[:3, :3], A[:3, 3]
             m.positions = m.positions @ R.T + t
             for kf in m.keyframes:
-                kf.T_wc = self._anchor @ kf.T_wc
-            m.retired = [replace(r, T_wc=self._anchor @ r.T_wc) for r in m.retired]
+                kf.T_wc = A @ kf.T_wc
+            m.retired = [replace(r, T_wc=A @ r.T_wc) for r in m.retired]
         return mapfile.save_map(path, m, self.camera, self.frontend, source)
 
     def warm_up(self) -> None:

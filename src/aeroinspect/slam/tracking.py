@@ -18,7 +18,13 @@ Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on
 3. **Relocalisation** against every keyframe the map keeps (:meth:`StereoTracker._relocalise`):
    candidates by how many of their points match, PnP-RANSAC (≥ ``min_pnp_inliers``, as
    ORB-SLAM's 10), pose refinement, a search by projection around the candidate, ≥
-   ``reloc_min_inliers``.
+   ``reloc_min_inliers``. With no pose to go on (lost, or localising in a loaded map) a
+   relocalisation is only tentative until ``reloc_confirm`` of them, each found from
+   scratch in its own frame within ``reloc_window`` s, move as the rig can: the change
+   of velocity between them within the motion guard's limits below. A vessel is full of
+   look-alikes, and a pose that aliases to them jumps from frame to frame: in a saved
+   map of a glide, starts 0.5 m off it gave poses 43 and 49 cm off the truth, 15 cm
+   apart a frame later.
 
 A pose from any step passes through pose-only optimisation (:func:`optimise_pose`: close
 stereo points as 3-D constraints, far ones as bearings, a 6×6 covariance) and is kept only
@@ -138,7 +144,11 @@ class TrackerConfig:
     min_pnp_inliers: int = 10
     pnp_iterations: int = 2000
     reloc_window: float = 1.0
-    reloc_candidates: int = 3
+    reloc_candidates: int = 10
+    reloc_iterations: int = 300
+    reloc_ratio: float = 1.5
+    reloc_share: float = 0.2
+    reloc_confirm: int = 3
     max_acceleration: float = 20.0
     max_angular_acceleration: float = 20.0
     weak_motion_ratio: float = 0.5
@@ -224,6 +234,9 @@ class StereoTracker:
         self._motion: _Motion | None = None
         self._time = 0.0
         self._reloc_time = -np.inf
+        # relocalisations not yet confirmed, and the frame (count) of the newest
+        self._tentative: list[tuple[float, _Candidate]] = []
+        self._tentative_frame = -1
         self._ref_inliers = self._last_inliers = 0
         self.mapper = LocalMapper(config.ba_solver, config.ba_reject)
         self._ba_pending = False
@@ -245,20 +258,26 @@ class StereoTracker:
         dt = frame.timestamp - self._time
         steps = (self._by_motion, self._by_reference, self._relocalise)
         if self.state is State.LOST:
-            steps = (self._relocalise,)
+            steps = (self._follow, self._relocalise)
         failures, best = [], (0, 0)
         for step in steps:
             found, why = step(frame, dt)
             if found is not None:
                 why = self._refusal(frame, found, dt)
                 best = max(best, (found.estimate.inliers, found.considered))
+                if why is None and self.state is State.LOST:
+                    why = self._unconfirmed(frame, found)
+                    if why is not None:  # a pose, not yet confirmed: no other step
+                        failures.append(why)
+                        break
                 if why is None:
                     if found.how == "motion":
                         found, failures = self._second_opinion(frame, found, dt, failures)
                     return self._accept(frame, found, dt, failures)
             failures.append(why)
         self.state = State.LOST
-        return TrackResult(State.LOST, None, best[1], best[0], False, "; ".join(failures))
+        why = "; ".join(f for f in failures if f)
+        return TrackResult(State.LOST, None, best[1], best[0], False, why)
 
     # -- the cascade -------------------------------------------------------------------
 
@@ -363,7 +382,15 @@ class StereoTracker:
         return self._local_refine(frame, wide, "reference")
 
     def _relocalise(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
-        """Candidates: the keyframes whose points got the most ratio-test matches."""
+        """Candidates: the ``reloc_candidates`` keyframes whose points got the most
+        ratio-test matches, each with its neighbours in time through PnP-RANSAC and the
+        local map around it. The pose with the most inliers wins, and only when it is
+        unambiguous: ≥ ``reloc_ratio`` × the inliers of the best pose elsewhere (a rival
+        that would put the winner's inliers more than ``search_radius`` px away, so that
+        no search from one finds the other) — Lowe's ratio test on whole poses. In a
+        vessel of identical plates a start 0.5 m off the mapped path found the right pose
+        with 207 inliers against 78 for the best look-alike, and where it missed the
+        right one, two look-alikes 7 cm apart with 70 and 68."""
         kfs = self.map.keyframes
         owner = np.concatenate([np.full((kf.point_ids >= 0).sum(), k) for k, kf in enumerate(kfs)])
         pids = np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in kfs])
@@ -379,27 +406,119 @@ class StereoTracker:
         matched[pairs[:, 0]] = True
         votes = np.bincount(owner[matched[inverse]], minlength=len(kfs))
         order = np.argsort(-votes, kind="stable")[: self.config.reloc_candidates]
-        best, why = None, "relocalisation: no candidate"
+        poses, why = [], "relocalisation: no candidate"
         for k in order:
             if votes[k] < self.config.min_pnp_inliers:
                 break
             near = kfs[max(0, k - 1) : k + 2]  # the candidate and its neighbours in time
-            found = self._against_keyframes(frame, near, 0.75)
+            found = self._against_keyframes(frame, near, 0.75, self.config.reloc_iterations)
             if isinstance(found, str):
                 why = f"relocalisation: {found}"
                 continue
             found = self._local_refine(frame, found, "relocalised", around=int(k))
             found.around = int(k)
-            if best is None or found.estimate.inliers > best.estimate.inliers:
-                best = found
-        if best is None:
+            poses.append(found)
+        if not poses:
             return None, why
-        if best.estimate.inliers < self.config.reloc_min_inliers:
-            return None, f"relocalisation: {best.estimate.inliers} inliers"
+        poses.sort(key=lambda c: -c.estimate.inliers)
+        best, n = poses[0], poses[0].estimate.inliers
+        if n < self.config.reloc_min_inliers:
+            return None, f"relocalisation: {n} inliers"
+        cfg = self.config
+        unexplained = self._unexplained(frame, best)
+        if unexplained is not None:
+            return None, unexplained
+        rival = next((c for c in poses[1:] if self._elsewhere(best, c)), None)
+        if rival is not None and n < cfg.reloc_ratio * rival.estimate.inliers:
+            return None, (
+                f"relocalisation: ambiguous, {n} inliers against {rival.estimate.inliers} at"
+                f" another pose"
+            )
         return best, ""
 
+    def _unexplained(self, frame: StereoFrame, found: _Candidate) -> str | None:
+        """Why a relocalisation explains too little of the map in view (None: enough):
+        its inliers must be ≥ ``reloc_share`` of the local map points that project into
+        the image at its pose. (Off the mapped path in the vessel, right poses explained
+        21–30 % of them, look-alikes 7–14 %.)"""
+        n, share = found.estimate.inliers, self.config.reloc_share
+        visible = len(
+            self._search(frame, found.estimate.T_cw, self.config.local_radius, found.around)[2]
+        )
+        if n < share * visible:
+            return f"relocalisation: {n} inliers for {visible} map points in view < {share:.0%}"
+        return None
+
+    def _follow(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
+        """The newest tentative relocalisation, if the last frame made it, followed into
+        this frame: a search by projection within ``wide_radius`` of its pose,
+        PnP-RANSAC and the local map around its keyframe; it must explain as much of
+        the map as a relocalisation (:meth:`_unexplained`)."""
+        if not self._tentative or self._tentative_frame != self._frames - 1:
+            return None, ""
+        last = self._tentative[-1][1]
+        ids, kp, _ = self._search(frame, last.estimate.T_cw, self.config.wide_radius, last.around)
+        found = self._pnp(frame, ids, kp)
+        if isinstance(found, str):
+            return None, f"following the tentative relocalisation: {found}"
+        found = self._local_refine(frame, found, "relocalised", around=last.around)
+        found.around = last.around
+        why = self._unexplained(frame, found)
+        return (None, why) if why is not None else (found, "")
+
+    def _elsewhere(self, best: _Candidate, other: _Candidate) -> bool:
+        """Whether ``other``'s pose moves the median inlier of ``best`` by more than
+        ``search_radius`` px in the image."""
+        pts = self.map.positions[best.ids[best.estimate.inlier]]
+        uv1, _ = project(best.estimate.T_cw, pts, self.K)
+        uv2, _ = project(other.estimate.T_cw, pts, self.K)
+        return bool(np.median(np.linalg.norm(uv1 - uv2, axis=1)) > self.config.search_radius)
+
+    def _unconfirmed(self, frame: StereoFrame, found: _Candidate) -> str | None:
+        """Why a relocalisation from no prior is not yet a pose (None: confirmed): it
+        must be the last of ``reloc_confirm`` relocalisations in successive frames whose
+        velocities change as the motion guard allows (``max_acceleration``,
+        ``max_angular_acceleration``); the oldest is dropped when they do not."""
+        chain = self._tentative if self._tentative_frame == self._frames - 1 else []
+        chain = [*chain, (frame.timestamp, found)]
+        if len(chain) >= 3 and not self._plausible(chain[-3:]):
+            chain = chain[-2:]
+        self._tentative, self._tentative_frame = chain, self._frames
+        if len(chain) < self.config.reloc_confirm:
+            return f"relocalisation: tentative {len(chain)}/{self.config.reloc_confirm}"
+        self._tentative = []
+        return None
+
+    def _plausible(self, chain: list[tuple[float, _Candidate]]) -> bool:
+        """Whether poses at successive times move as the rig can: the change of each
+        velocity between them within the motion guard's limits."""
+        cfg = self.config
+        times = np.array([t for t, _ in chain])
+        T = [c.estimate.T_cw for _, c in chain]
+        vel = []
+        for k in range(1, len(T)):
+            dt = times[k] - times[k - 1]
+            dR = T[k][:3, :3].T @ T[k - 1][:3, :3]
+            vel.append(
+                (cv2.Rodrigues(dR)[0].ravel() / dt, (_centre(T[k]) - _centre(T[k - 1])) / dt)
+            )
+        for k in range(1, len(vel)):
+            dt = (times[k + 1] - times[k - 1]) / 2
+            if np.linalg.norm(vel[k][0] - vel[k - 1][0]) > cfg.max_angular_acceleration * dt:
+                return False
+            if (
+                not self.mono
+                and np.linalg.norm(vel[k][1] - vel[k - 1][1]) > cfg.max_acceleration * dt
+            ):
+                return False
+        return True
+
     def _against_keyframes(
-        self, frame: StereoFrame, kfs: list[KeyFrame], ratio: float, iterations: int = 0
+        self,
+        frame: StereoFrame,
+        kfs: list[KeyFrame],
+        ratio: float,
+        iterations: int = 0,
     ) -> _Candidate | str:
         """Descriptor matches of the frame to the points of ``kfs`` (ratio test),
         PnP-RANSAC (``iterations``; 0: ``pnp_iterations``) and pose optimisation; a
@@ -417,7 +536,11 @@ class StereoTracker:
         return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1], iterations)
 
     def _pnp(
-        self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray, iterations: int = 0
+        self,
+        frame: StereoFrame,
+        ids: np.ndarray,
+        kp: np.ndarray,
+        iterations: int = 0,
     ) -> _Candidate | str:
         if len(ids) < self.config.min_inliers:
             return f"{len(ids)} matches"
@@ -433,7 +556,16 @@ class StereoTracker:
         )
         if not ok or inl is None or len(inl) < self.config.min_pnp_inliers:
             return f"PnP-RANSAC failed on {len(ids)} matches"
-        est = self._pose(frame, from_rvec(rvec, tvec), ids, kp)
+        # optimised on every match from RANSAC's pose, and on RANSAC's inliers alone: with
+        # most matches wrong the first can leave the right pose (in the vessel, 37 of 101
+        # inliers 7 mm from the truth ended 3.3 m away with 3)
+        T = from_rvec(rvec, tvec)
+        est = self._pose(frame, T, ids, kp)
+        inl = inl.ravel()
+        if est.inliers < len(inl):
+            alone = self._pose(frame, T, ids[inl], kp[inl])
+            if alone.inliers > est.inliers:
+                return _Candidate(ids[inl], kp[inl], alone, "", len(ids))
         return _Candidate(ids, kp, est, "", len(ids))
 
     def _local_refine(
