@@ -318,6 +318,13 @@ def glide_command(
     velocity: Annotated[str, typer.Option(help="Velocity vx,vy,vz (m/s).")] = "0.25,0.05,0.0",
     yaw_rate: Annotated[float, typer.Option(help="Yaw rate (deg/s).")] = 4.0,
     seed: Annotated[int, typer.Option(help="Seed of the noise and textures.")] = 0,
+    marker: Annotated[
+        str | None,
+        typer.Option(
+            help="ID:SIDE:Y:Z: an ArUco marker (DICT_4X4_50, side in m) on the far end cap at "
+            "(y, z); its pose is written to marker.json."
+        ),
+    ] = None,
 ) -> None:
     """Render a scripted glide through the vessel open loop (no controller, no odometry in
     the loop) as an EuRoC stereo dataset with true poses, so that every front end can be
@@ -329,10 +336,39 @@ def glide_command(
         raise ConfigError("--frames must be ≥ 2, --light > 0, --texture and --noise ≥ 0")
     glide = Glide(_triple(start, "--start"), heading, _triple(velocity, "--velocity"), yaw_rate,
                   frames)  # fmt: skip
-    vessel = VesselConfig(light=light, texture=texture, seed=seed)
+    vessel = VesselConfig(light=light, texture=texture, seed=seed, marker=_marker(marker))
     with staged_output(output) as staging:
-        count = render_glide(staging.path_for(output), glide, vessel, _effects(noise, 0, 0, seed))
+        folder = staging.path_for(output)
+        count = render_glide(folder, glide, vessel, _effects(noise, 0, 0, seed))
+        if vessel.marker is not None:
+            _write_marker(folder / "marker.json", vessel)
     console.print(f"wrote {count} stereo frames to {output}")
+
+
+def _marker(text: str | None) -> tuple[int, float, float, float] | None:
+    """``--marker ID:SIDE:Y:Z``."""
+    if text is None:
+        return None
+    try:
+        marker_id, side, y, z = text.split(":")
+        out = (int(marker_id), float(side), float(y), float(z))
+    except ValueError:
+        raise ConfigError(f"--marker {text!r}: expected ID:SIDE:Y:Z, e.g. 7:0.4:0.7:0.3") from None
+    if out[0] < 0 or out[1] <= 0:
+        raise ConfigError(f"--marker {text!r}: the id must be ≥ 0 and the side > 0")
+    return out
+
+
+def _write_marker(path: Path, vessel: VesselConfig) -> None:
+    """The marker's id, side, dictionary and pose in the vessel (4×4), for the record."""
+    import json
+
+    from aeroinspect.sim.world import MARKER_DICTIONARY, marker_pose
+
+    marker_id, side, *_ = vessel.marker
+    record = {"id": marker_id, "side_m": side, "dictionary": MARKER_DICTIONARY,
+              "T_world_marker": marker_pose(vessel).tolist()}  # fmt: skip
+    path.write_text(json.dumps(record, indent=1) + "\n")
 
 
 @app.command("loop")

@@ -62,6 +62,8 @@ def _summary(
         "fps": len(result.stats) / max(result.seconds, 1e-9),
         "loops": [asdict(c) for c in result.closures],
     }
+    if result.asset is not None:
+        summary["asset"] = result.asset
     if sequence.groundtruth is not None and len(traj) >= 3:
         alignment = Alignment.SIM3 if monocular else Alignment.SE3
         err, *_ = ape(sequence.groundtruth, traj, alignment, max_diff=0.02)
@@ -136,6 +138,13 @@ def run_command(
         Path | None,
         typer.Option(help="Vocabulary of --loop-closure (default: the shipped one)."),
     ] = None,
+    fiducial: Annotated[
+        str | None,
+        typer.Option(
+            help="ID:SIDE[:DICTIONARY]: an ArUco marker (side in m) that fixes the asset frame; "
+            "the trajectory and a saved map are given in the marker's frame (stereo)."
+        ),
+    ] = None,
 ) -> None:
     """Track a dataset (stereo, or monocular up to scale); write the trajectory up to where
     tracking stopped (with --reinit: every tracked frame, each new map placed at the last
@@ -153,6 +162,13 @@ def run_command(
         raise InputError("--save-map and --load-map need stereo (a monocular map has no scale)")
     if monocular and loop_closure:
         raise InputError("--loop-closure needs stereo (monocular Sim(3) closure is not built)")
+    marker = None
+    if fiducial is not None:
+        from aeroinspect.slam.fiducial import parse_marker
+
+        if monocular or load_map is not None:
+            raise InputError("--fiducial needs stereo and no --load-map (the map fixes its frame)")
+        marker = parse_marker(fiducial)
     loop = LoopConfig(vocabulary=vocabulary)
     if loop_closure and vocabulary is not None:
         from aeroinspect.slam.places import Vocabulary
@@ -164,6 +180,8 @@ def run_command(
         read_manifest(load_map)  # a bad file fails before any frame is tracked
     track = run_mono if monocular else run_stereo
     maps = {} if save_map is None and load_map is None else {"load_map": load_map}
+    if marker is not None:
+        maps["fiducial"] = marker
     results: list[RunResult] = []
     with staged_output(output) as staging:
         with progress_bar() as bar:
@@ -199,6 +217,10 @@ def run_command(
             line += f", {summary['resets']} reset(s)"
         if loop_closure:
             line += f", {len(summary['loops'])} loop(s) closed"
+        if "asset" in summary:
+            a = summary["asset"]
+            spread = f"{100 * a['position_spread_m']:.1f} cm, {a['rotation_spread_deg']:.1f}°"
+            line += f", marker seen in {a['sightings']} frames (spread {spread})"
         if "ate_rmse" in summary:
             line += f", ATE ({summary['ate_alignment']}) {summary['ate_rmse']:.4f} m"
         console.print(line + (f" [yellow]({failure})" if failure else ""))

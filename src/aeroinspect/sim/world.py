@@ -6,6 +6,7 @@ headlight: the spotlight is the only light (SPEC.md §6)."""
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -91,6 +92,7 @@ class VesselConfig:
     placed: tuple[PatchSpec, ...] | None = None
     grow: tuple[tuple[int, float], ...] = ()
     add: tuple[PatchSpec, ...] = ()
+    marker: tuple[int, float, float, float] | None = None  # ArUco (id, side m, y, z) on the far cap
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
@@ -304,6 +306,14 @@ def build_world(
         geoms += _pipe(f"pipe{i}", x, y, cfg)
     for p in patches:
         geoms.append(_plate(p.name, p.centre, p.u, p.v, (*p.half, 0.002), p.name, collide=False))
+    if cfg.marker is not None:
+        assets["marker.png"] = png(_marker_texture(cfg.marker[0]))
+        textures.append('<texture name="marker" type="2d" file="marker.png"/>')
+        materials.append('<material name="marker" texture="marker" specular="0.05"/>')
+        T = marker_pose(cfg)
+        half = cfg.marker[1] * MARKER_MARGIN / 2
+        geoms.append(_plate("marker", T[:3, 3], T[:3, 0], T[:3, 1], (half, half, 0.002),
+                            "marker", collide=False))  # fmt: skip
     xml = f"""<mujoco model="pressure_vessel">
   <compiler angle="radian"/>
   <option timestep="0.002" integrator="implicitfast"/>
@@ -330,6 +340,34 @@ def build_world(
   </sensor>
 </mujoco>"""
     return VesselWorld(xml, assets, patches, cfg, airframe, rig)
+
+
+MARKER_DICTIONARY = "DICT_4X4_50"
+MARKER_MARGIN = 1.5  # the white plate's side / the marker's (a quiet zone a quarter wide)
+
+
+def marker_pose(cfg: VesselConfig) -> np.ndarray:
+    """The ArUco marker's pose in the vessel (4×4, OpenCV's marker frame: x to the right
+    and y up as a camera looking down the vessel sees it, z towards that camera), on the
+    far end cap at (y, z) of ``cfg.marker``."""
+    if cfg.marker is None:
+        raise ValueError("the vessel has no marker")
+    _, _, y, z = cfg.marker
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+    T[:3, 3] = [cfg.length - cfg.thickness / 2 - 0.004, y, z]
+    return T
+
+
+def _marker_texture(marker_id: int, px: int = 240) -> np.ndarray:
+    """The marker (DICT_4X4_50) on a white plate ``MARKER_MARGIN`` times its side, RGB."""
+    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, MARKER_DICTIONARY))
+    code = cv2.aruco.generateImageMarker(dictionary, marker_id, px)
+    side = int(round(px * MARKER_MARGIN))
+    plate = np.full((side, side), 255, np.uint8)
+    o = (side - px) // 2
+    plate[o : o + px, o : o + px] = code
+    return np.repeat(plate[:, :, None], 3, axis=2)
 
 
 def _plate(

@@ -414,6 +414,7 @@ class RunResult:
     seconds: float = 0.0
     corrected: Trajectory | None = None
     closures: list = field(default_factory=list)
+    asset: dict | None = None  # with a fiducial: its sightings, and T_asset_world
 
 
 def _track(
@@ -421,10 +422,12 @@ def _track(
     vo: VisualOdometry,
     progress: Callable[[dict], None] | None,
     warm_up: bool = False,
+    on_step: Callable[[int, Step], None] | None = None,
 ) -> RunResult:
     """Run ``vo`` over the sequence (after :meth:`VisualOdometry.warm_up` with
     ``warm_up``); stop at a loss unless it re-initialises. Poses (including back-filled
-    ones) are sorted into a trajectory; ``seconds`` times the frames only."""
+    ones) are sorted into a trajectory; ``seconds`` times the frames only. ``on_step``
+    sees each frame's index and step."""
     if warm_up:
         vo.warm_up()
     posed: dict[int, tuple[float, np.ndarray]] = {}
@@ -437,6 +440,8 @@ def _track(
         for index, T_wc in step.backfill:
             posed[index] = (stamps[index], T_wc)
         stats.append(step.row)
+        if on_step is not None:
+            on_step(frame.index, step)
         if progress is not None:
             progress(step.row)
         if step.state is State.LOST and not vo.reinit and not vo.localising:
@@ -477,6 +482,7 @@ def run_stereo(
     warm_up: bool = False,
     load_map: Path | None = None,
     save_map: Path | None = None,
+    fiducial=None,
 ) -> RunResult:
     """Track a stereo sequence with the named front end; stops at the first loss, or
     with ``reinit`` starts a new map and goes on. ``seed`` seeds OpenCV's RANSAC;
@@ -484,17 +490,35 @@ def run_stereo(
     ``warm_up``: :meth:`VisualOdometry.warm_up` before the first frame, as onboard does
     (the same poses; the result's ``seconds``, the frames' time, then holds no JIT
     compilation or first inference). ``load_map``: start in a saved map, in its world
-    frame (:meth:`VisualOdometry.load_map`); ``save_map``: save the map at the end."""
+    frame (:meth:`VisualOdometry.load_map`); ``save_map``: save the map at the end.
+    ``fiducial``: a :class:`~aeroinspect.slam.fiducial.Marker` whose sightings fix the
+    asset frame: the trajectories and the saved map are given in it."""
+    from aeroinspect.slam.fiducial import AssetFrame
+
     where = str(sequence.path)
     with VisualOdometry(
         sequence.rig, frontend, config, orb, False, reinit, seed, where, keypoint_model
     ) as vo:
         if load_map is not None:
             vo.load_map(load_map)
-        result = _track(sequence, vo, progress, warm_up)
+        asset = None if fiducial is None else AssetFrame(fiducial, vo.camera.K)
+        seen = None if asset is None else lambda i, step: asset.add(i, step.T_wc, step.image)
+        result = _track(sequence, vo, progress, warm_up, seen)
+        T_aw = None if asset is None else asset.transform()
+        if T_aw is not None:
+            result.trajectory = _moved(result.trajectory, T_aw)
+            result.corrected = _moved(result.corrected, T_aw)
+            result.asset = asset.summary() | {"T_asset_world": T_aw.tolist()}
         if save_map is not None:
-            vo.save_map(save_map, where)
+            vo.save_map(save_map, where, frame=T_aw)
         return result
+
+
+def _moved(traj: Trajectory | None, T: np.ndarray) -> Trajectory | None:
+    """``traj`` with every pose taken into another frame (``T`` from its own)."""
+    if traj is None or not len(traj.timestamps):
+        return traj
+    return Trajectory.from_matrices(traj.timestamps, T @ traj.matrices())
 
 
 def run_mono(
