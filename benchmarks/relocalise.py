@@ -68,7 +68,7 @@ def readme_row(results: list[dict]) -> str:
         if bad:
             wrong.append(f"`{r['frontend']}` gave {len(bad)} wrong pose(s), " + ", ".join(
                 f"{100 * s['error_m']:.0f} cm / {s['error_deg']:.1f}°" for s in bad))  # fmt: skip
-    note = f" ({'; '.join(wrong)})" if wrong else ""
+    note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
     return (f"| relocalisation in a saved map of a vessel glide: {len(first['starts'])} starts "
             f"{first['offset_m']:g}–{2 * first['offset_m']:g} m off the mapped path (seed "
             f"{first['seed']}), localised within 5 cm and 2° in {first['frames']} frames "

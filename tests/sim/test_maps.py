@@ -26,10 +26,11 @@ def test_a_second_flight_localises_in_the_first_ones_map(run, tmp_path: Path) ->
     (tmp_path / "second.yaml").write_text(SECOND)
     saved = tmp_path / "vessel.aimap"
     one = run("sim", "run", "-o", tmp_path / "one", "--mission", tmp_path / "first.yaml",
-              *QUIET, "--save-map", saved)  # fmt: skip
+              *QUIET, "--save-map", saved, "--loop-closure")  # fmt: skip
     assert one.code == 0, one.err
     s1 = json.loads((tmp_path / "one" / "summary.json").read_text())
     assert s1["map_saved"] == str(saved) and s1["map_loaded"] is None
+    assert s1["loops_closed"] == 0  # loop closure on, and a path that never comes back
     m, manifest = mapfile.load_map(saved)
     assert "sim run" in manifest["source"] and len(m.keyframes) >= 2
     # in the vessel's frame: the first keyframe where the camera truly was at take-off
@@ -40,6 +41,7 @@ def test_a_second_flight_localises_in_the_first_ones_map(run, tmp_path: Path) ->
     assert two.code == 0, two.err
     s2 = json.loads((tmp_path / "two" / "summary.json").read_text())
     assert s2["outcome"] == "completed" and s2["map_loaded"] == str(saved)
+    assert s2["loops_closed"] is None  # off
     assert s2["localised_at_s"] is not None  # (within the 5 s FlightConfig allows)
     assert s2["waypoints_within_0.25m_truth"] == 2
     # the VO's poses are in the vessel's frame with no start pose given to it

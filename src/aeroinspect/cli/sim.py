@@ -223,6 +223,9 @@ def run_command(
         Path | None,
         typer.Option(help="Localise in a map an earlier flight saved (hover until localised)."),
     ] = None,
+    loop_closure: Annotated[
+        bool, typer.Option(help="The VO's place recognition and loop correction.")
+    ] = False,
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
@@ -238,7 +241,8 @@ def run_command(
     effects = _effects(noise, blur, flicker_depth, seed)
     config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping)
     config = replace(config, vessel=_changed_vessel(config.vessel, grow or [], add or []),
-                     load_map=load_map, save_map=save_map)  # fmt: skip
+                     load_map=load_map, save_map=save_map,
+                     tracker=replace(config.tracker, loop_closure=loop_closure))  # fmt: skip
     if load_map is not None:
         from aeroinspect.slam.mapfile import read_manifest
 
@@ -294,11 +298,11 @@ def _print_summary(summary: dict, output: Path) -> None:
             "latency_ms_p95", "latency_ms_max", "tracking_error_rms_m", "estimator_error_rms_m",
             "vo_ate_rmse_m", "vo_ate_rmse_se3_m", "real_time_factor", "detection_map50", "defects",
             "defects_found_share", "defects_position_error_mean_m", "map_loaded",
-            "localised_at_s", "map_saved")  # fmt: skip
+            "localised_at_s", "map_saved", "loops_closed")  # fmt: skip
     for key in keys:
         value = summary.get(key)
-        if value is None and key.startswith(("map_", "localised")):
-            continue  # a flight without maps
+        if value is None and key.startswith(("map_", "localised", "loops")):
+            continue  # a flight without maps or loop closure
         table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
     console.print(table)
     console.print(f"report: {output / 'report.html'}")

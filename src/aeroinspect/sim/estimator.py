@@ -117,6 +117,15 @@ class Estimator:
             self.x[k] = [p + v * dt + 0.5 * a * dt * dt, v + a * dt, b]
             self.P[k] = F @ self.P[k] @ F.T + Q
 
+    def reset(self, T_wb: np.ndarray) -> None:
+        """Start from a pose (its velocity zero, the covariances as at take-off), as PX4's
+        EKF2 resets its position to the first external-vision fix; the IMU history is
+        dropped, so no later pose is fused before it."""
+        self.R = T_wb[:3, :3].copy()
+        self.x[:, 0], self.x[:, 1] = T_wb[:3, 3], 0.0
+        self.P = np.tile(np.diag([1e-4, 1e-4, 0.01]), (3, 1, 1))
+        self._history.clear()
+
     def update(self, T_wb_vo: np.ndarray, gap: float, at: float | None = None) -> None:
         """Fuse one VO body pose; ``gap``: seconds between it and the previous VO pose;
         ``at``: the time the pose is of (None: now): it is fused into the state after the

@@ -169,6 +169,7 @@ def _write(
         "map_loaded": None if config.load_map is None else str(config.load_map),
         "localised_at_s": result.localised_at,
         "map_saved": None if result.map_saved is None else str(result.map_saved),
+        "loops_closed": result.loops_closed,
     }
     summary |= _waypoint_check(result, truth_body)
     if len(tracked) >= 3:

@@ -102,6 +102,7 @@ class FlightResult:
     replay_missing: int = 0  # processed frames the trace had no latency for (measured)
     localised_at: float | None = None  # s: when a loaded map's first pose arrived
     map_saved: Path | None = None
+    loops_closed: int | None = None  # with the VO's loop closure on
 
     @property
     def processed(self) -> list[FrameRecord]:
@@ -217,8 +218,12 @@ def fly(
                 )
             if record.vo_cam is None and vo_state is State.LOST and not localising:
                 return "lost", f"VO lost track at t = {record.time:.2f} s"
-            if record.vo_cam is not None and result.localised_at is None and config.load_map:
+            first_fix = record.vo_cam is not None and result.localised_at is None
+            if first_fix and config.load_map is not None:  # the first pose in the map
                 result.localised_at = t
+                est.reset(record.vo_cam @ invert(T_bc))
+                last_vo = record.time
+                return None
             if vo_state is State.INITIALISING and t >= config.init_timeout:
                 return "no_init", (
                     f"the VO did not initialise in {config.init_timeout:.1f} s: "
@@ -288,6 +293,8 @@ def fly(
             on_frame(*waiting)
         result.reached = list(manager.reached)
         result.sim_time = step * dt
+        if tracker_config.loop_closure:
+            result.loops_closed = vo.loops_closed
         if config.save_map is not None and result.completed:
             vo.save_map(config.save_map, f"sim run of mission {mission.name!r}", frame=T_w_vo)
             result.map_saved = config.save_map

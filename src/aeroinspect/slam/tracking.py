@@ -18,13 +18,14 @@ Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on
 3. **Relocalisation** against every keyframe the map keeps (:meth:`StereoTracker._relocalise`):
    candidates by how many of their points match, PnP-RANSAC (≥ ``min_pnp_inliers``, as
    ORB-SLAM's 10), pose refinement, a search by projection around the candidate, ≥
-   ``reloc_min_inliers``. With no pose to go on (lost, or localising in a loaded map) a
-   relocalisation is only tentative until ``reloc_confirm`` of them, each found from
-   scratch in its own frame within ``reloc_window`` s, move as the rig can: the change
-   of velocity between them within the motion guard's limits below. A vessel is full of
-   look-alikes, and a pose that aliases to them jumps from frame to frame: in a saved
-   map of a glide, starts 0.5 m off it gave poses 43 and 49 cm off the truth, 15 cm
-   apart a frame later.
+   ``reloc_min_inliers``; unambiguous (Lowe's ratio test on whole poses, ``reloc_ratio``)
+   and explaining ``reloc_share`` of the map in view. With no pose to go on (lost, or
+   localising in a loaded map) it is only tentative until ``reloc_confirm``
+   relocalisations in successive frames (the next ones also followed from the last by a
+   search around its pose) move as the rig can: the change of velocity between them
+   within the motion guard's limits below. A vessel is full of look-alikes, and a pose
+   that aliases to them jumps from frame to frame: in a saved map of a glide, starts
+   0.5 m off it gave poses 43 and 49 cm off the truth, 15 cm apart a frame later.
 
 A pose from any step passes through pose-only optimisation (:func:`optimise_pose`: close
 stereo points as 3-D constraints, far ones as bearings, a 6×6 covariance) and is kept only
@@ -88,6 +89,10 @@ class TrackerConfig:
     ``min_inlier_ratio``, ``min_strong_share``, ``reloc_min_inliers`` (ORB-SLAM's 50),
     ``reloc_window`` (s), ``max_acceleration`` (m/s², 2 g: a car braking hard, a
     multirotor's manoeuvre) and ``max_angular_acceleration`` (rad/s²).
+    Relocalisation tries the ``reloc_candidates`` keyframes most voted for, each with
+    ``reloc_iterations`` of PnP-RANSAC (ORB-SLAM's 300), and its guards are
+    ``reloc_ratio``, ``reloc_share`` and ``reloc_confirm`` (1: the first relocalisation
+    is taken, as before session 36).
     ``weak_motion_ratio``: a motion-model pose with fewer inliers than this share of the
     last frame's is checked against the reference-keyframe step
     (:meth:`StereoTracker._second_opinion`).
@@ -164,6 +169,10 @@ class TrackerConfig:
         delay = self.mapping_delay
         if type(delay) is not int or delay < 1:  # (a bool is not a number of frames)
             raise ConfigError(f"mapping delay must be a whole number of frames ≥ 1, got {delay!r}")
+        if type(self.reloc_confirm) is not int or self.reloc_confirm < 1:
+            raise ConfigError(
+                f"reloc_confirm must be a whole number ≥ 1, got {self.reloc_confirm!r}"
+            )
         reach = self.local_window + self.ba_fixed_neighbours  # the keyframes local BA reads
         if self.max_keyframes < 0 or 0 < self.max_keyframes <= reach:
             raise ConfigError(
@@ -220,6 +229,12 @@ class _Candidate:
 
 def _centre(T_cw: np.ndarray) -> np.ndarray:
     return -T_cw[:3, :3].T @ T_cw[:3, 3]
+
+
+def _velocities(old: np.ndarray, new: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame angular (rad/s) and linear (m/s) velocity between two ``T_cw``."""
+    dR = new[:3, :3].T @ old[:3, :3]  # R_wc(new) · R_wc(old)^T
+    return cv2.Rodrigues(dR)[0].ravel() / dt, (_centre(new) - _centre(old)) / dt
 
 
 class StereoTracker:
@@ -421,10 +436,9 @@ class StereoTracker:
         if not poses:
             return None, why
         poses.sort(key=lambda c: -c.estimate.inliers)
-        best, n = poses[0], poses[0].estimate.inliers
-        if n < self.config.reloc_min_inliers:
+        best, n, cfg = poses[0], poses[0].estimate.inliers, self.config
+        if n < cfg.reloc_min_inliers:
             return None, f"relocalisation: {n} inliers"
-        cfg = self.config
         unexplained = self._unexplained(frame, best)
         if unexplained is not None:
             return None, unexplained
@@ -495,13 +509,7 @@ class StereoTracker:
         cfg = self.config
         times = np.array([t for t, _ in chain])
         T = [c.estimate.T_cw for _, c in chain]
-        vel = []
-        for k in range(1, len(T)):
-            dt = times[k] - times[k - 1]
-            dR = T[k][:3, :3].T @ T[k - 1][:3, :3]
-            vel.append(
-                (cv2.Rodrigues(dR)[0].ravel() / dt, (_centre(T[k]) - _centre(T[k - 1])) / dt)
-            )
+        vel = [_velocities(T[k - 1], T[k], times[k] - times[k - 1]) for k in range(1, len(T))]
         for k in range(1, len(vel)):
             dt = (times[k + 1] - times[k - 1]) / 2
             if np.linalg.norm(vel[k][0] - vel[k - 1][0]) > cfg.max_angular_acceleration * dt:
@@ -514,11 +522,7 @@ class StereoTracker:
         return True
 
     def _against_keyframes(
-        self,
-        frame: StereoFrame,
-        kfs: list[KeyFrame],
-        ratio: float,
-        iterations: int = 0,
+        self, frame: StereoFrame, kfs: list[KeyFrame], ratio: float, iterations: int = 0
     ) -> _Candidate | str:
         """Descriptor matches of the frame to the points of ``kfs`` (ratio test),
         PnP-RANSAC (``iterations``; 0: ``pnp_iterations``) and pose optimisation; a
@@ -536,11 +540,7 @@ class StereoTracker:
         return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1], iterations)
 
     def _pnp(
-        self,
-        frame: StereoFrame,
-        ids: np.ndarray,
-        kp: np.ndarray,
-        iterations: int = 0,
+        self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray, iterations: int = 0
     ) -> _Candidate | str:
         if len(ids) < self.config.min_inliers:
             return f"{len(ids)} matches"
@@ -622,9 +622,7 @@ class StereoTracker:
         return None
 
     def _velocities(self, T_cw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        dR = T_cw[:3, :3].T @ self._T_cw[:3, :3]  # R_wc(new) · R_wc(old)^T
-        omega = cv2.Rodrigues(dR)[0].ravel() / dt
-        return omega, (_centre(T_cw) - _centre(self._T_cw)) / dt
+        return _velocities(self._T_cw, T_cw, dt)
 
     def _accept(
         self, frame: StereoFrame, found: _Candidate, dt: float, failures: list[str]
