@@ -46,7 +46,7 @@ def _fly(folder: Path, extra: list[str]) -> None:
     if (folder / "summary.json").is_file():
         return
     cmd = [sys.executable, "-m", "aeroinspect", "sim", "run", "-o", str(folder), "--no-video",
-           *extra]  # fmt: skip
+           "--allow-fail", *extra]  # fmt: skip
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
@@ -82,6 +82,12 @@ def evaluate(compare: dict) -> dict:
 
 
 def readme_row(result: dict) -> str:
+    if result.get("outcome", "completed") != "completed":
+        start = ", ".join(f"{v:g}" for v in result["second_start"][0])
+        return (f"| re-inspection, the second flight localising in the first one's saved map "
+                f"(`--save-map` / `--load-map`), from ({start} m, {result['second_start'][1]:g}°)"
+                f" | the second flight {result['outcome']}: {result['reason']} (gate **not met**"
+                f" this way) | `python benchmarks/reinspect.py --via-map` |")  # fmt: skip
     ev = result["evaluation"]
     counts = result["compare"]["counts"]
     held = ev["new_found"] and ev["grown_found"] == len(GROW) and ev["right"] == len(
@@ -130,12 +136,19 @@ def main() -> int:
         changes += ["--add", ":".join(f"{v:g}" if not isinstance(v, str) else v for v in ADD)]
         changes += ["--mission", str(second_mission(root / "second.yaml"))]
         _fly(second, changes)
+        flown = json.loads((second / "summary.json").read_text())
+        if flown["outcome"] != "completed":
+            result = {"second_start": SECOND_START, "via_map": args.via_map,
+                      "outcome": flown["outcome"], "reason": flown["reason"]}  # fmt: skip
+            print(readme_row(result))
+            if args.json is not None:
+                args.json.write_text(json.dumps(result, indent=1) + "\n")
+            return 1
         out = root / "compare.json"
         subprocess.run([sys.executable, "-m", "aeroinspect", "report", "compare", str(first),
                         str(second), "-o", str(root / "compare.html"), "--json", str(out)],
                        check=True)  # fmt: skip
         compare = json.loads(out.read_text())
-        flown = json.loads((second / "summary.json").read_text())
     result = {"grow": GROW, "add": ADD, "second_start": SECOND_START, "compare": compare,
               "evaluation": evaluate(compare), "via_map": args.via_map,
               "localised_at_s": flown.get("localised_at_s")}  # fmt: skip

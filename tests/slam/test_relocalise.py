@@ -86,6 +86,23 @@ def test_poses_elsewhere_are_told_from_the_same_place() -> None:
     assert tracker._elsewhere(best, _candidate(0.3))  # 30 cm: ~35 px
 
 
+def test_a_pose_whose_gravity_is_not_the_imus_is_no_candidate() -> None:
+    """A camera looking along world x (z up): level, the IMU's down is the camera's +y; a
+    pose rolled 22° about the optical axis (two shell plates of the vessel) is refused,
+    one 3° off is not, and without an IMU or a map's up direction nothing is checked."""
+    tracker = StereoTracker(CAMERA, TrackerConfig())
+    level = _candidate(0.0)
+    R_wc = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # x right, y down
+    for yaw, refused in ((0.0, False), (np.radians(3.0), False), (np.radians(22.0), True)):
+        c, s = np.cos(yaw), np.sin(yaw)
+        roll = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])  # about the optical axis
+        level.estimate.T_cw[:3, :3] = (R_wc @ roll).T
+        assert tracker._tilt(level) is None  # no gravity known
+        tracker.up_w, tracker.down_c = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+        assert (tracker._tilt(level) is not None) == refused
+        tracker.up_w = tracker.down_c = None
+
+
 @pytest.fixture(scope="module")
 def vessel_map(tmp_path_factory) -> tuple[Path, np.ndarray]:
     """A glide down the vessel (1.2 m, 80 frames) mapped with `learned` and saved; and the

@@ -40,12 +40,14 @@ def read_image_list(
 @dataclass(frozen=True)
 class Frame:
     """One time step: ``image`` (the left one of a stereo pair) as stored, grey ``(H, W)``
-    or BGR ``(H, W, 3)`` uint8; ``right`` for stereo."""
+    or BGR ``(H, W, 3)`` uint8; ``right`` for stereo; ``down``: where an IMU says gravity
+    points, a unit vector in the (left, rectified) camera's frame, when one is known."""
 
     index: int
     timestamp: float
     image: np.ndarray
     right: np.ndarray | None = None
+    down: np.ndarray | None = None
 
 
 class Sequence:

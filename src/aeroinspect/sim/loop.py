@@ -237,7 +237,9 @@ def fly(
         def take(record: FrameRecord, images: CameraImages, t: float) -> tuple[str, str] | None:
             """The VO processes a frame now; its pose flies until its latency has passed."""
             nonlocal busy_until, in_flight
-            latency = _process(vo, record, images, T_w_vo, t, config, result)
+            # where the estimator says gravity points, in the camera (the IMU's attitude)
+            down = (est.R @ T_bc[:3, :3]).T @ np.array([0.0, 0.0, -1.0])
+            latency = _process(vo, record, images, T_w_vo, t, config, result, down)
             busy_until = t + latency
             in_flight = (t + latency, record, vo.tracker.state, vo.localising)
             if on_frame is not None:
@@ -296,7 +298,8 @@ def fly(
         if tracker_config.loop_closure:
             result.loops_closed = vo.loops_closed
         if config.save_map is not None and result.completed:
-            vo.save_map(config.save_map, f"sim run of mission {mission.name!r}", frame=T_w_vo)
+            vo.save_map(config.save_map, f"sim run of mission {mission.name!r}", frame=T_w_vo,
+                        up=(0.0, 0.0, 1.0))  # fmt: skip
             result.map_saved = config.save_map
     result.wall_time = time.perf_counter() - started
     return result
@@ -324,6 +327,7 @@ def _process(
     now: float,
     config: FlightConfig,
     result: FlightResult,
+    down: np.ndarray | None = None,
 ) -> float:
     """Run the VO on a captured frame at simulated time ``now`` (its capture time, or
     later when it waited for the VO); fill in the record and the images' stereo frame.
@@ -332,7 +336,7 @@ def _process(
     core) × ``cpu_factor``, the trace's value, or 0 in
     lockstep."""
     t0, c0 = time.perf_counter(), time.thread_time()
-    step: Step = vo.process(Frame(record.index, record.time, images.left, images.right))
+    step: Step = vo.process(Frame(record.index, record.time, images.left, images.right, down))
     # waiting takes no CPU: a local BA result due, the right image's process or thread
     waits = step.row["ba_wait_ms"] + step.row.get("right_wait_ms", 0.0)
     cpu = time.thread_time() - c0 + waits / 1e3

@@ -69,9 +69,18 @@ def _arrays(m: Map) -> dict[str, np.ndarray]:
     return out
 
 
-def save_map(path: Path, m: Map, camera: StereoCamera, frontend: str, source: str = "") -> dict:
+def save_map(
+    path: Path,
+    m: Map,
+    camera: StereoCamera,
+    frontend: str,
+    source: str = "",
+    up: tuple[float, float, float] | None = None,
+) -> dict:
     """Write ``m`` (a stereo map in its world frame) to ``path``, atomically (a reader never
-    sees half a file); returns the manifest."""
+    sees half a file); returns the manifest. ``up``: the world frame's up direction where it
+    is known (a map of a flight whose attitude was known: gravity then checks a
+    relocalisation's roll and pitch)."""
     arrays = _arrays(m)
     descriptors = arrays["descriptors"]
     size = int(np.prod(descriptors.shape[1:]))
@@ -84,6 +93,7 @@ def save_map(path: Path, m: Map, camera: StereoCamera, frontend: str, source: st
         "descriptor": {"dtype": str(descriptors.dtype), "size": size},
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "source": source,
+        "up": None if up is None else [float(v) for v in up],
         "counts": {"points": len(arrays["positions"]), "keyframes": len(arrays["kf_id"]),
                    "keypoints": len(arrays["kp_point_ids"]), "retired": len(arrays["rt_id"])},
         "state": {name: int(getattr(m, name)) for name in COUNTERS},

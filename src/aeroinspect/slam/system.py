@@ -165,16 +165,24 @@ class VisualOdometry:
         tracker = self._new_tracker()
         tracker.map, tracker.state = m, State.LOST
         tracker.localisation_only = True
+        tracker.up_w = None if manifest.get("up") is None else np.asarray(manifest["up"], float)
         self.tracker, self._anchor, self._last = tracker, np.eye(4), np.eye(4)
         self.localising = True
         self._map_path = path
         return manifest
 
-    def save_map(self, path: Path, source: str = "", frame: np.ndarray | None = None) -> dict:
+    def save_map(
+        self,
+        path: Path,
+        source: str = "",
+        frame: np.ndarray | None = None,
+        up: tuple[float, float, float] | None = None,
+    ) -> dict:
         """Save the map (after the local BA in flight) to ``path`` in the world frame of
         the trajectory (:mod:`aeroinspect.slam.mapfile`), or with ``frame`` (4×4, the
         trajectory's world frame in another one: an asset's) in that frame, so that
-        whoever localises in it has poses there; returns its manifest."""
+        whoever localises in it has poses there; ``up``: that frame's up direction, where
+        known. Returns its manifest."""
         import copy
 
         from aeroinspect.slam import mapfile
@@ -192,7 +200,7 @@ class VisualOdometry:
             for kf in m.keyframes:
                 kf.T_wc = A @ kf.T_wc
             m.retired = [replace(r, T_wc=A @ r.T_wc) for r in m.retired]
-        return mapfile.save_map(path, m, self.camera, self.frontend, source)
+        return mapfile.save_map(path, m, self.camera, self.frontend, source, up)
 
     def warm_up(self) -> None:
         """Compile and cache what the first frames would otherwise pay for (JIT kernels,
@@ -344,6 +352,7 @@ class VisualOdometry:
                     f"this front end's {ours}"
                 )
         was_lost = self.tracker.state is State.LOST or self.localising
+        self.tracker.down_c = frame.down
         mapper = getattr(self.tracker, "mapper", None)  # stereo: local BA on its thread
         waited = 0.0 if mapper is None else mapper.waited
         start = time.perf_counter()

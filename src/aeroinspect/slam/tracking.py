@@ -92,7 +92,9 @@ class TrackerConfig:
     Relocalisation tries the ``reloc_candidates`` keyframes most voted for, each with
     ``reloc_iterations`` of PnP-RANSAC (ORB-SLAM's 300), and its guards are
     ``reloc_ratio``, ``reloc_share`` and ``reloc_confirm`` (1: the first relocalisation
-    is taken, as before session 36).
+    is taken, as before session 36); where an IMU gives gravity and the map knows its up
+    direction (:attr:`StereoTracker.down_c`, :attr:`StereoTracker.up_w`), a pose whose
+    gravity is more than ``reloc_gravity_deg`` off the IMU's is no candidate.
     ``weak_motion_ratio``: a motion-model pose with fewer inliers than this share of the
     last frame's is checked against the reference-keyframe step
     (:meth:`StereoTracker._second_opinion`).
@@ -154,6 +156,7 @@ class TrackerConfig:
     reloc_ratio: float = 1.5
     reloc_share: float = 0.2
     reloc_confirm: int = 3
+    reloc_gravity_deg: float = 5.0
     max_acceleration: float = 20.0
     max_angular_acceleration: float = 20.0
     weak_motion_ratio: float = 0.5
@@ -262,6 +265,10 @@ class StereoTracker:
         self.localisation_only = False
         self._ref_index: int | None = None
         self.loops: LoopCloser | None = None  # made at the first keyframe (its descriptors)
+        # gravity: the map's up direction (world frame) where known, and where the IMU
+        # says down points in this frame's camera (set before each frame; None: unknown)
+        self.up_w: np.ndarray | None = None
+        self.down_c: np.ndarray | None = None
 
     def track(self, frame: StereoFrame) -> TrackResult:
         self._frames += 1
@@ -432,6 +439,10 @@ class StereoTracker:
                 continue
             found = self._local_refine(frame, found, "relocalised", around=int(k))
             found.around = int(k)
+            tilt = self._tilt(found)
+            if tilt is not None:
+                why = f"relocalisation: gravity {tilt:.0f}° off the IMU's"
+                continue
             poses.append(found)
         if not poses:
             return None, why
@@ -477,8 +488,23 @@ class StereoTracker:
             return None, f"following the tentative relocalisation: {found}"
         found = self._local_refine(frame, found, "relocalised", around=last.around)
         found.around = last.around
+        tilt = self._tilt(found)
+        if tilt is not None:
+            return None, f"following the tentative relocalisation: gravity {tilt:.0f}° off"
         why = self._unexplained(frame, found)
         return (None, why) if why is not None else (found, "")
+
+    def _tilt(self, found: _Candidate) -> float | None:
+        """How far (deg) the pose's gravity is from the IMU's, when over
+        ``reloc_gravity_deg`` (None: within it, or gravity unknown). A vessel looks alike
+        when rolled by a whole number of shell plates about its axis: in a saved map a
+        re-inspection's start relocalised 22° rolled, 16 cm off, on 248 inliers."""
+        if self.up_w is None or self.down_c is None:
+            return None
+        down = found.estimate.T_cw[:3, :3] @ -np.asarray(self.up_w, float)
+        cos = float(np.clip(down @ self.down_c / np.linalg.norm(self.down_c), -1.0, 1.0))
+        tilt = float(np.degrees(np.arccos(cos)))
+        return tilt if tilt > self.config.reloc_gravity_deg else None
 
     def _elsewhere(self, best: _Candidate, other: _Candidate) -> bool:
         """Whether ``other``'s pose moves the median inlier of ``best`` by more than
