@@ -5,7 +5,11 @@ mapped and saved; then short glides start from poses drawn from a seed, each at 
 frames of its first, a pose lies within 5 cm and 2° of the truth (the truth taken into
 the map's frame through the first flight's first camera pose).
 
-    python benchmarks/relocalise.py [--starts 5 --seed 0 --frontend afe --json out.json]
+With ``--imu`` each frame carries gravity as an ideal IMU gives it (from the true
+attitude) and the map its up direction, so that relocalisation refuses poses whose gravity
+is not the IMU's (``TrackerConfig.reloc_gravity_deg``).
+
+    python benchmarks/relocalise.py [--starts 5 --seed 0 --frontend afe --imu --json out.json]
     python benchmarks/relocalise.py --from A.json B.json      # the README row of saved runs
 """
 
@@ -63,17 +67,18 @@ def readme_row(results: list[dict]) -> str:
     first = results[0]
     parts, wrong = [], []
     for r in results:
-        parts.append(f"`{r['frontend']}` {r['localised']}/{len(r['starts'])}")
+        imu = " with an IMU's gravity" if r.get("imu") else ""
+        parts.append(f"`{r['frontend']}`{imu} {r['localised']}/{len(r['starts'])}")
         bad = [s for s in r["starts"] if s["error_m"] is not None and not s["ok"]]
         if bad:
-            wrong.append(f"`{r['frontend']}` gave {len(bad)} wrong pose(s), " + ", ".join(
+            wrong.append(f"`{r['frontend']}`{imu} gave {len(bad)} wrong pose(s), " + ", ".join(
                 f"{100 * s['error_m']:.0f} cm / {s['error_deg']:.1f}°" for s in bad))  # fmt: skip
     note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
     return (f"| relocalisation in a saved map of a vessel glide: {len(first['starts'])} starts "
             f"{first['offset_m']:g}–{2 * first['offset_m']:g} m off the mapped path (seed "
             f"{first['seed']}), localised within 5 cm and 2° in {first['frames']} frames "
             f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
-            f"--frontend F` |")  # fmt: skip
+            f"--frontend F [--imu]` |")  # fmt: skip
 
 
 def main() -> int:
@@ -85,6 +90,7 @@ def main() -> int:
     parser.add_argument("--offset", type=float, default=0.5)
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--frontend", default="afe")
+    parser.add_argument("--imu", action="store_true", help="gravity from the true attitude")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     if args.sources:
@@ -97,11 +103,12 @@ def main() -> int:
         render_glide(root / "map", MAPPING, vessel)
         first = open_dataset(root / "map")
         config = TrackerConfig(mapping="inline")
-        with VisualOdometry(first.rig, args.frontend, config, where="map glide") as vo:
-            mapped = _track(first, vo, None)
-            vo.save_map(root / "vessel.aimap")
         truth = first.groundtruth
         T0 = truth.matrices()[0]  # the map's frame: the first camera pose
+        up = tuple(T0[:3, :3].T @ [0.0, 0.0, 1.0]) if args.imu else None  # in the map's frame
+        with VisualOdometry(first.rig, args.frontend, config, where="map glide") as vo:
+            mapped = _track(first, vo, None)
+            vo.save_map(root / "vessel.aimap", up=up)
         path = truth.positions
         print(f"mapping glide: {len(mapped.trajectory)}/{len(first)} frames tracked, "
               f"{len(vo.tracker.map.keyframes)} keyframes", flush=True)  # fmt: skip
@@ -117,6 +124,8 @@ def main() -> int:
             with VisualOdometry(seq.rig, args.frontend, config, where=str(folder)) as second:
                 second.load_map(root / "vessel.aimap")
                 for i, frame in enumerate(seq):
+                    if args.imu:  # where gravity points in the camera, as an IMU says
+                        frame = replace(frame, down=truth_map[i][:3, :3].T @ -np.asarray(up))
                     step = second.process(frame)
                     if step.state is State.TRACKING and step.T_wc is not None:
                         dt, dr = pose_error(step.T_wc, truth_map[i])
@@ -135,7 +144,8 @@ def main() -> int:
           f"(gate ≥ {int(np.ceil(0.8 * len(rows)))})")  # fmt: skip
     if args.json is not None:
         result = {"seed": args.seed, "offset_m": args.offset, "frames": args.frames,
-                  "frontend": args.frontend, "localised": good, "starts": rows}  # fmt: skip
+                  "frontend": args.frontend, "imu": args.imu, "localised": good,
+                  "starts": rows}  # fmt: skip
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     return 0
 

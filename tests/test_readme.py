@@ -20,8 +20,8 @@ def test_the_scale_rows_are_the_committed_results() -> None:
 def test_the_relocalisation_row_is_the_committed_results() -> None:
     row = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks/relocalise.py"), "--from",
-         str(ROOT / "benchmarks/relocalise_afe.json"),
-         str(ROOT / "benchmarks/relocalise_learned.json")],
+         *(str(ROOT / f"benchmarks/relocalise_{f}.json")
+           for f in ("afe", "learned", "afe_imu", "learned_imu"))],
         capture_output=True, text=True, check=True,
     ).stdout.strip()  # fmt: skip
     assert row in (ROOT / "README.md").read_text().splitlines()
@@ -36,10 +36,11 @@ def test_the_loop_closure_row_is_the_committed_results() -> None:
     assert row in (ROOT / "README.md").read_text().splitlines()
 
 
-def test_the_re_inspection_row_is_the_committed_results() -> None:
-    row = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/reinspect.py"), "--from",
-         str(ROOT / "benchmarks/reinspect_results.json")],
-        capture_output=True, text=True, check=True,
-    ).stdout.strip()  # fmt: skip
-    assert row in (ROOT / "README.md").read_text().splitlines()
+def test_the_re_inspection_rows_are_the_committed_results() -> None:
+    for name in ("reinspect_results.json", "reinspect_map_results.json"):
+        row = subprocess.run(
+            [sys.executable, str(ROOT / "benchmarks/reinspect.py"), "--from",
+             str(ROOT / "benchmarks" / name)],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        assert row in (ROOT / "README.md").read_text().splitlines(), name
