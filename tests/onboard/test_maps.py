@@ -63,3 +63,17 @@ def test_maps_need_stereo_and_a_bad_map_fails_before_the_camera(
     loaded = run("onboard", "--replay", micro, "--load-map", bad, "--json", tmp_path / "s.json")
     assert loaded.code == 2 and str(bad) in loaded.err and len(loaded.err.strip().splitlines()) == 1
     assert not (tmp_path / "s.json").exists()
+
+
+@pytest.mark.slow
+def test_a_map_of_another_camera_is_one_line(
+    run, shared_data: Path, tmp_path: Path
+) -> None:
+    """EuRoC's map on the simulated camera: refused with one line before any frame."""
+    euroc = tmp_path / "euroc.aimap"
+    saved = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--save-map", euroc)
+    assert saved.code == 0, saved.err
+    render_glide(tmp_path / "glide", replace(FIRST, frames=4))
+    loaded = run("onboard", "--replay", tmp_path / "glide", "--load-map", euroc)
+    assert loaded.code == 2 and str(euroc) in loaded.err
+    assert len(loaded.err.strip().splitlines()) == 1

@@ -173,9 +173,17 @@ class Onboard:
                                  mono=config.mono, reinit=config.reinit, seed=config.seed,
                                  where=source.name,
                                  keypoint_model=config.keypoint_model)  # fmt: skip
-        if config.mono and (config.load_map or config.save_map):
-            raise ConfigError("saving or loading a map needs stereo (a monocular map has no scale)")
-        self.map_manifest = None if config.load_map is None else self.vo.load_map(config.load_map)
+        self.map_manifest = None
+        try:
+            if config.mono and (config.load_map or config.save_map):
+                raise ConfigError(
+                    "saving or loading a map needs stereo (a monocular map has no scale)"
+                )
+            if config.load_map is not None:
+                self.map_manifest = self.vo.load_map(config.load_map)
+        except BaseException:  # a map it cannot use: the odometry's workers end here
+            self.vo.close()
+            raise
         self.counters = Counters()
         self.stats = RowLog()  # a row a processed frame, in columns (a flight of hours)
         self.poses = PoseTrack()
