@@ -125,7 +125,7 @@ def run_command(
     ] = None,
     load_map: Annotated[
         Path | None,
-        typer.Option(help="Start in a saved map, in its world frame: relocalise, then extend it."),
+        typer.Option(help="Localise in a saved map, in its world frame (it adds no keyframe)."),
     ] = None,
     loop_closure: Annotated[
         bool,
