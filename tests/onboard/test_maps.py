@@ -66,9 +66,7 @@ def test_maps_need_stereo_and_a_bad_map_fails_before_the_camera(
 
 
 @pytest.mark.slow
-def test_a_map_of_another_camera_is_one_line(
-    run, shared_data: Path, tmp_path: Path
-) -> None:
+def test_a_map_of_another_camera_is_one_line(run, shared_data: Path, tmp_path: Path) -> None:
     """EuRoC's map on the simulated camera: refused with one line before any frame."""
     euroc = tmp_path / "euroc.aimap"
     saved = run("onboard", "--replay", shared_data / "euroc_v101_micro", "--save-map", euroc)
