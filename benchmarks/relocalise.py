@@ -5,6 +5,10 @@ mapped and saved; then short glides start from poses drawn from a seed, each at 
 frames of its first, a pose lies within 5 cm and 2° of the truth (the truth taken into
 the map's frame through the first flight's first camera pose).
 
+With ``--mapping mission`` the map is of the whole default inspection mission
+(``sim record --lockstep``: a closed-loop flight on the VO, the same every run), and each
+start looks the way the nearest mapped frame looked, ±20°.
+
 With ``--imu`` each frame carries gravity as an ideal IMU gives it (from the true
 attitude) and the map its up direction, so that relocalisation refuses poses whose gravity
 is not the IMU's (``TrackerConfig.reloc_gravity_deg``).
@@ -15,6 +19,7 @@ is not the IMU's (``TrackerConfig.reloc_gravity_deg``).
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 from dataclasses import replace
@@ -56,6 +61,13 @@ def starts(rng: np.random.Generator, path: np.ndarray, n: int, offset: float) ->
     return out
 
 
+def _heading(truth, start) -> float:
+    """The yaw (deg) of the mapped camera nearest ``start``: where its optical axis points."""
+    near = int(np.argmin(np.linalg.norm(truth.positions - np.asarray(start), axis=1)))
+    axis = truth.matrices()[near][:3, 2]
+    return float(np.degrees(np.arctan2(axis[1], axis[0])))
+
+
 def pose_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
     dt = float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]))
     dR = T_est[:3, :3].T @ T_true[:3, :3]
@@ -74,11 +86,14 @@ def readme_row(results: list[dict]) -> str:
             wrong.append(f"`{r['frontend']}`{imu} gave {len(bad)} wrong pose(s), " + ", ".join(
                 f"{100 * s['error_m']:.0f} cm / {s['error_deg']:.1f}°" for s in bad))  # fmt: skip
     note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
-    return (f"| relocalisation in a saved map of a vessel glide: {len(first['starts'])} starts "
+    where = ("the default inspection mission (`--mapping mission`)"
+             if first.get("mapping") == "mission" else "a vessel glide")  # fmt: skip
+    return (f"| relocalisation in a saved map of {where}: {len(first['starts'])} starts "
             f"{first['offset_m']:g}–{2 * first['offset_m']:g} m off the mapped path (seed "
             f"{first['seed']}), localised within 5 cm and 2° in {first['frames']} frames "
             f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
-            f"--frontend F [--imu]` |")  # fmt: skip
+            f"--frontend F{' --mapping mission' if first.get('mapping') == 'mission' else ''}"
+            f" [--imu]` |")  # fmt: skip
 
 
 def main() -> int:
@@ -91,6 +106,7 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--frontend", default="afe")
     parser.add_argument("--imu", action="store_true", help="gravity from the true attitude")
+    parser.add_argument("--mapping", choices=("glide", "mission"), default="glide")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     if args.sources:
@@ -100,7 +116,12 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        render_glide(root / "map", MAPPING, vessel)
+        if args.mapping == "mission":
+            subprocess.run([sys.executable, "-m", "aeroinspect", "sim", "record", "-o",
+                            str(root / "map"), "--lockstep"], check=True,
+                           stdout=subprocess.DEVNULL)  # fmt: skip
+        else:
+            render_glide(root / "map", MAPPING, vessel)
         first = open_dataset(root / "map")
         config = TrackerConfig(mapping="inline")
         truth = first.groundtruth
@@ -110,10 +131,12 @@ def main() -> int:
             mapped = _track(first, vo, None)
             vo.save_map(root / "vessel.aimap", up=up)
         path = truth.positions
-        print(f"mapping glide: {len(mapped.trajectory)}/{len(first)} frames tracked, "
+        print(f"mapping {args.mapping}: {len(mapped.trajectory)}/{len(first)} frames tracked, "
               f"{len(vo.tracker.map.keyframes)} keyframes", flush=True)  # fmt: skip
         rng = np.random.default_rng(args.seed)
         for k, glide in enumerate(starts(rng, path, args.starts, args.offset)):
+            if args.mapping == "mission":  # the drawn heading about the nearest mapped view's
+                glide = replace(glide, heading=glide.heading + _heading(truth, glide.start))
             folder = root / f"start{k}"
             render_glide(folder, replace(glide, frames=args.frames), vessel)
             seq = open_dataset(folder)
@@ -144,7 +167,8 @@ def main() -> int:
           f"(gate ≥ {int(np.ceil(0.8 * len(rows)))})")  # fmt: skip
     if args.json is not None:
         result = {"seed": args.seed, "offset_m": args.offset, "frames": args.frames,
-                  "frontend": args.frontend, "imu": args.imu, "localised": good,
+                  "frontend": args.frontend, "imu": args.imu, "mapping": args.mapping,
+                  "localised": good,
                   "starts": rows}  # fmt: skip
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     return 0

@@ -420,12 +420,16 @@ def record_command(
     colour: Annotated[
         bool, typer.Option(help="Left camera in colour (BGR, without noise and blur).")
     ] = False,
+    lockstep: Annotated[
+        bool,
+        typer.Option(help="The VO instantaneous in simulated time: the same flight every run."),
+    ] = False,
 ) -> None:
     """Fly a mission and write it as an EuRoC stereo dataset (raw frames, calibration,
     ground-truth left-camera poses) for `slam run`, `eval` and `onboard --replay`
     (with --colour, for the corrosion detector) offline."""
     plan = load_mission(mission)
-    config = _config(frontend, light, _effects(noise, 0, 0, seed), seed)
+    config = _config(frontend, light, _effects(noise, 0, 0, seed), seed, lockstep)
     camera_rig = stereo_rig()
     poses: list[tuple[float, np.ndarray]] = []
     with staged_output(output) as staging:
