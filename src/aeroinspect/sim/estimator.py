@@ -21,6 +21,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 G = np.array([0.0, 0.0, 9.81])
+# each axis's initial (position, velocity, accelerometer bias) covariance, as at take-off
+P0 = np.diag([1e-4, 1e-4, 0.01])
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,7 @@ class Estimator:
         self.R = T_wb[:3, :3].copy()
         self.x = np.zeros((3, 3))  # per axis: p, v, b
         self.x[:, 0] = T_wb[:3, 3]
-        self.P = np.tile(np.diag([1e-4, 1e-4, 0.01]), (3, 1, 1))
+        self.P = np.tile(P0, (3, 1, 1))
         self.gyro_bias = np.zeros(3)
         self.rate = np.zeros(3)
         self._clock = 0.0  # the time of the next IMU sample
@@ -123,7 +125,7 @@ class Estimator:
         dropped, so no later pose is fused before it."""
         self.R = T_wb[:3, :3].copy()
         self.x[:, 0], self.x[:, 1] = T_wb[:3, 3], 0.0
-        self.P = np.tile(np.diag([1e-4, 1e-4, 0.01]), (3, 1, 1))
+        self.P = np.tile(P0, (3, 1, 1))
         self._history.clear()
 
     def update(self, T_wb_vo: np.ndarray, gap: float, at: float | None = None) -> None:

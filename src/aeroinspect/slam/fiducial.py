@@ -70,6 +70,7 @@ class AssetFrame:
         s = marker.side / 2
         self._corners = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]], float)
         self.sightings: list[tuple[int, np.ndarray]] = []  # (frame, T_wm)
+        self._pose: np.ndarray | None = None  # marker_pose() of the sightings so far
 
     def seen(self, grey: np.ndarray) -> np.ndarray | None:
         """``T_cm`` of the marker in this (rectified, grey) image, or None when it is not
@@ -100,11 +101,14 @@ class AssetFrame:
         if T_cm is None:
             return False
         self.sightings.append((frame, T_wc @ T_cm))
+        self._pose = None
         return True
 
     def marker_pose(self) -> np.ndarray:
         """The marker in the odometry's world frame: the median position and the mean
         rotation of the sightings."""
+        if self._pose is not None:
+            return self._pose.copy()
         if not self.sightings:
             m = self.marker
             raise InputError(
@@ -115,7 +119,8 @@ class AssetFrame:
         T = np.eye(4)
         T[:3, :3] = Rotation.from_matrix(poses[:, :3, :3]).mean().as_matrix()
         T[:3, 3] = np.median(poses[:, :3, 3], axis=0)
-        return T
+        self._pose = T
+        return T.copy()
 
     def transform(self) -> np.ndarray:
         """``T_aw``: the odometry's world frame into the asset's."""
