@@ -13,7 +13,7 @@ With ``--imu`` each frame carries gravity as an ideal IMU gives it (from the tru
 attitude) and the map its up direction, so that relocalisation refuses poses whose gravity
 is not the IMU's (``TrackerConfig.reloc_gravity_deg``).
 
-    python benchmarks/relocalise.py [--starts 5 --seed 0 --frontend afe --imu --json out.json]
+    python benchmarks/relocalise.py [--starts 5 --seeds 0 1 2 --frontend afe --imu --json out.json]
     python benchmarks/relocalise.py --from A.json B.json      # the README row of saved runs
 """
 
@@ -61,10 +61,11 @@ def starts(rng: np.random.Generator, path: np.ndarray, n: int, offset: float) ->
     return out
 
 
-def _heading(truth, start) -> float:
-    """The yaw (deg) of the mapped camera nearest ``start``: where its optical axis points."""
-    near = int(np.argmin(np.linalg.norm(truth.positions - np.asarray(start), axis=1)))
-    axis = truth.matrices()[near][:3, 2]
+def _heading(mapped: np.ndarray, start) -> float:
+    """The yaw (deg) of the mapped camera (``mapped``: their poses, K × 4 × 4) nearest
+    ``start``: where its optical axis points."""
+    near = int(np.argmin(np.linalg.norm(mapped[:, :3, 3] - np.asarray(start), axis=1)))
+    axis = mapped[near][:3, 2]
     return float(np.degrees(np.arctan2(axis[1], axis[0])))
 
 
@@ -74,13 +75,21 @@ def pose_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
     return dt, float(np.degrees(Rotation.from_matrix(dR).magnitude()))
 
 
+def _seeds(result: dict) -> list[int]:
+    return result.get("seeds", [result["seed"]])
+
+
 def readme_row(results: list[dict]) -> str:
-    """The README row of saved runs (one per front end)."""
+    """The README row of saved runs (one per front end): per seed, the starts localised."""
     first = results[0]
     parts, wrong = [], []
     for r in results:
         imu = " with an IMU's gravity" if r.get("imu") else ""
-        parts.append(f"`{r['frontend']}`{imu} {r['localised']}/{len(r['starts'])}")
+        counts = []
+        for seed in _seeds(r):
+            rows = [s for s in r["starts"] if s.get("seed", seed) == seed]
+            counts.append(f"{sum(s['ok'] for s in rows)}/{len(rows)}")
+        parts.append(f"`{r['frontend']}`{imu} {', '.join(counts)}")
         bad = [s for s in r["starts"] if s["error_m"] is not None and not s["ok"]]
         if bad:
             wrong.append(f"`{r['frontend']}`{imu} gave {len(bad)} wrong pose(s), " + ", ".join(
@@ -88,9 +97,12 @@ def readme_row(results: list[dict]) -> str:
     note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
     where = ("the default inspection mission (`--mapping mission`)"
              if first.get("mapping") == "mission" else "a vessel glide")  # fmt: skip
-    return (f"| relocalisation in a saved map of {where}: {len(first['starts'])} starts "
-            f"{first['offset_m']:g}–{2 * first['offset_m']:g} m off the mapped path (seed "
-            f"{first['seed']}), localised within 5 cm and 2° in {first['frames']} frames "
+    seeds = _seeds(first)
+    n = len(first["starts"]) // len(seeds)
+    label = f"seed {seeds[0]}" if len(seeds) == 1 else "seeds " + ", ".join(map(str, seeds))
+    return (f"| relocalisation in a saved map of {where}: {n} starts "
+            f"{first['offset_m']:g}–{2 * first['offset_m']:g} m off the mapped path ({label}"
+            f"), localised within 5 cm and 2° in {first['frames']} frames "
             f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
             f"--frontend F{' --mapping mission' if first.get('mapping') == 'mission' else ''}"
             f" [--imu]` |")  # fmt: skip
@@ -101,7 +113,8 @@ def main() -> int:
     parser.add_argument("--from", dest="sources", type=Path, nargs="+",
                         help="print the README row of saved --json runs")  # fmt: skip
     parser.add_argument("--starts", type=int, default=5)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0],
+                        help="draw --starts starts from each")  # fmt: skip
     parser.add_argument("--offset", type=float, default=0.5)
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--frontend", default="afe")
@@ -125,7 +138,8 @@ def main() -> int:
         first = open_dataset(root / "map")
         config = TrackerConfig(mapping="inline")
         truth = first.groundtruth
-        T0 = truth.matrices()[0]  # the map's frame: the first camera pose
+        mapped_poses = truth.matrices()
+        T0 = mapped_poses[0]  # the map's frame: the first camera pose
         up = tuple(T0[:3, :3].T @ [0.0, 0.0, 1.0]) if args.imu else None  # in the map's frame
         with VisualOdometry(first.rig, args.frontend, config, where="map glide") as vo:
             mapped = _track(first, vo, None)
@@ -133,15 +147,17 @@ def main() -> int:
         path = truth.positions
         print(f"mapping {args.mapping}: {len(mapped.trajectory)}/{len(first)} frames tracked, "
               f"{len(vo.tracker.map.keyframes)} keyframes", flush=True)  # fmt: skip
-        rng = np.random.default_rng(args.seed)
-        for k, glide in enumerate(starts(rng, path, args.starts, args.offset)):
+        drawn = [(seed, k, glide) for seed in args.seeds
+                 for k, glide in enumerate(starts(np.random.default_rng(seed), path,
+                                                  args.starts, args.offset))]  # fmt: skip
+        for seed, k, glide in drawn:
             if args.mapping == "mission":  # the drawn heading about the nearest mapped view's
-                glide = replace(glide, heading=glide.heading + _heading(truth, glide.start))
-            folder = root / f"start{k}"
+                glide = replace(glide, heading=glide.heading + _heading(mapped_poses, glide.start))
+            folder = root / f"seed{seed}_start{k}"
             render_glide(folder, replace(glide, frames=args.frames), vessel)
             seq = open_dataset(folder)
             truth_map = np.linalg.inv(T0) @ seq.groundtruth.matrices()
-            row = {"start": glide.start, "heading": glide.heading,
+            row = {"seed": seed, "start": glide.start, "heading": glide.heading,
                    "off_path_m": _distance_to_path(np.asarray(glide.start), path),
                    "localised_at": None, "error_m": None, "error_deg": None}  # fmt: skip
             with VisualOdometry(seq.rig, args.frontend, config, where=str(folder)) as second:
@@ -160,13 +176,17 @@ def main() -> int:
             where = "not localised" if row["localised_at"] is None else (
                 f"localised at frame {row['localised_at']}, {100 * row['error_m']:.1f} cm, "
                 f"{row['error_deg']:.2f}°")  # fmt: skip
-            print(f"start {k}: {row['off_path_m']:.2f} m off the path, heading "
+            print(f"seed {seed} start {k}: {row['off_path_m']:.2f} m off the path, heading "
                   f"{glide.heading:+.0f}°: {where}", flush=True)  # fmt: skip
     good = sum(r["ok"] for r in rows)
-    print(f"localised within 5 cm and 2° in {args.frames} frames: {good}/{len(rows)} "
-          f"(gate ≥ {int(np.ceil(0.8 * len(rows)))})")  # fmt: skip
+    for seed in args.seeds:
+        mine = [r for r in rows if r["seed"] == seed]
+        print(f"seed {seed}: localised within 5 cm and 2° in {args.frames} frames: "
+              f"{sum(r['ok'] for r in mine)}/{len(mine)} "
+              f"(gate ≥ {int(np.ceil(0.8 * len(mine)))})")  # fmt: skip
     if args.json is not None:
-        result = {"seed": args.seed, "offset_m": args.offset, "frames": args.frames,
+        result = {"seed": args.seeds[0], "seeds": args.seeds, "offset_m": args.offset,
+                  "frames": args.frames,
                   "frontend": args.frontend, "imu": args.imu, "mapping": args.mapping,
                   "localised": good,
                   "starts": rows}  # fmt: skip

@@ -8,6 +8,7 @@ from aeroinspect.link.frames import (
     CAMERA_TO_BODY,
     camera_to_ned,
     covariance,
+    gravity_in_camera,
     parse_rotation,
     udp_text,
 )
@@ -43,6 +44,21 @@ def test_down_camera_moving_up_the_image_flies_north() -> None:
     # a down camera whose image top points at the nose: image "up" (−y) is north
     out = camera_to_ned(pose(t=(0, -1, 0)), CAMERA_TO_BODY["down"])
     assert np.allclose(out.position, [1, 0, 0])
+
+
+@pytest.mark.parametrize("mount", ["forward", "down"])
+def test_gravity_from_the_autopilots_roll_and_pitch_is_the_cameras(mount) -> None:
+    """For camera poses turned every way from a level start, the roll and pitch that
+    ``camera_to_ned`` reports give back, through ``gravity_in_camera``, NED's down as
+    seen in that camera (``R_wcᵀ R_bcᵀ e_z``); a level forward camera sees it along +y."""
+    from scipy.spatial.transform import Rotation
+
+    R_bc = CAMERA_TO_BODY[mount]
+    assert np.allclose(gravity_in_camera(0.0, 0.0), [0.0, 1.0, 0.0])
+    for R in Rotation.random(20, random_state=0).as_matrix():
+        roll, pitch, _ = camera_to_ned(pose(R), R_bc).rpy
+        expected = R.T @ R_bc.T @ [0.0, 0.0, 1.0]
+        assert np.allclose(gravity_in_camera(roll, pitch, R_bc), expected, atol=1e-9)
 
 
 def test_covariance_is_carried_into_ned_and_euler_angles() -> None:

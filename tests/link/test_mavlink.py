@@ -131,6 +131,51 @@ def test_odometry_round_trip_and_timesync() -> None:
         autopilot.close()
 
 
+def test_the_autopilots_attitude_is_asked_for_and_gives_gravity_in_the_camera() -> None:
+    """When the autopilot is first heard the link asks for ATTITUDE
+    (MAV_CMD_SET_MESSAGE_INTERVAL at ``attitude_hz``); its roll and pitch, or those of an
+    ATTITUDE_QUATERNION, become where gravity points in the camera; an old one is none."""
+    from scipy.spatial.transform import Rotation
+
+    from aeroinspect.link.frames import gravity_in_camera
+
+    port = free_port()
+    autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1,
+                                           source_component=1)  # fmt: skip
+    link = MavlinkLink(f"udpout:127.0.0.1:{port}", attitude_hz=40.0)
+    mav = mavutil.mavlink
+    try:
+        assert receive(autopilot, "HEARTBEAT") is not None
+        assert link.gravity() is None  # nothing heard yet
+        autopilot.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0,
+                                     mav.MAV_STATE_ACTIVE)  # fmt: skip
+        ask = receive(autopilot, "COMMAND_LONG")
+        assert ask is not None and ask.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL
+        assert ask.param1 == mav.MAVLINK_MSG_ID_ATTITUDE and ask.param2 == 25_000  # µs
+        assert (ask.target_system, ask.target_component) == (1, 1)
+
+        def heard(n: int) -> None:
+            end = time.monotonic() + 3.0
+            while link.peer.attitudes < n and time.monotonic() < end:
+                time.sleep(0.02)
+            assert link.peer.attitudes >= n
+
+        autopilot.mav.attitude_send(1000, 0.1, -0.2, 1.0, 0.0, 0.0, 0.0)
+        heard(1)
+        assert np.allclose(link.gravity(), gravity_in_camera(0.1, -0.2))
+        # nose down, right wing down: gravity ahead and to the right of the image's down
+        assert np.allclose(link.gravity(), [0.09784, 0.97517, 0.19867], atol=1e-5)
+        x, y, z, w = Rotation.from_euler("ZYX", [2.0, 0.3, -0.1]).as_quat()  # yaw pitch roll
+        autopilot.mav.attitude_quaternion_send(2000, w, x, y, z, 0.0, 0.0, 0.0)
+        heard(2)
+        assert np.allclose(link.gravity(), gravity_in_camera(-0.1, 0.3), atol=1e-6)
+        link.peer.attitude_at -= 1.0  # a second old
+        assert link.gravity(max_age=0.2) is None and link.gravity(max_age=2.0) is not None
+    finally:
+        link.close()
+        autopilot.close()
+
+
 def test_an_unknown_message_kind_is_refused() -> None:
     with pytest.raises(ConfigError, match="odometry or vision"):
         MavlinkLink("udpout:127.0.0.1:9", message="pose")

@@ -75,3 +75,60 @@ def test_a_map_of_another_camera_is_one_line(run, shared_data: Path, tmp_path: P
     loaded = run("onboard", "--replay", tmp_path / "glide", "--load-map", euroc)
     assert loaded.code == 2 and str(euroc) in loaded.err
     assert len(loaded.err.strip().splitlines()) == 1
+
+
+def test_the_autopilots_attitude_gives_the_frames_gravity_and_the_map_its_up(
+    run, tmp_path: Path
+) -> None:
+    """An autopilot over MAVLink that streams a level ATTITUDE: every frame captured
+    after it was heard carries gravity (the summary counts them), and the saved map's up
+    is the level camera's −y in its world frame (the first camera's), as the glide's
+    truth has it."""
+    import socket
+    import threading
+    import time
+
+    from aeroinspect.link.mavlink import mavutil
+    from aeroinspect.slam.mapfile import load_map
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1,
+                                           source_component=1)  # fmt: skip
+    stop = threading.Event()
+
+    def stream() -> None:  # as PX4 does: a heartbeat a second, the attitude at 50 Hz
+        mav = mavutil.mavlink
+        while not stop.is_set() and autopilot.recv_match(type="HEARTBEAT", timeout=0.1) is None:
+            pass
+        beat = 0.0
+        while not stop.is_set():
+            if time.monotonic() - beat > 1.0:
+                autopilot.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4,
+                                             0, 0, mav.MAV_STATE_ACTIVE)  # fmt: skip
+                beat = time.monotonic()
+            autopilot.mav.attitude_send(0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
+            time.sleep(0.02)
+
+    render_glide(tmp_path / "glide", replace(FIRST, frames=16))
+    thread = threading.Thread(target=stream, daemon=True)
+    thread.start()
+    saved = tmp_path / "level.aimap"
+    try:
+        # half speed: the link hears the autopilot before most frames come
+        out = run("onboard", "--replay", tmp_path / "glide", "--speed", "0.5", "--mavlink",
+                  f"udpout:127.0.0.1:{port}", "--save-map", saved, "--json",
+                  tmp_path / "s.json")  # fmt: skip
+    finally:
+        stop.set()
+        thread.join()
+        autopilot.close()
+    assert out.code == 0, out.err
+    m = json.loads((tmp_path / "s.json").read_text())["mavlink"]
+    assert m["attitudes_received"] > 0 and 0 < m["frames_with_gravity"] <= 16
+    _, manifest = load_map(saved)
+    T0 = open_dataset(tmp_path / "glide").groundtruth.matrices()[0]
+    truth_up = T0[:3, :3].T @ [0.0, 0.0, 1.0]  # the world's up in the first camera's frame
+    assert np.allclose(truth_up, [0.0, -1.0, 0.0], atol=1e-6)
+    assert np.degrees(np.arccos(np.dot(manifest["up"], truth_up))) < 1.0

@@ -1,7 +1,8 @@
 """Relocalisation with no pose to go on (issue 23): the guards that keep a look-alike
 out — a confirmation over successive frames, the share of the map in view a pose must
-explain, Lowe's ratio test on whole poses — and a start off the mapped path in the
-rendered vessel, whose identical shell plates make look-alikes."""
+explain (without an IMU's gravity), Lowe's ratio test on whole poses, gravity — and a
+start off the mapped path in the rendered vessel, whose identical shell plates make
+look-alikes."""
 
 from pathlib import Path
 from types import SimpleNamespace
@@ -101,6 +102,19 @@ def test_a_pose_whose_gravity_is_not_the_imus_is_no_candidate() -> None:
         tracker.up_w, tracker.down_c = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
         assert (tracker._tilt(level) is not None) == refused
         tracker.up_w = tracker.down_c = None
+
+
+def test_the_share_of_the_map_in_view_is_asked_only_without_gravity() -> None:
+    """100 inliers for 1000 map points in view: too little of the map explained for a
+    relocalisation with no gravity to go on; with an IMU's gravity and the map's up the
+    gravity guard stands in for that test, and the pose passes it."""
+    tracker = StereoTracker(CAMERA, TrackerConfig())
+    tracker._search = lambda *args, **kw: (None, None, np.arange(1000))  # 1000 in view
+    found = _candidate(0.0, inliers=100)
+    why = tracker._unexplained(SimpleNamespace(), found)
+    assert why is not None and "1000 map points in view" in why
+    tracker.up_w, tracker.down_c = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    assert tracker._unexplained(SimpleNamespace(), found) is None
 
 
 @pytest.fixture(scope="module")

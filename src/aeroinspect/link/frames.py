@@ -66,6 +66,16 @@ def camera_to_ned(T_wc: np.ndarray, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]
     return PoseOutput(R_bc @ T_wc[:3, 3], _rpy(_body_attitude(T_wc, R_bc)))
 
 
+def gravity_in_camera(
+    roll: float, pitch: float, R_bc: np.ndarray = CAMERA_TO_BODY["forward"]
+) -> np.ndarray:
+    """Where gravity points in the camera's axes (unit, 3,) for the body's ``roll`` and
+    ``pitch`` (rad, ZYX, as MAVLink's ``ATTITUDE``): NED's down in body FRD axes, carried
+    to the camera's through ``R_bc``. Yaw does not enter."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    return R_bc.T @ np.array([-sp, sr * cp, cr * cp])
+
+
 @dataclass(frozen=True)
 class OdometryOutput:
     """MAVLink ``ODOMETRY`` fields: position (m) in the local FRD frame (the body frame at

@@ -1,6 +1,9 @@
 """MAVLink 2 to PX4 / ArduPilot: ``ODOMETRY`` (or ``VISION_POSITION_ESTIMATE``) per
 tracked frame, a 1 Hz heartbeat, answers to the autopilot's ``TIMESYNC`` requests, and the
-autopilot's own heartbeat and status read back, never blocking. What the peer sends that
+autopilot's own heartbeat, status and attitude read back (``ATTITUDE`` or
+``ATTITUDE_QUATERNION``, asked for at ``attitude_hz`` with ``MAV_CMD_SET_MESSAGE_INTERVAL``
+when the autopilot is first heard; its roll and pitch tell the odometry where gravity
+points, :meth:`MavlinkLink.gravity`), never blocking. What the peer sends that
 is not MAVLink, or does not decode, is ignored and counted (``PeerStatus.garbage``); an
 enum value this pymavlink does not know is named by its number.
 
@@ -19,7 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from aeroinspect.errors import ConfigError
-from aeroinspect.link.frames import CAMERA_TO_BODY, camera_to_ned, camera_to_odometry, covariance
+from aeroinspect.link.frames import (
+    CAMERA_TO_BODY,
+    camera_to_ned,
+    camera_to_odometry,
+    covariance,
+    gravity_in_camera,
+)
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # reads MAVLINK20 on import
@@ -44,6 +53,10 @@ class PeerStatus:
     battery_percent: int | None = None
     timesync_answered: int = 0
     garbage: int = 0  # bytes that did not parse as MAVLink, and messages that did not decode
+    attitudes: int = 0  # ATTITUDE / ATTITUDE_QUATERNION messages heard
+    roll: float | None = None  # rad, the newest
+    pitch: float | None = None
+    attitude_at: float | None = None  # time.monotonic() it came
 
 
 def _enum_name(enum: str, value: int) -> str:
@@ -95,7 +108,9 @@ class MavlinkLink:
     (an absent UDP peer costs nothing: UDP has no handshake). A connection that is lost
     (TCP closed or reset, a serial device gone) is reopened by that thread with back-off,
     ``reconnect`` s doubling up to ``reconnect_max``; meanwhile each pose is a failed send,
-    counted (``failed_sends``), and the losses and reconnections are logged and counted."""
+    counted (``failed_sends``), and the losses and reconnections are logged and counted.
+    ``attitude_hz``: the rate of ``ATTITUDE`` asked of the autopilot (0: none asked; what
+    it streams anyway is still read)."""
 
     def __init__(
         self,
@@ -107,6 +122,7 @@ class MavlinkLink:
         message: str = "odometry",
         reconnect: float = 0.5,
         reconnect_max: float = 8.0,
+        attitude_hz: float = 50.0,
     ) -> None:
         if message not in MESSAGES:
             raise ConfigError(f"MAVLink message {message!r}: choose {' or '.join(MESSAGES)}")
@@ -117,6 +133,7 @@ class MavlinkLink:
         except (OSError, ValueError) as exc:
             raise ConfigError(f"MAVLink address {address!r}: {exc}") from None
         self.address, self.R_bc = address, R_bc
+        self.attitude_hz = attitude_hz
         self.peer = PeerStatus()
         self.sent_poses = 0
         self.failed_sends = 0  # poses not sent: the connection was lost or would block
@@ -270,12 +287,48 @@ class MavlinkLink:
                         "autopilot heard on %s: system %d, %s, %s", self.address,
                         self.peer.system, self.peer.autopilot, self.peer.system_status,
                     )  # fmt: skip
+                    self._ask_attitude(msg.get_srcSystem(), msg.get_srcComponent())
+            elif kind == "ATTITUDE":
+                self._attitude(msg.roll, msg.pitch)
+            elif kind == "ATTITUDE_QUATERNION":
+                w, x, y, z = msg.q1, msg.q2, msg.q3, msg.q4
+                roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+                self._attitude(roll, np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
             elif kind == "SYS_STATUS":
                 self.peer.battery_percent = int(msg.battery_remaining)
             elif kind == "TIMESYNC" and msg.tc1 == 0:  # a request: answer with our clock
                 with self._lock:
                     self.conn.mav.timesync_send(time.time_ns(), msg.ts1)
                 self.peer.timesync_answered += 1
+
+    def _ask_attitude(self, system: int, component: int) -> None:
+        """Ask the autopilot for ``ATTITUDE`` at ``attitude_hz`` (PX4 and ArduPilot
+        both take ``MAV_CMD_SET_MESSAGE_INTERVAL``; one that streams it anyway is
+        unchanged by the request)."""
+        if self.attitude_hz <= 0:
+            return
+        with self._lock:
+            self.conn.mav.command_long_send(
+                system, component, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                mavutil.mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e6 / self.attitude_hz, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+
+    def _attitude(self, roll: float, pitch: float) -> None:
+        if not (np.isfinite(roll) and np.isfinite(pitch)):
+            self._garbage("an attitude that is not finite")
+            return
+        p = self.peer
+        p.roll, p.pitch, p.attitude_at = float(roll), float(pitch), time.monotonic()
+        p.attitudes += 1
+
+    def gravity(self, max_age: float = 0.2) -> np.ndarray | None:
+        """Where gravity points in the camera's axes (unit, 3,) by the autopilot's newest
+        attitude, if it came within ``max_age`` s (None: none, or too old)."""
+        p = self.peer
+        at, roll, pitch = p.attitude_at, p.roll, p.pitch
+        if at is None or roll is None or pitch is None or time.monotonic() - at > max_age:
+            return None
+        return gravity_in_camera(roll, pitch, self.R_bc)
 
     def _garbage(self, why: object) -> None:
         self.peer.garbage += 1

@@ -94,7 +94,12 @@ class OnboardConfig:
     so that a flight of hours holds its memory. ``load_map``: localise in a map saved
     before (:meth:`VisualOdometry.load_map`: poses in its world frame, none sent until
     the first relocalisation is confirmed); ``save_map``: write the map there when the
-    run ends without an error (:meth:`VisualOdometry.save_map`; stereo only)."""
+    run ends without an error (:meth:`VisualOdometry.save_map`; stereo only; its up
+    direction from the autopilot's attitude where it was heard). ``gravity_age``: with a
+    MAVLink link, each frame carries where gravity points in the camera by the
+    autopilot's newest attitude (:meth:`MavlinkLink.gravity`) if it came within this
+    many seconds, so that relocalisation refuses poses rolled or pitched against it
+    (:attr:`TrackerConfig.reloc_gravity_deg`)."""
 
     frontend: str = "afe"
     mono: bool = False
@@ -116,6 +121,7 @@ class OnboardConfig:
     stall_after: float = 0.5
     load_map: Path | None = None
     save_map: Path | None = None
+    gravity_age: float = 0.2
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -132,6 +138,7 @@ def _percentiles(values: list[float]) -> dict[str, float | None]:
 @dataclass
 class Counters:
     frames_in: int = 0
+    with_gravity: int = 0  # frames given the autopilot's gravity
     processed: int = 0
     tracked: int = 0
     sent: int = 0
@@ -173,14 +180,13 @@ class Onboard:
                                  mono=config.mono, reinit=config.reinit, seed=config.seed,
                                  where=source.name,
                                  keypoint_model=config.keypoint_model)  # fmt: skip
-        self.map_manifest = None
         try:
             if config.mono and (config.load_map or config.save_map):
                 raise ConfigError(
                     "saving or loading a map needs stereo (a monocular map has no scale)"
                 )
             if config.load_map is not None:
-                self.map_manifest = self.vo.load_map(config.load_map)
+                self.vo.load_map(config.load_map)
         except BaseException:  # a map it cannot use: the odometry's workers end here
             self.vo.close()
             raise
@@ -273,6 +279,11 @@ class Onboard:
                     self._event("corrupt frame", f"frame {cap.frame.index}: {problem}; skipped")
                     continue
                 self.counters.frames_in += 1
+                if self.mavlink is not None:
+                    down = self.mavlink.gravity(self.config.gravity_age)
+                    if down is not None:
+                        cap = replace(cap, frame=replace(cap.frame, down=down))
+                        self.counters.with_gravity += 1
                 if self.recorder is not None:
                     self.recorder.add_frame(cap.frame)
                 self._vo_queue.put(cap)
@@ -604,6 +615,8 @@ class Onboard:
                 "autopilot_heartbeats": peer.heartbeats,
                 "autopilot": peer.autopilot,
                 "system_status": peer.system_status,
+                "attitudes_received": peer.attitudes,
+                "frames_with_gravity": c.with_gravity,
             }
         if self.udp is not None:
             out["udp"] = {"sent": self.udp.sent, "failed": self.udp.failed}

@@ -147,6 +147,9 @@ class VisualOdometry:
         # each tracked frame's pose relative to the newest keyframe then, in this map,
         # for the trajectory as the final map puts it (:meth:`corrected_poses`)
         self._relative: dict[int, tuple[int, np.ndarray]] = {}
+        # the up direction in the world frame, summed over the tracked frames that came
+        # with gravity (``Frame.down``): a saved map's, when none is given
+        self._up = np.zeros(3)
 
     def load_map(self, path: Path) -> dict:
         """Localise in the map saved at ``path`` (:mod:`aeroinspect.slam.mapfile`), in its
@@ -182,7 +185,8 @@ class VisualOdometry:
         the trajectory (:mod:`aeroinspect.slam.mapfile`), or with ``frame`` (4×4, the
         trajectory's world frame in another one: an asset's) in that frame, so that
         whoever localises in it has poses there; ``up``: that frame's up direction, where
-        known. Returns its manifest."""
+        known (None: the mean of what the tracked frames' gravity said, where they had
+        it). Returns its manifest."""
         import copy
 
         from aeroinspect.slam import mapfile
@@ -200,6 +204,8 @@ class VisualOdometry:
             for kf in m.keyframes:
                 kf.T_wc = A @ kf.T_wc
             m.retired = [replace(r, T_wc=A @ r.T_wc) for r in m.retired]
+        if up is None and np.linalg.norm(self._up) > 0:
+            up = tuple(A[:3, :3] @ self._up / np.linalg.norm(self._up))
         return mapfile.save_map(path, m, self.camera, self.frontend, source, up)
 
     def warm_up(self) -> None:
@@ -390,6 +396,9 @@ class VisualOdometry:
         elif result.T_wc is not None:
             T_wc = self._last = self._anchor @ result.T_wc
             self.localising = False
+            if frame.down is not None:
+                down = np.asarray(frame.down, float)
+                self._up -= T_wc[:3, :3] @ (down / np.linalg.norm(down))
             if not self.mono and self.tracker.map.keyframes:
                 newest = self.tracker.map.keyframes[-1]
                 self._relative[frame.index] = (

@@ -19,7 +19,8 @@ Per frame (ORB-SLAM's Tracking, stereo case), each step gives a pose or hands on
    candidates by how many of their points match, PnP-RANSAC (≥ ``min_pnp_inliers``, as
    ORB-SLAM's 10), pose refinement, a search by projection around the candidate, ≥
    ``reloc_min_inliers``; unambiguous (Lowe's ratio test on whole poses, ``reloc_ratio``)
-   and explaining ``reloc_share`` of the map in view. With no pose to go on (lost, or
+   and explaining ``reloc_share`` of the map in view (without gravity; with an IMU's
+   gravity, of the right roll and pitch instead). With no pose to go on (lost, or
    localising in a loaded map) it is only tentative until ``reloc_confirm``
    relocalisations in successive frames (the next ones also followed from the last by a
    search around its pose) move as the rig can: the change of velocity between them
@@ -68,6 +69,7 @@ from aeroinspect.slam.map import KeyFrame, Map
 from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper
 from aeroinspect.slam.places import descriptor_kind
 from aeroinspect.slam.pose import PoseEstimate, optimise_pose
+from aeroinspect.slam.upright import upright_ransac
 
 
 class State(Enum):
@@ -94,7 +96,8 @@ class TrackerConfig:
     ``reloc_ratio``, ``reloc_share`` and ``reloc_confirm`` (1: the first relocalisation
     is taken, as before session 36); where an IMU gives gravity and the map knows its up
     direction (:attr:`StereoTracker.down_c`, :attr:`StereoTracker.up_w`), a pose whose
-    gravity is more than ``reloc_gravity_deg`` off the IMU's is no candidate.
+    gravity is more than ``reloc_gravity_deg`` off the IMU's is no candidate, and
+    ``reloc_share`` is not asked (it stands in for gravity where there is none).
     ``weak_motion_ratio``: a motion-model pose with fewer inliers than this share of the
     last frame's is checked against the reference-keyframe step
     (:meth:`StereoTracker._second_opinion`).
@@ -465,7 +468,13 @@ class StereoTracker:
         """Why a relocalisation explains too little of the map in view (None: enough):
         its inliers must be ≥ ``reloc_share`` of the local map points that project into
         the image at its pose. (Off the mapped path in the vessel, right poses explained
-        21–30 % of them, look-alikes 7–14 %.)"""
+        21–30 % of them, look-alikes 7–14 %.) Where gravity is known (an IMU's, and the
+        map's up) the test is not made: the look-alikes it keeps out are the vessel rolled
+        by whole plates, which the gravity guard (:meth:`_tilt`) refuses outright, while
+        right poses from further off the path explain less — in the mission's map 15–17 %
+        from 0.5–0.8 m aside, where matching 1.2 m of viewpoint change loses most points."""
+        if self.up_w is not None and self.down_c is not None:
+            return None
         n, share = found.estimate.inliers, self.config.reloc_share
         visible = len(
             self._search(frame, found.estimate.T_cw, self.config.local_radius, found.around)[2]
@@ -568,26 +577,49 @@ class StereoTracker:
     def _pnp(
         self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray, iterations: int = 0
     ) -> _Candidate | str:
+        """PnP-RANSAC (EPnP) and the pose optimisation; where gravity is known (an IMU's,
+        and the map's up) also RANSAC over pairs of stereo points with that vertical
+        (:func:`~aeroinspect.slam.upright.upright_ransac`), the better kept."""
         if len(ids) < self.config.min_inliers:
             return f"{len(ids)} matches"
+        iterations = iterations or self.config.pnp_iterations
+        xy = frame.features.xy[kp].astype(np.float64)
+        hypotheses = []
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
             self.map.positions[ids],
-            frame.features.xy[kp].astype(np.float64),
+            xy,
             self.K,
             None,
             reprojectionError=3.0,
-            iterationsCount=iterations or self.config.pnp_iterations,
+            iterationsCount=iterations,
             confidence=0.999,
             flags=cv2.SOLVEPNP_EPNP,
         )
-        if not ok or inl is None or len(inl) < self.config.min_pnp_inliers:
+        if ok and inl is not None and len(inl) >= self.config.min_pnp_inliers:
+            hypotheses.append((from_rvec(rvec, tvec), inl.ravel()))
+        if self.up_w is not None and self.down_c is not None:
+            found = upright_ransac(
+                self.map.positions[ids], frame.points_c[kp], xy, self.K,
+                np.asarray(self.up_w, float), np.asarray(self.down_c, float), iterations,
+            )  # fmt: skip
+            if found is not None and found[1].sum() >= self.config.min_pnp_inliers:
+                hypotheses.append((found[0], np.flatnonzero(found[1])))
+        if not hypotheses:
             return f"PnP-RANSAC failed on {len(ids)} matches"
-        # optimised on every match from RANSAC's pose, and on RANSAC's inliers alone: with
-        # most matches wrong the first can leave the right pose (in the vessel, 37 of 101
-        # inliers 7 mm from the truth ended 3.3 m away with 3)
-        T = from_rvec(rvec, tvec)
+        best = None
+        for T, inl in hypotheses:
+            found = self._optimised(frame, T, ids, kp, inl)
+            if best is None or found.estimate.inliers > best.estimate.inliers:
+                best = found
+        return best
+
+    def _optimised(
+        self, frame: StereoFrame, T: np.ndarray, ids: np.ndarray, kp: np.ndarray, inl: np.ndarray
+    ) -> _Candidate:
+        """A RANSAC pose optimised on every match, and on RANSAC's inliers ``inl`` alone:
+        with most matches wrong the first can leave the right pose (in the vessel, 37 of
+        101 inliers 7 mm from the truth ended 3.3 m away with 3)."""
         est = self._pose(frame, T, ids, kp)
-        inl = inl.ravel()
         if est.inliers < len(inl):
             alone = self._pose(frame, T, ids[inl], kp[inl])
             if alone.inliers > est.inliers:

@@ -1,0 +1,104 @@
+"""Absolute pose with a known vertical: RANSAC over pairs of stereo points.
+
+Where an IMU says where gravity points in the camera and the map knows its up direction,
+a camera pose has four unknowns left: the turn about the vertical and the position. Two
+matches of map points to keypoints with a stereo depth fix them (the horizontal
+direction between the two points, seen in the map and in the camera, gives the turn;
+either point then gives the position), against five for EPnP with no vertical. At the
+inlier ratios of a relocalisation off the mapped path (a fifth of the matches right, or
+fewer) a sample of two is all right 4 % of the time against 0.03 % for five, so 300
+hypotheses find the pose where EPnP's 300 rarely do. Every hypothesis is scored at once
+by its reprojection errors over all the matches (NumPy, batched), as PnP-RANSAC scores
+them.
+"""
+
+import numpy as np
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking the direction ``a`` onto ``b``."""
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    v, c = np.cross(a, b), float(a @ b)
+    if c < -1.0 + 1e-12:  # opposite: half a turn about any axis square to a
+        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    V = _skew(v)
+    return np.eye(3) + V + V @ V / (1.0 + c)
+
+
+def upright_hypotheses(
+    P_w: np.ndarray, X_c: np.ndarray, pairs: np.ndarray, up_w: np.ndarray, down_c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-to-world rotations ``(H, 3, 3)`` and camera centres ``(H, 3)``, one per pair
+    ``(H, 2)`` of indices into the world points ``P_w`` and the same points in the camera
+    ``X_c``, for a camera whose gravity ``down_c`` is the world's ``−up_w``."""
+    u = up_w / np.linalg.norm(up_w)
+    R_g = align(down_c, -u)  # camera axes → gravity-aligned axes (world's up is up)
+    e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    i, j = pairs[:, 0], pairs[:, 1]
+    d_w = P_w[i] - P_w[j]
+    d_q = (X_c[i] - X_c[j]) @ R_g.T
+    theta = np.arctan2(d_w @ e2, d_w @ e1) - np.arctan2(d_q @ e2, d_q @ e1)
+    c, s = np.cos(theta)[:, None, None], np.sin(theta)[:, None, None]
+    R_u = c * np.eye(3) + s * _skew(u) + (1.0 - c) * np.outer(u, u)  # about the vertical
+    R_wc = R_u @ R_g
+
+    def centre_by(k: np.ndarray) -> np.ndarray:
+        return P_w[k] - np.einsum("hab,hb->ha", R_wc, X_c[k])
+
+    centre = 0.5 * (centre_by(i) + centre_by(j))
+    return R_wc, centre
+
+
+def upright_ransac(
+    P_w: np.ndarray,
+    X_c: np.ndarray,
+    xy: np.ndarray,
+    K: np.ndarray,
+    up_w: np.ndarray,
+    down_c: np.ndarray,
+    iterations: int = 300,
+    threshold: float = 3.0,
+    min_separation: float = 0.05,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The pose ``T_cw`` with the most matches within ``threshold`` px, and its inlier
+    mask, from ``iterations`` pairs of matches drawn from those with a stereo depth (rows
+    of ``X_c`` finite) whose points lie ≥ ``min_separation`` m apart across the vertical;
+    None when fewer than two such matches are given. ``P_w (N, 3)`` the map points,
+    ``X_c (N, 3)`` the keypoints' stereo points (NaN: none), ``xy (N, 2)`` the keypoints."""
+    with_depth = np.flatnonzero(np.isfinite(X_c[:, 2]))
+    if len(with_depth) < 2:
+        return None
+    rng = np.random.default_rng(seed)
+    pairs = np.column_stack(
+        [rng.choice(with_depth, iterations), rng.choice(with_depth, iterations)]
+    )
+    u = up_w / np.linalg.norm(up_w)
+    d = P_w[pairs[:, 0]] - P_w[pairs[:, 1]]
+    across = np.linalg.norm(d - np.outer(d @ u, u), axis=1)
+    pairs = pairs[(pairs[:, 0] != pairs[:, 1]) & (across >= min_separation)]
+    if len(pairs) == 0:
+        return None
+    R_wc, centre = upright_hypotheses(P_w, X_c, pairs, up_w, down_c)
+    # every match in every hypothesis's camera: X = R_wcᵀ (P − c)
+    X = np.einsum("hba,hnb->hna", R_wc, P_w[None, :, :] - centre[:, None, :])
+    z = X[..., 2]
+    front = z > 1e-6
+    safe = np.where(front, z, 1.0)
+    uv = np.stack(
+        [K[0, 0] * X[..., 0] / safe + K[0, 2], K[1, 1] * X[..., 1] / safe + K[1, 2]], axis=-1
+    )
+    ok = front & (np.linalg.norm(uv - xy[None], axis=-1) < threshold)
+    best = int(np.argmax(ok.sum(axis=1)))
+    T_cw = np.eye(4)
+    T_cw[:3, :3] = R_wc[best].T
+    T_cw[:3, 3] = -R_wc[best].T @ centre[best]
+    return T_cw, ok[best]
