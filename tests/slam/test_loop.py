@@ -1,6 +1,7 @@
 """Place recognition and loop closure (issue 23): the vocabulary and its file, the
-database, the detector's consistency, the pose graph, the drift guard, and the loop
-closed on a rendered loop mission but on neither the rendered room nor KITTI."""
+database, the detector's consistency, the pose graph (SE(3) and Sim(3)), the drift
+guard, and the loop closed on a rendered loop mission (stereo, and monocular in Sim(3))
+but on neither the rendered room nor KITTI."""
 
 from dataclasses import replace
 from pathlib import Path
@@ -15,14 +16,22 @@ from aeroinspect.errors import InputError
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.sim.glide import loop_route, render_route
 from aeroinspect.slam.geometry import invert
-from aeroinspect.slam.loop import LoopCloser, LoopConfig, _Check, _Detector, pose_graph
+from aeroinspect.slam.loop import (
+    LoopCloser,
+    LoopConfig,
+    _Check,
+    _Detector,
+    pose_graph,
+    scale_of,
+    sim3_pose_graph,
+)
 from aeroinspect.slam.places import (
     PlaceDatabase,
     Vocabulary,
     builtin_vocabulary,
     train_vocabulary,
 )
-from aeroinspect.slam.system import run_stereo
+from aeroinspect.slam.system import run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
 
 
@@ -146,6 +155,38 @@ def test_the_pose_graph_spreads_a_loop_error_over_the_ring(rng) -> None:
     assert np.allclose(fixed[0], drifted[0], atol=1e-6)  # the first keyframe holds
 
 
+def test_the_sim3_pose_graph_takes_out_a_monocular_scale_drift() -> None:
+    """Monocular odometry round a ring whose map shrinks 1 % a step (its scale drifts):
+    the loop measures the newest keyframe's pose in the old map and the scale between
+    them. In Sim(3) the graph spreads the drift of scale over the ring, so the positions
+    come close to the truth; the first keyframe holds, the last gets the loop's scale."""
+    truth = _ring(40)
+    steps = [invert(truth[i]) @ truth[i + 1] for i in range(39)]
+    drifted, shrink = [truth[0]], 1.0
+    for step in steps:
+        shrink *= 0.99
+        scaled = step.copy()
+        scaled[:3, 3] *= shrink
+        drifted.append(drifted[-1] @ scaled)
+    drifted = np.array(drifted)
+    odometry = [(i, i + 1, invert(drifted[i]) @ drifted[i + 1]) for i in range(39)]
+    S_39 = truth[39].copy()
+    S_39[:3, :3] *= 1.0 / shrink  # old units per unit of the newest keyframe's map
+    loop = (39, 0, np.linalg.inv(S_39) @ truth[0])
+    before = np.linalg.norm(drifted[:, :3, 3] - truth[:, :3, 3], axis=1)
+    fixed = sim3_pose_graph(drifted, [*odometry, loop], 0.01, 0.01, 0.01)
+    after = np.linalg.norm(fixed[:, :3, 3] - truth[:, :3, 3], axis=1)
+    assert before.max() > 0.5
+    assert after.max() < 0.1 * before.max()
+    assert np.allclose(fixed[0], drifted[0], atol=1e-6)
+    assert np.isclose(scale_of(fixed[39]), 1.0 / shrink, rtol=0.02)
+    # SE(3) cannot take it out: the translation edges disagree in length
+    rigid_fixed = pose_graph(
+        drifted, [*odometry, (39, 0, invert(truth[39]) @ truth[0])], 0.01, 0.01
+    )
+    assert np.linalg.norm(rigid_fixed[:, :3, 3] - truth[:, :3, 3], axis=1).max() > 2 * after.max()
+
+
 def _check(poses: np.ndarray, loops=()) -> _Check:
     n = len(poses)
     pairs = [(i, i + 1) for i in range(n - 1)]
@@ -207,6 +248,29 @@ def test_the_loop_mission_closes_its_true_loop_and_the_final_map_is_better(loop_
 
 
 @pytest.mark.slow
+def test_a_monocular_lap_closes_in_sim3_and_its_scale_drift_goes(tmp_path: Path) -> None:
+    """One lap of the loop mission (10 m, 812 frames) tracked monocular: the map's scale
+    drifts (18 cm Sim(3) ATE without closure); where the lap comes back to its start the
+    loop is closed in Sim(3), its scale measured from the points the frame sees in both
+    maps, and the final map's trajectory is several times closer to the truth. Before the
+    drift guard took monocular positions into account, the view down the axis 2.3 m on
+    closed a false loop there."""
+    render_route(tmp_path / "lap", loop_route(1))
+    sequence = open_dataset(tmp_path / "lap")
+    config = TrackerConfig(loop_closure=True)
+    closed = run_mono(sequence, "afe", config)
+    open_ = run_mono(sequence, "afe", replace(config, loop_closure=False))
+    assert closed.lost_at is None and closed.closures, "no loop closed"
+    for loop in closed.closures:
+        gap = _truth_at(sequence, loop.frame) - _truth_at(sequence, loop.candidate_frame)
+        assert np.linalg.norm(gap) < 0.5 and loop.frame > 0.8 * len(sequence)
+        assert loop.scale > 0  # old map units per new one
+    err_closed, *_ = ape(sequence.groundtruth, closed.corrected, Alignment.SIM3, max_diff=0.02)
+    err_open, *_ = ape(sequence.groundtruth, open_.trajectory, Alignment.SIM3, max_diff=0.02)
+    assert err_closed.rmse <= 0.6 * err_open.rmse, (err_closed.rmse, err_open.rmse)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["room", "kitti"])
 def test_no_loop_closes_where_the_path_never_comes_back(name: str, shared_data: Path) -> None:
     if name == "room":
@@ -216,6 +280,8 @@ def test_no_loop_closes_where_the_path_never_comes_back(name: str, shared_data: 
     config = TrackerConfig(loop_closure=True)
     result = run_stereo(sequence, "afe", config)
     assert result.closures == [] and result.lost_at is None
+    mono = run_mono(sequence, "afe", config)  # nor in Sim(3)
+    assert mono.closures == [] and mono.lost_at is None
     if name == "kitti":  # and nothing changed: the trajectory is the one without closure
         plain = run_stereo(sequence, "afe", replace(config, loop_closure=False))
         assert np.array_equal(result.trajectory.positions, plain.trajectory.positions)

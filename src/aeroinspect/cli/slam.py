@@ -130,8 +130,9 @@ def run_command(
     loop_closure: Annotated[
         bool,
         typer.Option(
-            help="Place recognition and loop closure (stereo); the trajectory written is then "
-            "the one the final map gives (every frame on its keyframe)."
+            help="Place recognition and loop closure (stereo: SE(3), monocular: Sim(3)); the "
+            "trajectory written is then the one the final map gives (every frame on its "
+            "keyframe)."
         ),
     ] = False,
     vocabulary: Annotated[
@@ -160,8 +161,6 @@ def run_command(
         raise InputError(f"{dataset}: no right camera; use --mono")
     if monocular and (save_map or load_map):
         raise InputError("--save-map and --load-map need stereo (a monocular map has no scale)")
-    if monocular and loop_closure:
-        raise InputError("--loop-closure needs stereo (monocular Sim(3) closure is not built)")
     marker = None
     if fiducial is not None:
         from aeroinspect.slam.fiducial import parse_marker

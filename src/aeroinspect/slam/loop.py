@@ -1,5 +1,5 @@
-"""Loop closure for the stereo tracker (ORB-SLAM's LoopClosing thread), off the tracking
-path.
+"""Loop closure for the stereo and monocular trackers (ORB-SLAM's LoopClosing thread), off
+the tracking path.
 
 1. **Detection**, on the loop thread, for every keyframe: its bag of words
    (:mod:`aeroinspect.slam.places`) is scored against every earlier keyframe. A
@@ -35,6 +35,14 @@ path.
    old one in every keyframe, so tracking goes on in the old map (and local BA holds
    the old keyframes that made them fixed, ``window_problem(origins=True)``).
 
+A monocular map drifts in scale too, so its loop is a similarity (ORB-SLAM's Sim(3)): the
+scale between the maps is the median ratio of the depths, along the same keypoint's ray,
+of the point the frame tracked and the old point the check matched there
+(:meth:`LoopCloser._scale`); the graph's nodes are GTSAM ``Similarity3``
+(:func:`sim3_pose_graph`); every correction is a similarity, which scales the points,
+the tracker's velocity and the keyframes' units (``StereoTracker.keyframe_scale``); and
+the drift guard allows ``LoopConfig.mono_drift``.
+
 Every result is applied at a fixed frame (waiting for the thread only if it is not done
 by then), so a run is reproducible whatever the machine's load, as local mapping's is
 (:mod:`aeroinspect.slam.mapping`). :attr:`LoopCloser.closures` lists the loops closed;
@@ -66,7 +74,9 @@ class LoopConfig:
     ``ransac_iterations``: the check's PnP-RANSAC's (ORB-SLAM's Sim(3) RANSAC's 300; a
     candidate that fails costs all of them);
     ``delay``: frames from handing work to the loop thread to applying its result;
-    ``rotation_sigma`` (rad) and ``translation_sigma`` (m): every pose-graph edge's.
+    ``rotation_sigma`` (rad) and ``translation_sigma`` (m): every pose-graph edge's, and
+    ``scale_sigma`` (of the log scale) a monocular graph's; ``min_scale_pairs``: points a
+    monocular loop's frame tracked in both maps, whose depths give the scale between them.
     ``drift`` (share of the distance flown), ``drift_floor`` (m), ``rotation_drift``
     (deg/m) and ``rotation_floor`` (deg): the odometry's drift the loop must agree with.
     Between the candidate and the newest keyframe the graph holds a path of length ``s``
@@ -75,7 +85,9 @@ class LoopConfig:
     is the aliasing guard of a vessel whose plates and seams repeat: on the loop mission
     the view down the axis from 3.1 m "matched" the first keyframe with 172 inliers and a
     pose 3.3 m off. The default rate is six times the odometry's drift there (6.7 cm in
-    40 m without closure)."""
+    40 m without closure). A monocular map's positions drift with its scale, so its rate is
+    ``mono_drift`` (six times the 1.8 % a lap of that mission drifted monocular, 18 cm
+    Sim(3) ATE in 10 m; the map's units are near metres, its first median depth 1)."""
 
     vocabulary: Path | None = None
     consistency: int = 3
@@ -86,7 +98,10 @@ class LoopConfig:
     delay: int = 2
     rotation_sigma: float = 0.01
     translation_sigma: float = 0.01
+    scale_sigma: float = 0.01
+    min_scale_pairs: int = 10
     drift: float = 0.01
+    mono_drift: float = 0.1
     drift_floor: float = 0.02
     rotation_drift: float = 1.0
     rotation_floor: float = 1.0
@@ -118,6 +133,8 @@ class _Check:
     loops: list[tuple[int, int, np.ndarray]]  # the loops closed before (keyframe ids)
     newest_frame: int  # the frame the newest keyframe was made at
     compactions: int
+    mono: bool = False  # a monocular map: Sim(3), the scale found from the points
+    tracked_xyz: dict[int, np.ndarray] = field(default_factory=dict)  # keypoint → its point
 
 
 @dataclass
@@ -140,7 +157,8 @@ class Closure:
     geometric check's ``inliers`` and the candidate's pose in the newest keyframe's
     frame as the loop measured it (``edge``, 4×4 as lists); the pose graph moved the
     newest keyframe by ``translation`` m and ``rotation`` deg; ``fused`` points merged
-    into the old map."""
+    into the old map; ``scale``: old map units per new one at the loop (1 for stereo;
+    monocular maps drift in scale)."""
 
     frame: int
     keyframe: int
@@ -152,6 +170,7 @@ class Closure:
     translation: float = 0.0
     rotation: float = 0.0
     fused: int = 0
+    scale: float = 1.0
 
 
 @dataclass
@@ -236,6 +255,52 @@ def pose_graph(
     params.setMaxIterations(50)
     result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
     return np.array([result.atPose3(i).matrix() for i in range(len(poses))])
+
+
+def scale_of(W: np.ndarray) -> float:
+    """The scale of a similarity ``W`` (4×4, ``x → sRx + t``)."""
+    return float(np.cbrt(np.linalg.det(W[:3, :3])))
+
+
+def _to_sim3(W: np.ndarray) -> "gtsam.Similarity3":
+    s = scale_of(W)
+    return gtsam.Similarity3(gtsam.Rot3(rigid(W)[:3, :3]), W[:3, 3] / s, s)
+
+
+def _from_sim3(S: "gtsam.Similarity3") -> np.ndarray:
+    m = S.matrix()  # GTSAM's [R t/s; 0 1/s], the same map as [sR t; 0 1]
+    return m / m[3, 3]
+
+
+def sim3_pose_graph(
+    poses: np.ndarray,
+    edges: list[tuple[int, int, np.ndarray]],
+    rotation_sigma: float,
+    translation_sigma: float,
+    scale_sigma: float,
+    fixed: int = 0,
+) -> np.ndarray:
+    """:func:`pose_graph` in Sim(3) (ORB-SLAM's monocular essential graph): the poses are
+    similarities ``(K, 4, 4)`` (camera to world, ``x → sRx + t``; odometry's with s = 1),
+    each edge ``(a, b, S_ab)`` a measured ``S_a⁻¹ · S_b`` (GTSAM ``Similarity3``); the
+    new poses, each with the scale that takes its camera's units into the fixed node's."""
+    graph = gtsam.NonlinearFactorGraph()
+    sigmas = np.array([rotation_sigma] * 3 + [translation_sigma] * 3 + [scale_sigma])
+    noise = gtsam.noiseModel.Diagonal.Sigmas(sigmas)
+    values = gtsam.Values()
+    for i, W in enumerate(poses):
+        values.insert(i, _to_sim3(W))
+    graph.add(
+        gtsam.PriorFactorSimilarity3(
+            fixed, _to_sim3(poses[fixed]), gtsam.noiseModel.Diagonal.Sigmas(sigmas * 1e-3)
+        )
+    )
+    for a, b, S_ab in edges:
+        graph.add(gtsam.BetweenFactorSimilarity3(a, b, _to_sim3(S_ab), noise))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(50)
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    return np.array([_from_sim3(result.atSimilarity3(i)) for i in range(len(poses))])
 
 
 def _fusion(c: _Check, found) -> list[tuple[int, int]]:
@@ -384,41 +449,82 @@ class LoopCloser:
         where = {i: n for n, i in enumerate(node_ids)}
         pairs = {(n, n + 1) for n in range(len(node_ids) - 1)}
         pairs |= {(where[a], where[b]) for a, b in self._covisible if a in where and b in where}
+        xyz = dict(zip(kp.tolist(), world.positions[ids], strict=True)) if tracker.mono else {}
         return _Check(
             frame, key, candidate, sub, point_ids, at, tracker._T_cw.copy(),
             dict(zip(kp.tolist(), ids.tolist(), strict=True)), node_ids,
             np.array([T for _, T in nodes]), sorted(pairs), list(self.edges),
-            world.keyframes[-1].frame, world.compactions,
+            world.keyframes[-1].frame, world.compactions, tracker.mono, xyz,
         )  # fmt: skip
 
     # -- on the loop thread --------------------------------------------------------------
 
     def _verify(self, c: _Check) -> _Verdict:
-        """The geometric check, the drift guard, then the pose graph."""
+        """The geometric check, the drift guard, then the pose graph (monocular: the
+        scale between the maps from the points the frame sees in both, then Sim(3))."""
         name = f"keyframe {c.key} → {c.candidate}"
         found = self._located(c)
         if isinstance(found, str):
             return _Verdict(f"{name}: {found}")
-        # the newest keyframe as the loop puts it (its pose relative to the frame kept)
+        scale = 1.0
+        if c.mono:
+            scale = self._scale(c, found)
+            if isinstance(scale, str):
+                return _Verdict(f"{name}: {scale}")
+        # the newest keyframe as the loop puts it (its pose relative to the frame kept,
+        # its translation in the old map's units)
         newest = len(c.ids) - 1
-        T_wc_loop = invert(found.estimate.T_cw) @ c.T_cw @ c.poses[newest]
+        T_frame_kf = c.T_cw @ c.poses[newest]
+        T_frame_kf[:3, 3] *= scale
+        T_wc_loop = invert(found.estimate.T_cw) @ T_frame_kf
         old = c.ids.index(c.candidate)
         why = self._disagreement(c, old, T_wc_loop)
         if why is not None:
             return _Verdict(f"{name}: {why}")
-        edge = (c.ids[newest], c.candidate, invert(T_wc_loop) @ c.poses[old])
+        cfg = self.config
+        if c.mono:  # the similarity taking the newest keyframe's own units into the old map
+            S_loop = T_wc_loop.copy()
+            S_loop[:3, :3] *= scale
+            edge = (c.ids[newest], c.candidate, np.linalg.inv(S_loop) @ c.poses[old])
+        else:
+            edge = (c.ids[newest], c.candidate, invert(T_wc_loop) @ c.poses[old])
         where = {i: n for n, i in enumerate(c.ids)}
         edges = [(a, b, invert(c.poses[a]) @ c.poses[b]) for a, b in c.pairs]
         edges += [
             (where[a], where[b], T) for a, b, T in [*c.loops, edge] if a in where and b in where
         ]
-        cfg = self.config
-        optimised = pose_graph(c.poses, edges, cfg.rotation_sigma, cfg.translation_sigma)
+        if c.mono:
+            optimised = sim3_pose_graph(c.poses, edges, cfg.rotation_sigma,
+                                        cfg.translation_sigma, cfg.scale_sigma)  # fmt: skip
+        else:
+            optimised = pose_graph(c.poses, edges, cfg.rotation_sigma, cfg.translation_sigma)
         record = Closure(
             c.frame.index, c.ids[newest], c.newest_frame, c.candidate,
             c.submap.keyframes[c.at].frame, found.estimate.inliers, edge[2].tolist(),
+            scale=scale,
         )  # fmt: skip
         return _Verdict(None, edge, optimised, _fusion(c, found), record, c)
+
+    def _scale(self, c: _Check, found) -> float | str:
+        """Old map units per new one (monocular): the median ratio of the depths of the
+        points the frame tracked and the old points the check matched at the same
+        keypoints (the same ray: its two depths), each in its own map's pose of the
+        frame; why not, with fewer than ``min_scale_pairs`` of them."""
+        inl = found.estimate.inlier
+        T_loop, ratios = found.estimate.T_cw, []
+        for j, o in zip(found.kp[inl].tolist(), found.ids[inl].tolist(), strict=True):
+            x_new = c.tracked_xyz.get(j)
+            if x_new is None:
+                continue
+            d_new = np.linalg.norm(c.T_cw[:3, :3] @ x_new + c.T_cw[:3, 3])
+            d_old = np.linalg.norm(T_loop[:3, :3] @ c.submap.positions[o] + T_loop[:3, 3])
+            if d_new > 0:
+                ratios.append(d_old / d_new)
+        if len(ratios) < self.config.min_scale_pairs:
+            return (
+                f"{len(ratios)} points seen in both maps < {self.config.min_scale_pairs}: no scale"
+            )
+        return float(np.median(ratios))
 
     def _located(self, c: _Check):
         """The frame's pose in the candidate's neighbourhood (PnP-RANSAC, the local map,
@@ -458,7 +564,7 @@ class LoopCloser:
         D = invert(c.poses[newest]) @ T_wc_loop
         moved, turned = float(np.linalg.norm(D[:3, 3])), _angle(D[:3, :3])
         cfg = self.config
-        t_max = 3 * (cfg.drift_floor + cfg.drift * path)
+        t_max = 3 * (cfg.drift_floor + (cfg.mono_drift if c.mono else cfg.drift) * path)
         r_max = 3 * (cfg.rotation_floor + cfg.rotation_drift * path)
         if moved > t_max or turned > r_max:
             return (
@@ -494,6 +600,11 @@ class LoopCloser:
             for i, T_new, T_old in zip(c_ids, v.optimised, v.check.poses, strict=True)
         }
         newest = corrections[c_ids[-1]]
+        if v.check.mono:  # each keyframe's units, scaled as its correction scales them
+            scales = tracker.keyframe_scale
+            for kf_id in [*(r.id for r in world.retired), *(k.id for k in world.keyframes)]:
+                s = scale_of(corrections.get(kf_id, newest))
+                scales[kf_id] = scales.get(kf_id, 1.0) * s
         for kf in world.keyframes:
             kf.T_wc = rigid(corrections.get(kf.id, newest) @ kf.T_wc)
         world.retired = [
@@ -514,7 +625,7 @@ class LoopCloser:
         self.edges.append(v.edge)
         record = v.record
         record.translation = float(np.linalg.norm(newest[:3, 3]))
-        record.rotation = _angle(newest[:3, :3])
+        record.rotation = _angle(rigid(newest)[:3, :3])
         if world.compactions == v.check.compactions:
             record.fused = self._fuse(world, v.fusion)
             old = np.array([o for _, o in v.fusion], np.int64)

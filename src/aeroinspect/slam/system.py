@@ -102,8 +102,6 @@ class VisualOdometry:
             )
         if not mono and not rig.stereo:
             raise InputError(f"{where}: not a stereo dataset (no right camera)")
-        if mono and config.loop_closure:
-            raise InputError("loop closure needs stereo (monocular Sim(3) closure is not built)")
         if keypoint_model is not None and FRONTENDS[frontend].detector != "learned":
             raise InputError(f"a keypoint model is for the learned front end, not {frontend}")
         cv2.setRNGSeed(seed)
@@ -294,14 +292,19 @@ class VisualOdometry:
         (ORB-SLAM's saved trajectory: each frame's pose relative to the newest keyframe
         when it was tracked, on that keyframe's pose now, after local BA and loop
         closures). Frames of earlier maps (``reinit``) and of culled keyframes are
-        left out."""
+        left out. Monocular (with loop closure): each relative translation in its
+        keyframe's units now (:attr:`StereoTracker.keyframe_scale`)."""
         m = self.tracker.map
         poses = {r.id: r.T_wc for r in m.retired} | {k.id: k.T_wc for k in m.keyframes}
-        return {
-            i: self._anchor @ poses[kf] @ T
-            for i, (gen, kf, T) in self._relative.items()
-            if gen == self._resets and kf in poses
-        }
+        scales = self.tracker.keyframe_scale
+        out = {}
+        for i, (gen, kf, T) in self._relative.items():
+            if gen == self._resets and kf in poses:
+                if kf in scales:
+                    T = T.copy()
+                    T[:3, 3] *= scales[kf]
+                out[i] = self._anchor @ poses[kf] @ T
+        return out
 
     def _prepare(self, frame: Frame) -> tuple[StereoFrame, np.ndarray, dict, dict]:
         grey = to_grey(frame.image)
@@ -399,13 +402,12 @@ class VisualOdometry:
             if frame.down is not None:
                 down = np.asarray(frame.down, float)
                 self._up -= T_wc[:3, :3] @ (down / np.linalg.norm(down))
-            if not self.mono and self.tracker.map.keyframes:
+            if (not self.mono or self.config.loop_closure) and self.tracker.map.keyframes:
                 newest = self.tracker.map.keyframes[-1]
-                self._relative[frame.index] = (
-                    self._resets,
-                    newest.id,
-                    invert(newest.T_wc) @ result.T_wc,
-                )
+                relative = invert(newest.T_wc) @ result.T_wc
+                if newest.id in self.tracker.keyframe_scale:  # in the keyframe's first units
+                    relative[:3, 3] /= self.tracker.keyframe_scale[newest.id]
+                self._relative[frame.index] = (self._resets, newest.id, relative)
         cov, velocity = result.covariance, result.velocity
         if T_wc is not None:  # both into the anchored world frame
             A = np.kron(np.eye(2), self._anchor[:3, :3])
@@ -469,7 +471,7 @@ def _track(
     seconds = time.perf_counter() - began
     traj = _trajectory({i: posed[i] for i in sorted(posed)})
     corrected, closures = None, []
-    if not vo.mono:
+    if not vo.mono or vo.config.loop_closure:
         vo.tracker.finish_mapping()
         fixed = vo.corrected_poses()
         corrected = _trajectory({i: (stamps[i], fixed[i]) for i in sorted(fixed)})

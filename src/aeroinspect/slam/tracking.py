@@ -63,7 +63,7 @@ from aeroinspect.features._kernels import pairs_within, unique_best_matches
 from aeroinspect.features.frame import StereoFrame
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
 from aeroinspect.slam.frame import StereoCamera
-from aeroinspect.slam.geometry import from_rvec, invert, project
+from aeroinspect.slam.geometry import from_rvec, invert, project, rigid
 from aeroinspect.slam.loop import LoopCloser, LoopConfig
 from aeroinspect.slam.map import KeyFrame, Map
 from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper
@@ -268,6 +268,9 @@ class StereoTracker:
         self.localisation_only = False
         self._ref_index: int | None = None
         self.loops: LoopCloser | None = None  # made at the first keyframe (its descriptors)
+        # monocular: per keyframe id, old map units per unit of its own points and poses
+        # relative to it, from Sim(3) loop closures (absent: 1)
+        self.keyframe_scale: dict[int, float] = {}
         # gravity: the map's up direction (world frame) where known, and where the IMU
         # says down points in this frame's camera (set before each frame; None: unknown)
         self.up_w: np.ndarray | None = None
@@ -828,6 +831,13 @@ class StereoTracker:
         """Carry the current pose and velocity along with a correction ``C`` of the map
         (world to world) made by local BA or a loop closure."""
         if self._T_cw is None:
+            return
+        scale = float(np.cbrt(np.linalg.det(C[:3, :3])))
+        if abs(scale - 1.0) > 1e-9:  # a similarity (a monocular loop): scale the velocity
+            self._T_cw = invert(rigid(C @ invert(self._T_cw)))
+            if self._motion is not None:
+                R = C[:3, :3] / scale
+                self._motion = _Motion(R @ self._motion.omega, scale * R @ self._motion.v)
             return
         self._T_cw = invert(C @ invert(self._T_cw))
         if self._motion is not None:
