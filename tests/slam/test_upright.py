@@ -20,8 +20,9 @@ def test_the_pose_is_found_among_four_fifths_of_wrong_matches() -> None:
     """A camera rolled, pitched and turned, 200 stereo matches of which 160 are wrong
     (their map points elsewhere), stereo points 5 mm noisy: RANSAC over pairs with the
     camera's gravity gives the pose within 3 cm and 1° (a hypothesis from two points; the
-    tracker's pose optimisation refines it) and the 40 right matches as its inliers; EPnP-RANSAC with the
-    same 300 iterations rarely would (0.2⁵: 0.03 % of its samples are all right)."""
+    tracker's pose optimisation refines it) and the 40 right matches as its inliers;
+    EPnP-RANSAC with the same 300 iterations rarely would (0.2⁵: 0.03 % of its samples
+    are all right)."""
     rng = np.random.default_rng(1)
     R_wc = Rotation.from_euler("xyz", [-95.0, 4.0, 30.0], degrees=True).as_matrix()
     c = np.array([1.0, 0.2, -0.3])
