@@ -93,7 +93,7 @@ def readme_row(results: list[dict]) -> str:
         bad = [s for s in r["starts"] if s["error_m"] is not None and not s["ok"]]
         if bad:
             wrong.append(f"`{r['frontend']}`{imu} gave {len(bad)} wrong pose(s), " + ", ".join(
-                f"{100 * s['error_m']:.0f} cm / {s['error_deg']:.1f}°" for s in bad))  # fmt: skip
+                f"{100 * s['error_m']:.1f} cm / {s['error_deg']:.2f}°" for s in bad))  # fmt: skip
     note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
     where = ("the default inspection mission (`--mapping mission`)"
              if first.get("mapping") == "mission" else "a vessel glide")  # fmt: skip
@@ -105,7 +105,8 @@ def readme_row(results: list[dict]) -> str:
             f"), localised within 5 cm and 2° in {first['frames']} frames "
             f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
             f"--frontend F{' --mapping mission' if first.get('mapping') == 'mission' else ''}"
-            f" [--imu]` |")  # fmt: skip
+            f" [--imu]{'' if len(seeds) == 1 else ' --seeds ' + ' '.join(map(str, seeds))}"
+            "` |")  # fmt: skip
 
 
 def main() -> int:

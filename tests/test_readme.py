@@ -36,6 +36,15 @@ def test_the_mission_map_relocalisation_row_is_the_committed_results() -> None:
     assert row in (ROOT / "README.md").read_text().splitlines()
 
 
+def test_the_mission_map_relocalisation_row_with_gravity_is_the_committed_results() -> None:
+    row = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks/relocalise.py"), "--from",
+         *(str(ROOT / f"benchmarks/relocalise_{f}_mission_imu.json") for f in ("afe", "learned"))],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    assert row in (ROOT / "README.md").read_text().splitlines()
+
+
 def test_the_loop_closure_row_is_the_committed_results() -> None:
     row = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks/loop_closure.py"), "--from",
