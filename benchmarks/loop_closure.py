@@ -10,7 +10,11 @@ within 5 cm and 2° of the truth;
 frames per second. The gate: the final map's ATE with closure ≤ 0.6 × without, and no
 closure on the room or KITTI.
 
-    python benchmarks/loop_closure.py [--laps 4 --noise 2 --json out.json]
+With ``--mono`` the left camera alone, closed in Sim(3): the ATE is Sim(3)-aligned, and a
+loop is called true when its two places are within 0.5 m and its rotation within 2° of
+the truth (its translation is in the drifted map's units, which the truth has not).
+
+    python benchmarks/loop_closure.py [--laps 4 --noise 2 --mono --json out.json]
     python benchmarks/loop_closure.py --from out.json        # the README rows
 """
 
@@ -29,16 +33,17 @@ from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.sim.glide import loop_route, render_route
 from aeroinspect.sim.render import ImageEffects
 from aeroinspect.sim.world import VesselConfig
-from aeroinspect.slam.system import run_stereo
+from aeroinspect.slam.system import run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
-def _ate(sequence, trajectory) -> float | None:
+def _ate(sequence, trajectory, mono: bool = False) -> float | None:
     if trajectory is None or len(trajectory) < 3:
         return None
-    err, *_ = ape(sequence.groundtruth, trajectory, Alignment.SE3, max_diff=0.02)
+    alignment = Alignment.SIM3 if mono else Alignment.SE3
+    err, *_ = ape(sequence.groundtruth, trajectory, alignment, max_diff=0.02)
     return float(err.rmse)
 
 
@@ -48,9 +53,10 @@ def _truth(sequence, frame_times: dict[int, float], frame: int) -> np.ndarray:
     return gt.matrices()[int(np.argmin(np.abs(gt.timestamps - frame_times[frame])))]
 
 
-def run(sequence, frontend: str, loop_closure: bool, seed: int) -> dict:
-    result = run_stereo(sequence, frontend, TrackerConfig(loop_closure=loop_closure), seed=seed,
-                        warm_up=True)  # fmt: skip
+def run(sequence, frontend: str, loop_closure: bool, seed: int, mono: bool = False) -> dict:
+    runner = run_mono if mono else run_stereo
+    result = runner(sequence, frontend, TrackerConfig(loop_closure=loop_closure), seed=seed,
+                    warm_up=True)  # fmt: skip
     times = {f["frame"]: f["timestamp"] for f in result.stats}
     loops = []
     for c in result.closures:
@@ -62,15 +68,18 @@ def run(sequence, frontend: str, loop_closure: bool, seed: int) -> dict:
         row["edge_error_deg"] = float(
             np.degrees(np.arccos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
         )
-        row["true"] = row["edge_error_m"] <= 0.05 and row["edge_error_deg"] <= 2.0
+        if mono:  # the edge's translation is in map units
+            row["true"] = row["places_apart_m"] <= 0.5 and row["edge_error_deg"] <= 2.0
+        else:
+            row["true"] = row["edge_error_m"] <= 0.05 and row["edge_error_deg"] <= 2.0
         loops.append(row)
     return {
         "loop_closure": loop_closure,
         "frames": result.frames,
         "tracked": len(result.trajectory),
         "lost_at": result.lost_at,
-        "ate_tracked_m": _ate(sequence, result.trajectory),
-        "ate_final_m": _ate(sequence, result.corrected),
+        "ate_tracked_m": _ate(sequence, result.trajectory, mono),
+        "ate_final_m": _ate(sequence, result.corrected, mono),
         "loops": loops,
         "fps": result.frames / max(result.seconds, 1e-9),
     }
@@ -93,18 +102,24 @@ def readme_rows(result: dict) -> str:
     )
     held = ratio <= 0.6 and true == len(on["loops"]) and not any(
         r["loops"] for r in result["negatives"].values())  # fmt: skip
+    mono = result.get("mono", False)
+    laps = f"{result['laps']} lap{'s' if result['laps'] > 1 else ''}"
+    mode, align = ("monocular", "Sim3") if mono else ("stereo", "SE3")
+    truth = ("the places within 0.5 m, the rotation within 2° of the truth" if mono
+             else "the relative pose measured within 5 cm and 2° of the truth")  # fmt: skip
+    command = "python benchmarks/loop_closure.py" + (
+        f" --mono --laps {result['laps']}" if mono else "")  # fmt: skip
     return (
-        f"| loop closure, the loop mission ({result['laps']} laps, {result['length_m']:.0f} m, "
-        f"noise σ {result['noise']:g}, stereo `{result['frontend']}`): RMS ATE (SE3) of the "
-        f"final map with / without closure (as tracked in brackets); loops closed (true: the "
-        f"relative pose measured within 5 cm and 2° of the truth); fps; closures on paths "
-        f"that never come back "
+        f"| loop closure, the loop mission ({laps}, {result['length_m']:.0f} m, "
+        f"noise σ {result['noise']:g}, {mode} `{result['frontend']}`): RMS ATE ({align}) of "
+        f"the final map with / without closure (as tracked in brackets); loops closed (true: "
+        f"{truth}); fps; closures on paths that never come back "
         f"| {100 * on['ate_final_m']:.2f} / {100 * off['ate_final_m']:.2f} cm = "
         f"**{ratio:.2f}×** ({100 * on['ate_tracked_m']:.2f} / {100 * off['ate_tracked_m']:.2f}"
         f" cm); {len(on['loops'])} loops, {true} true (worst edge {100 * worst:.1f} cm off "
         f"the truth); "
         f"{on['fps']:.1f} / {off['fps']:.1f} fps; {others} (gates ≤ 0.6×, none: "
-        f"**{'hold' if held else 'not met'}**) | `python benchmarks/loop_closure.py` |"
+        f"**{'hold' if held else 'not met'}**) | `{command}` |"
     )
 
 
@@ -117,6 +132,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--keep", type=Path, help="render the mission here (and reuse it)")
+    parser.add_argument("--mono", action="store_true", help="the left camera, Sim(3)")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     if args.source:
@@ -131,16 +147,17 @@ def main() -> int:
         sequence = open_dataset(root)
         loop = {}
         for on in (False, True):
-            loop["on" if on else "off"] = r = run(sequence, args.frontend, on, args.seed)
+            loop["on" if on else "off"] = r = run(sequence, args.frontend, on, args.seed,
+                                                  args.mono)  # fmt: skip
             print(_describe(f"loop mission, closure {'on' if on else 'off'}", r), flush=True)
     negatives = {}
     for name, make in (("room", lambda: photo_room(args.data)),
                        ("KITTI_sequence_1", lambda: open_dataset(
                            args.data / "kitti_odom_snippets/KITTI_sequence_1"))):  # fmt: skip
-        negatives[name] = r = run(make(), args.frontend, True, args.seed)
+        negatives[name] = r = run(make(), args.frontend, True, args.seed, args.mono)
         print(_describe(name, r), flush=True)
     result = {"laps": args.laps, "length_m": route.length(), "noise": args.noise,
-              "frontend": args.frontend, "seed": args.seed, "loop": loop,
+              "frontend": args.frontend, "seed": args.seed, "mono": args.mono, "loop": loop,
               "negatives": negatives}  # fmt: skip
     print(readme_rows(result))
     if args.json is not None:

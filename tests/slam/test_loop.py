@@ -266,7 +266,7 @@ def test_a_monocular_lap_closes_in_sim3_and_its_scale_drift_goes(tmp_path: Path)
         assert np.linalg.norm(gap) < 0.5 and loop.frame > 0.8 * len(sequence)
         assert loop.scale > 0  # old map units per new one
     err_closed, *_ = ape(sequence.groundtruth, closed.corrected, Alignment.SIM3, max_diff=0.02)
-    err_open, *_ = ape(sequence.groundtruth, open_.trajectory, Alignment.SIM3, max_diff=0.02)
+    err_open, *_ = ape(sequence.groundtruth, open_.corrected, Alignment.SIM3, max_diff=0.02)
     assert err_closed.rmse <= 0.6 * err_open.rmse, (err_closed.rmse, err_open.rmse)
 
 

@@ -288,12 +288,13 @@ class VisualOdometry:
         return self._resets + self.loops_closed
 
     def corrected_poses(self) -> dict[int, np.ndarray]:
-        """Every stereo frame tracked in the current map, as its final keyframes put it
+        """Every frame tracked in the current map, as its final keyframes put it
         (ORB-SLAM's saved trajectory: each frame's pose relative to the newest keyframe
         when it was tracked, on that keyframe's pose now, after local BA and loop
         closures). Frames of earlier maps (``reinit``) and of culled keyframes are
-        left out. Monocular (with loop closure): each relative translation in its
-        keyframe's units now (:attr:`StereoTracker.keyframe_scale`)."""
+        left out (monocular: the frames before initialisation too). Monocular relative
+        translations are scaled with their keyframe by Sim(3) closures
+        (:attr:`StereoTracker.keyframe_scale`)."""
         m = self.tracker.map
         poses = {r.id: r.T_wc for r in m.retired} | {k.id: k.T_wc for k in m.keyframes}
         scales = self.tracker.keyframe_scale
@@ -402,7 +403,7 @@ class VisualOdometry:
             if frame.down is not None:
                 down = np.asarray(frame.down, float)
                 self._up -= T_wc[:3, :3] @ (down / np.linalg.norm(down))
-            if (not self.mono or self.config.loop_closure) and self.tracker.map.keyframes:
+            if self.tracker.map.keyframes:
                 newest = self.tracker.map.keyframes[-1]
                 relative = invert(newest.T_wc) @ result.T_wc
                 if newest.id in self.tracker.keyframe_scale:  # in the keyframe's first units
@@ -420,7 +421,7 @@ class VisualOdometry:
 class RunResult:
     """Poses of the tracked frames (in order, up to where tracking stopped), one stats row
     per processed frame, where tracking was first lost (None if never) and, with
-    ``reinit``, every frame where it was lost and a new map was started. Stereo:
+    ``reinit``, every frame where it was lost and a new map was started;
     ``corrected``, the frames of the last map as its final keyframes put them
     (:meth:`VisualOdometry.corrected_poses`), and the loops closed (``closures``,
     :class:`~aeroinspect.slam.loop.Closure`)."""
@@ -470,13 +471,11 @@ def _track(
             posed[frame.index] = (frame.timestamp, step.T_wc)
     seconds = time.perf_counter() - began
     traj = _trajectory({i: posed[i] for i in sorted(posed)})
-    corrected, closures = None, []
-    if not vo.mono or vo.config.loop_closure:
-        vo.tracker.finish_mapping()
-        fixed = vo.corrected_poses()
-        corrected = _trajectory({i: (stamps[i], fixed[i]) for i in sorted(fixed)})
-        loops = vo.tracker.loops
-        closures = [] if loops is None else list(loops.closures)
+    vo.tracker.finish_mapping()
+    fixed = vo.corrected_poses()
+    corrected = _trajectory({i: (stamps[i], fixed[i]) for i in sorted(fixed)})
+    loops = vo.tracker.loops
+    closures = [] if loops is None else list(loops.closures)
     first = vo.losses[0] if vo.losses else None
     return RunResult(
         traj, stats, first, len(stats), list(vo.losses), vo.resets, seconds, corrected, closures
