@@ -68,37 +68,61 @@ def upright_ransac(
     threshold: float = 3.0,
     min_separation: float = 0.05,
     seed: int = 0,
+    confidence: float = 0.999,
+    chunk: int = 32,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The pose ``T_cw`` with the most matches within ``threshold`` px, and its inlier
-    mask, from ``iterations`` pairs of matches drawn from those with a stereo depth (rows
-    of ``X_c`` finite) whose points lie ≥ ``min_separation`` m apart across the vertical;
-    None when fewer than two such matches are given. ``P_w (N, 3)`` the map points,
-    ``X_c (N, 3)`` the keypoints' stereo points (NaN: none), ``xy (N, 2)`` the keypoints."""
+    mask, from up to ``iterations`` pairs of matches drawn from those with a stereo depth
+    (rows of ``X_c`` finite); None when no pair is left. A pair is kept only when its two
+    points lie ≥ ``min_separation`` m apart across the vertical and their heights differ
+    alike in the map and in the camera (within 3 cm + 10 %: stereo depth's error), a test
+    most wrong pairs fail at no cost. Hypotheses are scored ``chunk`` at a time, and the
+    search stops once ``confidence`` says a pair of inliers was drawn (RANSAC's adaptive
+    end: a fifth of the matches right needs 170 pairs, half of them 25).
+    ``P_w (N, 3)`` the map points, ``X_c (N, 3)`` the keypoints' stereo points (NaN: none),
+    ``xy (N, 2)`` the keypoints."""
     with_depth = np.flatnonzero(np.isfinite(X_c[:, 2]))
     if len(with_depth) < 2:
         return None
     rng = np.random.default_rng(seed)
-    pairs = np.column_stack(
-        [rng.choice(with_depth, iterations), rng.choice(with_depth, iterations)]
-    )
+    pairs = rng.choice(with_depth, (3 * iterations, 2))
     u = up_w / np.linalg.norm(up_w)
-    d = P_w[pairs[:, 0]] - P_w[pairs[:, 1]]
-    across = np.linalg.norm(d - np.outer(d @ u, u), axis=1)
-    pairs = pairs[(pairs[:, 0] != pairs[:, 1]) & (across >= min_separation)]
+    R_g = align(down_c, -u)
+    d_w = P_w[pairs[:, 0]] - P_w[pairs[:, 1]]
+    d_q = (X_c[pairs[:, 0]] - X_c[pairs[:, 1]]) @ R_g.T
+    rise_w, rise_q = d_w @ u, d_q @ u
+    across = np.linalg.norm(d_w - np.outer(rise_w, u), axis=1)
+    alike = np.abs(rise_w - rise_q) <= 0.03 + 0.1 * np.linalg.norm(d_w, axis=1)
+    pairs = pairs[(pairs[:, 0] != pairs[:, 1]) & (across >= min_separation) & alike][:iterations]
     if len(pairs) == 0:
         return None
-    R_wc, centre = upright_hypotheses(P_w, X_c, pairs, up_w, down_c)
-    # every match in every hypothesis's camera: X = R_wcᵀ (P − c)
-    X = np.einsum("hba,hnb->hna", R_wc, P_w[None, :, :] - centre[:, None, :])
-    z = X[..., 2]
-    front = z > 1e-6
-    safe = np.where(front, z, 1.0)
-    uv = np.stack(
-        [K[0, 0] * X[..., 0] / safe + K[0, 2], K[1, 1] * X[..., 1] / safe + K[1, 2]], axis=-1
-    )
-    ok = front & (np.linalg.norm(uv - xy[None], axis=-1) < threshold)
-    best = int(np.argmax(ok.sum(axis=1)))
+    best_count, best = -1, None
+    needed = len(pairs)
+    for lo in range(0, len(pairs), chunk):
+        if lo >= needed:
+            break
+        R_wc, centre = upright_hypotheses(P_w, X_c, pairs[lo : lo + chunk], up_w, down_c)
+        # every match in every hypothesis's camera: X = R_wcᵀ (P − c)
+        X = np.einsum("hba,hnb->hna", R_wc, P_w[None, :, :] - centre[:, None, :])
+        z = X[..., 2]
+        front = z > 1e-6
+        safe = np.where(front, z, 1.0)
+        uv = np.stack(
+            [K[0, 0] * X[..., 0] / safe + K[0, 2], K[1, 1] * X[..., 1] / safe + K[1, 2]],
+            axis=-1,
+        )
+        ok = front & (np.linalg.norm(uv - xy[None], axis=-1) < threshold)
+        counts = ok.sum(axis=1)
+        k = int(np.argmax(counts))
+        if counts[k] > best_count:
+            best_count, best = int(counts[k]), (R_wc[k], centre[k], ok[k])
+            w = best_count / len(P_w)
+            if 0 < w < 1:
+                needed = int(np.ceil(np.log(1 - confidence) / np.log(1 - w * w)))
+            elif w >= 1:
+                needed = 0
+    R_wc, centre, inliers = best
     T_cw = np.eye(4)
-    T_cw[:3, :3] = R_wc[best].T
-    T_cw[:3, 3] = -R_wc[best].T @ centre[best]
-    return T_cw, ok[best]
+    T_cw[:3, :3] = R_wc.T
+    T_cw[:3, 3] = -R_wc.T @ centre
+    return T_cw, inliers
