@@ -63,7 +63,11 @@ def run(sequence, frontend: str, loop_closure: bool, seed: int, mono: bool = Fal
         row = asdict(c)
         a, b = _truth(sequence, times, c.keyframe_frame), _truth(sequence, times, c.candidate_frame)
         row["places_apart_m"] = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
-        error = np.linalg.inv(np.linalg.inv(a) @ b) @ np.asarray(c.edge)
+        edge = np.asarray(c.edge)
+        if mono:  # a similarity: its rotation without the scale
+            edge = edge.copy()
+            edge[:3, :3] /= np.cbrt(np.linalg.det(edge[:3, :3]))
+        error = np.linalg.inv(np.linalg.inv(a) @ b) @ edge
         row["edge_error_m"] = float(np.linalg.norm(error[:3, 3]))
         row["edge_error_deg"] = float(
             np.degrees(np.arccos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
@@ -97,6 +101,7 @@ def readme_rows(result: dict) -> str:
     ratio = on["ate_final_m"] / off["ate_final_m"]
     true = sum(lp["true"] for lp in on["loops"])
     worst = max((lp["edge_error_m"] for lp in on["loops"]), default=float("nan"))
+    worst_deg = max((lp["edge_error_deg"] for lp in on["loops"]), default=float("nan"))
     others = "; ".join(
         f"{name} {len(r['loops'])} loop(s)" for name, r in result["negatives"].items()
     )
@@ -108,7 +113,7 @@ def readme_rows(result: dict) -> str:
     truth = ("the places within 0.5 m, the rotation within 2° of the truth" if mono
              else "the relative pose measured within 5 cm and 2° of the truth")  # fmt: skip
     command = "python benchmarks/loop_closure.py" + (
-        f" --mono --laps {result['laps']}" if mono else "")  # fmt: skip
+        f" --mono --laps {result['laps']} --noise {result['noise']:g}" if mono else "")  # fmt: skip
     return (
         f"| loop closure, the loop mission ({laps}, {result['length_m']:.0f} m, "
         f"noise σ {result['noise']:g}, {mode} `{result['frontend']}`): RMS ATE ({align}) of "
@@ -116,8 +121,8 @@ def readme_rows(result: dict) -> str:
         f"{truth}); fps; closures on paths that never come back "
         f"| {100 * on['ate_final_m']:.2f} / {100 * off['ate_final_m']:.2f} cm = "
         f"**{ratio:.2f}×** ({100 * on['ate_tracked_m']:.2f} / {100 * off['ate_tracked_m']:.2f}"
-        f" cm); {len(on['loops'])} loops, {true} true (worst edge {100 * worst:.1f} cm off "
-        f"the truth); "
+        f" cm); {len(on['loops'])} loops, {true} true (worst edge "
+        f"{f'{worst_deg:.2f}°' if mono else f'{100 * worst:.1f} cm'} off the truth); "
         f"{on['fps']:.1f} / {off['fps']:.1f} fps; {others} (gates ≤ 0.6×, none: "
         f"**{'hold' if held else 'not met'}**) | `{command}` |"
     )

@@ -45,13 +45,14 @@ def test_the_mission_map_relocalisation_row_with_gravity_is_the_committed_result
     assert row in (ROOT / "README.md").read_text().splitlines()
 
 
-def test_the_loop_closure_row_is_the_committed_results() -> None:
-    row = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/loop_closure.py"), "--from",
-         str(ROOT / "benchmarks/loop_closure_results.json")],
-        capture_output=True, text=True, check=True,
-    ).stdout.strip()  # fmt: skip
-    assert row in (ROOT / "README.md").read_text().splitlines()
+def test_the_loop_closure_rows_are_the_committed_results() -> None:
+    for name in ("loop_closure_results.json", "loop_closure_mono_results.json"):
+        row = subprocess.run(
+            [sys.executable, str(ROOT / "benchmarks/loop_closure.py"), "--from",
+             str(ROOT / "benchmarks" / name)],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        assert row in (ROOT / "README.md").read_text().splitlines(), name
 
 
 def test_the_re_inspection_rows_are_the_committed_results() -> None:
