@@ -439,7 +439,9 @@ class StereoTracker:
             if votes[k] < self.config.min_pnp_inliers:
                 break
             near = kfs[max(0, k - 1) : k + 2]  # the candidate and its neighbours in time
-            found = self._against_keyframes(frame, near, 0.75, self.config.reloc_iterations)
+            found = self._against_keyframes(
+                frame, near, 0.75, self.config.reloc_iterations, upright=True
+            )
             if isinstance(found, str):
                 why = f"relocalisation: {found}"
                 continue
@@ -495,7 +497,7 @@ class StereoTracker:
             return None, ""
         last = self._tentative[-1][1]
         ids, kp, _ = self._search(frame, last.estimate.T_cw, self.config.wide_radius, last.around)
-        found = self._pnp(frame, ids, kp)
+        found = self._pnp(frame, ids, kp, upright=True)
         if isinstance(found, str):
             return None, f"following the tentative relocalisation: {found}"
         found = self._local_refine(frame, found, "relocalised", around=last.around)
@@ -560,7 +562,12 @@ class StereoTracker:
         return True
 
     def _against_keyframes(
-        self, frame: StereoFrame, kfs: list[KeyFrame], ratio: float, iterations: int = 0
+        self,
+        frame: StereoFrame,
+        kfs: list[KeyFrame],
+        ratio: float,
+        iterations: int = 0,
+        upright: bool = False,
     ) -> _Candidate | str:
         """Descriptor matches of the frame to the points of ``kfs`` (ratio test),
         PnP-RANSAC (``iterations``; 0: ``pnp_iterations``) and pose optimisation; a
@@ -575,13 +582,19 @@ class StereoTracker:
         )
         if len(pairs) < self.config.min_inliers:
             return f"{len(pairs)} matches"
-        return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1], iterations)
+        return self._pnp(frame, ids_all[pairs[:, 0]], pairs[:, 1], iterations, upright)
 
     def _pnp(
-        self, frame: StereoFrame, ids: np.ndarray, kp: np.ndarray, iterations: int = 0
+        self,
+        frame: StereoFrame,
+        ids: np.ndarray,
+        kp: np.ndarray,
+        iterations: int = 0,
+        upright: bool = False,
     ) -> _Candidate | str:
-        """PnP-RANSAC (EPnP) and the pose optimisation; where gravity is known (an IMU's,
-        and the map's up) also RANSAC over pairs of stereo points with that vertical
+        """PnP-RANSAC (EPnP) and the pose optimisation; with ``upright`` (relocalisation,
+        no pose to go on) and gravity known (an IMU's, and the map's up), also RANSAC over
+        pairs of stereo points with that vertical
         (:func:`~aeroinspect.slam.upright.upright_ransac`), the better kept."""
         if len(ids) < self.config.min_inliers:
             return f"{len(ids)} matches"
@@ -600,7 +613,7 @@ class StereoTracker:
         )
         if ok and inl is not None and len(inl) >= self.config.min_pnp_inliers:
             hypotheses.append((from_rvec(rvec, tvec), inl.ravel()))
-        if self.up_w is not None and self.down_c is not None:
+        if upright and self.up_w is not None and self.down_c is not None:
             found = upright_ransac(
                 self.map.positions[ids], frame.points_c[kp], xy, self.K,
                 np.asarray(self.up_w, float), np.asarray(self.down_c, float), iterations,
