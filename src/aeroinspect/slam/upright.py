@@ -7,9 +7,9 @@ direction between the two points, seen in the map and in the camera, gives the t
 either point then gives the position), against five for EPnP with no vertical. At the
 inlier ratios of a relocalisation off the mapped path (a fifth of the matches right, or
 fewer) a sample of two is all right 4 % of the time against 0.03 % for five, so 300
-hypotheses find the pose where EPnP's 300 rarely do. Every hypothesis is scored at once
-by its reprojection errors over all the matches (NumPy, batched), as PnP-RANSAC scores
-them.
+hypotheses find the pose where EPnP's 300 rarely do. The hypotheses are scored in
+batches by their reprojection errors over all the matches (NumPy), as PnP-RANSAC scores
+them. The tracker uses it only where it has no pose to go on (relocalisation).
 """
 
 import numpy as np
