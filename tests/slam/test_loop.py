@@ -24,6 +24,7 @@ from aeroinspect.slam.loop import (
     pose_graph,
     scale_of,
     sim3_pose_graph,
+    spent,
 )
 from aeroinspect.slam.places import (
     PlaceDatabase,
@@ -185,6 +186,20 @@ def test_the_sim3_pose_graph_takes_out_a_monocular_scale_drift() -> None:
         drifted, [*odometry, (39, 0, invert(truth[39]) @ truth[0])], 0.01, 0.01
     )
     assert np.linalg.norm(rigid_fixed[:, :3, 3] - truth[:, :3, 3], axis=1).max() > 2 * after.max()
+
+
+def test_a_monocular_loop_edge_is_kept_in_the_old_units_once_applied() -> None:
+    """The loop measured the newest keyframe's pose in the old map and its scale s; once
+    applied, the newest keyframe sits there in the old units, so the edge kept for later
+    graphs is the rigid relative pose of the two keyframes, with no scale left."""
+    R_n = Rotation.from_euler("xyz", [5, -20, 40], degrees=True).as_matrix()
+    T_n, T_m = np.eye(4), np.eye(4)
+    T_n[:3, :3], T_n[:3, 3] = R_n, (1.0, 2.0, 0.5)
+    T_m[:3, 3] = (0.2, -0.1, 0.3)
+    S_n = T_n.copy()
+    S_n[:3, :3] *= 1.42  # old units per unit of the newest keyframe's map
+    kept = spent(np.linalg.inv(S_n) @ T_m)
+    assert np.allclose(kept, invert(T_n) @ T_m) and np.isclose(scale_of(kept), 1.0)
 
 
 def _check(poses: np.ndarray, loops=()) -> _Check:
