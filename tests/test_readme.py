@@ -17,49 +17,34 @@ def test_the_scale_rows_are_the_committed_results() -> None:
     assert len(rows) == 2 and all(row in readme for row in rows)
 
 
-def test_the_relocalisation_row_is_the_committed_results() -> None:
-    row = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/relocalise.py"), "--from",
-         *(str(ROOT / f"benchmarks/relocalise_{f}.json")
-           for f in ("afe", "learned", "afe_imu", "learned_imu"))],
+def _row(script: str, *results: str) -> str:
+    """What ``benchmarks/SCRIPT --from`` prints for the committed JSON ``results``."""
+    return subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / script), "--from",
+         *(str(ROOT / "benchmarks" / r) for r in results)],
         capture_output=True, text=True, check=True,
     ).stdout.strip()  # fmt: skip
-    assert row in (ROOT / "README.md").read_text().splitlines()
 
 
-def test_the_mission_map_relocalisation_row_is_the_committed_results() -> None:
-    row = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/relocalise.py"), "--from",
-         *(str(ROOT / f"benchmarks/relocalise_{f}_mission.json") for f in ("afe", "learned"))],
-        capture_output=True, text=True, check=True,
-    ).stdout.strip()  # fmt: skip
-    assert row in (ROOT / "README.md").read_text().splitlines()
-
-
-def test_the_mission_map_relocalisation_row_with_gravity_is_the_committed_results() -> None:
-    row = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks/relocalise.py"), "--from",
-         *(str(ROOT / f"benchmarks/relocalise_{f}_mission_imu.json") for f in ("afe", "learned"))],
-        capture_output=True, text=True, check=True,
-    ).stdout.strip()  # fmt: skip
-    assert row in (ROOT / "README.md").read_text().splitlines()
+def test_the_relocalisation_rows_are_the_committed_results() -> None:
+    readme = (ROOT / "README.md").read_text().splitlines()
+    runs = {
+        "glide": ("afe", "learned", "afe_imu", "learned_imu"),
+        "mission": ("afe_mission", "learned_mission"),
+        "mission with gravity": ("afe_mission_imu", "learned_mission_imu"),
+    }
+    for name, runs_of in runs.items():
+        row = _row("relocalise.py", *(f"relocalise_{f}.json" for f in runs_of))
+        assert row in readme, name
 
 
 def test_the_loop_closure_rows_are_the_committed_results() -> None:
+    readme = (ROOT / "README.md").read_text().splitlines()
     for name in ("loop_closure_results.json", "loop_closure_mono_results.json"):
-        row = subprocess.run(
-            [sys.executable, str(ROOT / "benchmarks/loop_closure.py"), "--from",
-             str(ROOT / "benchmarks" / name)],
-            capture_output=True, text=True, check=True,
-        ).stdout.strip()  # fmt: skip
-        assert row in (ROOT / "README.md").read_text().splitlines(), name
+        assert _row("loop_closure.py", name) in readme, name
 
 
 def test_the_re_inspection_rows_are_the_committed_results() -> None:
+    readme = (ROOT / "README.md").read_text().splitlines()
     for name in ("reinspect_results.json", "reinspect_map_results.json"):
-        row = subprocess.run(
-            [sys.executable, str(ROOT / "benchmarks/reinspect.py"), "--from",
-             str(ROOT / "benchmarks" / name)],
-            capture_output=True, text=True, check=True,
-        ).stdout.strip()  # fmt: skip
-        assert row in (ROOT / "README.md").read_text().splitlines(), name
+        assert _row("reinspect.py", name) in readme, name
