@@ -143,3 +143,25 @@ def test_a_map_without_a_camera_of_this_kind_is_refused_before_tracking(mapped) 
         mapfile.check_camera(manifest, replace(camera, baseline=0.12), mapped[0], True)
     with pytest.raises(InputError, match=r"another camera \(fx"):
         mapfile.check_camera(manifest, replace(camera, fx=camera.fx * 1.01), mapped[0], True)
+
+
+def test_a_saved_maps_up_is_the_frames_gravity_in_the_output_frame(mapped, tmp_path) -> None:
+    """Where the tracked frames had gravity, the map's up is the mean they gave, summed
+    in the trajectory's world frame: written as it is, or turned into ``frame`` when one
+    is given, whatever anchor a reset left (it is not applied twice)."""
+    from scipy.spatial.transform import Rotation
+
+    _, _, vo = mapped
+    saved_up, saved_anchor = vo._up.copy(), vo._anchor
+    F = np.eye(4)
+    F[:3, :3] = Rotation.from_euler("x", 30, degrees=True).as_matrix()
+    anchor = np.eye(4)
+    anchor[:3, :3] = Rotation.from_euler("z", 50, degrees=True).as_matrix()
+    try:
+        vo._up, vo._anchor = np.array([0.0, -2.0, 0.0]), anchor  # two frames' worth
+        plain = vo.save_map(tmp_path / "plain.aimap")
+        turned = vo.save_map(tmp_path / "turned.aimap", frame=F)
+    finally:
+        vo._up, vo._anchor = saved_up, saved_anchor
+    assert np.allclose(plain["up"], [0.0, -1.0, 0.0])
+    assert np.allclose(turned["up"], F[:3, :3] @ [0.0, -1.0, 0.0])

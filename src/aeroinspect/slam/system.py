@@ -202,8 +202,9 @@ class VisualOdometry:
             for kf in m.keyframes:
                 kf.T_wc = A @ kf.T_wc
             m.retired = [replace(r, T_wc=A @ r.T_wc) for r in m.retired]
-        if up is None and np.linalg.norm(self._up) > 0:
-            up = tuple(A[:3, :3] @ self._up / np.linalg.norm(self._up))
+        if up is None and np.linalg.norm(self._up) > 0:  # (summed in the world frame)
+            R = np.eye(3) if frame is None else np.asarray(frame, float)[:3, :3]
+            up = tuple(R @ self._up / np.linalg.norm(self._up))
         return mapfile.save_map(path, m, self.camera, self.frontend, source, up)
 
     def warm_up(self) -> None:
