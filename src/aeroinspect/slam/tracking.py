@@ -477,7 +477,7 @@ class StereoTracker:
         map's up) the test is not made: the look-alikes it keeps out are the vessel rolled
         by whole plates, which the gravity guard (:meth:`_tilt`) refuses outright, while
         right poses from further off the path explain less — in the mission's map 15–17 %
-        from 0.5–0.8 m aside, where matching 1.2 m of viewpoint change loses most points."""
+        from 0.5–0.8 m aside, where the change of viewpoint loses most matches."""
         if self.up_w is not None and self.down_c is not None:
             return None
         n, share = found.estimate.inliers, self.config.reloc_share
