@@ -33,6 +33,7 @@ from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.sim.glide import loop_route, render_route
 from aeroinspect.sim.render import ImageEffects
 from aeroinspect.sim.world import VesselConfig
+from aeroinspect.slam.loop import scale_of
 from aeroinspect.slam.system import run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
 
@@ -66,7 +67,7 @@ def run(sequence, frontend: str, loop_closure: bool, seed: int, mono: bool = Fal
         edge = np.asarray(c.edge)
         if mono:  # a similarity: its rotation without the scale
             edge = edge.copy()
-            edge[:3, :3] /= np.cbrt(np.linalg.det(edge[:3, :3]))
+            edge[:3, :3] /= scale_of(edge)
         error = np.linalg.inv(np.linalg.inv(a) @ b) @ edge
         row["edge_error_m"] = float(np.linalg.norm(error[:3, 3]))
         row["edge_error_deg"] = float(

@@ -64,7 +64,7 @@ from aeroinspect.features.frame import StereoFrame
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
 from aeroinspect.slam.frame import StereoCamera
 from aeroinspect.slam.geometry import from_rvec, invert, project, rigid
-from aeroinspect.slam.loop import LoopCloser, LoopConfig
+from aeroinspect.slam.loop import LoopCloser, LoopConfig, scale_of
 from aeroinspect.slam.map import KeyFrame, Map
 from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper
 from aeroinspect.slam.places import descriptor_kind
@@ -845,7 +845,7 @@ class StereoTracker:
         (world to world) made by local BA or a loop closure."""
         if self._T_cw is None:
             return
-        scale = float(np.cbrt(np.linalg.det(C[:3, :3])))
+        scale = scale_of(C)
         if abs(scale - 1.0) > 1e-9:  # a similarity (a monocular loop): scale the velocity
             self._T_cw = invert(rigid(C @ invert(self._T_cw)))
             if self._motion is not None:
