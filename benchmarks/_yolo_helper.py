@@ -2,7 +2,7 @@
 from its yaml (no pretrained weights, nothing downloaded) under a wall-clock budget, write
 its raw predictions on the validation images and export it to ONNX.
 
-    python _yolo_helper.py DATA.yaml OUT --budget SECONDS --seed S --imgsz 320
+    python _yolo_helper.py DATA.yaml OUT --budget SECONDS --seed S --imgsz 320 [--threads 1]
 """
 
 import argparse
@@ -19,8 +19,13 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--imgsz", type=int, default=320)
     p.add_argument("--val-list", required=True)
+    p.add_argument("--threads", type=int, default=0, help="torch's threads (0: its default)")
     args = p.parse_args()
+    import torch
     from ultralytics import YOLO
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
 
     out = Path(args.out)
     model = YOLO("yolov8n.yaml")
@@ -31,6 +36,8 @@ def main() -> None:
         plots=False, project=str(out), name="train", exist_ok=True, verbose=False,
     )  # fmt: skip
     seconds = time.perf_counter() - start
+    results = out / "train" / "results.csv"  # one row per epoch trained
+    epochs = max(0, len(results.read_text().strip().splitlines()) - 1) if results.exists() else None
     best = out / "train" / "weights" / "best.pt"
     trained = YOLO(str(best))
     images = [line.strip() for line in Path(args.val_list).read_text().splitlines() if line.strip()]
@@ -53,7 +60,7 @@ def main() -> None:
             preds[str(Path(r.path).resolve())] = rows
     onnx = trained.export(format="onnx", imgsz=args.imgsz, opset=17, simplify=False, dynamic=False)
     (out / "result.json").write_text(
-        json.dumps({"seconds": seconds, "onnx": str(onnx), "predictions": preds})
+        json.dumps({"seconds": seconds, "epochs": epochs, "onnx": str(onnx), "predictions": preds})
     )
 
 

@@ -1,7 +1,9 @@
 """AMCD against Ultralytics YOLOv8n on the same data, the same input size (320) and the
 same wall-clock training budget on this CPU, both scored by our evaluator (torchmetrics,
-pycocotools backend): mAP@0.5, parameters, ONNX size, and ONNX Runtime FPS (2 threads,
-batch 1, 320×320) with and without NMS.
+pycocotools backend): mAP@0.5, epochs reached, parameters, ONNX size, and ONNX Runtime FPS
+(2 threads, batch 1, 320×320) with and without NMS. The two train at the same time, one
+core each (each process pinned to its own CPU), so that the machine's load falls on both
+alike; ``--one-at-a-time`` trains them one after the other on two threads each.
 
 YOLOv8n runs in its own virtualenv (Ultralytics replaces opencv-python-headless), built
 from ``yolov8n.yaml`` with no pretrained weights; create it with ``make bench-detect-env``.
@@ -9,12 +11,16 @@ from ``yolov8n.yaml`` with no pretrained weights; create it with ``make bench-de
 Datasets: NEU-DET (../shared/data/neu_det_steel; a fixed stratified 80/20 split of our own,
 seed 0) and rust_yolo_100 (its own train/val). AMCD's anchors come from k-means on each
 dataset's train boxes (``--anchors auto``, the default; YOLOv8n is anchor-free), or are
-SPEC's nine (``--anchors default``). Gates (issue 6): AMCD's mean mAP ≥
-YOLOv8n's on NEU-DET, ≥ 2× its FPS without NMS, and an ONNX model ≤ 6.1 MB.
+SPEC's nine (``--anchors default``). Gates (issue 22, at ``--budget 3600``): AMCD's mean
+mAP ≥ YOLOv8n's on NEU-DET (and ≥ 0.60), ≥ 2× its FPS without NMS, and an ONNX model
+≤ 6.1 MB.
+
+    python benchmarks/detect.py --datasets neu --budget 3600 --seeds 0 --json OUT.json
 """
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -128,14 +134,20 @@ def yolo_nms(out: np.ndarray) -> None:
     postprocess(decoded, conf=0.25)
 
 
-def run_amcd(
+def train_amcd(
     spec_yaml: Path, work: Path, seed: int, budget: float, anchors: str = "auto", threads: int = 2
-) -> dict:
+) -> tuple[Path, dict]:
+    """AMCD trained for ``budget`` seconds; its run folder and training summary."""
     spec = load_dataset(spec_yaml)
     out = work / f"amcd_{spec_yaml.stem}_{seed}_{anchors}"
     cfg = TrainConfig(epochs=10_000, batch=16, seed=seed, time_budget_s=budget, anchors=anchors,
                       threads=threads)  # fmt: skip
-    summary = train(spec, out, cfg)
+    return out, train(spec, out, cfg)
+
+
+def score_amcd(spec_yaml: Path, out: Path, summary: dict, seed: int, cores: int) -> dict:
+    """mAP@0.5 of the best checkpoint on the val split, size and ONNX Runtime FPS."""
+    spec = load_dataset(spec_yaml)
     model = load_model(out / "best.pt")
     result = evaluate(model, Loader(spec.split("val"), spec.names, 320), spec.names)
     onnx = out / "amcd.onnx"
@@ -143,13 +155,14 @@ def run_amcd(
     sess = session(onnx)
     feed = {"images": np.random.default_rng(0).random((1, 3, 320, 320), np.float32)}
     return {"model": "AMCD", "seed": seed, "map50": result.map50, "epochs": summary["epochs"],
-            "seconds": summary["seconds"], "size_mb": onnx.stat().st_size / 1e6,
+            "seconds": summary["seconds"], "cores": cores,
+            "size_mb": onnx.stat().st_size / 1e6,
             "params": sum(p.numel() for p in model.parameters()),
             "fps": fps(sess, feed), "fps_nms": fps(sess, feed, amcd_nms),
             "onnx_diff": onnx_diff}  # fmt: skip
 
 
-def run_yolo(
+def start_yolo(
     spec_yaml: Path,
     ul_yaml: Path,
     val_list: Path,
@@ -157,24 +170,29 @@ def run_yolo(
     seed: int,
     budget: float,
     python: Path,
-) -> dict:
+    threads: int = 0,
+    core: int | None = None,
+) -> tuple[subprocess.Popen, Path]:
+    """YOLOv8n's training started in its virtualenv (``threads``: torch's, 0 its default;
+    ``core``: the one CPU it may run on); the process and its run folder."""
     out = work / f"yolo_{spec_yaml.stem}_{seed}"
     helper = Path(__file__).with_name("_yolo_helper.py")
-    cmd = [
-        str(python),
-        str(helper),
-        str(ul_yaml),
-        str(out),
-        "--budget",
-        str(budget),
-        "--seed",
-        str(seed),
-        "--val-list",
-        str(val_list),
-    ]
-    subprocess.run(
-        cmd, check=True, env={"YOLO_OFFLINE": "1", "PATH": "/usr/bin:/bin", "HOME": str(work)}
-    )
+    cmd = [str(python), str(helper), str(ul_yaml), str(out), "--budget", str(budget),
+           "--seed", str(seed), "--val-list", str(val_list), "--threads", str(threads)]  # fmt: skip
+    env = {"YOLO_OFFLINE": "1", "PATH": "/usr/bin:/bin", "HOME": str(work)}
+    if threads:
+        env["OMP_NUM_THREADS"] = str(threads)
+    pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
+    return subprocess.Popen(cmd, env=env, preexec_fn=pin), out
+
+
+def score_yolo(
+    proc: subprocess.Popen, out: Path, spec_yaml: Path, seed: int, cores: int | None
+) -> dict:
+    """Waits for YOLOv8n's run; its mAP@0.5 by our evaluator on the predictions it wrote,
+    size and ONNX Runtime FPS."""
+    if proc.wait() != 0:
+        raise subprocess.CalledProcessError(proc.returncode, proc.args)
     res = json.loads((out / "result.json").read_text())
     spec = load_dataset(spec_yaml)
     ev = Evaluator(spec.names)
@@ -190,9 +208,42 @@ def run_yolo(
     import onnx as onnx_lib
 
     params = sum(int(np.prod(t.dims)) for t in onnx_lib.load(str(onnx)).graph.initializer)
-    return {"model": "YOLOv8n", "seed": seed, "map50": ev.result().map50, "epochs": None,
-            "seconds": res["seconds"], "size_mb": onnx.stat().st_size / 1e6, "params": params,
+    return {"model": "YOLOv8n", "seed": seed, "map50": ev.result().map50,
+            "epochs": res.get("epochs"), "seconds": res["seconds"], "cores": cores,
+            "size_mb": onnx.stat().st_size / 1e6, "params": params,
             "fps": fps(sess, feed), "fps_nms": fps(sess, feed, yolo_nms)}  # fmt: skip
+
+
+def both(spec_yaml, ul_yaml, val_list, work, seed, args) -> list[dict]:
+    """AMCD and YOLOv8n for one seed: at the same time, one core each (each pinned to its
+    own where the machine has two), or with ``--one-at-a-time`` one after the other with
+    two threads each; then both scored, one after the other, with the machine to
+    themselves."""
+    if not args.yolo_python.is_file():
+        console.print(f"[yellow]no Ultralytics virtualenv at {args.yolo_python}: YOLOv8n skipped")
+        out, summary = train_amcd(spec_yaml, work, seed, args.budget, args.anchors)
+        return [score_amcd(spec_yaml, out, summary, seed, 2)]
+    yolo_args = (spec_yaml, ul_yaml, val_list, work, seed, args.budget, args.yolo_python)
+    if args.one_at_a_time:
+        out, summary = train_amcd(spec_yaml, work, seed, args.budget, args.anchors)
+        amcd = score_amcd(spec_yaml, out, summary, seed, 2)
+        proc, yolo_out = start_yolo(*yolo_args)
+        return [amcd, score_yolo(proc, yolo_out, spec_yaml, seed, None)]
+    mine = os.sched_getaffinity(0)
+    cores = sorted(mine)
+    pin = len(cores) >= 2
+    proc, yolo_out = start_yolo(*yolo_args, threads=1, core=cores[1] if pin else None)
+    try:
+        if pin:
+            os.sched_setaffinity(0, {cores[0]})
+        out, summary = train_amcd(spec_yaml, work, seed, args.budget, args.anchors, threads=1)
+    except BaseException:
+        proc.kill()
+        raise
+    finally:
+        os.sched_setaffinity(0, mine)
+    yolo = score_yolo(proc, yolo_out, spec_yaml, seed, 1)
+    return [score_amcd(spec_yaml, out, summary, seed, 1), yolo]
 
 
 def main() -> None:
@@ -212,7 +263,12 @@ def main() -> None:
     p.add_argument(
         "--yolo-python", type=Path, default=ROOT / "benchmarks" / ".venv-yolo" / "bin" / "python"
     )
-    p.add_argument("--json", type=Path, help="write the rows (after every run, too)")
+    p.add_argument(
+        "--one-at-a-time",
+        action="store_true",
+        help="train the two one after the other on two threads (default: together, a core each)",
+    )
+    p.add_argument("--json", type=Path, help="write the rows (after every seed, too)")
     p.add_argument("--work", type=Path, help="keep the runs here (default: a temporary folder)")
     args = p.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -228,22 +284,10 @@ def main() -> None:
                 spec_yaml = rust_yaml(args.data / "rust_yolo_100", work)
                 ul_yaml, val_list = spec_yaml, work / "rust_val_images.txt"
             for seed in seeds:
-                rows.append(
-                    {"dataset": name, **run_amcd(spec_yaml, work, seed, args.budget, args.anchors)}
-                )
+                for row in both(spec_yaml, ul_yaml, val_list, work, seed, args):
+                    rows.append({"dataset": name, **row})
                 if args.json:
                     args.json.write_text(json.dumps(rows, indent=2))
-                if args.yolo_python.is_file():
-                    yolo = run_yolo(
-                        spec_yaml, ul_yaml, val_list, work, seed, args.budget, args.yolo_python
-                    )
-                    rows.append({"dataset": name, **yolo})
-                    if args.json:
-                        args.json.write_text(json.dumps(rows, indent=2))
-                else:
-                    console.print(
-                        f"[yellow]no Ultralytics virtualenv at {args.yolo_python}: YOLOv8n skipped"
-                    )
     table = Table(
         title=f"AMCD vs YOLOv8n at 320, {args.budget:.0f} s training each, ONNX Runtime 2 threads"
     )

@@ -16,6 +16,7 @@ from aeroinspect.features import (
     ORBExtractor,
     descriptor_distances,
     descriptor_matches,
+    descriptor_neighbours,
     hamming_matrix,
     make_runner,
     rotation_consistent,
@@ -67,6 +68,25 @@ def test_learned_descriptors_match_with_the_ratio_and_mutual_tests(rng) -> None:
     assert (dist < 45).all()  # about 20° apart; unrelated 64-d vectors sit near 128
     pairs, _ = descriptor_matches(a, b, ratio=0.8, max_distance=1.0)
     assert len(pairs) == 0
+
+
+def test_neighbours_are_the_k_nearest_within_the_distance(rng: np.random.Generator) -> None:
+    train = rng.integers(0, 256, (50, 32), dtype=np.uint8)
+    query = train[[3, 7]].copy()
+    query[1, :4] ^= 0xFF  # 32 bits from row 7
+    pairs, dist = descriptor_neighbours(query, train, 3)
+    full = hamming_matrix(query, train)
+    for q in range(2):
+        assert sorted(dist[pairs[:, 0] == q]) == sorted(np.sort(full[q])[:3])
+    nearest = [pairs[pairs[:, 0] == q][np.argmin(dist[pairs[:, 0] == q]), 1] for q in range(2)]
+    assert nearest == [3, 7]
+    close, d = descriptor_neighbours(query, train, 3, max_distance=40)
+    assert (d <= 40).all() and {tuple(p) for p in close} == {(0, 3), (1, 7)}
+    unit = rng.normal(size=(20, 8)).astype(np.float32)
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    pairs, dist = descriptor_neighbours(unit[:2], unit, 2)
+    assert len(pairs) == 4 and np.allclose(np.sort(dist)[:2], 0.0, atol=0.5)
+    assert descriptor_neighbours(query[:0], train, 3)[0].shape == (0, 2)
 
 
 def test_rotation_histogram_keeps_the_dominant_rotation() -> None:

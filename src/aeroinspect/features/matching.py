@@ -107,6 +107,25 @@ def descriptor_matches(
     return np.stack([rows, idx[rows, 0]], axis=1).astype(np.int64), dist[rows, 0]
 
 
+def descriptor_neighbours(
+    query: np.ndarray, train: np.ndarray, k: int, max_distance: float = 256
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest ``train`` rows of each ``query`` row, with no ratio test (for
+    voting, where a repeated texture leaves the right match second or third): pairs
+    ``(M, 2) int64`` (index in query, index in train) within ``max_distance`` on the
+    Hamming scale, and their distances ``(M,)``."""
+    binary = _same_kind(query, train)
+    k = min(k, len(train))
+    if len(query) == 0 or k == 0:
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int32 if binary else np.float32)
+    norm, dtype = (cv2.NORM_HAMMING, cv2.CV_32S) if binary else (cv2.NORM_L2, cv2.CV_32F)
+    dist, idx = cv2.batchDistance(query, train, dtype, normType=norm, K=k)
+    if not binary:
+        dist = _angle_scale(dist)
+    rows, cols = np.nonzero((dist <= max_distance) & (idx >= 0))
+    return np.stack([rows, idx[rows, cols]], axis=1).astype(np.int64), dist[rows, cols]
+
+
 def rotation_consistent(
     angle1: np.ndarray, angle2: np.ndarray, bins: int = 30, min_share: float = 0.1
 ) -> np.ndarray:

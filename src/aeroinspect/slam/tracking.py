@@ -58,7 +58,7 @@ import cv2
 import numpy as np
 
 from aeroinspect.errors import ConfigError
-from aeroinspect.features import descriptor_matches, row_distances
+from aeroinspect.features import descriptor_matches, descriptor_neighbours, row_distances
 from aeroinspect.features._kernels import pairs_within, unique_best_matches
 from aeroinspect.features.frame import StereoFrame
 from aeroinspect.slam.ba import local_bundle_adjustment, window_problem
@@ -69,7 +69,7 @@ from aeroinspect.slam.map import KeyFrame, Map
 from aeroinspect.slam.mapping import MAPPING_MODES, LocalMapper
 from aeroinspect.slam.places import descriptor_kind
 from aeroinspect.slam.pose import PoseEstimate, optimise_pose
-from aeroinspect.slam.upright import upright_ransac
+from aeroinspect.slam.upright import upright_ransac, upright_vote
 
 
 class State(Enum):
@@ -97,7 +97,12 @@ class TrackerConfig:
     is taken, as before session 36); where an IMU gives gravity and the map knows its up
     direction (:attr:`StereoTracker.down_c`, :attr:`StereoTracker.up_w`), a pose whose
     gravity is more than ``reloc_gravity_deg`` off the IMU's is no candidate, and
-    ``reloc_share`` is not asked (it stands in for gravity where there is none).
+    ``reloc_share`` is not asked (it stands in for gravity where there is none). With
+    gravity the poses that the frame's stereo keypoints vote for (each with its
+    ``reloc_vote`` nearest map points by descriptor, no ratio test;
+    :func:`~aeroinspect.slam.upright.upright_vote`) are candidates too; over
+    ``reloc_vote_points`` map points only those of the most voted keyframes take part
+    (0 turns voting off).
     ``weak_motion_ratio``: a motion-model pose with fewer inliers than this share of the
     last frame's is checked against the reference-keyframe step
     (:meth:`StereoTracker._second_opinion`).
@@ -160,6 +165,8 @@ class TrackerConfig:
     reloc_share: float = 0.2
     reloc_confirm: int = 3
     reloc_gravity_deg: float = 5.0
+    reloc_vote: int = 5
+    reloc_vote_points: int = 200_000
     max_acceleration: float = 20.0
     max_angular_acceleration: float = 20.0
     weak_motion_ratio: float = 0.5
@@ -452,6 +459,11 @@ class StereoTracker:
                 why = f"relocalisation: gravity {tilt:.0f}° off the IMU's"
                 continue
             poses.append(found)
+        if self.up_w is not None and self.down_c is not None and self.config.reloc_vote:
+            voted = self._voted(frame, owner, pids, votes)
+            poses += voted
+            if not voted and not poses:
+                why = "relocalisation: no pose voted for"
         if not poses:
             return None, why
         poses.sort(key=lambda c: -c.estimate.inliers)
@@ -468,6 +480,56 @@ class StereoTracker:
                 f" another pose"
             )
         return best, ""
+
+    def _voted(
+        self, frame: StereoFrame, owner: np.ndarray, pids: np.ndarray, votes: np.ndarray
+    ) -> list[_Candidate]:
+        """Relocalisation candidates where gravity is known, for a texture that repeats:
+        each stereo keypoint's ``reloc_vote`` nearest map points by descriptor (no ratio
+        test: the right one is often second or third) vote for poses with the known
+        vertical (:func:`~aeroinspect.slam.upright.upright_vote`), and each peak's voters
+        are optimised into a pose and searched against the local map around the keyframe
+        that observes most of them. In the mission's map, with the keypoints of a start
+        0.5 m or more off the path only 1–8 % right as first neighbours, the strongest
+        peak lay within 8 cm and 2° of the truth in the first frames of 11 of 15 starts
+        (of the others, one 3.3 m off, twice the texture's period along the shell; one
+        with 12 stereo keypoints).
+        ``owner``, ``pids``: the keyframe (index) and map point of every observation;
+        ``votes``: each keyframe's ratio-test matches (which keyframes take part when
+        the map is over ``reloc_vote_points``)."""
+        cfg = self.config
+        stereo = np.flatnonzero(np.isfinite(frame.points_c[:, 2]))
+        if len(stereo) < cfg.min_inliers:
+            return []
+        points = np.unique(pids)
+        if len(points) > cfg.reloc_vote_points:  # the points of the most voted keyframes
+            order = np.argsort(-votes, kind="stable")
+            counts = np.bincount(owner, minlength=len(votes))[order]
+            keep = order[: max(1, int(np.searchsorted(np.cumsum(counts), cfg.reloc_vote_points)))]
+            points = np.unique(pids[np.isin(owner, keep)])
+        pairs, _ = descriptor_neighbours(
+            frame.features.descriptors[stereo], self.map.descriptors[points], cfg.reloc_vote,
+            cfg.max_hamming,
+        )  # fmt: skip
+        kp, ids = stereo[pairs[:, 0]], points[pairs[:, 1]]
+        out = []
+        for peak in upright_vote(
+            self.map.positions[ids], frame.points_c[kp], kp, np.asarray(self.up_w, float),
+            np.asarray(self.down_c, float), min_votes=cfg.min_pnp_inliers,
+        ):  # fmt: skip
+            T_cw = np.eye(4)
+            T_cw[:3, :3] = peak.R_wc.T
+            T_cw[:3, 3] = -peak.R_wc.T @ peak.centre
+            m_ids, m_kp = ids[peak.members], kp[peak.members]
+            est = self._pose(frame, T_cw, m_ids, m_kp)
+            around = int(np.bincount(owner[np.isin(pids, m_ids)], minlength=len(votes)).argmax())
+            found = self._local_refine(
+                frame, _Candidate(m_ids, m_kp, est, "", len(m_ids)), "relocalised", around=around
+            )
+            found.around = around
+            if self._tilt(found) is None:
+                out.append(found)
+        return out
 
     def _unexplained(self, frame: StereoFrame, found: _Candidate) -> str | None:
         """Why a relocalisation explains too little of the map in view (None: enough):

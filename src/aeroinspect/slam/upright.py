@@ -10,7 +10,16 @@ fewer) a sample of two is all right 4 % of the time against 0.03 % for five, so 
 hypotheses find the pose where EPnP's 300 rarely do. The hypotheses are scored in
 batches by their reprojection errors over all the matches (NumPy), as PnP-RANSAC scores
 them. The tracker uses it only where it has no pose to go on (relocalisation).
+
+Where the matches are mostly wrong — a texture that repeats, so that the right map point
+is a keypoint's second or third nearest as often as its first — no sampling finds the
+pose. :func:`upright_vote` then votes for it instead, as camera pose voting does for
+image-based localisation with a known vertical (Zeisl, Sattler and Pollefeys, ICCV
+2015): for each turn about the vertical every match implies one camera centre, and the
+right matches agree on theirs while the wrong ones scatter over the whole map.
 """
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -126,3 +135,85 @@ def upright_ransac(
     T_cw[:3, :3] = R_wc.T
     T_cw[:3, 3] = -R_wc.T @ centre
     return T_cw, inliers
+
+
+@dataclass(frozen=True)
+class VotedPose:
+    """A peak of :func:`upright_vote`: how many distinct keypoints voted for it, the
+    camera-to-world rotation and camera centre, and which matches voted (indices)."""
+
+    votes: int
+    R_wc: np.ndarray
+    centre: np.ndarray
+    members: np.ndarray
+
+
+def _turn(u: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """Rotations ``(H, 3, 3)`` by the angles ``psi`` (rad) about the unit axis ``u``."""
+    c, s = np.cos(psi)[:, None, None], np.sin(psi)[:, None, None]
+    return c * np.eye(3) + s * _skew(u) + (1.0 - c) * np.outer(u, u)
+
+
+def upright_vote(
+    P_w: np.ndarray,
+    X_c: np.ndarray,
+    keypoint: np.ndarray,
+    up_w: np.ndarray,
+    down_c: np.ndarray,
+    yaw_step: float = 2.0,
+    cell: float = 0.08,
+    peaks: int = 8,
+    min_votes: int = 6,
+    apart: float = 0.25,
+    apart_deg: float = 10.0,
+) -> list[VotedPose]:
+    """Poses voted for by 3-D matches with a known vertical, strongest first. For each
+    turn ψ about the vertical (every ``yaw_step`` degrees) each match — a map point
+    ``P_w`` and the same point ``X_c`` in the camera, from stereo — implies the camera
+    centre ``P_w − R(ψ) X_c``; the centres are counted in cubes of ``cell`` m (on two
+    grids half a cell apart, so that a cluster on a cube's face is not split). A peak's
+    votes are the distinct keypoints (``keypoint``: each match's, as a keypoint may
+    match several map points) in its cube. Up to ``peaks`` peaks with ≥ ``min_votes``
+    are returned, each more than ``apart`` m or ``apart_deg`` from every stronger one
+    (nearer ones are the same pose to a refinement, and would crowd out the look-alikes
+    that a ratio test must see). Rows of ``X_c`` must be finite. ``P_w, X_c (N, 3)``."""
+    if len(P_w) < min_votes:
+        return []
+    u = up_w / np.linalg.norm(up_w)
+    R_g = align(down_c, -u)
+    Q = X_c @ R_g.T  # the camera's points in gravity-aligned axes
+    psi = np.radians(np.arange(0.0, 360.0, yaw_step))
+    R_u = _turn(u, psi)
+    centres = P_w[None] - np.einsum("hab,nb->hna", R_u, Q)  # (H, N, 3)
+    found: list[tuple[int, int, np.ndarray]] = []  # (votes, turn, members)
+    for offset in (0.0, 0.5):
+        cube = np.floor(centres / cell + offset).astype(np.int64)
+        lo = cube.reshape(-1, 3).min(0)
+        span = cube.reshape(-1, 3).max(0) - lo + 1
+        key = (np.arange(len(psi))[:, None] * span.prod()
+               + ((cube[..., 0] - lo[0]) * span[1] + cube[..., 1] - lo[1]) * span[2]
+               + cube[..., 2] - lo[2]).ravel()  # fmt: skip
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+        for c in np.argsort(-counts, kind="stable")[: 8 * peaks]:
+            if counts[c] < min_votes:
+                break
+            flat = np.flatnonzero(inverse == c)
+            members = flat % len(P_w)
+            found.append((len(np.unique(keypoint[members])), int(flat[0] // len(P_w)), members))
+    found.sort(key=lambda f: -f[0])
+    out: list[VotedPose] = []
+    kept: list[int] = []  # the turn of each peak in out
+    near = int(round(apart_deg / yaw_step))
+    for votes, h, members in found:
+        if votes < min_votes or len(out) == peaks:
+            break
+        centre = centres[h, members].mean(axis=0)
+        if any(
+            np.linalg.norm(centre - o.centre) <= apart
+            and min(abs(h - k), len(psi) - abs(h - k)) <= near
+            for o, k in zip(out, kept, strict=True)
+        ):
+            continue
+        kept.append(h)
+        out.append(VotedPose(votes, R_u[h] @ R_g, centre, members))
+    return out
