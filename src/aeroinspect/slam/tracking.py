@@ -417,29 +417,68 @@ class StereoTracker:
         return self._local_refine(frame, wide, "reference")
 
     def _relocalise(self, frame: StereoFrame, dt: float) -> tuple[_Candidate | None, str]:
-        """Candidates: the ``reloc_candidates`` keyframes whose points got the most
-        ratio-test matches, each with its neighbours in time through PnP-RANSAC and the
-        local map around it. The pose with the most inliers wins, and only when it is
-        unambiguous: ≥ ``reloc_ratio`` × the inliers of the best pose elsewhere (a rival
-        that would put the winner's inliers more than ``search_radius`` px away, so that
-        no search from one finds the other) — Lowe's ratio test on whole poses. In a
-        vessel of identical plates a start 0.5 m off the mapped path found the right pose
-        with 207 inliers against 78 for the best look-alike, and where it missed the
-        right one, two look-alikes 7 cm apart with 70 and 68."""
+        """Candidates: without gravity, the ``reloc_candidates`` keyframes whose points
+        got the most ratio-test matches, each with its neighbours in time through
+        PnP-RANSAC and the local map around it; with gravity (an IMU's, and the map's
+        up), the poses the frame's keypoints vote for (:meth:`_voted`). The pose with the
+        most inliers wins, and only when it is unambiguous: ≥ ``reloc_ratio`` × the
+        inliers of the best pose elsewhere (a rival that would put the winner's inliers
+        more than ``search_radius`` px away, so that no search from one finds the other)
+        — Lowe's ratio test on whole poses. In a vessel of identical plates a start 0.5 m
+        off the mapped path found the right pose with 207 inliers against 78 for the best
+        look-alike, and where it missed the right one, two look-alikes 7 cm apart with 70
+        and 68."""
         kfs = self.map.keyframes
         owner = np.concatenate([np.full((kf.point_ids >= 0).sum(), k) for k, kf in enumerate(kfs)])
         pids = np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in kfs])
         good = ~self.map.bad[pids]
         owner, pids = owner[good], pids[good]
+        if self.up_w is not None and self.down_c is not None and self.config.reloc_vote:
+            poses = self._voted(frame, owner, pids)
+            why = "relocalisation: no pose voted for"
+        else:
+            poses, why = self._by_keyframes(frame, owner, pids)
+        if not poses:
+            return None, why
+        poses.sort(key=lambda c: -c.estimate.inliers)
+        best, n, cfg = poses[0], poses[0].estimate.inliers, self.config
+        if n < cfg.reloc_min_inliers:
+            return None, f"relocalisation: {n} inliers"
+        unexplained = self._unexplained(frame, best)
+        if unexplained is not None:
+            return None, unexplained
+        rival = next((c for c in poses[1:] if self._elsewhere(best, c)), None)
+        if rival is not None and n < cfg.reloc_ratio * rival.estimate.inliers:
+            return None, (
+                f"relocalisation: ambiguous, {n} inliers against {rival.estimate.inliers} at"
+                f" another pose"
+            )
+        return best, ""
+
+    def _keyframe_votes(
+        self, frame: StereoFrame, owner: np.ndarray, pids: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """Each keyframe's ratio-test matches of its points to the frame's keypoints
+        (``owner``, ``pids``: the keyframe index and map point of every observation), and
+        how many matches there were in all."""
         unique, inverse = np.unique(pids, return_inverse=True)
         pairs, _ = descriptor_matches(
             self.map.descriptors[unique], frame.features.descriptors, 0.75, self.config.max_hamming
         )
-        if len(pairs) < self.config.min_inliers:
-            return None, f"relocalisation: {len(pairs)} matches in the map"
         matched = np.zeros(len(unique), bool)
         matched[pairs[:, 0]] = True
-        votes = np.bincount(owner[matched[inverse]], minlength=len(kfs))
+        return np.bincount(owner[matched[inverse]], minlength=len(self.map.keyframes)), len(pairs)
+
+    def _by_keyframes(
+        self, frame: StereoFrame, owner: np.ndarray, pids: np.ndarray
+    ) -> tuple[list[_Candidate], str]:
+        """Relocalisation candidates from the keyframes most voted for (ORB-SLAM's way),
+        each with its neighbours in time: descriptor matches, PnP-RANSAC and the local
+        map; a reason where none is left."""
+        kfs = self.map.keyframes
+        votes, matches = self._keyframe_votes(frame, owner, pids)
+        if matches < self.config.min_inliers:
+            return [], f"relocalisation: {matches} matches in the map"
         order = np.argsort(-votes, kind="stable")[: self.config.reloc_candidates]
         poses, why = [], "relocalisation: no candidate"
         for k in order:
@@ -459,31 +498,9 @@ class StereoTracker:
                 why = f"relocalisation: gravity {tilt:.0f}° off the IMU's"
                 continue
             poses.append(found)
-        if self.up_w is not None and self.down_c is not None and self.config.reloc_vote:
-            voted = self._voted(frame, owner, pids, votes)
-            poses += voted
-            if not voted and not poses:
-                why = "relocalisation: no pose voted for"
-        if not poses:
-            return None, why
-        poses.sort(key=lambda c: -c.estimate.inliers)
-        best, n, cfg = poses[0], poses[0].estimate.inliers, self.config
-        if n < cfg.reloc_min_inliers:
-            return None, f"relocalisation: {n} inliers"
-        unexplained = self._unexplained(frame, best)
-        if unexplained is not None:
-            return None, unexplained
-        rival = next((c for c in poses[1:] if self._elsewhere(best, c)), None)
-        if rival is not None and n < cfg.reloc_ratio * rival.estimate.inliers:
-            return None, (
-                f"relocalisation: ambiguous, {n} inliers against {rival.estimate.inliers} at"
-                f" another pose"
-            )
-        return best, ""
+        return poses, why
 
-    def _voted(
-        self, frame: StereoFrame, owner: np.ndarray, pids: np.ndarray, votes: np.ndarray
-    ) -> list[_Candidate]:
+    def _voted(self, frame: StereoFrame, owner: np.ndarray, pids: np.ndarray) -> list[_Candidate]:
         """Relocalisation candidates where gravity is known, for a texture that repeats:
         each stereo keypoint's ``reloc_vote`` nearest map points by descriptor (no ratio
         test: the right one is often second or third) vote for poses with the known
@@ -494,15 +511,16 @@ class StereoTracker:
         peak lay within 8 cm and 2° of the truth in the first frames of 11 of 15 starts
         (of the others, one 3.3 m off, twice the texture's period along the shell; one
         with 12 stereo keypoints).
-        ``owner``, ``pids``: the keyframe (index) and map point of every observation;
-        ``votes``: each keyframe's ratio-test matches (which keyframes take part when
-        the map is over ``reloc_vote_points``)."""
+        ``owner``, ``pids``: the keyframe (index) and map point of every observation.
+        Over ``reloc_vote_points`` map points, only those of the keyframes with the most
+        ratio-test matches take part."""
         cfg = self.config
         stereo = np.flatnonzero(np.isfinite(frame.points_c[:, 2]))
         if len(stereo) < cfg.min_inliers:
             return []
         points = np.unique(pids)
         if len(points) > cfg.reloc_vote_points:  # the points of the most voted keyframes
+            votes, _ = self._keyframe_votes(frame, owner, pids)
             order = np.argsort(-votes, kind="stable")
             counts = np.bincount(owner, minlength=len(votes))[order]
             keep = order[: max(1, int(np.searchsorted(np.cumsum(counts), cfg.reloc_vote_points)))]
@@ -522,7 +540,7 @@ class StereoTracker:
             T_cw[:3, 3] = -peak.R_wc.T @ peak.centre
             m_ids, m_kp = ids[peak.members], kp[peak.members]
             est = self._pose(frame, T_cw, m_ids, m_kp)
-            around = int(np.bincount(owner[np.isin(pids, m_ids)], minlength=len(votes)).argmax())
+            around = int(np.bincount(owner[np.isin(pids, m_ids)]).argmax())
             found = self._local_refine(
                 frame, _Candidate(m_ids, m_kp, est, "", len(m_ids)), "relocalised", around=around
             )

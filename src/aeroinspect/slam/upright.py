@@ -154,6 +154,29 @@ def _turn(u: np.ndarray, psi: np.ndarray) -> np.ndarray:
     return c * np.eye(3) + s * _skew(u) + (1.0 - c) * np.outer(u, u)
 
 
+def _fullest(key: np.ndarray, want: int, least: int) -> list[np.ndarray]:
+    """The entries (indices into ``key``) of up to ``want`` of the most frequent values
+    of ``key`` with ≥ ``least`` entries each. Values are counted in a hash table (a
+    multiplicative hash, ``np.bincount``: no sort of the whole array); the fullest
+    buckets' entries are then told apart by their exact values."""
+    bits = max(12, int(np.ceil(np.log2(max(len(key), 2)))) + 1)
+    h = ((key.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - bits)).astype(
+        np.int64
+    )
+    counts = np.bincount(h, minlength=1 << bits)
+    top = np.argpartition(-counts, want)[:want] if len(counts) > want else np.arange(len(counts))
+    top = top[counts[top] >= least]
+    mark = np.zeros(len(counts), bool)
+    mark[top] = True
+    chosen = np.flatnonzero(mark[h])
+    _, inverse, n = np.unique(key[chosen], return_inverse=True, return_counts=True)
+    order = np.argsort(inverse, kind="stable")
+    groups = np.split(chosen[order], np.cumsum(n)[:-1])
+    full = [g for g in groups if len(g) >= least]
+    full.sort(key=len, reverse=True)
+    return full[:want]
+
+
 def upright_vote(
     P_w: np.ndarray,
     X_c: np.ndarray,
@@ -184,20 +207,21 @@ def upright_vote(
     Q = X_c @ R_g.T  # the camera's points in gravity-aligned axes
     psi = np.radians(np.arange(0.0, 360.0, yaw_step))
     R_u = _turn(u, psi)
-    centres = P_w[None] - np.einsum("hab,nb->hna", R_u, Q)  # (H, N, 3)
+    centres = P_w[None] - Q @ R_u.transpose(0, 2, 1)  # (H, N, 3)
+    reach = float(np.linalg.norm(Q, axis=1).max())  # bounds of every centre, at no cost
+    low, high = P_w.min(axis=0) - reach, P_w.max(axis=0) + reach
     found: list[tuple[int, int, np.ndarray]] = []  # (votes, turn, members)
     for offset in (0.0, 0.5):
+        lo = np.floor(low / cell + offset).astype(np.int64)
+        span = np.floor(high / cell + offset).astype(np.int64) - lo + 1
         cube = np.floor(centres / cell + offset).astype(np.int64)
-        lo = cube.reshape(-1, 3).min(0)
-        span = cube.reshape(-1, 3).max(0) - lo + 1
-        key = (np.arange(len(psi))[:, None] * span.prod()
-               + ((cube[..., 0] - lo[0]) * span[1] + cube[..., 1] - lo[1]) * span[2]
-               + cube[..., 2] - lo[2]).ravel()  # fmt: skip
-        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-        for c in np.argsort(-counts, kind="stable")[: 8 * peaks]:
-            if counts[c] < min_votes:
-                break
-            flat = np.flatnonzero(inverse == c)
+        cube -= lo
+        key = cube[..., 0] * (span[1] * span[2])
+        key += cube[..., 1] * span[2]
+        key += cube[..., 2]
+        key += np.arange(len(psi))[:, None] * span.prod()
+        key = key.ravel()
+        for flat in _fullest(key, 8 * peaks, min_votes):
             members = flat % len(P_w)
             found.append((len(np.unique(keypoint[members])), int(flat[0] // len(P_w)), members))
     found.sort(key=lambda f: -f[0])
