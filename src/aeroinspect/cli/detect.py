@@ -287,16 +287,25 @@ def predict_command(
 
 @app.command("export")
 def export_command(
-    model: Annotated[Path, typer.Argument(help="Checkpoint (best.pt).")],
+    model: Annotated[Path, typer.Argument(help="Checkpoint (best.pt): AMCD or a crop classifier.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="ONNX file.")],
 ) -> None:
-    """Export to ONNX (decoded boxes, NMS outside) and check ONNX Runtime against PyTorch."""
+    """Export to ONNX (decoded boxes, NMS outside; or a crop classifier's probabilities)
+    and check ONNX Runtime against PyTorch."""
+    from aeroinspect.detect.classify import (
+        export_classifier_onnx,
+        is_classifier_checkpoint,
+        load_classifier,
+    )
     from aeroinspect.detect.deploy import export_onnx
     from aeroinspect.detect.train import load_model
 
-    net = load_model(model)
+    if is_classifier_checkpoint(model):
+        net, export = load_classifier(model), export_classifier_onnx
+    else:
+        net, export = load_model(model), export_onnx
     with staged_output(output) as staging:
-        diff = export_onnx(net, staging.path_for(output))
+        diff = export(net, staging.path_for(output))
     console.print(f"wrote {output}; ONNX Runtime vs PyTorch: max difference {diff:.2e}")
 
 

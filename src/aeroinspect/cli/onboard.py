@@ -76,16 +76,39 @@ def _status_text(s: dict) -> str:
     return text
 
 
-def _detector(model: Path, threads: int, stack: ExitStack):
+def _detector(model: Path, threads: int, classifier: Path | None, stack: ExitStack):
+    """The detector in ONNX Runtime, with ``classifier`` as its second stage (None:
+    none); checkpoints are exported first."""
     from aeroinspect.detect.deploy import OnnxDetector, export_onnx
 
+    if classifier is not None and classifier.suffix != ".onnx":
+        from aeroinspect.detect.classify import export_classifier_onnx, load_classifier
+
+        tmp = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        export_classifier_onnx(load_classifier(classifier), tmp / "classifier.onnx")
+        classifier = tmp / "classifier.onnx"
     if model.suffix == ".onnx":
-        return OnnxDetector(model, threads)
+        return OnnxDetector(model, threads, classifier=classifier)
     from aeroinspect.detect.train import load_model
 
     tmp = Path(stack.enter_context(tempfile.TemporaryDirectory()))
     export_onnx(load_model(model), tmp / "amcd.onnx")
-    return OnnxDetector(tmp / "amcd.onnx", threads)
+    return OnnxDetector(tmp / "amcd.onnx", threads, classifier=classifier)
+
+
+def _second_stage(classifier: Path | None, no_classifier: bool, detect: Path | None):
+    """The classifier the detector runs with: ``--classifier``, or the built-in one
+    unless ``--no-classifier``."""
+    from aeroinspect.detect import BUILTIN_CLASSIFIER_ONNX
+
+    if classifier is not None and (no_classifier or detect is None):
+        raise InputError("--classifier needs --detect and no --no-classifier")
+    if no_classifier or detect is None:
+        return None
+    if classifier is None and not BUILTIN_CLASSIFIER_ONNX.is_file():
+        raise InputError(f"{BUILTIN_CLASSIFIER_ONNX}: the built-in classifier is missing; pass "
+                         "--classifier or --no-classifier")  # fmt: skip
+    return BUILTIN_CLASSIFIER_ONNX if classifier is None else classifier
 
 
 def with_map_keyframes(config, map_keyframes: int | None):
@@ -206,6 +229,16 @@ def onboard_command(
     detect: Annotated[
         Path | None, typer.Option(help="AMCD model: ONNX (detect export) or a checkpoint.")
     ] = None,
+    classifier: Annotated[
+        Path | None,
+        typer.Option(
+            help="Crop classifier naming the boxes' classes, ONNX or a checkpoint "
+            "(default: the built-in)."
+        ),
+    ] = None,
+    no_classifier: Annotated[
+        bool, typer.Option("--no-classifier", help="Keep the detector's own classes.")
+    ] = False,
     detect_rate: Annotated[float, typer.Option(help="Detector runs per second.")] = 5.0,
     detect_threads: Annotated[int, typer.Option(help="ONNX Runtime threads.")] = 1,
     record: Annotated[
@@ -259,6 +292,7 @@ def onboard_command(
         raise InputError("--bag needs --record DIR")
     if detect_rate <= 0:
         raise InputError(f"--detect-rate must be > 0 (got {detect_rate:g})")
+    second = _second_stage(classifier, no_classifier, detect)
     R_bc = parse_rotation(camera_to_body)
     source, monocular = _source(camera, calib, replay, mono, speed, camera_timeout)
     if monocular and (save_map or load_map or loop_closure):
@@ -277,7 +311,7 @@ def onboard_command(
         config = replace(config, tracker=replace(config.tracker, loop_closure=True))
     stop = threading.Event()
     with ExitStack() as stack:
-        detector = _detector(detect, detect_threads, stack) if detect else None
+        detector = _detector(detect, detect_threads, second, stack) if detect else None
         recorder = Recorder(record, source.rig, bag) if record else None
         try:
             link = MavlinkLink(mavlink, R_bc, message=mavlink_message) if mavlink else None

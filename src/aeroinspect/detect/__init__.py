@@ -11,3 +11,7 @@ own data only (see weights/README.md for the commands and its scores)."""
 BUILTIN_CLASSIFIER = Path(__file__).parent / "weights" / "crop_classifier.pt"
 """The detector's second stage (:mod:`aeroinspect.detect.classify`): names the class of
 each box from the full-resolution frame; trained on our rendered vessels (weights/README.md)."""
+
+BUILTIN_CLASSIFIER_ONNX = BUILTIN_CLASSIFIER.with_suffix(".onnx")
+"""``BUILTIN_CLASSIFIER`` exported for ONNX Runtime (``aeroinspect detect export``), the
+onboard runtime's second stage; a test holds it to the checkpoint."""

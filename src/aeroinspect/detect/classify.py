@@ -15,6 +15,7 @@ turns, brightness and a few pixels of shift; validated by accuracy on the val sp
 """
 
 import csv
+import json
 import math
 import pickle
 import time
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import onnx
 import torch
 from torch import nn
 from torch.nn import functional
@@ -88,9 +90,12 @@ def _centre(x: torch.Tensor, size: int) -> torch.Tensor:
     return x[..., o : o + size, o : o + size]
 
 
-def classify(model: CropClassifier, image: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """``(n, classes)`` probabilities of the boxes (rows x1, y1, x2, y2, …) of a BGR image;
-    a box too small to cut gets a uniform row."""
+def classify(
+    model: "CropClassifier | OnnxClassifier", image: np.ndarray, boxes: np.ndarray
+) -> np.ndarray:
+    """``(n, classes)`` probabilities of the boxes (rows x1, y1, x2, y2, …) of a BGR image,
+    by the network in PyTorch or in ONNX Runtime; a box too small to cut gets a uniform
+    row."""
     cfg = model.config
     out = np.full((len(boxes), len(cfg.names)), 1.0 / len(cfg.names), np.float32)
     crops, rows = [], []
@@ -100,14 +105,92 @@ def classify(model: CropClassifier, image: np.ndarray, boxes: np.ndarray) -> np.
             crops.append(c)
             rows.append(i)
     if crops:
-        with torch.no_grad():
-            logits = model.eval()(_centre(_tensor(np.stack(crops)), cfg.size))
-        out[rows] = functional.softmax(logits, 1).numpy()
+        x = _centre(_tensor(np.stack(crops)), cfg.size)
+        if isinstance(model, OnnxClassifier):
+            out[rows] = model.probabilities(x.numpy())
+        else:
+            with torch.no_grad():
+                out[rows] = functional.softmax(model.eval()(x), 1).numpy()
     return out
 
 
+class _Probabilities(nn.Module):
+    """The classifier with its softmax, as exported."""
+
+    def __init__(self, model: CropClassifier) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, crops: torch.Tensor) -> torch.Tensor:
+        return functional.softmax(self.model(crops), 1)
+
+
+def export_classifier_onnx(model: CropClassifier, path: Path, check: bool = True) -> float:
+    """Write ``path`` (opset 18, a batch of any size: RGB crops in [0, 1] of the config's
+    size in, class probabilities out; the config in its metadata) and return the largest
+    difference between ONNX Runtime and PyTorch on random crops, checked ≤ 1e-5 when
+    ``check``."""
+    from aeroinspect.detect.deploy import session
+
+    model = model.eval()
+    size = model.config.size
+    x = torch.rand(3, 3, size, size, generator=torch.Generator().manual_seed(0))
+    wrapped = _Probabilities(model).eval()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    batch = torch.export.Dim("batch", min=1, max=4096)
+    torch.onnx.export(wrapped, (x,), str(path), input_names=["crops"],
+                      output_names=["probabilities"], opset_version=18, dynamo=True,
+                      dynamic_shapes={"crops": {0: batch}}, external_data=False)  # fmt: skip
+    proto = onnx.load(str(path))
+    meta = {"kind": "crop-classifier", "config": json.dumps(asdict(model.config))}
+    for key, value in meta.items():
+        proto.metadata_props.add(key=key, value=value)
+    onnx.save(proto, str(path))
+    with torch.no_grad():
+        ref = wrapped(x).numpy()
+    got = session(path, 1).run(None, {"crops": x.numpy()})[0]
+    diff = float(np.abs(got - ref).max())
+    if check and diff > 1e-5:
+        raise InputError(f"{path}: ONNX Runtime differs from PyTorch by {diff:.2e} (> 1e-5)")
+    return diff
+
+
+class OnnxClassifier:
+    """An exported crop classifier (:func:`export_classifier_onnx`) in ONNX Runtime, for
+    :func:`classify` and :func:`reclassify` where the onboard runtime runs its networks."""
+
+    def __init__(self, path: Path, threads: int = 1) -> None:
+        from aeroinspect.detect.deploy import session
+
+        self.session = session(path, threads)
+        self.path, self.threads = path, threads
+        meta = self.session.get_modelmeta().custom_metadata_map
+        try:
+            if meta.get("kind") != "crop-classifier":
+                raise ValueError("no crop-classifier metadata")
+            cfg = json.loads(meta["config"])
+            self.config = ClassifierConfig(**{**cfg, "names": tuple(cfg["names"])})
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{path}: not an exported crop classifier ({exc}); export it "
+                             "with `aeroinspect detect export`") from None  # fmt: skip
+
+    def probabilities(self, crops: np.ndarray) -> np.ndarray:
+        """``(n, classes)`` of ``(n, 3, size, size)`` RGB crops in [0, 1]."""
+        x = np.ascontiguousarray(crops, np.float32)
+        return self.session.run(None, {"crops": x})[0]
+
+
+def is_classifier_checkpoint(path: Path) -> bool:
+    """Whether ``path`` is a checkpoint of :func:`train_classifier` (by its ``kind``)."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # not ours to judge here: the loader that is tried next says why
+        return False
+    return isinstance(ckpt, dict) and ckpt.get("kind") == "crop-classifier"
+
+
 def reclassify(
-    model: CropClassifier, image: np.ndarray, det: np.ndarray
+    model: "CropClassifier | OnnxClassifier", image: np.ndarray, det: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Detections (rows x1, y1, x2, y2, score, class) with their class named by the
     classifier and their score the detector's times the classifier's probability (the

@@ -83,9 +83,20 @@ def unletterbox(det: np.ndarray, transform: tuple[float, float, float], shape) -
 
 class OnnxDetector:
     """An exported AMCD in ONNX Runtime: BGR or grey uint8 images of any size in,
-    ``(n, 6)`` rows (x1, y1, x2, y2, score, class) in the image's pixels out."""
+    ``(n, 6)`` rows (x1, y1, x2, y2, score, class) in the image's pixels out. With a
+    ``classifier`` (an exported crop classifier of the same classes, at
+    ``classifier`` path) the boxes the detector keeps (score ≥ ``conf``) have their class
+    named by it and their score the two stages' joint one
+    (:func:`~aeroinspect.detect.classify.reclassify`), as ``sim run`` scores them."""
 
-    def __init__(self, path: Path, threads: int = 1, conf: float = 0.25, iou: float = 0.5) -> None:
+    def __init__(
+        self,
+        path: Path,
+        threads: int = 1,
+        conf: float = 0.25,
+        iou: float = 0.5,
+        classifier: Path | None = None,
+    ) -> None:
         self.session = session(path, threads)
         self.path, self.threads = path, threads
         meta = self.session.get_modelmeta().custom_metadata_map
@@ -95,6 +106,17 @@ class OnnxDetector:
         self.names: tuple[str, ...] = tuple(json.loads(meta["names"]))
         self.size = int(meta["input_size"])
         self.conf, self.iou = conf, iou
+        self.classifier = None
+        if classifier is not None:
+            from aeroinspect.detect.classify import OnnxClassifier
+
+            second = OnnxClassifier(classifier, threads)
+            if second.config.names != self.names:
+                raise InputError(
+                    f"{classifier}: the classifier's classes {list(second.config.names)} are "
+                    f"not the detector's {list(self.names)}"
+                )
+            self.classifier = second
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         if image.ndim == 2:
@@ -103,7 +125,12 @@ class OnnxDetector:
         x = np.ascontiguousarray(boxed[None, ..., ::-1].transpose(0, 3, 1, 2), np.float32) / 255
         out = self.session.run(None, {"images": x})[0]
         det = postprocess(torch.from_numpy(out), self.conf, self.iou)[0].numpy()
-        return unletterbox(det, transform, image.shape)
+        det = unletterbox(det, transform, image.shape)
+        if self.classifier is not None:
+            from aeroinspect.detect.classify import reclassify
+
+            det, _ = reclassify(self.classifier, image, det)
+        return det
 
 
 def gflops(model: AMCD) -> float:

@@ -38,7 +38,7 @@ def serve(conn: Connection) -> None:
     """The worker's loop: the settings first (answered with the class names or the error
     that loading the model raised), then one image per message."""
     try:
-        path, threads, conf, iou, enhancer, nice = conn.recv()
+        path, threads, conf, iou, enhancer, nice, classifier = conn.recv()
     except EOFError:
         return
     if nice > 0:  # before any thread starts: ONNX Runtime's and torch's inherit it
@@ -52,7 +52,8 @@ def serve(conn: Connection) -> None:
     from aeroinspect.enhance import enhance
 
     try:
-        detector = OnnxDetector(Path(path), threads, conf, iou)
+        second = None if classifier is None else Path(classifier)
+        detector = OnnxDetector(Path(path), threads, conf, iou, second)
     except Exception as exc:
         conn.send(("error", str(exc) if isinstance(exc, AeroinspectError) else repr(exc)))
         return
@@ -73,8 +74,9 @@ def serve(conn: Connection) -> None:
 
 class DetectorProcess:
     """:class:`~aeroinspect.detect.deploy.OnnxDetector` (``path``, ``threads``, ``conf``,
-    ``iou``) in a worker process started at once, at ``nice`` lower CPU priority; the
-    worker enhances each image with ``enhancer`` (None: as it is) before detecting.
+    ``iou``, ``classifier``) in a worker process started at once, at ``nice`` lower CPU
+    priority; the worker enhances each image with ``enhancer`` (None: as it is) before
+    detecting.
     Calling it with an image gives ``(seen, det)``: the image the network saw and its
     ``(n, 6)`` rows. One image at a time. A model that does not load raises its
     :class:`InputError` here."""
@@ -87,10 +89,12 @@ class DetectorProcess:
         iou: float = 0.5,
         enhancer: str | None = None,
         nice: int = 0,
+        classifier: Path | None = None,
     ) -> None:
         self._process, self._conn = workers.start("aeroinspect.detect.worker:serve")
         self._finalizer = weakref.finalize(self, workers.stop, self._process, self._conn)
-        self._conn.send((str(path), threads, conf, iou, enhancer, nice))
+        second = None if classifier is None else str(classifier)
+        self._conn.send((str(path), threads, conf, iou, enhancer, nice, second))
         status, answer = self._receive()
         if status == "error":
             self.close()

@@ -505,8 +505,9 @@ class Onboard:
         if self.config.detect_process and self._detector_process is None:
             d, enhance_it = self.detector, self.config.detect_enhance
             enhancer = FRONTENDS[self.config.frontend].enhancer if enhance_it else None
+            second = None if d.classifier is None else d.classifier.path
             self._detector_process = DetectorProcess(d.path, d.threads, d.conf, d.iou, enhancer,
-                                                     self.config.detect_nice)  # fmt: skip
+                                                     self.config.detect_nice, second)  # fmt: skip
         w, h = self.source.rig.left.size
         self._seen_and_detections(inspection_scene(h, w, seed=0))
 
@@ -596,6 +597,8 @@ class Onboard:
             "latency_within_bound": None if bound is None else bool(e2e["p95"] <= bound),
             "detector_runs": c.detector_runs, "detector_dropped": self._det_queue.dropped,
             "detections": c.detections, "detector_error": self.detector_error,
+            "classifier": None if self.detector is None or self.detector.classifier is None
+            else str(self.detector.classifier.path),
             "camera_reconnects": getattr(self.source, "reconnects", 0),
             "loops_closed": self.vo.loops_closed,
             "map_loaded": None if self.config.load_map is None else str(self.config.load_map),
