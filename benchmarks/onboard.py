@@ -1,7 +1,9 @@
 """Onboard pipeline speed on this machine: the sustainable frame rate and the latency of
-the whole runtime (capture → enhancement + stereo VO → MAVLink, with AMCD in ONNX Runtime
-at 5 Hz and the recording off), against its anchor — the same odometry run serially over
-the same frames in the same process, with no detector and no threads.
+the whole runtime (capture → enhancement + stereo VO → MAVLink, with AMCD and its crop
+classifier in ONNX Runtime at 5 Hz, as ``aeroinspect onboard --detect`` runs them, and
+the recording off; ``--no-classifier``: AMCD alone), against its anchor — the same
+odometry run serially over the same frames in the same process, with no detector and no
+threads.
 
 For each sequence (frames held in memory, as a camera driver delivers them):
 1. anchor: serial odometry frames per second;
@@ -33,6 +35,7 @@ from rich.table import Table
 from aeroinspect.datasets.base import Frame, Sequence
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.datasets.room import Room, RoomSequence, default_textures, loop_path
+from aeroinspect.detect import BUILTIN_CLASSIFIER_ONNX
 from aeroinspect.detect.deploy import OnnxDetector, export_onnx
 from aeroinspect.detect.train import load_model
 from aeroinspect.onboard.pipeline import Onboard, OnboardConfig
@@ -107,14 +110,18 @@ def main() -> None:
     parser.add_argument("--odometry", choices=("pipelined", "one-thread"), default="pipelined",
                         help="the runtime's odometry: features and tracking in two threads, "
                         "or one after the other in one (OnboardConfig.pipelined)")  # fmt: skip
+    parser.add_argument("--no-classifier", action="store_true",
+                        help="AMCD alone, without its second stage")  # fmt: skip
     args = parser.parse_args()
     piped = args.odometry == "pipelined"
     console = Console(width=160)
     with tempfile.TemporaryDirectory() as tmp:
         onnx = Path(tmp) / "amcd.onnx"
         export_onnx(load_model(WEIGHTS), onnx)
-        detector = OnnxDetector(onnx, threads=1)
-        table = Table(title=f"onboard pipeline ({args.frontend}, AMCD at 5 Hz, {args.odometry} "
+        second = None if args.no_classifier else BUILTIN_CLASSIFIER_ONNX
+        detector = OnnxDetector(onnx, threads=1, classifier=second)
+        amcd = "AMCD" if args.no_classifier else "AMCD + classifier"
+        table = Table(title=f"onboard pipeline ({args.frontend}, {amcd} at 5 Hz, {args.odometry} "
                             "odometry), 2 cores")  # fmt: skip
         for col in ("sequence", "anchor: serial VO fps", "sustainable fps", "ratio",
                     "real time: drops", "losses", "e2e median / p95 ms", "bound ms",

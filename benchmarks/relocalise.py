@@ -1,9 +1,10 @@
 """Relocalisation in a saved map (issue 23): a glide through the simulated vessel is
 mapped and saved; then short glides start from poses drawn from a seed, each at least
 ``--offset`` m off the mapped path, and each localises in the saved map
-(``VisualOdometry.load_map``). A start counts as localised when, within ``--frames``
-frames of its first, a pose lies within 5 cm and 2° of the truth (the truth taken into
-the map's frame through the first flight's first camera pose).
+(``VisualOdometry.load_map``). A start counts as localised when its first tracked pose,
+within ``--frames`` frames of its first frame, lies within 5 cm and 2° of the truth (the
+truth taken into the map's frame through the first flight's first camera pose): a first
+pose further off counts as a wrong pose, even where tracking then settles nearer.
 
 With ``--mapping mission`` the map is of the whole default inspection mission
 (``sim record --lockstep``: a closed-loop flight on the VO, the same every run), and each
