@@ -3,6 +3,7 @@ the test starts on loopback (`ray start --head`, stopped at the end)."""
 
 import json
 import os
+import secrets
 import socket
 import subprocess
 import sys
@@ -89,6 +90,18 @@ def ray_cluster():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
+    # Ray's clusters ask for a token by default (RAY_AUTH_MODE=token): the head and this
+    # process, its client, share one made for the test
+    before = os.environ.get("RAY_AUTH_TOKEN")
+    os.environ["RAY_AUTH_TOKEN"] = before or secrets.token_hex(32)
+    try:
+        yield from _head(ray_cli, port)
+    finally:
+        if before is None:
+            os.environ.pop("RAY_AUTH_TOKEN", None)
+
+
+def _head(ray_cli: Path, port: int):
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
     head = subprocess.Popen(
         [str(ray_cli), "start", "--head", "--node-ip-address", "127.0.0.1", "--port",
@@ -96,19 +109,21 @@ def ray_cluster():
          "--disable-usage-stats", "--block"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
     )  # fmt: skip
-    lines = []
-    for line in head.stdout:
-        lines.append(line)
-        if "will now block" in line:
-            break
-    else:
-        pytest.fail("ray start failed:\n" + "".join(lines[-20:]))
-    yield f"127.0.0.1:{port}"
-    head.terminate()
     try:
-        head.wait(60)
-    except subprocess.TimeoutExpired:
-        head.kill()
+        lines = []
+        for line in head.stdout:
+            lines.append(line)
+            if "will now block" in line:
+                break
+        else:
+            pytest.fail("ray start failed:\n" + "".join(lines[-20:]))
+        yield f"127.0.0.1:{port}"
+    finally:
+        head.terminate()
+        try:
+            head.wait(60)
+        except subprocess.TimeoutExpired:
+            head.kill()
 
 
 @pytest.mark.slow
