@@ -134,3 +134,15 @@ def test_detect_export_exports_a_classifier_checkpoint(run, tmp_path: Path) -> N
     result = run("detect", "export", tmp_path / "cls.pt", "-o", tmp_path / "cls.onnx")
     assert result.code == 0, result.err
     assert OnnxClassifier(tmp_path / "cls.onnx").config == model.config
+
+
+def test_a_corrupt_onnx_is_one_line_and_exit_2(run, tmp_path: Path, wall_sequence) -> None:
+    seq = wall_sequence(tmp_path / "seq", 4)
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    for args in (("--detect", bad), ("--detect", bad.with_name("none.onnx"))):
+        result = run("onboard", "--replay", seq, "--frontend", "orb", *args)
+        assert result.code == 2 and str(args[1]) in result.err, result.err
+        assert len(result.err.strip().splitlines()) == 1
+    with pytest.raises(InputError, match=r"bad\.onnx: ONNX Runtime cannot load it"):
+        OnnxClassifier(bad)

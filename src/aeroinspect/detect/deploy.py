@@ -69,7 +69,11 @@ def session(path: Path, threads: int = 2) -> ort.InferenceSession:
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    try:
+        return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # ONNX Runtime's errors (InvalidProtobuf, Fail, …) share no base
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{path}: ONNX Runtime cannot load it ({reason})") from None
 
 
 def unletterbox(det: np.ndarray, transform: tuple[float, float, float], shape) -> np.ndarray:
