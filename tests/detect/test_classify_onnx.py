@@ -15,21 +15,16 @@ from aeroinspect.detect.classify import (
     load_classifier,
     reclassify,
 )
-from aeroinspect.detect.deploy import OnnxDetector, export_onnx
+from aeroinspect.detect.deploy import OnnxDetector
 from aeroinspect.detect.synth import synth_image
-from aeroinspect.detect.train import load_model
 from aeroinspect.detect.worker import DetectorProcess
 from aeroinspect.enhance import enhance
 from aeroinspect.errors import InputError
 
-WEIGHTS = Path(__file__).parents[2] / "src/aeroinspect/detect/weights/amcd_synth.pt"
 
-
-@pytest.fixture(scope="module")
-def detector_onnx(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("amcd") / "amcd.onnx"
-    export_onnx(load_model(WEIGHTS), path)
-    return path
+@pytest.fixture
+def detector_onnx(synth_onnx: Path) -> Path:
+    return synth_onnx
 
 
 def _boxes(rng: np.random.Generator, n: int, w: int, h: int) -> np.ndarray:

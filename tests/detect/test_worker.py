@@ -6,21 +6,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aeroinspect.detect.deploy import OnnxDetector, export_onnx
+from aeroinspect.detect.deploy import OnnxDetector
 from aeroinspect.detect.synth import synth_image
-from aeroinspect.detect.train import load_model
 from aeroinspect.detect.worker import DetectorError, DetectorProcess
 from aeroinspect.enhance import enhance
 from aeroinspect.errors import InputError
 
-WEIGHTS = Path(__file__).parents[2] / "src/aeroinspect/detect/weights/amcd_synth.pt"
 
-
-@pytest.fixture(scope="module")
-def onnx(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("amcd") / "amcd.onnx"
-    export_onnx(load_model(WEIGHTS), path)
-    return path
+@pytest.fixture
+def onnx(synth_onnx: Path) -> Path:
+    return synth_onnx
 
 
 def test_the_process_detects_what_the_thread_path_detects(onnx: Path) -> None:
