@@ -118,7 +118,8 @@ class OnnxDetector:
             if second.config.names != self.names:
                 raise InputError(
                     f"{classifier}: the classifier's classes {list(second.config.names)} are "
-                    f"not the detector's {list(self.names)}"
+                    f"not the detector's {list(self.names)}; give one of the detector's "
+                    "classes, or none (onboard --no-classifier)"
                 )
             self.classifier = second
 
