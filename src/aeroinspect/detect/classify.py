@@ -140,7 +140,8 @@ def export_classifier_onnx(model: CropClassifier, path: Path, check: bool = True
     batch = torch.export.Dim("batch", min=1, max=4096)
     torch.onnx.export(wrapped, (x,), str(path), input_names=["crops"],
                       output_names=["probabilities"], opset_version=18, dynamo=True,
-                      dynamic_shapes={"crops": {0: batch}}, external_data=False)  # fmt: skip
+                      dynamic_shapes={"crops": {0: batch}}, external_data=False,
+                      verbose=False)  # fmt: skip
     proto = onnx.load(str(path))
     meta = {"kind": "crop-classifier", "config": json.dumps(asdict(model.config))}
     for key, value in meta.items():

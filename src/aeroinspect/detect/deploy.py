@@ -47,7 +47,8 @@ def export_onnx(model: AMCD, path: Path, check: bool = True) -> float:
     wrapped = Decoded(model).eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(wrapped, (x,), str(path), input_names=["images"], output_names=["detections"],
-                      opset_version=18, dynamo=True, external_data=False)  # fmt: skip
+                      opset_version=18, dynamo=True, external_data=False,
+                      verbose=False)  # fmt: skip
     proto = onnx.load(str(path))
     for key, value in (("names", json.dumps(list(model.config.names))), ("input_size", str(size))):
         proto.metadata_props.add(key=key, value=value)
