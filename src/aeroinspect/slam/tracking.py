@@ -98,9 +98,9 @@ class TrackerConfig:
     direction (:attr:`StereoTracker.down_c`, :attr:`StereoTracker.up_w`), a pose whose
     gravity is more than ``reloc_gravity_deg`` off the IMU's is no candidate, and
     ``reloc_share`` is not asked (it stands in for gravity where there is none). With
-    gravity the poses that the frame's stereo keypoints vote for (each with its
-    ``reloc_vote`` nearest map points by descriptor, no ratio test;
-    :func:`~aeroinspect.slam.upright.upright_vote`) are candidates too; over
+    gravity the candidates are the poses that the frame's stereo keypoints vote for
+    (each with its ``reloc_vote`` nearest map points by descriptor, no ratio test;
+    :func:`~aeroinspect.slam.upright.upright_vote`), not the keyframes'; over
     ``reloc_vote_points`` map points only those of the most voted keyframes take part
     (0 turns voting off).
     ``weak_motion_ratio``: a motion-model pose with fewer inliers than this share of the
@@ -535,11 +535,8 @@ class StereoTracker:
             self.map.positions[ids], frame.points_c[kp], kp, np.asarray(self.up_w, float),
             np.asarray(self.down_c, float), min_votes=cfg.min_pnp_inliers,
         ):  # fmt: skip
-            T_cw = np.eye(4)
-            T_cw[:3, :3] = peak.R_wc.T
-            T_cw[:3, 3] = -peak.R_wc.T @ peak.centre
             m_ids, m_kp = ids[peak.members], kp[peak.members]
-            est = self._pose(frame, T_cw, m_ids, m_kp)
+            est = self._pose(frame, peak.T_cw, m_ids, m_kp)
             around = int(np.bincount(owner[np.isin(pids, m_ids)]).argmax())
             found = self._local_refine(
                 frame, _Candidate(m_ids, m_kp, est, "", len(m_ids)), "relocalised", around=around

@@ -131,10 +131,15 @@ def upright_ransac(
             elif w >= 1:
                 needed = 0
     R_wc, centre, inliers = best
+    return _world_to_camera(R_wc, centre), inliers
+
+
+def _world_to_camera(R_wc: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """``T_cw`` of a camera with rotation ``R_wc`` and centre ``centre`` (world)."""
     T_cw = np.eye(4)
     T_cw[:3, :3] = R_wc.T
     T_cw[:3, 3] = -R_wc.T @ centre
-    return T_cw, inliers
+    return T_cw
 
 
 @dataclass(frozen=True)
@@ -146,6 +151,10 @@ class VotedPose:
     R_wc: np.ndarray
     centre: np.ndarray
     members: np.ndarray
+
+    @property
+    def T_cw(self) -> np.ndarray:
+        return _world_to_camera(self.R_wc, self.centre)
 
 
 def _turn(u: np.ndarray, psi: np.ndarray) -> np.ndarray:
