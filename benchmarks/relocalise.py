@@ -14,6 +14,10 @@ With ``--imu`` each frame carries gravity as an ideal IMU gives it (from the tru
 attitude) and the map its up direction, so that relocalisation refuses poses whose gravity
 is not the IMU's (``TrackerConfig.reloc_gravity_deg``).
 
+``--plates unique`` flies a vessel whose plates are not all alike (``VesselConfig.plates``):
+the default ``tiled`` vessel repeats itself every 3.3 m along the shell and from plate to
+plate, where a start can look exactly like a place 3.3 m away.
+
     python benchmarks/relocalise.py [--starts 5 --seeds 0 1 2 --frontend afe --imu --json out.json]
     python benchmarks/relocalise.py --from A.json B.json      # the README row of saved runs
 """
@@ -31,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.sim.glide import Glide, render_glide
-from aeroinspect.sim.world import VesselConfig
+from aeroinspect.sim.world import PLATES, VesselConfig
 from aeroinspect.slam.system import VisualOdometry, _track
 from aeroinspect.slam.tracking import State, TrackerConfig
 
@@ -98,6 +102,9 @@ def readme_row(results: list[dict]) -> str:
     note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
     where = ("the default inspection mission (`--mapping mission`)"
              if first.get("mapping") == "mission" else "a vessel glide")  # fmt: skip
+    unique = first.get("plates", "tiled") == "unique"
+    if unique:
+        where += ", in the vessel whose plates differ (`--plates unique`)"
     seeds = _seeds(first)
     n = len(first["starts"]) // len(seeds)
     label = f"seed {seeds[0]}" if len(seeds) == 1 else "seeds " + ", ".join(map(str, seeds))
@@ -107,6 +114,7 @@ def readme_row(results: list[dict]) -> str:
             f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
             f"--frontend F{' --mapping mission' if first.get('mapping') == 'mission' else ''}"
             f" [--imu]{'' if len(seeds) == 1 else ' --seeds ' + ' '.join(map(str, seeds))}"
+            f"{' --plates unique' if unique else ''}"
             "` |")  # fmt: skip
 
 
@@ -122,18 +130,20 @@ def main() -> int:
     parser.add_argument("--frontend", default="afe")
     parser.add_argument("--imu", action="store_true", help="gravity from the true attitude")
     parser.add_argument("--mapping", choices=("glide", "mission"), default="glide")
+    parser.add_argument("--plates", choices=PLATES, default="tiled",
+                        help="the vessel's steel texture (VesselConfig.plates)")  # fmt: skip
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     if args.sources:
         print(readme_row([json.loads(p.read_text()) for p in args.sources]))
         return 0
-    vessel = VesselConfig()
+    vessel = VesselConfig(plates=args.plates)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         if args.mapping == "mission":
             subprocess.run([sys.executable, "-m", "aeroinspect", "sim", "record", "-o",
-                            str(root / "map"), "--lockstep"], check=True,
+                            str(root / "map"), "--lockstep", "--plates", args.plates], check=True,
                            stdout=subprocess.DEVNULL)  # fmt: skip
         else:
             render_glide(root / "map", MAPPING, vessel)
@@ -190,6 +200,7 @@ def main() -> int:
         result = {"seed": args.seeds[0], "seeds": args.seeds, "offset_m": args.offset,
                   "frames": args.frames,
                   "frontend": args.frontend, "imu": args.imu, "mapping": args.mapping,
+                  "plates": args.plates,
                   "localised": good,
                   "starts": rows}  # fmt: skip
         args.json.write_text(json.dumps(result, indent=1) + "\n")

@@ -9,9 +9,11 @@ import numpy as np
 CORROSION_CLASSES = ("nubby", "bar", "fastener", "exfoliation")
 
 
-def _noise(rng: np.random.Generator, size: int, cell: int) -> np.ndarray:
-    coarse = rng.standard_normal((size // cell + 2, size // cell + 2)).astype(np.float32)
-    return cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC)
+def _noise(rng: np.random.Generator, size: int | tuple[int, int], cell: int) -> np.ndarray:
+    """Smooth Gaussian noise of ``size`` (a side, or (height, width)), one draw a ``cell``."""
+    h, w = (size, size) if isinstance(size, int) else size
+    coarse = rng.standard_normal((h // cell + 2, w // cell + 2)).astype(np.float32)
+    return cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
 
 
 def _tint(grey: np.ndarray, rgb: tuple[float, float, float]) -> np.ndarray:
@@ -19,31 +21,41 @@ def _tint(grey: np.ndarray, rgb: tuple[float, float, float]) -> np.ndarray:
     return np.clip(g * np.asarray(rgb, np.float32) * 255.0, 0, 255).astype(np.uint8)
 
 
-def plate_texture(seed: int, size: int = 1024, contrast: float = 1.0) -> np.ndarray:
-    """``(size, size, 3) uint8`` RGB: steel plate with isotropic mottling, stains, pits,
-    scratches, a weld seam grid and rows of rivets (structure at every scale, and none of
-    it along one direction only, so that corners are well defined). ``contrast`` scales
-    every grey level's distance from the mean (below 1: a smoother, low-texture plate)."""
+def plate_texture(
+    seed: int, size: int | tuple[int, int] = 1024, contrast: float = 1.0
+) -> np.ndarray:
+    """``(height, width, 3) uint8`` RGB (``size``: a side, or (height, width)): steel plate
+    with isotropic mottling, stains, pits, scratches, a weld seam grid and rows of rivets
+    (structure at every scale, and none of it along one direction only, so that corners
+    are well defined). Pits, scratches and seams keep their density (per 1024² pixels, a
+    seam every 256 px) at any size. ``contrast`` scales every grey level's distance from
+    the mean (below 1: a smoother, low-texture plate)."""
+    h, w = (size, size) if isinstance(size, int) else size
     rng = np.random.default_rng(seed)
-    grey = 125 + 22 * _noise(rng, size, 128) + 14 * _noise(rng, size, 32) + 8 * _noise(rng, size, 6)
-    stains = _noise(rng, size, 64)
-    grey[stains > 1.0] -= 35 + 15 * _noise(rng, size, 4)[stains > 1.0]
-    for _ in range(400):  # pits and spots
-        c = (int(rng.integers(0, size)), int(rng.integers(0, size)))
+    grey = 125 + 22 * _noise(rng, (h, w), 128) + 14 * _noise(rng, (h, w), 32)
+    grey += 8 * _noise(rng, (h, w), 6)
+    stains = _noise(rng, (h, w), 64)
+    grey[stains > 1.0] -= 35 + 15 * _noise(rng, (h, w), 4)[stains > 1.0]
+    area = h * w / 1024**2
+    for _ in range(round(400 * area)):  # pits and spots
+        c = (int(rng.integers(0, w)), int(rng.integers(0, h)))
         cv2.circle(grey, c, int(rng.integers(1, 5)), float(rng.uniform(40, 210)), -1)
-    for _ in range(80):  # scratches in every direction
-        x, y = rng.integers(0, size, 2)
+    for _ in range(round(80 * area)):  # scratches in every direction
+        x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
         angle, length = rng.uniform(0, np.pi), int(rng.integers(15, 90))
         end = (int(x + length * np.cos(angle)), int(y + length * np.sin(angle)))
-        cv2.line(grey, (int(x), int(y)), end, float(rng.uniform(70, 200)), 1)
-    step = size // 4
-    for k in range(step // 2, size, step):  # weld seams with beads and rivet rows beside them
-        bead = 150 + 30 * np.sin(np.arange(size) / 2.5)
-        grey[k - 5 : k + 5, :] = bead[None, :]
-        grey[:, k - 5 : k + 5] = np.minimum(grey[:, k - 5 : k + 5], 80)
-        for j in range(12, size, 36):
-            cv2.circle(grey, (j, k + 20), 7, 45, -1)
-            cv2.circle(grey, (j, k + 20), 4, 205, -1)
+        cv2.line(grey, (x, y), end, float(rng.uniform(70, 200)), 1)
+    step = 256
+    bead = 150 + 30 * np.sin(np.arange(w) / 2.5)
+    for k in range(step // 2, max(h, w), step):  # weld seams, rivet rows beside the rows
+        if k < h:
+            grey[k - 5 : k + 5, :] = bead[None, :]
+        if k < w:
+            grey[:, k - 5 : k + 5] = np.minimum(grey[:, k - 5 : k + 5], 80)
+        if k < h:
+            for j in range(12, w, 36):
+                cv2.circle(grey, (j, k + 20), 7, 45, -1)
+                cv2.circle(grey, (j, k + 20), 4, 205, -1)
     if contrast != 1.0:
         grey = grey.mean() + contrast * (grey - grey.mean())
     return _tint(np.clip(grey, 0, 255), (0.92, 0.95, 1.0))

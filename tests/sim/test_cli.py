@@ -114,6 +114,7 @@ def test_record_writes_a_euroc_dataset_the_vo_can_replay(run, tmp_path: Path, mi
         (["--noise", "-1"], "--noise"),
         (["--cpu-factor", "0"], "--cpu-factor must be positive"),
         (["--latency-trace", "nowhere.json"], "nowhere.json: no such latency trace"),
+        (["--plates", "marble"], "unknown --plates 'marble'"),
     ],
 )
 def test_bad_input_is_one_line_and_leaves_nothing(run, tmp_path: Path, args, match) -> None:

@@ -70,3 +70,51 @@ def test_table_3_1_in_the_dark_vessel() -> None:
     assert rows["orb"].left_points < 500
     assert rows["agcwd"].good_matches >= 3 * rows["orb"].good_matches
     assert rows["afe"].good_matches >= 3 * rows["orb"].good_matches
+
+
+def _wall_views(config: VesselConfig, xs) -> list[np.ndarray]:
+    """The left image looking at the +y wall from (x, 0.3, 0) for each x."""
+    from scipy.spatial.transform import Rotation
+
+    out = []
+    with Simulation(config) as s:
+        for x in xs:
+            T = np.eye(4)
+            T[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+            T[:3, 3] = [x, 0.3, 0.0]
+            s.set_pose(T)
+            out.append(s.camera.pair(s.data)[0].astype(float))
+    return out
+
+
+def test_tiled_plates_repeat_every_tile_and_unique_plates_do_not() -> None:
+    """The tiled vessel looks the same 3.33 m further along the shell (one texture tile:
+    MuJoCo lays it over 2 / texrepeat m); the unique one differs there as much as anywhere,
+    at the same texture density and so at the same feature scale."""
+    bare = dict(light=3.0, patches=0, bars=(), pipes=())
+    period = 2 / 0.6
+    for plates, alike in (("tiled", True), ("unique", False)):
+        base, shifted, elsewhere = _wall_views(VesselConfig(plates=plates, **bare),
+                                               (1.2, 1.2 + period, 1.2 + period / 2))  # fmt: skip
+        same, other = np.abs(shifted - base).mean(), np.abs(elsewhere - base).mean()
+        if alike:
+            assert same < 0.5 * other, (same, other)
+        else:
+            assert same > 0.7 * other, (same, other)
+
+
+def test_unique_plates_give_each_plate_and_cap_its_own_texture() -> None:
+    from aeroinspect.sim.world import TEXTURE_DENSITY
+
+    cfg = VesselConfig(plates="unique")
+    world = build_world(cfg)
+    model = mujoco.MjModel.from_xml_string(world.xml, world.assets)
+    materials = {model.geom(f"shell{k}").matid[0] for k in range(cfg.segments)}
+    materials |= {model.geom("cap0").matid[0], model.geom("cap1").matid[0]}
+    assert len(materials) == cfg.segments + 2
+    shell = model.texture("shell0")
+    assert shell.width[0] == round(cfg.length * TEXTURE_DENSITY)
+    tiled = build_world(VesselConfig())
+    assert world.xml != tiled.xml and "shell0.png" not in tiled.assets
+    with pytest.raises(ValueError, match="plate texturing"):
+        VesselConfig(plates="marble")

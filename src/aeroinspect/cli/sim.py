@@ -21,7 +21,7 @@ from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.render import ImageEffects, flicker
 from aeroinspect.sim.scene import Simulation, stereo_features
 from aeroinspect.sim.vehicle import StereoRig
-from aeroinspect.sim.world import VesselConfig
+from aeroinspect.sim.world import PLATES, VesselConfig
 from aeroinspect.slam.tracking import TrackerConfig
 from aeroinspect.trajectory import Trajectory
 
@@ -30,6 +30,17 @@ app = typer.Typer(
 )
 
 LIGHT_HELP = "Spotlight level (1.0: the default dark vessel, first frame mean grey < 30)."
+PLATES_HELP = (
+    "The steel's texture: 'tiled' (one 3.3 m tile over every plate: the vessel repeats itself) "
+    "or 'unique' (no two places alike)."
+)
+PlatesOption = Annotated[str, typer.Option(help=PLATES_HELP)]
+
+
+def _plates(plates: str) -> str:
+    if plates not in PLATES:
+        raise ConfigError(f"unknown --plates {plates!r}; choose one of {', '.join(PLATES)}")
+    return plates
 
 
 def _effects(noise: float, blur: float, flicker_depth: float, seed: int) -> ImageEffects:
@@ -48,6 +59,7 @@ def _config(
     cpu_factor: float = 1.0,
     trace: Path | None = None,
     mapping: str = "thread",
+    plates: str = "tiled",
 ) -> FlightConfig:
     if frontend not in FRONTENDS:
         raise ConfigError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
@@ -61,6 +73,7 @@ def _config(
     return FlightConfig(
         frontend=frontend, light=light, effects=effects, seed=seed, lockstep=lockstep,
         cpu_factor=cpu_factor, latency_trace=latencies, tracker=TrackerConfig(mapping=mapping),
+        vessel=VesselConfig(plates=_plates(plates)),
     )  # fmt: skip
 
 
@@ -226,6 +239,7 @@ def run_command(
     loop_closure: Annotated[
         bool, typer.Option(help="The VO's place recognition and loop correction.")
     ] = False,
+    plates: PlatesOption = "tiled",
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
@@ -239,7 +253,8 @@ def run_command(
 
     plan = load_mission(mission)
     effects = _effects(noise, blur, flicker_depth, seed)
-    config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping)
+    config = _config(frontend, light, effects, seed, lockstep, cpu_factor, latency_trace, mapping,
+                     plates)  # fmt: skip
     config = replace(config, vessel=_changed_vessel(config.vessel, grow or [], add or []),
                      load_map=load_map, save_map=save_map,
                      tracker=replace(config.tracker, loop_closure=loop_closure))  # fmt: skip
@@ -329,6 +344,7 @@ def glide_command(
             "(y, z); its pose is written to marker.json."
         ),
     ] = None,
+    plates: PlatesOption = "tiled",
 ) -> None:
     """Render a scripted glide through the vessel open loop (no controller, no odometry in
     the loop) as an EuRoC stereo dataset with true poses, so that every front end can be
@@ -340,7 +356,8 @@ def glide_command(
         raise ConfigError("--frames must be ≥ 2, --light > 0, --texture and --noise ≥ 0")
     glide = Glide(_triple(start, "--start"), heading, _triple(velocity, "--velocity"), yaw_rate,
                   frames)  # fmt: skip
-    vessel = VesselConfig(light=light, texture=texture, seed=seed, marker=_marker(marker))
+    vessel = VesselConfig(light=light, texture=texture, seed=seed, marker=_marker(marker),
+                          plates=_plates(plates))  # fmt: skip
     with staged_output(output) as staging:
         folder = staging.path_for(output)
         count = render_glide(folder, glide, vessel, _effects(noise, 0, 0, seed))
@@ -383,6 +400,7 @@ def loop_command(
     light: Annotated[float, typer.Option(help="Spotlight level (1.0: the dark vessel).")] = 1.0,
     noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
     seed: Annotated[int, typer.Option(help="Seed of the noise and textures.")] = 0,
+    plates: PlatesOption = "tiled",
 ) -> None:
     """Render the loop mission open loop: laps of a rectangle in the vessel, looking along
     each side, back to the start each lap (for loop closure: its true closures are at the
@@ -393,7 +411,7 @@ def loop_command(
     if laps < 1 or speed <= 0 or light <= 0 or noise < 0:
         raise ConfigError("--laps must be ≥ 1, --speed and --light > 0, --noise ≥ 0")
     route = loop_route(laps, speed=speed)
-    vessel = VesselConfig(light=light, seed=seed)
+    vessel = VesselConfig(light=light, seed=seed, plates=_plates(plates))
     with staged_output(output) as staging, progress_bar() as bar:
         task = bar.add_task("rendering", total=route.frames(StereoRig().rate))
         count = render_route(staging.path_for(output), route, vessel, _effects(noise, 0, 0, seed),
@@ -424,12 +442,13 @@ def record_command(
         bool,
         typer.Option(help="The VO instantaneous in simulated time: the same flight every run."),
     ] = False,
+    plates: PlatesOption = "tiled",
 ) -> None:
     """Fly a mission and write it as an EuRoC stereo dataset (raw frames, calibration,
     ground-truth left-camera poses) for `slam run`, `eval` and `onboard --replay`
     (with --colour, for the corrosion detector) offline."""
     plan = load_mission(mission)
-    config = _config(frontend, light, _effects(noise, 0, 0, seed), seed, lockstep)
+    config = _config(frontend, light, _effects(noise, 0, 0, seed), seed, lockstep, plates=plates)
     camera_rig = stereo_rig()
     poses: list[tuple[float, np.ndarray]] = []
     with staged_output(output) as staging:

@@ -61,6 +61,10 @@ class PatchSpec:
 
 
 LAYOUTS = ("mission", "random")
+PLATES = ("tiled", "unique")
+# px per m of the plate texture: MuJoCo lays a uniform 2-D texture once over 2 / texrepeat
+# m, so the tiled plates' 1024-px tile (texrepeat 0.6) spans 3.33 m
+TEXTURE_DENSITY = 1024 * 0.6 / 2
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,12 @@ class VesselConfig:
     ``mission``, spread along the sides and the lower half where the missions look, or
     ``random``, anywhere on the shell with random class, size, aspect, in-plane rotation
     and rust colour (domain randomisation for training data); ``placed`` lists the
-    patches explicitly instead."""
+    patches explicitly instead. ``plates``: how the steel is textured — ``tiled``, one
+    3.3 m tile repeated over every shell plate and both caps (the vessel looks the same
+    every 3.3 m along it and from plate to plate), or ``unique``, one texture unrolled over
+    the whole shell, each plate a strip of it, and each cap its own (no two places alike,
+    as on a real vessel whose plates differ in stains, pitting and repairs); the same
+    density and kinds of structure either way."""
 
     length: float = 7.0
     radius: float = 1.25
@@ -93,10 +102,13 @@ class VesselConfig:
     grow: tuple[tuple[int, float], ...] = ()
     add: tuple[PatchSpec, ...] = ()
     marker: tuple[int, float, float, float] | None = None  # ArUco (id, side m, y, z) on the far cap
+    plates: str = "tiled"
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
             raise ValueError(f"unknown patch layout {self.layout!r}: one of {', '.join(LAYOUTS)}")
+        if self.plates not in PLATES:
+            raise ValueError(f"unknown plate texturing {self.plates!r}: one of {', '.join(PLATES)}")
         if any(f <= 0 for _, f in self.grow):
             raise ValueError("a patch grows by a factor > 0")
 
@@ -168,12 +180,13 @@ def _placed(name: str, spec: PatchSpec, cfg: VesselConfig) -> CorrosionPatch:
 
 def texture_seed(cfg: VesselConfig, purpose: int, index: int = 0) -> int:
     """The seed of one of the vessel's random draws (``purpose``: 0 plate, 1 cap, 2 pipe,
-    3 bar, 4 layout, 5 rust of patch ``index``). The mission layout keeps its historical
-    offsets of the vessel seed; the random layout hashes (seed, purpose, index), so that
-    no two vessels share a texture or a layout draw (the offsets make neighbouring seeds
-    share some: vessel 993's caps are vessel 1000's plates)."""
+    3 bar, 4 layout, 5 rust of patch ``index``, 6 the far cap of ``unique`` plates). The
+    mission layout keeps its historical offsets of the vessel seed; the random layout
+    hashes (seed, purpose, index), so that no two vessels share a texture or a layout draw
+    (the offsets make neighbouring seeds share some: vessel 993's caps are vessel 1000's
+    plates)."""
     if cfg.layout == "mission" and cfg.placed is None:
-        return cfg.seed + (0, 7, 3, 4, 1, 100 + index)[purpose]
+        return cfg.seed + (0, 7, 3, 4, 1, 100 + index, 9)[purpose]
     return int(np.random.SeedSequence([cfg.seed, purpose, index]).generate_state(1)[0])
 
 
@@ -248,29 +261,41 @@ def build_world(
 ) -> VesselWorld:
     """The MJCF text, its texture assets and the corrosion patches."""
     cfg = config
-    assets = {
-        "plate.png": png(plate_texture(texture_seed(cfg, 0), contrast=cfg.texture)),
-        "cap.png": png(plate_texture(texture_seed(cfg, 1), contrast=cfg.texture)),
-        "pipe.png": png(paint_texture(texture_seed(cfg, 2))),
-        "bar.png": png(paint_texture(texture_seed(cfg, 3), rgb=(0.6, 0.55, 0.45))),
-    }
+    chord = 2 * cfg.radius * np.tan(np.pi / cfg.segments) * 1.02
+    assets: dict[str, bytes] = {}
+    textures: list[str] = []
+    materials: list[str] = []
+    steel = ' specular="0.05" shininess="0.05"/>'
+    if cfg.plates == "tiled":
+        shell_materials = ["plate"] * cfg.segments
+        cap_materials = ["cap", "cap"]
+        assets["plate.png"] = png(plate_texture(texture_seed(cfg, 0), contrast=cfg.texture))
+        assets["cap.png"] = png(plate_texture(texture_seed(cfg, 1), contrast=cfg.texture))
+        for name in ("plate", "cap"):
+            textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
+            materials.append(f'<material name="{name}" texture="{name}" texrepeat="0.6 0.6"'
+                             ' texuniform="true"' + steel)  # fmt: skip
+    else:  # each texture laid once over its whole plate, at the tiled texture's density
+        rows, cols = max(8, round(chord * TEXTURE_DENSITY)), round(cfg.length * TEXTURE_DENSITY)
+        shell = plate_texture(texture_seed(cfg, 0), (cfg.segments * rows, cols), cfg.texture)
+        side = round(2 * cfg.radius * TEXTURE_DENSITY)
+        images = {f"shell{k}": shell[k * rows : (k + 1) * rows] for k in range(cfg.segments)}
+        for k, purpose in enumerate((1, 6)):
+            images[f"cap{k}"] = plate_texture(texture_seed(cfg, purpose), side, cfg.texture)
+        for name, image in images.items():
+            assets[f"{name}.png"] = png(image)
+            textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
+            materials.append(f'<material name="{name}" texture="{name}" texrepeat="1 1"'
+                             ' texuniform="false"' + steel)  # fmt: skip
+        shell_materials = [f"shell{k}" for k in range(cfg.segments)]
+        cap_materials = ["cap0", "cap1"]
+    assets["pipe.png"] = png(paint_texture(texture_seed(cfg, 2)))
+    assets["bar.png"] = png(paint_texture(texture_seed(cfg, 3), rgb=(0.6, 0.55, 0.45)))
+    for name in ("pipe", "bar"):
+        textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
+        materials.append(f'<material name="{name}" texture="{name}" texrepeat="2 2"'
+                         ' texuniform="true"' + steel)  # fmt: skip
     patches = patch_layout(cfg)
-    textures = [
-        '<texture name="plate" type="2d" file="plate.png"/>',
-        '<texture name="cap" type="2d" file="cap.png"/>',
-        '<texture name="pipe" type="2d" file="pipe.png"/>',
-        '<texture name="bar" type="2d" file="bar.png"/>',
-    ]
-    materials = [
-        '<material name="plate" texture="plate" texrepeat="0.6 0.6" texuniform="true"'
-        ' specular="0.05" shininess="0.05"/>',
-        '<material name="cap" texture="cap" texrepeat="0.6 0.6" texuniform="true"'
-        ' specular="0.05" shininess="0.05"/>',
-        '<material name="pipe" texture="pipe" texrepeat="2 2" texuniform="true" specular="0.05"'
-        ' shininess="0.05"/>',
-        '<material name="bar" texture="bar" texrepeat="2 2" texuniform="true" specular="0.05"'
-        ' shininess="0.05"/>',
-    ]
     for i, p in enumerate(patches):
         rust = corrosion_texture(p.kind, texture_seed(cfg, 5, i))
         if p.tint != (1.0, 1.0, 1.0):
@@ -279,7 +304,6 @@ def build_world(
         textures.append(f'<texture name="{p.name}" type="2d" file="{p.name}.png"/>')
         materials.append(f'<material name="{p.name}" texture="{p.name}" specular="0.05"/>')
     geoms = []
-    chord = 2 * cfg.radius * np.tan(np.pi / cfg.segments) * 1.02
     ex = np.array([1.0, 0.0, 0.0])
     for k in range(cfg.segments):
         phi = 2 * np.pi * k / cfg.segments
@@ -287,15 +311,12 @@ def build_world(
         tangent = np.array([0.0, -np.sin(phi), np.cos(phi)])
         geoms.append(
             _plate(f"shell{k}", cfg.length / 2 * ex + cfg.radius * radial, ex, tangent,
-                   (cfg.length / 2, chord / 2, cfg.thickness / 2), "plate")
+                   (cfg.length / 2, chord / 2, cfg.thickness / 2), shell_materials[k])
         )  # fmt: skip
     ey, ez = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-    geoms.append(
-        _plate("cap0", np.zeros(3), ey, ez, (cfg.radius,) * 2 + (cfg.thickness / 2,), "cap")
-    )
-    geoms.append(
-        _plate("cap1", cfg.length * ex, ey, -ez, (cfg.radius,) * 2 + (cfg.thickness / 2,), "cap")
-    )
+    half = (cfg.radius,) * 2 + (cfg.thickness / 2,)
+    geoms.append(_plate("cap0", np.zeros(3), ey, ez, half, cap_materials[0]))
+    geoms.append(_plate("cap1", cfg.length * ex, ey, -ez, half, cap_materials[1]))
     x0, x1 = cfg.bar_span
     for i, (y, z) in enumerate(cfg.bars):
         geoms.append(
