@@ -32,6 +32,10 @@ def test_the_relocalisation_rows_are_the_committed_results() -> None:
         "glide": ("afe", "learned", "afe_imu", "learned_imu"),
         "mission": ("afe_mission", "learned_mission"),
         "mission with gravity": ("afe_mission_imu", "learned_mission_imu"),
+        "mission with gravity, unique plates": (
+            "afe_mission_imu_unique",
+            "learned_mission_imu_unique",
+        ),
     }
     for name, runs_of in runs.items():
         row = _row("relocalise.py", *(f"relocalise_{f}.json" for f in runs_of))

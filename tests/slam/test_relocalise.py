@@ -117,6 +117,29 @@ def test_the_share_of_the_map_in_view_is_asked_only_without_gravity() -> None:
     assert tracker._unexplained(SimpleNamespace(), found) is None
 
 
+def test_confident_inliers_are_not_asked_of_a_relocalisation_with_gravity() -> None:
+    """A relocalisation of 60 inliers of which 6 lie within Hamming 50 (a right pose seen
+    from 0.7 m aside, as in the mission's map): refused without gravity (a prediction could
+    have made weak look-alikes agree), kept with an IMU's gravity and the map's up; a pose
+    from tracking is still asked."""
+    rng = np.random.default_rng(0)
+    tracker = StereoTracker(CAMERA, TrackerConfig())
+    map_desc = rng.integers(0, 256, (60, 32), dtype=np.uint8)
+    tracker.map.add_points(rng.normal(size=(60, 3)), map_desc, 0)
+    frame_desc = map_desc.copy()
+    flip = np.zeros(32, np.uint8)
+    flip[:10] = 0xFF  # 80 bits apart
+    frame_desc[6:] ^= flip
+    frame = SimpleNamespace(timestamp=10.0, features=SimpleNamespace(descriptors=frame_desc))
+    found = _candidate(0.0, inliers=60)
+    why = tracker._refusal(frame, found, 0.05)
+    assert why is not None and "6/60 inliers within Hamming 50" in why
+    tracker.up_w, tracker.down_c = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    assert tracker._refusal(frame, found, 0.05) is None
+    tracked = _Candidate(found.ids, found.kp, found.estimate, "reference", 60)
+    assert "within Hamming 50" in tracker._refusal(frame, tracked, 0.05)
+
+
 @pytest.fixture(scope="module")
 def vessel_map(tmp_path_factory) -> tuple[Path, np.ndarray]:
     """A glide down the vessel (1.2 m, 80 frames) mapped with `learned` and saved; and the

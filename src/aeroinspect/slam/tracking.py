@@ -35,7 +35,8 @@ relocalisation and for the ``reloc_window`` seconds after it), ≥
 ``min_inlier_ratio`` of the step's candidate matches, ≥ ``min_strong_share`` of the
 inliers confident (Hamming ≤ ``strong_hamming``, ORB-SLAM's TH_LOW; about half of true
 matches are, almost no look-alikes are: a prediction alone can make weak look-alikes near
-the projections consistent), and a plausible motion: the change of velocity since the
+the projections consistent; not asked of a relocalisation with gravity, which no
+prediction made), and a plausible motion: the change of velocity since the
 last frame within ``max_acceleration``·Δt (m/s) and of angular velocity within
 ``max_angular_acceleration``·Δt (rad/s) — rig settings; skipped where there is no
 velocity, and the linear one for monocular maps (their scale is arbitrary).
@@ -509,7 +510,7 @@ class StereoTracker:
         that observes most of them. In the mission's map, with the keypoints of a start
         0.5 m or more off the path only 1–8 % right as first neighbours, the strongest
         peak lay within 8 cm and 2° of the truth in the first frames of 11 of 15 starts
-        (of the others, one 3.3 m off, twice the texture's period along the shell; one
+        (of the others, one 3.3 m off, one tile of the texture along the shell; one
         with 12 stereo keypoints).
         ``owner``, ``pids``: the keyframe (index) and map point of every observation.
         Over ``reloc_vote_points`` map points, only those of the keyframes with the most
@@ -738,7 +739,13 @@ class StereoTracker:
     # -- guards and acceptance ---------------------------------------------------------
 
     def _refusal(self, frame: StereoFrame, found: _Candidate, dt: float) -> str | None:
-        """Why a step's pose is refused (None: kept)."""
+        """Why a step's pose is refused (None: kept). A relocalisation with gravity (the
+        voted poses, and those followed from them) is not asked for confident inliers:
+        the guard is for poses a prediction found, whose weak look-alikes near the
+        projections can agree, while a voted pose comes from no prediction and has the
+        IMU's roll and pitch; and off the mapped path its true matches are seldom
+        confident (in the mission's map, 0.7 m aside, 1–10 % of a right pose's 50–80
+        inliers were within Hamming 50, frame after frame)."""
         cfg, est = self.config, found.estimate
         n, now = est.inliers, frame.timestamp
         minimum = (
@@ -755,7 +762,8 @@ class StereoTracker:
             self.map.descriptors[found.ids[inl]], frame.features.descriptors[found.kp[inl]]
         )
         strong = int(np.sum(dist <= cfg.strong_hamming))
-        if strong < cfg.min_strong_share * n:
+        voted = found.how == "relocalised" and self.up_w is not None and self.down_c is not None
+        if strong < cfg.min_strong_share * n and not voted:
             return (
                 f"{found.how}: {strong}/{n} inliers within Hamming {cfg.strong_hamming}"
                 f" < {cfg.min_strong_share:.0%}"
