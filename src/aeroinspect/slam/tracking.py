@@ -434,7 +434,7 @@ class StereoTracker:
         pids = np.concatenate([kf.point_ids[kf.point_ids >= 0] for kf in kfs])
         good = ~self.map.bad[pids]
         owner, pids = owner[good], pids[good]
-        if self.up_w is not None and self.down_c is not None and self.config.reloc_vote:
+        if self._gravity and self.config.reloc_vote:
             poses = self._voted(frame, owner, pids)
             why = "relocalisation: no pose voted for"
         else:
@@ -556,7 +556,7 @@ class StereoTracker:
         by whole plates, which the gravity guard (:meth:`_tilt`) refuses outright, while
         right poses from further off the path explain less — in the mission's map 15–17 %
         from 0.5–0.8 m aside, where the change of viewpoint loses most matches."""
-        if self.up_w is not None and self.down_c is not None:
+        if self._gravity:
             return None
         n, share = found.estimate.inliers, self.config.reloc_share
         visible = len(
@@ -591,7 +591,7 @@ class StereoTracker:
         ``reloc_gravity_deg`` (None: within it, or gravity unknown). A vessel looks alike
         when rolled by a whole number of shell plates about its axis: in a saved map a
         re-inspection's start relocalised 22° rolled, 16 cm off, on 248 inliers."""
-        if self.up_w is None or self.down_c is None:
+        if not self._gravity:
             return None
         down = found.estimate.T_cw[:3, :3] @ -np.asarray(self.up_w, float)
         cos = float(np.clip(down @ self.down_c / np.linalg.norm(self.down_c), -1.0, 1.0))
@@ -691,7 +691,7 @@ class StereoTracker:
         )
         if ok and inl is not None and len(inl) >= self.config.min_pnp_inliers:
             hypotheses.append((from_rvec(rvec, tvec), inl.ravel()))
-        if upright and self.up_w is not None and self.down_c is not None:
+        if upright and self._gravity:
             found = upright_ransac(
                 self.map.positions[ids], frame.points_c[kp], xy, self.K,
                 np.asarray(self.up_w, float), np.asarray(self.down_c, float), iterations,
@@ -738,6 +738,11 @@ class StereoTracker:
 
     # -- guards and acceptance ---------------------------------------------------------
 
+    @property
+    def _gravity(self) -> bool:
+        """Whether gravity is known: the frame's (an IMU's ``down_c``) and the map's up."""
+        return self.up_w is not None and self.down_c is not None
+
     def _refusal(self, frame: StereoFrame, found: _Candidate, dt: float) -> str | None:
         """Why a step's pose is refused (None: kept). A relocalisation with gravity (the
         voted poses, and those followed from them) is not asked for confident inliers:
@@ -757,17 +762,17 @@ class StereoTracker:
             return f"{found.how}: {n} inliers < {minimum}"
         if n < cfg.min_inlier_ratio * found.considered:
             return f"{found.how}: {n}/{found.considered} inliers < {cfg.min_inlier_ratio:.0%}"
-        inl = est.inlier
-        dist = row_distances(
-            self.map.descriptors[found.ids[inl]], frame.features.descriptors[found.kp[inl]]
-        )
-        strong = int(np.sum(dist <= cfg.strong_hamming))
-        voted = found.how == "relocalised" and self.up_w is not None and self.down_c is not None
-        if strong < cfg.min_strong_share * n and not voted:
-            return (
-                f"{found.how}: {strong}/{n} inliers within Hamming {cfg.strong_hamming}"
-                f" < {cfg.min_strong_share:.0%}"
+        if not (found.how == "relocalised" and self._gravity):
+            inl = est.inlier
+            dist = row_distances(
+                self.map.descriptors[found.ids[inl]], frame.features.descriptors[found.kp[inl]]
             )
+            strong = int(np.sum(dist <= cfg.strong_hamming))
+            if strong < cfg.min_strong_share * n:
+                return (
+                    f"{found.how}: {strong}/{n} inliers within Hamming {cfg.strong_hamming}"
+                    f" < {cfg.min_strong_share:.0%}"
+                )
         if self._motion is None or found.how == "relocalised" or dt <= 0:
             return None
         omega, v = self._velocities(est.T_cw, dt)
