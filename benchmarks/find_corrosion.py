@@ -44,7 +44,7 @@ from aeroinspect.sim.loop import FlightConfig, fly
 from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.scene import Simulation
 from aeroinspect.sim.vehicle import StereoRig
-from aeroinspect.sim.world import VesselConfig
+from aeroinspect.sim.world import PLATES, VesselConfig
 
 WEIGHTS = Path(__file__).resolve().parents[1] / "src/aeroinspect/detect/weights"
 GATES = {"found_share": (">=", 0.9), "class_agreement": (">=", 0.8),
@@ -52,12 +52,13 @@ GATES = {"found_share": (">=", 0.9), "class_agreement": (">=", 0.8),
          "size_error": ("<=", 0.25), "map50": (">=", 0.6)}  # fmt: skip
 
 
-def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classifier=None) -> dict:
+def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classifier=None,
+                   plates: str = PLATES[0]) -> dict:  # fmt: skip
     """One mission in vessel ``seed``: per model its detections (with the classifier's
     probabilities of the model's boxes, when given), and the frames' poses."""
     import cv2
 
-    config = FlightConfig(vessel=VesselConfig(seed=seed), light=light)
+    config = FlightConfig(vessel=VesselConfig(seed=seed, plates=plates), light=light)
     enhancer = FRONTENDS[config.frontend].enhancer
     frames: list[dict] = []
     found = {name: [] for name in models}
@@ -79,10 +80,12 @@ def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classi
     return {"result": result, "frames": frames, "found": found}
 
 
-def truth_per_frame(seed: int, light: float, frames: list[dict]) -> tuple[list[list], list]:
+def truth_per_frame(
+    seed: int, light: float, frames: list[dict], plates: str = PLATES[0]
+) -> tuple[list[list], list]:
     """The patches each detector frame sees from its true pose (visible-pixel labels)."""
     out = []
-    with Simulation(VesselConfig(seed=seed, light=light)) as sim:
+    with Simulation(VesselConfig(seed=seed, light=light, plates=plates)) as sim:
         T_cam_body = np.linalg.inv(sim.world.rig.T_body_cam())
         patches = sim.world.patches
         for f in frames:
@@ -158,6 +161,8 @@ def main() -> None:
     parser.add_argument("--light", type=float, default=1.0)
     parser.add_argument("--conf", type=float, default=0.25)
     parser.add_argument("--classifier", type=Path, help="a crop classifier for the model's boxes")
+    parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
+                        help="the vessels' steel texture (VesselConfig.plates)")  # fmt: skip
     parser.add_argument("--json", type=Path)
     parser.add_argument("--from", dest="saved", type=Path,
                         help="print the README row of a saved --json; run nothing")  # fmt: skip
@@ -174,8 +179,9 @@ def main() -> None:
     rows = []
     for seed in list(HELD_OUT)[: args.seeds]:
         t0 = time.perf_counter()
-        flown = fly_and_detect(seed, models, args.light, classifier=classifier)
-        truth, patches = truth_per_frame(seed, args.light, flown["frames"])
+        flown = fly_and_detect(seed, models, args.light, classifier=classifier,
+                               plates=args.plates)  # fmt: skip
+        truth, patches = truth_per_frame(seed, args.light, flown["frames"], args.plates)
         for name, model in models.items():
             rows.append(score(seed, flown, truth, patches, name, model, args.conf))
         console.log(f"vessel {seed}: {flown['result'].outcome}, {len(truth)} detector frames, "
@@ -204,10 +210,11 @@ def main() -> None:
     console.print(table)
     if args.json:
         payload = {"rows": rows, "summary": summary, "model": str(args.model),
-                   "light": args.light, "baseline": str(args.baseline),
+                   "light": args.light, "baseline": str(args.baseline), "plates": args.plates,
                    "classifier": args.classifier and str(args.classifier)}  # fmt: skip
         args.json.write_text(json.dumps(payload, indent=2, default=str))
-    print(readme_row({"rows": rows, "summary": summary, "light": args.light}))
+    print(readme_row({"rows": rows, "summary": summary, "light": args.light,
+                      "plates": args.plates}))  # fmt: skip
 
 
 def readme_row(payload: dict) -> str:
@@ -228,8 +235,10 @@ def readme_row(payload: dict) -> str:
         parts.append(f"{key.replace('_', ' ')} {text}{anchor}: {'holds' if ok else 'not met'}")
     confirmed = np.mean([r["false_confirmed"] for r in rows if r["model"] == "model"])
     outcomes = sorted({r["outcome"] for r in rows})
+    plates = payload.get("plates", "tiled")  # runs before the key was written: tiled
     return (
-        f"vessels {seeds[0]}–{seeds[-1]} ({len(seeds)}), light {payload['light']:g}, "
+        f"vessels {seeds[0]}–{seeds[-1]} ({len(seeds)}), {plates} plates, "
+        f"light {payload['light']:g}, "
         f"missions {'/'.join(outcomes)}: "
         + "; ".join(parts)
         + f"; confirmed false defects (≥ 3 frames) {confirmed:.1f} a mission"

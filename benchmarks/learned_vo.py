@@ -22,7 +22,7 @@ from aeroinspect.datasets.detect import open_dataset
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.sim.glide import Glide, render_glide
 from aeroinspect.sim.render import ImageEffects
-from aeroinspect.sim.world import VesselConfig
+from aeroinspect.sim.world import PLATES, VesselConfig
 from aeroinspect.slam.system import run_stereo
 
 CASES = {  # name: (light, texture, noise σ); a number after the name is the light level
@@ -61,6 +61,8 @@ def main() -> None:
     parser.add_argument("--frontends", default="orb,afe,learned")
     parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--keypoint-model", type=Path, default=None)
+    parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
+                        help="the vessel's steel texture (VesselConfig.plates)")  # fmt: skip
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     frontends = [f.strip() for f in args.frontends.split(",")]
@@ -77,7 +79,7 @@ def main() -> None:
             light, texture, noise = CASES[case]
             root = Path(tmp) / case.replace(" ", "_")
             render_glide(root, Glide(frames=args.frames),
-                         VesselConfig(light=light, texture=texture),
+                         VesselConfig(light=light, texture=texture, plates=args.plates),
                          ImageEffects(noise=noise, seed=1))  # fmt: skip
             out[case] = run_case(root, frontends, args.keypoint_model)
             for r in out[case]:

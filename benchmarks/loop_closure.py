@@ -32,7 +32,7 @@ from aeroinspect.datasets.room import photo_room
 from aeroinspect.evaluation.trajectory import Alignment, ape
 from aeroinspect.sim.glide import loop_route, render_route
 from aeroinspect.sim.render import ImageEffects
-from aeroinspect.sim.world import VesselConfig
+from aeroinspect.sim.world import PLATES, VesselConfig
 from aeroinspect.slam.loop import scale_of
 from aeroinspect.slam.system import run_mono, run_stereo
 from aeroinspect.slam.tracking import TrackerConfig
@@ -113,10 +113,13 @@ def readme_rows(result: dict) -> str:
     mode, align = ("monocular", "Sim3") if mono else ("stereo", "SE3")
     truth = ("the places within 0.5 m, the rotation within 2° of the truth" if mono
              else "the relative pose measured within 5 cm and 2° of the truth")  # fmt: skip
+    tiled = result.get("plates", "tiled") == "tiled"  # runs before the key was written: tiled
     command = "python benchmarks/loop_closure.py" + (
-        f" --mono --laps {result['laps']} --noise {result['noise']:g}" if mono else "")  # fmt: skip
+        f" --mono --laps {result['laps']} --noise {result['noise']:g}" if mono else "") + (
+        " --plates tiled" if tiled else "")  # fmt: skip
+    where = " in the vessel of identical plates" if tiled else ""
     return (
-        f"| loop closure, the loop mission ({laps}, {result['length_m']:.0f} m, "
+        f"| loop closure, the loop mission{where} ({laps}, {result['length_m']:.0f} m, "
         f"noise σ {result['noise']:g}, {mode} `{result['frontend']}`): RMS ATE ({align}) of "
         f"the final map with / without closure (as tracked in brackets); loops closed (true: "
         f"{truth}); fps; closures on paths that never come back "
@@ -139,6 +142,8 @@ def main() -> int:
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--keep", type=Path, help="render the mission here (and reuse it)")
     parser.add_argument("--mono", action="store_true", help="the left camera, Sim(3)")
+    parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
+                        help="the vessel's steel texture (VesselConfig.plates)")  # fmt: skip
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     if args.source:
@@ -149,7 +154,7 @@ def main() -> int:
         root = args.keep or Path(tmp) / "loop"
         if not (root / "mav0").is_dir():
             effects = ImageEffects(noise=args.noise, seed=args.seed)
-            render_route(root, route, VesselConfig(seed=args.seed), effects)
+            render_route(root, route, VesselConfig(seed=args.seed, plates=args.plates), effects)
         sequence = open_dataset(root)
         loop = {}
         for on in (False, True):
@@ -163,7 +168,8 @@ def main() -> int:
         negatives[name] = r = run(make(), args.frontend, True, args.seed, args.mono)
         print(_describe(name, r), flush=True)
     result = {"laps": args.laps, "length_m": route.length(), "noise": args.noise,
-              "frontend": args.frontend, "seed": args.seed, "mono": args.mono, "loop": loop,
+              "frontend": args.frontend, "seed": args.seed, "mono": args.mono,
+              "plates": args.plates, "loop": loop,
               "negatives": negatives}  # fmt: skip
     print(readme_rows(result))
     if args.json is not None:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aeroinspect.sim.world import PatchSpec, VesselConfig, patch_layout
+from aeroinspect.sim.world import PLATES, PatchSpec, VesselConfig, patch_layout
 
 GROW = ((7, 1.5), (8, 1.5))  # two patches the default mission finds
 ADD = ("nubby", 4.55, -115.0, 10.0)  # class, x (m), angle round the axis (deg), half (cm)
@@ -74,7 +74,12 @@ def evaluate(compare: dict) -> dict:
     unchanged = [r["moved_m"] for r in rows if r["status"] == "unchanged"]
     return {
         "changes": rows,
-        "right": sum(r["status"] == r["truth"] for r in rows),
+        # a place the other flight did not inspect is rightly "not seen" if a patch is there
+        "right": sum(
+            r["status"] == r["truth"]
+            or (r["status"].startswith("not seen") and r["truth"] != "no patch")
+            for r in rows
+        ),
         "new_found": any(r["status"] == "new" and r["truth"] == "new" for r in rows),
         "grown_found": sum(r["status"] == "grown" and r["truth"] == "grown" for r in rows),
         "unchanged_max_moved_m": max(unchanged) if unchanged else None,
@@ -82,12 +87,15 @@ def evaluate(compare: dict) -> dict:
 
 
 def readme_row(result: dict) -> str:
+    tiled = result.get("plates", "tiled") == "tiled"  # runs before the key was written: tiled
+    where = " in the vessel of identical plates" if tiled else ""
+    flag = " --plates tiled" if tiled else ""
     if result.get("outcome", "completed") != "completed":
         start = ", ".join(f"{v:g}" for v in result["second_start"][0])
         return (f"| re-inspection, the second flight localising in the first one's saved map "
                 f"(`--save-map` / `--load-map`), from ({start} m, {result['second_start'][1]:g}°)"
                 f" | the second flight {result['outcome']}: {result['reason']} (gate **not met**"
-                f" this way) | `python benchmarks/reinspect.py --via-map` |")  # fmt: skip
+                f" this way) | `python benchmarks/reinspect.py --via-map{flag}` |")  # fmt: skip
     ev = result["evaluation"]
     counts = result["compare"]["counts"]
     held = ev["new_found"] and ev["grown_found"] == len(GROW) and ev["right"] == len(
@@ -101,17 +109,20 @@ def readme_row(result: dict) -> str:
            f"{result['localised_at_s']:.1f} s after take-off)") if result.get("via_map") else (
            "both flights knowing their take-off pose")  # fmt: skip
     command = "python benchmarks/reinspect.py" + (" --via-map" if result.get("via_map") else "")
+    unseen = "".join(f" (and {counts[s]} {s}: a place the other flight did not inspect)"
+                     for s in ("not seen before", "not seen again") if counts.get(s))  # fmt: skip
     return (
-        f"| re-inspection, {how}: the default mission, then again from another start "
+        f"| re-inspection{where}, {how}: the default mission, then again from another start "
         f"({', '.join(f'{v:g}' for v in result['second_start'][0])} m, "
         f"{result['second_start'][1]:g}°) with patches "
         f"{' and '.join(str(i) for i, _ in GROW)} grown × 1.5 and a {ADD[0]} added "
         f"(`sim run --grow --add`), `report compare`: new / grown / unchanged / gone; "
         f"called as the truth is; unchanged pairs' position difference "
-        f"| {counts['new']} / {counts['grown']} / {counts['unchanged']} / {counts['gone']}; "
+        f"| {counts['new']} / {counts['grown']} / {counts['unchanged']} / {counts['gone']}"
+        f"{unseen}; "
         f"{ev['right']}/{len(ev['changes'])} (grown {grown}); {moved} cm (gates: the added "
         f"new, the grown grown, unchanged ≤ 5 cm: **{'hold' if held else 'not met'}**) "
-        f"| `{command}` |"
+        f"| `{command}{flag}` |"
     )
 
 
@@ -122,6 +133,8 @@ def main() -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--via-map", action="store_true",
                         help="the second flight localises in the first's saved map")  # fmt: skip
+    parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
+                        help="the vessel's steel texture (VesselConfig.plates)")  # fmt: skip
     args = parser.parse_args()
     if args.source:
         print(readme_row(json.loads(args.source.read_text())))
@@ -130,8 +143,9 @@ def main() -> int:
         root = args.keep or Path(tmp)
         first, second = root / "first", root / "second"
         saved = root / "first.aimap"
-        _fly(first, ["--save-map", str(saved)] if args.via_map else [])
-        changes = ["--load-map", str(saved)] if args.via_map else []
+        plates = ["--plates", args.plates]
+        _fly(first, plates + (["--save-map", str(saved)] if args.via_map else []))
+        changes = plates + (["--load-map", str(saved)] if args.via_map else [])
         changes += [a for i, f in GROW for a in ("--grow", f"{i}:{f}")]
         changes += ["--add", ":".join(f"{v:g}" if not isinstance(v, str) else v for v in ADD)]
         changes += ["--mission", str(second_mission(root / "second.yaml"))]
@@ -139,7 +153,8 @@ def main() -> int:
         flown = json.loads((second / "summary.json").read_text())
         if flown["outcome"] != "completed":
             result = {"second_start": SECOND_START, "via_map": args.via_map,
-                      "outcome": flown["outcome"], "reason": flown["reason"]}  # fmt: skip
+                      "plates": args.plates, "outcome": flown["outcome"],
+                      "reason": flown["reason"]}  # fmt: skip
             print(readme_row(result))
             if args.json is not None:
                 args.json.write_text(json.dumps(result, indent=1) + "\n")
@@ -150,7 +165,7 @@ def main() -> int:
                        check=True)  # fmt: skip
         compare = json.loads(out.read_text())
     result = {"grow": GROW, "add": ADD, "second_start": SECOND_START, "compare": compare,
-              "evaluation": evaluate(compare), "via_map": args.via_map,
+              "evaluation": evaluate(compare), "via_map": args.via_map, "plates": args.plates,
               "localised_at_s": flown.get("localised_at_s")}  # fmt: skip
     print(readme_row(result))
     if args.json is not None:

@@ -14,9 +14,10 @@ With ``--imu`` each frame carries gravity as an ideal IMU gives it (from the tru
 attitude) and the map its up direction, so that relocalisation refuses poses whose gravity
 is not the IMU's (``TrackerConfig.reloc_gravity_deg``).
 
-``--plates unique`` flies a vessel whose plates are not all alike (``VesselConfig.plates``):
-the default ``tiled`` vessel repeats itself every 3.3 m along the shell and from plate to
-plate, where a start can look exactly like a place 3.3 m away.
+``--plates tiled`` flies the vessel of identical plates (``VesselConfig.plates``; the
+default until session 43), which repeats itself every 3.3 m along the shell and from plate
+to plate, where a start can look exactly like a place 3.3 m away; the default ``unique``
+vessel has no two places alike.
 
     python benchmarks/relocalise.py [--starts 5 --seeds 0 1 2 --frontend afe --imu --json out.json]
     python benchmarks/relocalise.py --from A.json B.json      # the README row of saved runs
@@ -102,9 +103,9 @@ def readme_row(results: list[dict]) -> str:
     note = f" ({'; '.join(wrong)})" if wrong else ", no wrong pose"
     where = ("the default inspection mission (`--mapping mission`)"
              if first.get("mapping") == "mission" else "a vessel glide")  # fmt: skip
-    unique = first.get("plates", "tiled") == "unique"
-    if unique:
-        where += ", in the vessel whose plates differ (`--plates unique`)"
+    tiled = first.get("plates", "tiled") == "tiled"  # runs before the key was written: tiled
+    if tiled:
+        where += ", in the vessel of identical plates (`--plates tiled`)"
     seeds = _seeds(first)
     n = len(first["starts"]) // len(seeds)
     label = f"seed {seeds[0]}" if len(seeds) == 1 else "seeds " + ", ".join(map(str, seeds))
@@ -114,7 +115,7 @@ def readme_row(results: list[dict]) -> str:
             f"(gate ≥ 4/5) | {' / '.join(parts)}{note} | `python benchmarks/relocalise.py "
             f"--frontend F{' --mapping mission' if first.get('mapping') == 'mission' else ''}"
             f" [--imu]{'' if len(seeds) == 1 else ' --seeds ' + ' '.join(map(str, seeds))}"
-            f"{' --plates unique' if unique else ''}"
+            f"{' --plates tiled' if tiled else ''}"
             "` |")  # fmt: skip
 
 
@@ -130,7 +131,7 @@ def main() -> int:
     parser.add_argument("--frontend", default="afe")
     parser.add_argument("--imu", action="store_true", help="gravity from the true attitude")
     parser.add_argument("--mapping", choices=("glide", "mission"), default="glide")
-    parser.add_argument("--plates", choices=PLATES, default="tiled",
+    parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
                         help="the vessel's steel texture (VesselConfig.plates)")  # fmt: skip
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()

@@ -24,6 +24,7 @@ from aeroinspect.sim.control import Controller
 from aeroinspect.sim.loop import FlightConfig, fly
 from aeroinspect.sim.mission import Mission, WaypointManager, square_then_helix
 from aeroinspect.sim.scene import Simulation
+from aeroinspect.sim.world import PLATES, VesselConfig
 
 
 def physics_only(mission: Mission, seconds: float) -> float:
@@ -52,12 +53,14 @@ def main() -> None:
     parser.add_argument("--frontend", default="afe")
     parser.add_argument("--lockstep", action="store_true", help="The VO on every frame.")
     parser.add_argument("--cpu-factor", type=float, default=1.0)
+    parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
+                        help="the vessel's steel texture (VesselConfig.plates)")  # fmt: skip
     args = parser.parse_args()
     full = square_then_helix()
     mission = Mission("bench", full.start, full.start_yaw, full.waypoints[:2])
-    config = FlightConfig(
-        frontend=args.frontend, lockstep=args.lockstep, cpu_factor=args.cpu_factor
-    )
+    vessel = VesselConfig(plates=args.plates)
+    config = FlightConfig(frontend=args.frontend, lockstep=args.lockstep,
+                          cpu_factor=args.cpu_factor, vessel=vessel)  # fmt: skip
     result = fly(mission, config)
     rtf = result.sim_time / result.wall_time
     render = float(np.median([f.ms_render for f in result.frames]))

@@ -29,12 +29,13 @@ def _row(script: str, *results: str) -> str:
 def test_the_relocalisation_rows_are_the_committed_results() -> None:
     readme = (ROOT / "README.md").read_text().splitlines()
     runs = {
-        "glide": ("afe", "learned", "afe_imu", "learned_imu"),
-        "mission": ("afe_mission", "learned_mission"),
+        "glide with gravity": ("afe_imu", "learned_imu"),
         "mission with gravity": ("afe_mission_imu", "learned_mission_imu"),
-        "mission with gravity, unique plates": (
-            "afe_mission_imu_unique",
-            "learned_mission_imu_unique",
+        "glide, tiled plates": ("afe_tiled", "learned_tiled", "afe_imu_tiled", "learned_imu_tiled"),
+        "mission, tiled plates": ("afe_mission_tiled", "learned_mission_tiled"),
+        "mission with gravity, tiled plates": (
+            "afe_mission_imu_tiled",
+            "learned_mission_imu_tiled",
         ),
     }
     for name, runs_of in runs.items():
@@ -44,11 +45,14 @@ def test_the_relocalisation_rows_are_the_committed_results() -> None:
 
 def test_the_loop_closure_rows_are_the_committed_results() -> None:
     readme = (ROOT / "README.md").read_text().splitlines()
-    for name in ("loop_closure_results.json", "loop_closure_mono_results.json"):
-        assert _row("loop_closure.py", name) in readme, name
+    for plates in ("", "_tiled"):
+        for mode in ("", "_mono"):
+            name = f"loop_closure{mode}{plates}_results.json"
+            assert _row("loop_closure.py", name) in readme, name
 
 
 def test_the_re_inspection_rows_are_the_committed_results() -> None:
     readme = (ROOT / "README.md").read_text().splitlines()
-    for name in ("reinspect_results.json", "reinspect_map_results.json"):
+    names = ("reinspect_results.json", "reinspect_map_results.json")
+    for name in (*names, *(n.replace("_results", "_tiled_results") for n in names)):
         assert _row("reinspect.py", name) in readme, name

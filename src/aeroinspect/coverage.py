@@ -145,6 +145,14 @@ class CoverageMap:
         }  # fmt: skip
         return out
 
+    def save(self, path) -> None:
+        """The samples' places (map frame) and best footprints (m a pixel, inf where never
+        seen) and ``min_pixels``, as ``numpy.savez`` arrays: what :func:`inspected_at`
+        reads when two inspections are compared."""
+        np.savez_compressed(path, points=self.surface.points.astype(np.float32),
+                            footprint=self.footprint.astype(np.float32),
+                            min_pixels=np.float32(self.config.min_pixels))  # fmt: skip
+
     def figure(self) -> bytes:
         """One panel a chart, drawn to scale: each sample's cell coloured by its best
         footprint (mm a pixel) where it was inspected, grey-blue where it was seen too
@@ -200,3 +208,39 @@ class CoverageMap:
             fontsize=10,
         )
         return figure_png(fig)
+
+
+def load_coverage(path) -> tuple[np.ndarray, np.ndarray, float]:
+    """The ``points``, ``footprint`` and ``min_pixels`` a :meth:`CoverageMap.save` wrote;
+    ``ValueError`` when the file is not such a map (the caller names the file)."""
+    with np.load(path, allow_pickle=False) as data:
+        points = np.asarray(data["points"], float)
+        footprint = np.asarray(data["footprint"], float)
+        min_pixels = float(data["min_pixels"])
+    if points.ndim != 2 or points.shape[1] != 3 or footprint.shape != (len(points),):
+        raise ValueError(f"points {points.shape} and footprints {footprint.shape} do not pair up")
+    if not np.isfinite(points).all() or np.isnan(footprint).any() or (footprint <= 0).any():
+        raise ValueError("points must be finite and footprints positive (inf: never seen)")
+    if not min_pixels > 0:
+        raise ValueError(f"min_pixels {min_pixels} is not positive")
+    return points, footprint, min_pixels
+
+
+def inspected_at(
+    points: np.ndarray,
+    footprint: np.ndarray,
+    min_pixels: float,
+    positions: np.ndarray,
+    sizes: np.ndarray,
+    radius: float = 0.15,
+) -> np.ndarray:
+    """Per position (M, 3): whether the wall there was seen finely enough to show a defect
+    of that size (M,) on ``min_pixels`` pixels — the coverage map's rule for the smallest
+    defect, asked for this one — on at least half of the samples within ``radius`` (False
+    where no sample lies that near: off the surface)."""
+    tree = cKDTree(points)
+    out = np.zeros(len(positions), bool)
+    near_all = tree.query_ball_point(np.asarray(positions, float), radius)
+    for k, (near, size) in enumerate(zip(near_all, np.asarray(sizes, float), strict=True)):
+        out[k] = bool(near) and float(np.mean(footprint[near] <= size / min_pixels)) >= 0.5
+    return out

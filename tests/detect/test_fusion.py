@@ -74,6 +74,39 @@ def test_off_the_axis_the_depth_error_lies_along_the_ray() -> None:
     assert np.degrees(np.arccos(ray[2])) > 35  # 41° off the optical axis
 
 
+def test_a_patch_seen_at_a_slant_is_placed_at_its_centre_and_keeps_its_size() -> None:
+    """A 20 cm square patch on a plane tilted 65° from square to the camera (a ceiling
+    patch seen from below, 1.8 m off), its keypoints' depths with 1 % noise and a tenth of
+    them wrong: the footprint on the fitted plane puts its centre within 1.5 cm of the truth
+    and its sides within 10 %; the median depth square to the axis, as before, shrank its
+    height to about a quarter (5.5 cm): the height of a patch then depends on where it is
+    seen from, and a re-inspection from elsewhere calls it grown."""
+    rng = np.random.default_rng(4)
+    tilt = np.radians(65)
+    centre = np.array([0.1, -0.3, 1.8])
+    u = np.array([1.0, 0.0, 0.0])  # the patch's axes: across the image, and up the slant
+    v = np.array([0.0, -np.cos(tilt), np.sin(tilt)])
+    corners = [centre + a * 0.1 * u + b * 0.1 * v for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    pix = np.array([K @ c / c[2] for c in corners])[:, :2]
+    box = (*pix.min(axis=0), *pix.max(axis=0))
+    on = rng.uniform(-0.1, 0.1, (150, 2))
+    world = centre + on[:, :1] * u + on[:, 1:] * v
+    xy = (world @ K.T)[:, :2] / world[:, 2:]
+    depth = world[:, 2] * (1 + rng.normal(0, 0.01, len(world)))
+    wrong = rng.random(len(world)) < 0.1
+    depth[wrong] = rng.uniform(1.0, 3.0, wrong.sum())
+    frame = frame_with_points(xy, depth)
+    at = place(box, frame, K, np.eye(4), baseline=0.05)
+    assert np.linalg.norm(at.position - centre) < 0.015, at.position - centre
+    assert abs(at.width_m - 0.2) < 0.02 and abs(at.height_m - 0.2) < 0.02, (at.width_m, at.height_m)
+    square = place(box, frame, K, np.eye(4), baseline=0.05, min_plane_points=10**6)
+    assert square.height_m < 0.1
+    # a fronto-parallel patch: the same place either way
+    flat = frame_with_points(xy, np.full(len(xy), 1.8))
+    a, b = place(box, flat, K, np.eye(4)), place(box, flat, K, np.eye(4), min_plane_points=10**6)
+    assert np.allclose(a.position, b.position) and abs(a.width_m - b.width_m) < 1e-9
+
+
 def observation(rng, centre, kind, frame, score=0.6, width=0.12, sigma=0.015) -> Detection:
     """A detection of the patch at ``centre``: its place scattered by ``sigma`` (a box
     centre's error and the pose's) with a covariance as :func:`place` gives one."""

@@ -63,13 +63,53 @@ def test_the_command_writes_a_page_with_both_views_and_the_json(two, run) -> Non
     a, b = two
     result = run("report", "compare", a, b)
     assert result.code == 0, result.err
-    assert "1 new, 1 grown, 2 unchanged, 1 gone" in result.out
+    assert "1 new, 1 grown, 2 unchanged, 1 gone, 0 not seen before, 0 not seen again" in result.out
     data = json.loads((b / "compare.json").read_text())
-    assert data["counts"] == {"new": 1, "grown": 1, "unchanged": 2, "gone": 1}
+    assert data["counts"] == {"new": 1, "grown": 1, "unchanged": 2, "gone": 1,
+                              "not seen before": 0, "not seen again": 0}  # fmt: skip
     assert data["changes"][0]["status"] == "new" and data["changes"][0]["before"]["id"] is None
     page = (b / "compare.html").read_text()
     assert page.count('alt="before"') == 4 and page.count('alt="after"') == 4
     assert "Re-inspection" in page and "grown" in page
+
+
+def _coverage(root: Path, inspected_x: tuple[float, float]) -> None:
+    """A wall at z = −1.2 sampled every 0.1 m, seen at 4 mm a pixel for x in
+    ``inspected_x`` (a 10 cm defect on 25 px) and at 2 cm elsewhere (a 30 cm one on 15)."""
+    xs, ys = np.meshgrid(np.arange(0.0, 6.0, 0.1), np.arange(-1.0, 1.0, 0.1))
+    points = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, -1.2)])
+    fine = (points[:, 0] >= inspected_x[0]) & (points[:, 0] <= inspected_x[1])
+    footprint = np.where(fine, 0.004, 0.02)
+    footprint[points[:, 1] > 0.9] = np.inf  # never seen
+    np.savez(root / "coverage.npz", points=points, footprint=footprint, min_pixels=24.0)
+
+
+def test_a_flight_that_did_not_look_cannot_call_a_defect_gone_or_new(two, run) -> None:
+    """With coverage: the defect at x = 4 that the second flight never inspected is not
+    seen again (not gone), the one at x = 5 that the first never inspected is not seen
+    before (not new); where both flights inspected, the calls stay."""
+    a, b = two
+    _coverage(a, (0.0, 3.5))  # the first flight never looked beyond x = 3.5
+    _coverage(b, (0.0, 3.5))  # nor did the second
+    first, second = load_inspection(a), load_inspection(b)
+    assert first.inspected([1.0, 0.0, -1.2], 0.1) and not first.inspected([4.0, 0.0, -1.2], 0.1)
+    assert first.inspected([4.0, 0.0, -1.2], 0.6)  # a defect 0.6 m wide shows at 2 cm a pixel
+    assert not first.inspected([1.0, 0.0, 0.5], 0.1)  # off the surface: nothing inspected
+    changes = compare(first.defects, second.defects, inspected_before=first.inspected,
+                      inspected_after=second.inspected)  # fmt: skip
+    calls = sorted(c.status for c in changes)
+    assert calls == ["grown", "not seen again", "not seen before", "unchanged", "unchanged"]
+    _coverage(b, (0.0, 6.0))  # the second flight looked everywhere: gone is gone
+    second = load_inspection(b)
+    changes = compare(first.defects, second.defects, inspected_before=first.inspected,
+                      inspected_after=second.inspected)  # fmt: skip
+    assert sorted(c.status for c in changes if c.after is None) == ["gone"]
+    assert sorted(c.status for c in changes if c.before is None) == ["not seen before"]
+    result = run("report", "compare", a, b)
+    assert result.code == 0 and "1 not seen before" in result.out, result.err
+    (b / "coverage.npz").write_bytes(b"not a coverage map")
+    result = run("report", "compare", a, b)
+    assert result.code == 2 and "coverage.npz: not a coverage map" in result.err
 
 
 def test_bad_inspections_are_one_line_and_leave_nothing(tmp_path: Path, run) -> None:

@@ -2,6 +2,7 @@
 evaluation seeds, and a dataset `detect train` reads."""
 
 import csv
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 from aeroinspect.cli import main
 from aeroinspect.detect.data import load_dataset, load_sample, read_voc
 from aeroinspect.errors import ConfigError
-from aeroinspect.sim.dataset import DatasetConfig, _look_at, label_view, write_dataset
+from aeroinspect.sim.dataset import HELD_OUT, DatasetConfig, _look_at, label_view, write_dataset
 from aeroinspect.sim.scene import Simulation, project_patches
 from aeroinspect.sim.world import PatchSpec, VesselConfig
 
@@ -109,3 +110,31 @@ def test_cli_refuses_reserved_seeds_and_leaves_nothing(tmp_path: Path, capsys) -
     code = main(["sim", "dataset", "-o", str(out), "--vessels", "3", "--first-seed", "999"])
     assert code == 2 and not out.exists()
     assert "reserved for evaluation" in capsys.readouterr().err
+
+
+def test_each_vessel_draws_its_plating_and_the_views_stay_where_they_were() -> None:
+    """The plating is drawn per vessel on a stream of its own: across seeds both kinds
+    come up, and one vessel's views in either plating are taken from the same poses (the
+    same labels), their images differing only by the steel."""
+    from aeroinspect.sim.dataset import plating, views
+
+    dc = DatasetConfig()
+    assert {plating(dc, seed) for seed in range(12)} == {"unique", "tiled"}
+    assert {plating(dc, seed) for seed in HELD_OUT} == {"unique", "tiled"}
+    assert {plating(replace(dc, plates=("tiled",)), seed) for seed in range(12)} == {"tiled"}
+    got = {}
+    for plates in (("tiled",), ("unique",)):
+        dc = DatasetConfig(vessels=1, views=2, patches=6, plates=plates)
+        got[plates] = list(views(dc, 3))
+    (a, la), (b, lb) = got[("tiled",)][1], got[("unique",)][1]
+    assert [lab.box for lab in la] == [lab.box for lab in lb]
+    assert np.abs(a.astype(float) - b.astype(float)).mean() > 5
+    with pytest.raises(ConfigError, match="plates"):
+        DatasetConfig(plates=("marble",))
+
+
+def test_cli_refuses_an_unknown_plating(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "ds"
+    code = main(["sim", "dataset", "-o", str(out), "--vessels", "1", "--plates", "marble"])
+    assert code == 2 and not out.exists()
+    assert "unknown --plates 'marble'" in capsys.readouterr().err

@@ -17,10 +17,12 @@ from aeroinspect.slam.system import run_stereo
 
 @pytest.fixture(scope="module")
 def dark_low_texture(tmp_path_factory) -> Path:
-    """A 40-frame glide through the vessel (0.5 m) at 3/4 of the default (dark) light, the
-    plates at 35 % of their contrast, sensor noise σ = 2: a mean grey under 10."""
+    """A 40-frame glide through the vessel (0.5 m) at 0.6 of the default (dark) light, the
+    plates at 35 % of their contrast, sensor noise σ = 2: a mean grey under 8. (In the
+    vessel of identical plates, the default until session 43, 0.75 was dark enough: the
+    unique plates' lengthwise seams and rivet rows give `afe` its corners there.)"""
     root = tmp_path_factory.mktemp("glide") / "dark"
-    vessel = VesselConfig(light=0.75, texture=0.35)
+    vessel = VesselConfig(light=0.6, texture=0.35)
     render_glide(root, Glide(frames=40), vessel, ImageEffects(noise=2.0, seed=1))
     return root
 
@@ -28,7 +30,7 @@ def dark_low_texture(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("frontend", ["orb", "afe"])
 def test_orb_and_afe_lose_the_dark_low_texture_glide(dark_low_texture: Path, frontend) -> None:
     seq = open_dataset(dark_low_texture)
-    assert next(iter(seq)).image.mean() < 10
+    assert next(iter(seq)).image.mean() < 8
     result = run_stereo(seq, frontend)
     assert len(result.trajectory) < len(seq)  # never initialised, or lost
 
@@ -36,10 +38,10 @@ def test_orb_and_afe_lose_the_dark_low_texture_glide(dark_low_texture: Path, fro
 def test_learned_tracks_the_dark_low_texture_glide(dark_low_texture: Path) -> None:
     """Initialised on the first frame and every frame tracked, the path as long as the
     true one within 15 % (a pose stuck on random matches gives a path far too short) and
-    the ATE under 10 % of it. (Frames 0–3 have 122–151 stereo points against the 100 that
-    initialisation asks since session 30's keypoint scale, the network's pixel: 2 px, so
-    stereo matching's row band is ±4 rows; with ±2, 79–101, and the VO initialised on
-    frame 3.)"""
+    the ATE under 10 % of it. (On the tiled vessel's glide at 0.75, frames 0–3 had 122–151
+    stereo points against the 100 that initialisation asks since session 30's keypoint
+    scale, the network's pixel: 2 px, so stereo matching's row band is ±4 rows; with ±2,
+    79–101, and the VO initialised on frame 3.)"""
     seq = open_dataset(dark_low_texture)
     result = run_stereo(seq, "learned")
     first = next(r["frame"] for r in result.stats if r["state"] == "tracking")

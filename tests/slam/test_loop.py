@@ -238,8 +238,12 @@ def loop_mission(tmp_path_factory) -> Path:
 
 
 def _truth_at(sequence, frame: int) -> np.ndarray:
+    return _true_pose(sequence, frame)[:3, 3]
+
+
+def _true_pose(sequence, frame: int) -> np.ndarray:
     gt = sequence.groundtruth
-    return gt.positions[int(np.argmin(np.abs(gt.timestamps - list(sequence)[frame].timestamp)))]
+    return gt.matrices()[int(np.argmin(np.abs(gt.timestamps - list(sequence)[frame].timestamp)))]
 
 
 @pytest.mark.slow
@@ -250,10 +254,17 @@ def test_the_loop_mission_closes_its_true_loop_and_the_final_map_is_better(loop_
     open_ = run_stereo(sequence, "afe", replace(config, loop_closure=False))
     assert closed.lost_at is None and len(closed.corrected) == len(sequence)
     assert closed.closures, "no loop closed"
-    for loop in closed.closures:  # a true revisit: the two places within 0.5 m
-        gap = _truth_at(sequence, loop.frame) - _truth_at(sequence, loop.candidate_frame)
-        assert np.linalg.norm(gap) < 0.5 and loop.inliers >= 50
-        assert loop.frame > 0.8 * len(sequence)  # where the lap comes back to its start
+    for loop in closed.closures:  # each a true loop: its measured edge as the truth has it
+        a = _true_pose(sequence, loop.keyframe_frame)
+        b = _true_pose(sequence, loop.candidate_frame)
+        error = np.linalg.inv(np.linalg.inv(a) @ b) @ np.asarray(loop.edge)
+        angle = np.degrees(np.arccos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
+        assert np.linalg.norm(error[:3, 3]) <= 0.05 and angle <= 2.0 and loop.inliers >= 50
+    # and one where the lap comes back to its start (in a vessel whose places all differ,
+    # the same wall seen from 1.4 m apart closes a true loop half way round too)
+    assert any(loop.frame > 0.8 * len(sequence) and np.linalg.norm(
+        _truth_at(sequence, loop.frame) - _truth_at(sequence, loop.candidate_frame)) < 0.5
+        for loop in closed.closures)  # fmt: skip
     err_closed, *_ = ape(sequence.groundtruth, closed.corrected, Alignment.SE3, max_diff=0.02)
     err_open, *_ = ape(sequence.groundtruth, open_.corrected, Alignment.SE3, max_diff=0.02)
     assert err_closed.rmse < err_open.rmse

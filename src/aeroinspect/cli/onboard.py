@@ -404,7 +404,9 @@ def compare_command(
     grow_min: Annotated[float, typer.Option(help="… and at least this much (m).")] = 0.01,
 ) -> None:
     """Compare two inspections of one asset: each defect new, grown, unchanged or gone,
-    with its views before and after. Each folder is a `sim run` output or an onboard
+    with its views before and after; where a folder has its coverage (coverage.npz, from
+    `sim run`), a defect in a place the other flight did not inspect is 'not seen before'
+    or 'not seen again' instead. Each folder is a `sim run` output or an onboard
     recording after `aeroinspect report`; both in the asset's frame.
 
     Example: aeroinspect report compare out/first out/second
@@ -417,7 +419,8 @@ def compare_command(
     if radius <= 0 or grow_ratio < 0 or grow_min < 0:
         raise InputError("--radius must be > 0, --grow-ratio and --grow-min ≥ 0")
     a, b = load_inspection(before), load_inspection(after)
-    changes = compare(a.defects, b.defects, radius, grow_ratio, grow_min)
+    changes = compare(a.defects, b.defects, radius, grow_ratio, grow_min, a.inspected,
+                      b.inspected)  # fmt: skip
     html_path = output or after / "compare.html"
     json_file = json_path or after / "compare.json"
     data = payload(a, b, changes, radius)

@@ -31,10 +31,11 @@ app = typer.Typer(
 
 LIGHT_HELP = "Spotlight level (1.0: the default dark vessel, first frame mean grey < 30)."
 PLATES_HELP = (
-    "The steel's texture: 'tiled' (one 3.3 m tile over every plate: the vessel repeats itself) "
-    "or 'unique' (no two places alike)."
+    "The steel's texture: 'unique' (no two places alike) or 'tiled' (one 3.3 m tile over every "
+    "plate: the vessel repeats itself, a worst case for place recognition)."
 )
 PlatesOption = Annotated[str, typer.Option(help=PLATES_HELP)]
+_CHOICES = ", ".join(repr(p) for p in PLATES)
 
 
 def _plates(plates: str) -> str:
@@ -59,7 +60,7 @@ def _config(
     cpu_factor: float = 1.0,
     trace: Path | None = None,
     mapping: str = "thread",
-    plates: str = "tiled",
+    plates: str = PLATES[0],
 ) -> FlightConfig:
     if frontend not in FRONTENDS:
         raise ConfigError(f"unknown front end {frontend!r}; choose one of {', '.join(FRONTENDS)}")
@@ -136,6 +137,7 @@ def features_command(
     noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
     frontends: Annotated[str, typer.Option(help="Comma-separated front ends.")] = "orb,agcwd,afe",
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the table.")] = None,
+    plates: PlatesOption = PLATES[0],
 ) -> None:
     """Table 3.1 of the thesis: ORB points (left/right) and good stereo matches on the first
     stereo frame in the dark vessel, per front end."""
@@ -147,7 +149,9 @@ def features_command(
         raise ConfigError(f"--light must be positive, got {light}")
     mission = load_mission("default")
     with Simulation(
-        VesselConfig(light=light), tuple(mission.start), _effects(noise, 0, 0, 0)
+        VesselConfig(light=light, plates=_plates(plates)),
+        tuple(mission.start),
+        _effects(noise, 0, 0, 0),
     ) as sim:
         left, right, _ = sim.camera.pair(sim.data)
     rows = stereo_features(left, right, names)
@@ -239,7 +243,7 @@ def run_command(
     loop_closure: Annotated[
         bool, typer.Option(help="The VO's place recognition and loop correction.")
     ] = False,
-    plates: PlatesOption = "tiled",
+    plates: PlatesOption = PLATES[0],
 ) -> None:
     """Fly a mission in the dark vessel on the VO pose alone; write trajectories, plan,
     video, per-frame statistics, the VO's latencies (latency.json) and an HTML report into
@@ -344,7 +348,7 @@ def glide_command(
             "(y, z); its pose is written to marker.json."
         ),
     ] = None,
-    plates: PlatesOption = "tiled",
+    plates: PlatesOption = PLATES[0],
 ) -> None:
     """Render a scripted glide through the vessel open loop (no controller, no odometry in
     the loop) as an EuRoC stereo dataset with true poses, so that every front end can be
@@ -400,7 +404,7 @@ def loop_command(
     light: Annotated[float, typer.Option(help="Spotlight level (1.0: the dark vessel).")] = 1.0,
     noise: Annotated[float, typer.Option(help="Gaussian sensor noise σ (grey levels).")] = 0.0,
     seed: Annotated[int, typer.Option(help="Seed of the noise and textures.")] = 0,
-    plates: PlatesOption = "tiled",
+    plates: PlatesOption = PLATES[0],
 ) -> None:
     """Render the loop mission open loop: laps of a rectangle in the vessel, looking along
     each side, back to the start each lap (for loop closure: its true closures are at the
@@ -442,7 +446,7 @@ def record_command(
         bool,
         typer.Option(help="The VO instantaneous in simulated time: the same flight every run."),
     ] = False,
-    plates: PlatesOption = "tiled",
+    plates: PlatesOption = PLATES[0],
 ) -> None:
     """Fly a mission and write it as an EuRoC stereo dataset (raw frames, calibration,
     ground-truth left-camera poses) for `slam run`, `eval` and `onboard --replay`
@@ -484,10 +488,15 @@ def dataset_command(
         bool,
         typer.Option(help="A test split of the vessel seeds reserved for evaluation (1000–1099)."),
     ] = False,
+    plates: Annotated[
+        str,
+        typer.Option(help=f"The vessels' plate texturing: 'mixed' (drawn per vessel), {_CHOICES}."),
+    ] = "mixed",
 ) -> None:
     """Render a labelled detector dataset from randomised vessels (patch layout, class,
-    size, rotation and colour; light, noise, blur and motion blur), labelled from the
-    patches' visible pixels, in YOLO and VOC form with a dataset YAML for `detect train`.
+    size, rotation and colour; plate texturing; light, noise, blur and motion blur),
+    labelled from the patches' visible pixels, in YOLO and VOC form with a dataset YAML for
+    `detect train`.
     Vessel seeds 1000–1099 are kept for evaluation (--held-out) and never trained on."""
     from aeroinspect.enhance.registry import METHODS
     from aeroinspect.sim.dataset import DatasetConfig, write_dataset
@@ -496,8 +505,9 @@ def dataset_command(
         raise ConfigError(f"unknown enhancer {enhancer!r}; choose one of {', '.join(METHODS)}")
     if width < 32:
         raise ConfigError(f"--width must be at least 32 px, got {width}")
+    drawn = PLATES if plates == "mixed" else (_plates(plates),)
     config = DatasetConfig(vessels, views, first_seed, patches, enhancer=enhancer, width=width,
-                           held_out=held_out)  # fmt: skip
+                           held_out=held_out, plates=drawn)  # fmt: skip
     with staged_output(output) as staging, progress_bar() as bar:
         root = staging.path_for(output)
         task = bar.add_task("views", total=vessels * views)

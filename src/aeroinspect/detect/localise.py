@@ -1,18 +1,25 @@
-"""Detections placed in the world and fused into defects. A detection's place is its box's
-centre at the median stereo depth of the keypoints inside it, posed by the odometry, with
+"""Detections placed in the world and fused into defects. A detection's place is the centre of
+its box's footprint on the surface: the plane through the stereo points of the keypoints
+inside the box (fitted as inverse depth, linear in the image's normalised coordinates for
+any plane, with a robust refit), on which the rays of the box's corners land; where that
+plane is not well fixed (few points, points spread over less than a tenth of the box along
+either axis (std), or corners that would lie at under half or over twice the points'
+median depth), the plane square to the axis at that median depth. The footprint
+gives the physical width and height (its edges' mean lengths), so a patch seen at a slant
+is neither placed short of its centre nor shrunk. The place is posed by the odometry, with
 a covariance: across the ray, a tenth of the box's size (how far a detector's box centre
-strays); along the ray (a depth error δz moves the point by δz · (x/z, y/z, 1)), the
-spread of those depths and the stereo depth error z² σ_d / (f b) (a disparity error σ_d of
-half a pixel); and on every axis ``POSE_SIGMA``, the odometry's drift while a patch is in
-view (the default mission's RMS ATE is 0.7–4.4 cm), which every detection of a patch
-shares. Fusion (:class:`DefectMap`) is online, one detection at a time in flight order, as
-a tracker fuses measurements: a detection joins the defect whose estimate it fits best by
-Mahalanobis distance within the χ² gate (3 degrees of freedom, 99 %), whose position then
-fuses it by inverse-covariance weighting of the detections' own errors, the pose's part
-added once; otherwise it starts a defect. Each defect keeps its physical size (the median
-of its detections'), its class by score-weighted vote and a confidence (noisy-OR of its
-best score in each frame). Shared by the simulated inspection, the onboard runtime and the
-report; poses and depths come in as arrays."""
+strays); along the ray (a depth error δz moves the point by δz · (x/z, y/z, 1)), the spread
+of the points' depths about the plane and the stereo depth error z² σ_d / (f b) (a
+disparity error σ_d of half a pixel); and on every axis ``POSE_SIGMA``, the odometry's
+drift while a patch is in view (the default mission's RMS ATE is 0.7–4.4 cm), which every
+detection of a patch shares. Fusion (:class:`DefectMap`) is online, one detection at a time
+in flight order, as a tracker fuses measurements: a detection joins the defect whose
+estimate it fits best by Mahalanobis distance within the χ² gate (3 degrees of freedom, 99
+%), whose position then fuses it by inverse-covariance weighting of the detections' own
+errors, the pose's part added once; otherwise it starts a defect. Each defect keeps its
+physical size (the median of its detections'), its class by score-weighted vote and a
+confidence (noisy-OR of its best score in each frame). Shared by the simulated inspection,
+the onboard runtime and the report; poses and depths come in as arrays."""
 
 from dataclasses import dataclass, field
 
@@ -57,11 +64,12 @@ def place(
     baseline: float | None = None,
     min_points: int = 3,
     disparity_sigma: float = 0.5,
+    min_plane_points: int = 8,
 ) -> Placed | None:
-    """The box's centre at the median stereo depth of the keypoints inside its middle
-    80 %, posed by ``T_wc``, with its covariance (see the module's docstring; without a
+    """The centre of the box's footprint on the surface seen through its middle 80 % (see
+    the module's docstring), posed by ``T_wc``, with its covariance (without a
     ``baseline`` only the depths' spread counts along the ray). None without a pose or
-    with fewer than ``min_points`` depths."""
+    with fewer than ``min_points`` depths; a slanted plane needs ``min_plane_points``."""
     if T_wc is None:
         return None
     x1, y1, x2, y2 = box
@@ -74,13 +82,25 @@ def place(
     )  # fmt: skip
     if inside.sum() < min_points:
         return None
-    depths = stereo.points_c[inside, 2]
-    z = float(np.median(depths))
+    points = stereo.points_c[inside]
     fx, fy = K[0, 0], K[1, 1]
-    u, v = (x1 + x2) / 2, (y1 + y2) / 2
-    p_c = np.array([(u - K[0, 2]) / fx * z, (v - K[1, 2]) / fy * z, z])
-    width, height = (x2 - x1) / fx * z, (y2 - y1) / fy * z
-    spread = 1.4826 * float(np.median(np.abs(depths - z))) / np.sqrt(len(depths))
+    rays = np.array([[(u - K[0, 2]) / fx, (v - K[1, 2]) / fy, 1.0]
+                     for u, v in ((x1, y1), (x2, y1), (x2, y2), (x1, y2))])  # fmt: skip
+    plane, residuals = _surface(points, min_plane_points)
+    # a plane fixed by points bunched in a corner of the box is extrapolated to its corners
+    spans = np.std(xy[inside], axis=0) >= 0.1 * np.array([x2 - x1, y2 - y1])
+    inverse = rays @ plane if plane is not None and spans.all() else None
+    median = float(np.median(points[:, 2]))
+    if inverse is None or not np.all((inverse > 0.5 / median) & (inverse < 2.0 / median)):
+        plane = np.array([0.0, 0.0, 1.0 / median])  # square to the axis at the median depth
+        residuals = points[:, 2] - median
+        inverse = rays @ plane
+    corners = rays / inverse[:, None]  # the box's corners on the plane, camera frame
+    p_c = corners.mean(axis=0)
+    edges = np.linalg.norm(corners - np.roll(corners, -1, axis=0), axis=1)  # top right bottom left
+    width, height = float(edges[0] + edges[2]) / 2, float(edges[1] + edges[3]) / 2
+    z = float(p_c[2])
+    spread = 1.4826 * float(np.median(np.abs(residuals))) / np.sqrt(len(points))
     stereo_sigma = z * z * disparity_sigma / (fx * baseline) if baseline else 0.0
     # in the camera's axes: the box centre's error across, and the depth's along the ray
     # (a depth error δz moves the point by δz · (x/z, y/z, 1)), then the pose's
@@ -89,7 +109,29 @@ def place(
     cov_c += (spread**2 + stereo_sigma**2) * np.outer(ray, ray)
     R = T_wc[:3, :3]
     cov = R @ cov_c @ R.T + POSE_SIGMA**2 * np.eye(3)
-    return Placed(R @ p_c + T_wc[:3, 3], cov, float(width), float(height), z)
+    return Placed(R @ p_c + T_wc[:3, 3], cov, width, height, z)
+
+
+def _surface(points: np.ndarray, min_points: int) -> tuple[np.ndarray | None, np.ndarray]:
+    """The plane through camera-frame ``points`` as ``(a, b, c)`` with 1/z = a x/z + b y/z +
+    c (a plane's inverse depth is linear in the normalised image coordinates): least
+    squares, then again without the points more than 3 robust sigmas off; and the depth
+    residuals of the points kept. None with fewer than ``min_points`` points."""
+    if len(points) < min_points:
+        return None, points[:, 2] - np.median(points[:, 2])
+    A = np.column_stack([points[:, 0] / points[:, 2], points[:, 1] / points[:, 2],
+                         np.ones(len(points))])  # fmt: skip
+    w = 1.0 / points[:, 2]
+    keep = np.ones(len(points), bool)
+    for _ in range(2):
+        plane, *_ = np.linalg.lstsq(A[keep], w[keep], rcond=None)
+        off = np.abs(A @ plane - w)
+        sigma = 1.4826 * float(np.median(off[keep])) + 1e-9
+        keep = off <= 3 * sigma
+        if keep.sum() < min_points:
+            return None, points[:, 2] - np.median(points[:, 2])
+    z_plane = 1.0 / np.maximum(A[keep] @ plane, 1e-9)
+    return plane, points[keep, 2] - z_plane
 
 
 def localise(

@@ -9,8 +9,14 @@ first flight's saved map). Defects are paired by position, one to one (the assig
 least total distance, scipy's ``linear_sum_assignment``), within ``radius``; a pair is
 **grown** when its size (the longer side) went up by at least ``grow_ratio`` and
 ``grow_min`` metres, else **unchanged**; a defect of the later inspection without a pair
-is **new**, one of the earlier **gone**. Defects without a position (no depth) are left
-out and counted.
+is **new**, one of the earlier **gone** — unless the other inspection never looked there
+well enough: where an inspection wrote its coverage (``coverage.npz``, as ``sim run``
+does), a defect without a pair at a place the later flight never saw finely enough to
+show a defect of its size (its best footprint there ≤ size / the coverage's
+``min_pixels``; :func:`aeroinspect.coverage.inspected_at`) is **not seen again**, and one
+the earlier flight could not have shown is **not seen before** (a flight that did not
+look cannot say a defect went or came).
+Defects without a position (no depth) are left out and counted.
 """
 
 import json
@@ -21,9 +27,10 @@ import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from aeroinspect.coverage import inspected_at, load_coverage
 from aeroinspect.errors import InputError
 
-STATUSES = ("new", "grown", "unchanged", "gone")
+STATUSES = ("new", "grown", "unchanged", "gone", "not seen before", "not seen again")
 
 
 @dataclass
@@ -34,6 +41,15 @@ class Inspection:
     root: Path
     defects: list[dict]
     unplaced: int
+    coverage: tuple[np.ndarray, np.ndarray, float] | None = None  # load_coverage's
+
+    def inspected(self, position, size: float) -> bool | None:
+        """Whether this inspection saw the wall at ``position`` finely enough to show a
+        defect of ``size`` m (None: no coverage written)."""
+        if self.coverage is None:
+            return None
+        at = np.asarray(position, float)[None]
+        return bool(inspected_at(*self.coverage, at, np.array([size]))[0])
 
 
 @dataclass
@@ -112,7 +128,13 @@ def load_inspection(root: Path) -> Inspection:
             "id": k, "class": str(row["class"]), "position": xyz, "size_m": max(sides),
             "confidence": row.get("confidence"), "view": view,
         })  # fmt: skip
-    return Inspection(root, defects, unplaced)
+    coverage = None
+    if (root / "coverage.npz").is_file():
+        try:
+            coverage = load_coverage(root / "coverage.npz")
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise InputError(f"{root / 'coverage.npz'}: not a coverage map ({exc})") from None
+    return Inspection(root, defects, unplaced, coverage)
 
 
 def compare(
@@ -121,9 +143,13 @@ def compare(
     radius: float = 0.15,
     grow_ratio: float = 0.2,
     grow_min: float = 0.01,
+    inspected_before=None,
+    inspected_after=None,
 ) -> list[Change]:
-    """The changes from ``before`` to ``after`` (see the module's docstring), new first,
-    then grown, unchanged and gone."""
+    """The changes from ``before`` to ``after`` (see the module's docstring), in the order
+    of ``STATUSES``. ``inspected_before`` / ``inspected_after``: whether that inspection
+    inspected a position (callables giving True, False or None for unknown), for the
+    defects without a pair."""
     changes: list[Change] = []
     paired_a, paired_b = set(), set()
     if before and after:
@@ -141,8 +167,14 @@ def compare(
             grown = s1 - s0 >= grow_min and growth >= grow_ratio
             status = "grown" if grown else "unchanged"
             changes.append(Change(status, before[i], after[j], float(dist[i, j]), growth))
-    changes += [Change("new", None, d) for j, d in enumerate(after) if j not in paired_b]
-    changes += [Change("gone", d, None) for i, d in enumerate(before) if i not in paired_a]
+
+    def unseen(inspected, d: dict) -> bool:
+        return inspected is not None and inspected(d["position"], d["size_m"]) is False
+
+    changes += [Change("not seen before" if unseen(inspected_before, d) else "new", None, d)
+                for j, d in enumerate(after) if j not in paired_b]  # fmt: skip
+    changes += [Change("not seen again" if unseen(inspected_after, d) else "gone", d, None)
+                for i, d in enumerate(before) if i not in paired_a]  # fmt: skip
     return sorted(changes, key=lambda c: STATUSES.index(c.status))
 
 

@@ -33,7 +33,7 @@ from aeroinspect.detect.data import write_labels
 from aeroinspect.enhance import enhance
 from aeroinspect.errors import ConfigError
 from aeroinspect.sim.scene import Simulation
-from aeroinspect.sim.world import CorrosionPatch, VesselConfig
+from aeroinspect.sim.world import PLATES, CorrosionPatch, VesselConfig
 from aeroinspect.textures import CORROSION_CLASSES
 
 HELD_OUT = range(1000, 1100)  # vessel seeds kept for evaluation
@@ -59,7 +59,9 @@ class DatasetConfig:
     spotlight gain range (× the default dark level); noise σ (grey levels), blur σ (px)
     and motion-blur length (px) ranges; ``enhancer``: the enhancement the detector's
     input gets onboard (``identity``: none); ``width``: the written images' width (the
-    camera's 752 × 480 scaled; the detector letterboxes to its input anyway)."""
+    camera's 752 × 480 scaled; the detector letterboxes to its input anyway); ``plates``:
+    the plate texturings (``VesselConfig.plates``) each vessel's is drawn from, on a stream
+    of its own (``("tiled",)`` writes the views of the datasets before session 43 exactly)."""
 
     vessels: int = 40
     views: int = 50
@@ -77,6 +79,7 @@ class DatasetConfig:
     min_side: float = 10.0
     val_share: float = 0.1
     held_out: bool = False
+    plates: tuple[str, ...] = PLATES
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -85,6 +88,8 @@ class DatasetConfig:
     def __post_init__(self) -> None:
         if self.vessels < 1 or self.views < 1:
             raise ConfigError("a dataset needs at least one vessel and one view a vessel")
+        if not self.plates or any(p not in PLATES for p in self.plates):
+            raise ConfigError(f"plates are drawn from {', '.join(PLATES)}, got {self.plates}")
         if self.first_seed < 0:
             raise ConfigError(f"vessel seeds are ≥ 0, got {self.first_seed}")
         seeds = self.seeds
@@ -207,13 +212,18 @@ def degrade(rng: np.random.Generator, bgr: np.ndarray, dc: DatasetConfig) -> np.
     return out
 
 
+def plating(dc: DatasetConfig, seed: int) -> str:
+    """Vessel ``seed``'s plate texturing, drawn from ``dc.plates`` on its own stream."""
+    return dc.plates[int(np.random.default_rng([seed, 8]).integers(len(dc.plates)))]
+
+
 def views(dc: DatasetConfig, seed: int) -> Iterator[tuple[np.ndarray, list[Label]]]:
     """One vessel's ``dc.views`` views: the enhanced BGR image (at the camera's size)
     and its labels."""
     rng = np.random.default_rng([seed, 7])
-    vessel = VesselConfig(
-        seed=seed, layout="random", patches=dc.patches, texture=float(rng.uniform(0.5, 1.3))
-    )
+    texture = float(rng.uniform(0.5, 1.3))
+    vessel = VesselConfig(seed=seed, layout="random", patches=dc.patches, texture=texture,
+                          plates=plating(dc, seed))  # fmt: skip
     with Simulation(vessel) as sim:
         spot = sim.model.light("spot").id
         base = sim.model.light_diffuse[spot].copy()

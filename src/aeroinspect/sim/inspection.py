@@ -178,6 +178,7 @@ def _write(
         summary["vo_ate_rmse_m"] = raw.rmse
         summary["vo_ate_rmse_se3_m"] = aligned.rmse
     summary |= coverage.summary()
+    coverage.save(out / "coverage.npz")
     defects: list[Defect] = []
     if survey is not None:
         found, defects = survey.summary()

@@ -61,7 +61,7 @@ class PatchSpec:
 
 
 LAYOUTS = ("mission", "random")
-PLATES = ("tiled", "unique")
+PLATES = ("unique", "tiled")  # the first is the default
 # px per m of the plate texture: MuJoCo lays a uniform 2-D texture once over 2 / texrepeat
 # m, so the tiled plates' 1024-px tile (texrepeat 0.6) spans 3.33 m
 TEXTURE_DENSITY = 1024 * 0.6 / 2
@@ -75,11 +75,12 @@ class VesselConfig:
     ``mission``, spread along the sides and the lower half where the missions look, or
     ``random``, anywhere on the shell with random class, size, aspect, in-plane rotation
     and rust colour (domain randomisation for training data); ``placed`` lists the
-    patches explicitly instead. ``plates``: how the steel is textured — ``tiled``, one
-    3.3 m tile repeated over every shell plate and both caps (the vessel looks the same
-    every 3.3 m along it and from plate to plate), or ``unique``, one texture unrolled over
-    the whole shell, each plate a strip of it, and each cap its own (no two places alike,
-    as on a real vessel whose plates differ in stains, pitting and repairs); the same
+    patches explicitly instead. ``plates``: how the steel is textured — ``unique`` (the
+    default), one texture unrolled over the whole shell, each plate a strip of it, and
+    each cap its own (no two places alike, as on a real vessel whose plates differ in
+    stains, pitting and repairs), or ``tiled``, one 3.3 m tile repeated over every shell
+    plate and both caps (the vessel looks the same every 3.3 m along it and from plate to
+    plate: a worst case of repetition, and the default before session 43); the same
     density and kinds of structure either way."""
 
     length: float = 7.0
@@ -102,7 +103,7 @@ class VesselConfig:
     grow: tuple[tuple[int, float], ...] = ()
     add: tuple[PatchSpec, ...] = ()
     marker: tuple[int, float, float, float] | None = None  # ArUco (id, side m, y, z) on the far cap
-    plates: str = "tiled"
+    plates: str = PLATES[0]
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
@@ -266,15 +267,18 @@ def build_world(
     textures: list[str] = []
     materials: list[str] = []
     steel = ' specular="0.05" shininess="0.05"/>'
+
+    def textured(name: str, attributes: str) -> None:  # a texture from name.png, its material
+        textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
+        materials.append(f'<material name="{name}" texture="{name}"' + attributes)
+
     if cfg.plates == "tiled":
         shell_materials = ["plate"] * cfg.segments
         cap_materials = ["cap", "cap"]
         assets["plate.png"] = png(plate_texture(texture_seed(cfg, 0), contrast=cfg.texture))
         assets["cap.png"] = png(plate_texture(texture_seed(cfg, 1), contrast=cfg.texture))
         for name in ("plate", "cap"):
-            textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
-            materials.append(f'<material name="{name}" texture="{name}" texrepeat="0.6 0.6"'
-                             ' texuniform="true"' + steel)  # fmt: skip
+            textured(name, ' texrepeat="0.6 0.6" texuniform="true"' + steel)
     else:  # each texture laid once over its whole plate, at the tiled texture's density
         rows, cols = max(8, round(chord * TEXTURE_DENSITY)), round(cfg.length * TEXTURE_DENSITY)
         shell = plate_texture(texture_seed(cfg, 0), (cfg.segments * rows, cols), cfg.texture)
@@ -284,25 +288,20 @@ def build_world(
             images[f"cap{k}"] = plate_texture(texture_seed(cfg, purpose), side, cfg.texture)
         for name, image in images.items():
             assets[f"{name}.png"] = png(image)
-            textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
-            materials.append(f'<material name="{name}" texture="{name}" texrepeat="1 1"'
-                             ' texuniform="false"' + steel)  # fmt: skip
+            textured(name, ' texrepeat="1 1" texuniform="false"' + steel)
         shell_materials = [f"shell{k}" for k in range(cfg.segments)]
         cap_materials = ["cap0", "cap1"]
     assets["pipe.png"] = png(paint_texture(texture_seed(cfg, 2)))
     assets["bar.png"] = png(paint_texture(texture_seed(cfg, 3), rgb=(0.6, 0.55, 0.45)))
     for name in ("pipe", "bar"):
-        textures.append(f'<texture name="{name}" type="2d" file="{name}.png"/>')
-        materials.append(f'<material name="{name}" texture="{name}" texrepeat="2 2"'
-                         ' texuniform="true"' + steel)  # fmt: skip
+        textured(name, ' texrepeat="2 2" texuniform="true"' + steel)
     patches = patch_layout(cfg)
     for i, p in enumerate(patches):
         rust = corrosion_texture(p.kind, texture_seed(cfg, 5, i))
         if p.tint != (1.0, 1.0, 1.0):
             rust = np.clip(rust * np.asarray(p.tint), 0, 255).astype(np.uint8)
         assets[f"{p.name}.png"] = png(rust)
-        textures.append(f'<texture name="{p.name}" type="2d" file="{p.name}.png"/>')
-        materials.append(f'<material name="{p.name}" texture="{p.name}" specular="0.05"/>')
+        textured(p.name, ' specular="0.05"/>')
     geoms = []
     ex = np.array([1.0, 0.0, 0.0])
     for k in range(cfg.segments):
