@@ -29,7 +29,7 @@ def _row(script: str, *results: str) -> str:
 def test_the_relocalisation_rows_are_the_committed_results() -> None:
     readme = (ROOT / "README.md").read_text().splitlines()
     runs = {
-        "glide with gravity": ("afe_imu", "learned_imu"),
+        "glide": ("afe", "learned", "afe_imu", "learned_imu"),
         "mission with gravity": ("afe_mission_imu", "learned_mission_imu"),
         "glide, tiled plates": ("afe_tiled", "learned_tiled", "afe_imu_tiled", "learned_imu_tiled"),
         "mission, tiled plates": ("afe_mission_tiled", "learned_mission_tiled"),
