@@ -227,7 +227,7 @@ def load_coverage(path) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def inspected_at(
-    points: np.ndarray,
+    points: np.ndarray | cKDTree,
     footprint: np.ndarray,
     min_pixels: float,
     positions: np.ndarray,
@@ -237,8 +237,9 @@ def inspected_at(
     """Per position (M, 3): whether the wall there was seen finely enough to show a defect
     of that size (M,) on ``min_pixels`` pixels — the coverage map's rule for the smallest
     defect, asked for this one — on at least half of the samples within ``radius`` (False
-    where no sample lies that near: off the surface)."""
-    tree = cKDTree(points)
+    where no sample lies that near: off the surface). ``points``: the samples, or a
+    ``cKDTree`` of them built once for many calls."""
+    tree = points if isinstance(points, cKDTree) else cKDTree(points)
     out = np.zeros(len(positions), bool)
     near_all = tree.query_ball_point(np.asarray(positions, float), radius)
     for k, (near, size) in enumerate(zip(near_all, np.asarray(sizes, float), strict=True)):

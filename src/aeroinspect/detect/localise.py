@@ -86,10 +86,13 @@ def place(
     fx, fy = K[0, 0], K[1, 1]
     rays = np.array([[(u - K[0, 2]) / fx, (v - K[1, 2]) / fy, 1.0]
                      for u, v in ((x1, y1), (x2, y1), (x2, y2), (x1, y2))])  # fmt: skip
-    plane, residuals = _surface(points, min_plane_points)
     # a plane fixed by points bunched in a corner of the box is extrapolated to its corners
     spans = np.std(xy[inside], axis=0) >= 0.1 * np.array([x2 - x1, y2 - y1])
-    inverse = rays @ plane if plane is not None and spans.all() else None
+    fitted = _surface(points, min_plane_points) if spans.all() else None
+    inverse = None
+    if fitted is not None:
+        plane, residuals = fitted
+        inverse = rays @ plane
     median = float(np.median(points[:, 2]))
     if inverse is None or not np.all((inverse > 0.5 / median) & (inverse < 2.0 / median)):
         plane = np.array([0.0, 0.0, 1.0 / median])  # square to the axis at the median depth
@@ -112,13 +115,13 @@ def place(
     return Placed(R @ p_c + T_wc[:3, 3], cov, width, height, z)
 
 
-def _surface(points: np.ndarray, min_points: int) -> tuple[np.ndarray | None, np.ndarray]:
+def _surface(points: np.ndarray, min_points: int) -> tuple[np.ndarray, np.ndarray] | None:
     """The plane through camera-frame ``points`` as ``(a, b, c)`` with 1/z = a x/z + b y/z +
     c (a plane's inverse depth is linear in the normalised image coordinates): least
     squares, then again without the points more than 3 robust sigmas off; and the depth
     residuals of the points kept. None with fewer than ``min_points`` points."""
     if len(points) < min_points:
-        return None, points[:, 2] - np.median(points[:, 2])
+        return None
     A = np.column_stack([points[:, 0] / points[:, 2], points[:, 1] / points[:, 2],
                          np.ones(len(points))])  # fmt: skip
     w = 1.0 / points[:, 2]
@@ -129,7 +132,7 @@ def _surface(points: np.ndarray, min_points: int) -> tuple[np.ndarray | None, np
         sigma = 1.4826 * float(np.median(off[keep])) + 1e-9
         keep = off <= 3 * sigma
         if keep.sum() < min_points:
-            return None, points[:, 2] - np.median(points[:, 2])
+            return None
     z_plane = 1.0 / np.maximum(A[keep] @ plane, 1e-9)
     return plane, points[keep, 2] - z_plane
 

@@ -20,12 +20,13 @@ Defects without a position (no depth) are left out and counted.
 """
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from aeroinspect.coverage import inspected_at, load_coverage
 from aeroinspect.errors import InputError
@@ -42,14 +43,18 @@ class Inspection:
     defects: list[dict]
     unplaced: int
     coverage: tuple[np.ndarray, np.ndarray, float] | None = None  # load_coverage's
+    _tree: cKDTree | None = field(default=None, repr=False, compare=False)
 
     def inspected(self, position, size: float) -> bool | None:
         """Whether this inspection saw the wall at ``position`` finely enough to show a
         defect of ``size`` m (None: no coverage written)."""
         if self.coverage is None:
             return None
+        points, footprint, min_pixels = self.coverage
+        if self._tree is None:  # one search tree for all of a comparison's questions
+            self._tree = cKDTree(points)
         at = np.asarray(position, float)[None]
-        return bool(inspected_at(*self.coverage, at, np.array([size]))[0])
+        return bool(inspected_at(self._tree, footprint, min_pixels, at, np.array([size]))[0])
 
 
 @dataclass
