@@ -9,8 +9,11 @@ Per mission: the share of patches in view found, class agreement of the matched 
 false defects (defects matching no patch; confirmed ones — seen in ≥ 3 frames — too),
 mean position error, size error (the defect's width against the patch's extent along the
 same axis, as a share of it), and detection mAP@0.5 on the detector's frames against the
-visible-pixel boxes. Gates: found ≥ 90 %, class ≥ 80 %, false ≤ 1 a mission, position
-≤ 5 cm, size ≤ 25 %, mAP@0.5 ≥ 0.6.
+visible-pixel boxes (``map50``); beside it, as COCO and KITTI score a detector,
+``map50_labelled``, where the boxes the training views leave unlabelled (under
+``DatasetConfig.min_visible`` visible or ``min_side`` px a side) are ignore regions (crowd:
+neither missed nor wrong when boxed). Gates: found ≥ 90 %, class ≥ 80 %, false ≤ 1 a
+mission, position ≤ 5 cm, size ≤ 25 %, mAP@0.5 ≥ 0.6 (``map50``).
 
 Its anchor is the same run with the checkpoint ``--baseline`` (by default the one shipped
 before the simulator's dataset: ``amcd_synth.pt``), so each number is printed beside it.
@@ -39,7 +42,7 @@ from aeroinspect.detect.predict import detect
 from aeroinspect.detect.train import load_model
 from aeroinspect.enhance import enhance
 from aeroinspect.features import FRONTENDS
-from aeroinspect.sim.dataset import HELD_OUT, label_view
+from aeroinspect.sim.dataset import HELD_OUT, DatasetConfig, label_view
 from aeroinspect.sim.loop import FlightConfig, fly
 from aeroinspect.sim.mission import load_mission
 from aeroinspect.sim.scene import Simulation
@@ -83,14 +86,15 @@ def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classi
 def truth_per_frame(
     seed: int, light: float, frames: list[dict], plates: str = PLATES[0]
 ) -> tuple[list[list], list]:
-    """The patches each detector frame sees from its true pose (visible-pixel labels)."""
+    """The patches each detector frame sees from its true pose (visible-pixel labels of
+    every patch with a pixel in sight, with its distance)."""
     out = []
     with Simulation(VesselConfig(seed=seed, light=light, plates=plates)) as sim:
         T_cam_body = np.linalg.inv(sim.world.rig.T_body_cam())
         patches = sim.world.patches
         for f in frames:
             sim.set_pose(f["true_cam"] @ T_cam_body)
-            labels = label_view(sim, min_visible=0.5, min_side=1.0)
+            labels = label_view(sim, min_visible=0.0, min_side=0.0)  # every patch in sight
             cam = f["true_cam"][:3, 3]
             out.append([(lb, float(np.linalg.norm(patches[lb.index].centre - cam)))
                         for lb in labels])  # fmt: skip
@@ -99,18 +103,25 @@ def truth_per_frame(
 
 def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
     names = tuple(model.config.names)
-    ev = Evaluator(names)
+    ev, ev_labelled = Evaluator(names), Evaluator(names)
+    rules = DatasetConfig()  # what the training views label: the rest is a crowd region
     dets: list[Detection] = []
     counts: dict[int, int] = {}
     rig = StereoRig()
     for (record, stereo, det, detector_score), labels in zip(flown["found"][name], truth,
                                                               strict=True):  # fmt: skip
+        preds = [torch.from_numpy(det).float()]
+        sides = [min(lb.box[2] - lb.box[0], lb.box[3] - lb.box[1]) for lb, _ in labels]
         gt = [(names.index(lb.kind), *lb.box) for lb, _ in labels]
-        ev.update([torch.from_numpy(det).float()],
-                  [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)])  # fmt: skip
-        for lb, dist in labels:
-            side = min(lb.box[2] - lb.box[0], lb.box[3] - lb.box[1])
-            if side >= 24 and dist <= 2.5:
+        seen = [lb.visible >= 0.5 for lb, _ in labels]
+        ev.update(preds, [torch.tensor([g for g, ok in zip(gt, seen, strict=True) if ok],
+                                       dtype=torch.float32).reshape(-1, 5)])  # fmt: skip
+        ignore = [lb.visible < rules.min_visible or side < rules.min_side
+                  for (lb, _), side in zip(labels, sides, strict=True)]  # fmt: skip
+        ev_labelled.update(preds, [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)],
+                           [torch.tensor(ignore, dtype=torch.bool)])  # fmt: skip
+        for (lb, dist), side in zip(labels, sides, strict=True):
+            if lb.visible >= 0.5 and side >= 24 and dist <= 2.5:
                 counts[lb.index] = counts.get(lb.index, 0) + 1
         for x1, y1, x2, y2, s, cls in det[detector_score >= conf]:
             box = (float(x1), float(y1), float(x2), float(y2))
@@ -144,7 +155,8 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
         "false_confirmed": sum(len(d.frames) >= 3 for d in false),
         "position_error_m": float(np.mean(errors)) if errors else None,
         "size_error": float(np.mean(sizes)) if sizes else None,
-        "map50": ev.result().map50, "detector_frames": len(truth),
+        "map50": ev.result().map50, "map50_labelled": ev_labelled.result().map50,
+        "detector_frames": len(truth),
         "outcome": flown["result"].outcome,
     }  # fmt: skip
 
@@ -196,12 +208,16 @@ def main() -> None:
         table.add_column((args.model if name == "model" else args.baseline).name, justify="right")
     table.add_column("gate")
     summary = {}
-    for key, (op, bound) in GATES.items():
+    for key in [*GATES, "map50_labelled"]:
         means = {}
         for name in models:
             vals = [r[key] for r in rows if r["model"] == name and r[key] is not None]
             means[name] = float(np.mean(vals)) if vals else None
         summary[key] = means
+        if key not in GATES:
+            table.add_row(key, *(f"{means[n]:.3f}" for n in models), "reported")
+            continue
+        op, bound = GATES[key]
         ok = means["model"] is not None and (
             means["model"] >= bound if op == ">=" else means["model"] <= bound
         )
@@ -234,6 +250,9 @@ def readme_row(payload: dict) -> str:
         anchor = "" if base is None else f" (anchor {fmt.format(base * k)})"
         parts.append(f"{key.replace('_', ' ')} {text}{anchor}: {'holds' if ok else 'not met'}")
     confirmed = np.mean([r["false_confirmed"] for r in rows if r["model"] == "model"])
+    labelled = summary.get("map50_labelled", {}).get("model")  # runs since session 44
+    if labelled is not None:
+        parts.append(f"mAP with the unlabelled boxes ignored {labelled:.3f}")
     outcomes = sorted({r["outcome"] for r in rows})
     plates = payload.get("plates", "tiled")  # runs before the key was written: tiled
     return (

@@ -94,3 +94,11 @@ def test_bad_input(run, tmp_path: Path) -> None:
     ckpt.write_bytes(b"not a checkpoint")
     assert run("detect", "export", ckpt, "-o", tmp_path / "m.onnx").code == 2
     assert not (tmp_path / "m.onnx").exists()
+    # fine-tuning: a checkpoint that is not one, or with --resume, is one line, and no run
+    yaml = tmp_path / "ok.yaml"
+    yaml.write_text("train: images\nnames: [rust]\n")
+    (tmp_path / "images").mkdir()
+    junk = run("detect", "train", yaml, "-o", tmp_path / "r", "--weights", ckpt)
+    assert junk.code == 2 and "not an AMCD checkpoint" in junk.err and not (tmp_path / "r").exists()
+    both = run("detect", "train", yaml, "-o", tmp_path / "r", "--weights", ckpt, "--resume", ckpt)
+    assert both.code == 2 and "--resume" in both.err and len(both.err.strip().splitlines()) == 1

@@ -21,7 +21,7 @@ from aeroinspect.detect.train import (
     model_config,
     train,
 )
-from aeroinspect.errors import ConfigError
+from aeroinspect.errors import ConfigError, InputError
 
 
 def test_block_shapes() -> None:
@@ -227,6 +227,19 @@ def test_short_training_lowers_the_loss_and_learns_the_tiny_set(tiny: Path, tmp_
         train(spec, tmp_path / "run", replace(cfg, epochs=42), resume=tmp_path / "run" / "last.pt")
     last = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert last["ema_updates"] == 42 * 2  # 16 images in batches of 8, the average resumed
+    # fine-tuning starts from the checkpoint's weights on a fresh schedule
+    first = dict(zip(log[0].split(","), log[1].split(","), strict=True))
+    tuned = train(spec, tmp_path / "tuned", replace(cfg, epochs=2, width=0.5, anchors="auto"),
+                  weights=tmp_path / "run" / "best.pt")  # fmt: skip
+    assert tuned["epochs"] == 2
+    again = load_model(tmp_path / "tuned" / "best.pt")
+    assert again.config == model.config  # its network, not the config's width or anchors
+    tuned_log = (tmp_path / "tuned" / "log.csv").read_text().splitlines()
+    start = dict(zip(tuned_log[0].split(","), tuned_log[1].split(","), strict=True))
+    assert float(start["val_map50"]) >= 0.3 > float(first["val_map50"])
+    renamed = replace(spec, names=("a", "b", "c", "d"))
+    with pytest.raises(InputError, match="classes"):
+        train(renamed, tmp_path / "x", cfg, weights=tmp_path / "run" / "best.pt")
 
 
 def test_the_moving_average_blends_the_weights_with_a_decay_that_ramps_up() -> None:

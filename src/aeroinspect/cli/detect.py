@@ -90,6 +90,12 @@ def train_command(
         ),
     ] = "default",
     resume: Annotated[Path | None, typer.Option(help="Resume from last.pt.")] = None,
+    weights: Annotated[
+        Path | None,
+        typer.Option(
+            help="Fine-tune this checkpoint (its network, anchors and weights; a fresh schedule)."
+        ),
+    ] = None,
     ema: Annotated[
         bool, typer.Option(help="Validate and keep the weights' moving average (YOLO's EMA).")
     ] = True,
@@ -112,7 +118,16 @@ def train_command(
         raise ConfigError("--imgsz must be a multiple of 32; --epochs and --batch ≥ 1")
     if resume is not None and not resume.is_file():
         raise InputError(f"{resume}: no such checkpoint")
+    if weights is not None and not weights.is_file():
+        raise InputError(f"{weights}: no such checkpoint")
+    if weights is not None and resume is not None:
+        raise ConfigError("--weights fine-tunes a checkpoint and --resume continues a run: "
+                          "one of them")  # fmt: skip
     fitted = _anchors(anchors)
+    if weights is not None:
+        from aeroinspect.detect.train import load_model
+
+        load_model(weights)  # a file that is no checkpoint is named before any data is read
     spec = _dataset(data)
     cfg = TrainConfig(epochs=epochs, batch=batch, lr0=lr, momentum=momentum, input_size=imgsz,
                       width=width, seed=seed, augment=replace(Augment(), mosaic=mosaic),
@@ -133,7 +148,7 @@ def train_command(
                 print(f"epoch {row['epoch']} ({row['seconds']:.0f} s): {text[7:]}",
                       file=sys.stderr, flush=True)  # fmt: skip
 
-        summary = train(spec, output, cfg, resume, show)
+        summary = train(spec, output, cfg, resume, show, weights)
     if not ctx.main:
         return
     best = summary["best_map50"]

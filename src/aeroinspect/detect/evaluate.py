@@ -42,7 +42,9 @@ class EvalResult:
 
 class Evaluator:
     """Accumulates predictions and ground truth; :meth:`result` computes the metrics
-    (COCO's 100 detections per image at most: more are dropped, strongest kept)."""
+    (COCO's 100 detections per image at most: more are dropped, strongest kept). A
+    ground-truth box flagged ``ignore`` is a COCO crowd region (KITTI's DontCare): missing
+    it costs nothing and a detection on it is neither right nor wrong."""
 
     def __init__(self, names: tuple[str, ...]) -> None:
         self.names = names
@@ -54,12 +56,22 @@ class Evaluator:
         self.images = 0
         self.boxes = 0
 
-    def update(self, predictions: list[torch.Tensor], targets: list[torch.Tensor]) -> None:
+    def update(
+        self,
+        predictions: list[torch.Tensor],
+        targets: list[torch.Tensor],
+        ignore: list[torch.Tensor] | None = None,
+    ) -> None:
+        """``predictions`` ``(n, 6)`` rows (x1, y1, x2, y2, score, class) and ``targets``
+        ``(m, 5)`` (class, x1, y1, x2, y2) per image; ``ignore`` per image ``(m,)`` bools."""
         predictions = [p[p[:, 4].argsort(descending=True)[:100]] for p in predictions]
         preds = [
             {"boxes": p[:, :4], "scores": p[:, 4], "labels": p[:, 5].long()} for p in predictions
         ]
         gts = [{"boxes": t[:, 1:5], "labels": t[:, 0].long()} for t in targets]
+        if ignore is not None:
+            for g, flags in zip(gts, ignore, strict=True):
+                g["iscrowd"] = flags.long()
         self.metric.update(preds, gts)
         self.images += len(targets)
         self.boxes += sum(len(t) for t in targets)

@@ -275,9 +275,15 @@ def train(
     cfg: TrainConfig = TrainConfig(),
     resume: Path | None = None,
     progress: Callable[[dict], None] | None = None,
+    weights: Path | None = None,
 ) -> dict[str, object]:
     """Train on ``spec``'s train split, validate on its val split (or train when absent);
     write ``best.pt``, ``last.pt``, ``log.csv`` and ``loss.png`` into ``out``.
+
+    ``weights`` fine-tunes a checkpoint: its network (config, anchors and weights; its
+    class names must be the dataset's) with a fresh optimiser, schedule and warm-up, as
+    Ultralytics trains from a ``.pt``; ``cfg``'s width, input size and anchors are then not
+    read. ``resume`` instead continues a run where it stopped.
 
     In a process group (torchrun, :mod:`aeroinspect.distributed`) each rank trains on its
     share of every epoch (:func:`~aeroinspect.distributed.shard`) with ``cfg.batch``
@@ -296,7 +302,18 @@ def train(
     if ctx.main:
         val_loader = Loader(spec.splits.get("val", spec.split("train")), spec.names,
                             cfg.input_size)  # fmt: skip
-    model = AMCD(model_config(spec, cfg, train_loader))
+    if weights is not None:
+        if resume is not None:
+            raise ConfigError("fine-tune (weights) or resume, not both")
+        model = load_model(weights).train()
+        if tuple(model.config.names) != tuple(spec.names):
+            raise InputError(f"{weights}: classes {list(model.config.names)}, the dataset's "
+                             f"{list(spec.names)}")  # fmt: skip
+        if model.config.input_size != cfg.input_size:
+            raise ConfigError(f"{weights}: input {model.config.input_size}, asked "
+                              f"{cfg.input_size}")  # fmt: skip
+    else:
+        model = AMCD(model_config(spec, cfg, train_loader))
     decay, norm, bias = [], [], []
     for name, p in model.named_parameters():
         (bias if name.endswith(".bias") else norm if p.ndim <= 1 else decay).append(p)
