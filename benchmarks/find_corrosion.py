@@ -12,7 +12,8 @@ same axis, as a share of it), and detection mAP@0.5 on the detector's frames aga
 visible-pixel boxes (``map50``); beside it, as COCO and KITTI score a detector,
 ``map50_labelled``, where the boxes the training views leave unlabelled (under
 ``DatasetConfig.min_visible`` visible or ``min_side`` px a side) are ignore regions (crowd:
-neither missed nor wrong when boxed). Gates: found ≥ 90 %, class ≥ 80 %, false ≤ 1 a
+neither missed nor wrong when boxed), and that by COCO's areas (small under 32² px,
+medium to 96², large). Gates: found ≥ 90 %, class ≥ 80 %, false ≤ 1 a
 mission, position ≤ 5 cm, size ≤ 25 %, mAP@0.5 ≥ 0.6 (``map50``).
 
 Its anchor is the same run with the checkpoint ``--baseline`` (by default the one shipped
@@ -20,7 +21,8 @@ before the simulator's dataset: ``amcd_synth.pt``), so each number is printed be
 ``--classifier CKPT`` names each of the model's boxes by the crop classifier
 (:mod:`aeroinspect.detect.classify`) on the full-resolution frame, its score the
 detector's times the classifier's probability (the anchor keeps the detector's classes:
-``--baseline`` the same checkpoint compares the two).
+``--baseline`` the same checkpoint compares the two; ``--baseline-classifier`` names the
+anchor's boxes too, to compare two detector-and-classifier pairs).
 
     python benchmarks/find_corrosion.py --model src/aeroinspect/detect/weights/amcd_vessel.pt
 """
@@ -55,10 +57,11 @@ GATES = {"found_share": (">=", 0.9), "class_agreement": (">=", 0.8),
          "size_error": ("<=", 0.25), "map50": (">=", 0.6)}  # fmt: skip
 
 
-def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classifier=None,
-                   plates: str = PLATES[0]) -> dict:  # fmt: skip
-    """One mission in vessel ``seed``: per model its detections (with the classifier's
-    probabilities of the model's boxes, when given), and the frames' poses."""
+def fly_and_detect(seed: int, models: dict, light: float, every: int = 5,
+                   classifiers: dict | None = None, plates: str = PLATES[0]) -> dict:  # fmt: skip
+    """One mission in vessel ``seed``: per model its detections (named by its crop
+    classifier in ``classifiers``, when it has one), and the frames' poses."""
+    classifiers = classifiers or {}
     import cv2
 
     config = FlightConfig(vessel=VesselConfig(seed=seed, plates=plates), light=light)
@@ -75,8 +78,8 @@ def fly_and_detect(seed: int, models: dict, light: float, every: int = 5, classi
         for name, model in models.items():
             det = detect(model, bgr, conf=0.01)
             detector_score = det[:, 4].copy()  # its threshold is the detector's
-            if classifier is not None and name == "model":
-                det, detector_score = reclassify(classifier, bgr, det)
+            if name in classifiers:
+                det, detector_score = reclassify(classifiers[name], bgr, det)
             found[name].append((record, images.stereo, det, detector_score))
 
     result = fly(load_mission("default"), config, on_frame)
@@ -131,6 +134,7 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
                 dets.append(Detection(record.index, t, kind, float(s), box, at.position,
                                       at.width_m, at.covariance, at.height_m))  # fmt: skip
     in_view = sorted(i for i, n in counts.items() if n >= 3)
+    labelled = ev_labelled.result()
     defects = merge(dets)
     used, errors, sizes, agree = set(), [], [], 0
     for i in in_view:
@@ -155,7 +159,8 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
         "false_confirmed": sum(len(d.frames) >= 3 for d in false),
         "position_error_m": float(np.mean(errors)) if errors else None,
         "size_error": float(np.mean(sizes)) if sizes else None,
-        "map50": ev.result().map50, "map50_labelled": ev_labelled.result().map50,
+        "map50": ev.result().map50, "map50_labelled": labelled.map50,
+        "map50_by_size": labelled.by_size,
         "detector_frames": len(truth),
         "outcome": flown["result"].outcome,
     }  # fmt: skip
@@ -173,6 +178,8 @@ def main() -> None:
     parser.add_argument("--light", type=float, default=1.0)
     parser.add_argument("--conf", type=float, default=0.25)
     parser.add_argument("--classifier", type=Path, help="a crop classifier for the model's boxes")
+    parser.add_argument("--baseline-classifier", type=Path,
+                        help="a crop classifier for the anchor's boxes")  # fmt: skip
     parser.add_argument("--plates", choices=PLATES, default=PLATES[0],
                         help="the vessels' steel texture (VesselConfig.plates)")  # fmt: skip
     parser.add_argument("--json", type=Path)
@@ -187,11 +194,13 @@ def main() -> None:
     if args.baseline != "none":
         args.baseline = Path(args.baseline)
         models["baseline"] = load_model(args.baseline)
-    classifier = None if args.classifier is None else load_classifier(args.classifier)
+    classifiers = {name: load_classifier(path) for name, path in
+                   (("model", args.classifier), ("baseline", args.baseline_classifier))
+                   if path is not None and name in models}  # fmt: skip
     rows = []
     for seed in list(HELD_OUT)[: args.seeds]:
         t0 = time.perf_counter()
-        flown = fly_and_detect(seed, models, args.light, classifier=classifier,
+        flown = fly_and_detect(seed, models, args.light, classifiers=classifiers,
                                plates=args.plates)  # fmt: skip
         truth, patches = truth_per_frame(seed, args.light, flown["frames"], args.plates)
         for name, model in models.items():
@@ -223,11 +232,22 @@ def main() -> None:
         )
         table.add_row(key, *(f"{means[n]:.3f}" if means[n] is not None else "–" for n in models),
                       f"{op} {bound:g} {'holds' if ok else 'NOT met'}")  # fmt: skip
+    for size in ("small", "medium", "large"):  # COCO's areas, missions with such boxes
+        means = {}
+        for name in models:
+            vals = [r["map50_by_size"][size] for r in rows
+                    if r["model"] == name and r["map50_by_size"][size] >= 0]  # fmt: skip
+            means[name] = float(np.mean(vals)) if vals else None
+        summary[f"map50_{size}"] = means
+        table.add_row(f"map50_{size}", *(f"{means[n]:.3f}" if means[n] is not None else "–"
+                                         for n in models), "reported")  # fmt: skip
     console.print(table)
     if args.json:
         payload = {"rows": rows, "summary": summary, "model": str(args.model),
                    "light": args.light, "baseline": str(args.baseline), "plates": args.plates,
-                   "classifier": args.classifier and str(args.classifier)}  # fmt: skip
+                   "classifier": args.classifier and str(args.classifier),
+                   "baseline_classifier": args.baseline_classifier
+                   and str(args.baseline_classifier)}  # fmt: skip
         args.json.write_text(json.dumps(payload, indent=2, default=str))
     print(readme_row({"rows": rows, "summary": summary, "light": args.light,
                       "plates": args.plates}))  # fmt: skip

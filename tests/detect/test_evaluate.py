@@ -31,3 +31,12 @@ def test_a_detection_on_an_ignored_box_is_no_false_positive():
     assert _map(dets, [BIG, SMALL], [False, True]) == pytest.approx(1.0)
     wrong = [[300, 300, 340, 340, 0.95, 0], [10, 10, 110, 110, 0.9, 0]]
     assert _map(wrong, [BIG, SMALL], [False, True]) == pytest.approx(0.5, abs=0.02)
+
+
+def test_ap_by_coco_area():
+    ev = Evaluator(("rust",))
+    ev.update([torch.tensor([[10, 10, 110, 110, 0.9, 0]], dtype=torch.float32)],
+              [torch.tensor([BIG, [0, 200, 200, 220, 220]], dtype=torch.float32)])  # fmt: skip
+    sizes = ev.result().by_size
+    assert sizes["large"] == pytest.approx(1.0) and sizes["small"] == pytest.approx(0.0)
+    assert sizes["medium"] == -1.0  # no box of that area

@@ -1,7 +1,7 @@
 """Detection evaluation: per-class AP@0.5 and mAP@0.5 with torchmetrics (pycocotools
 backend), precision–recall curves, and post-processing (confidence filter + NMS)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -38,6 +38,7 @@ class EvalResult:
     curve_names: list[str]  # the class of each precision column
     images: int
     boxes: int
+    by_size: dict[str, float] = field(default_factory=dict)  # COCO's areas: < 32², < 96², more
 
 
 class Evaluator:
@@ -90,7 +91,10 @@ class Evaluator:
                 0, :, :, 0, -1
             ].numpy()  # IoU 0.5, all recalls, classes, area all, max dets
         curve_names = [self.names[int(c)] for c in classes]
-        return EvalResult(float(r["map_50"]), per_class, prec, curve_names, self.images, self.boxes)
+        # AP@0.5 of the boxes under 32² px, 32²–96² and above (COCO's areas; −1: none there)
+        by_size = {k: float(r[f"map_{k}"]) for k in ("small", "medium", "large")}
+        return EvalResult(float(r["map_50"]), per_class, prec, curve_names, self.images,
+                          self.boxes, by_size)  # fmt: skip
 
 
 def pr_figure(result: EvalResult, path: Path) -> None:
