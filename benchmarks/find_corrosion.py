@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from rich.console import Console
 from rich.table import Table
+from torchvision.ops import box_iou
 
 from aeroinspect.detect.classify import load_classifier, reclassify
 from aeroinspect.detect.evaluate import Evaluator
@@ -110,6 +111,7 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
     rules = DatasetConfig()  # what the training views label: the rest is a crowd region
     dets: list[Detection] = []
     counts: dict[int, int] = {}
+    boxed: dict[int, int] = {}  # frames in which a confident box covers the patch (IoU ≥ 0.5)
     rig = StereoRig()
     for (record, stereo, det, detector_score), labels in zip(flown["found"][name], truth,
                                                               strict=True):  # fmt: skip
@@ -123,9 +125,12 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
                   for (lb, _), side in zip(labels, sides, strict=True)]  # fmt: skip
         ev_labelled.update(preds, [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)],
                            [torch.tensor(ignore, dtype=torch.bool)])  # fmt: skip
+        confident = torch.from_numpy(det[detector_score >= conf, :4]).float()
         for (lb, dist), side in zip(labels, sides, strict=True):
             if lb.visible >= 0.5 and side >= 24 and dist <= 2.5:
                 counts[lb.index] = counts.get(lb.index, 0) + 1
+                iou = box_iou(torch.tensor([lb.box], dtype=torch.float32), confident)
+                boxed[lb.index] = boxed.get(lb.index, 0) + int(bool((iou >= 0.5).any()))
         for x1, y1, x2, y2, s, cls in det[detector_score >= conf]:
             box = (float(x1), float(y1), float(x2), float(y2))
             at = place(box, stereo, rig.K, record.vo_cam, rig.baseline)
@@ -136,7 +141,7 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
     in_view = sorted(i for i, n in counts.items() if n >= 3)
     labelled = ev_labelled.result()
     defects = merge(dets)
-    used, errors, sizes, agree = set(), [], [], 0
+    used, found, errors, sizes, agree = set(), set(), [], [], 0
     for i in in_view:
         p = patches[i]
         near = [(float(np.linalg.norm(d.position - p.centre)), k) for k, d in enumerate(defects)
@@ -146,11 +151,18 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
             continue
         dist, k = min(near)
         used.add(k)
+        found.add(i)
         errors.append(dist)
         agree += defects[k].kind == p.kind
         extent = 2 * max(p.half)  # the patch's larger side (boxes are axis-aligned)
         sizes.append(abs(max(defects[k].width_m, defects[k].height_m) - extent) / extent)
     false = [d for k, d in enumerate(defects) if k not in used]
+    # why each patch in view was not found: never boxed, or boxed and placed off
+    missed = [{"patch": i, "kind": patches[i].kind, "in_view_frames": counts[i],
+               "boxed_frames": boxed.get(i, 0),
+               "nearest_defect_m": min((float(np.linalg.norm(d.position - patches[i].centre))
+                                        for d in defects), default=None)}
+              for i in in_view if i not in found]  # fmt: skip
     return {
         "seed": seed, "model": name, "patches_in_view": len(in_view),
         "found": len(errors), "found_share": len(errors) / len(in_view) if in_view else None,
@@ -161,7 +173,7 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
         "size_error": float(np.mean(sizes)) if sizes else None,
         "map50": ev.result().map50, "map50_labelled": labelled.map50,
         "map50_by_size": labelled.by_size,
-        "detector_frames": len(truth),
+        "detector_frames": len(truth), "missed": missed,
         "outcome": flown["result"].outcome,
     }  # fmt: skip
 
