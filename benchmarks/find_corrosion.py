@@ -118,20 +118,20 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
         preds = [torch.from_numpy(det).float()]
         sides = [min(lb.box[2] - lb.box[0], lb.box[3] - lb.box[1]) for lb, _ in labels]
         gt = [(names.index(lb.kind), *lb.box) for lb, _ in labels]
-        seen = [lb.visible >= 0.5 for lb, _ in labels]
-        ev.update(preds, [torch.tensor([g for g, ok in zip(gt, seen, strict=True) if ok],
-                                       dtype=torch.float32).reshape(-1, 5)])  # fmt: skip
+        every = torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)
+        seen = torch.tensor([lb.visible >= 0.5 for lb, _ in labels], dtype=torch.bool)
+        ev.update(preds, [every[seen]])
         ignore = [lb.visible < rules.min_visible or side < rules.min_side
                   for (lb, _), side in zip(labels, sides, strict=True)]  # fmt: skip
-        ev_labelled.update(preds, [torch.tensor(gt, dtype=torch.float32).reshape(-1, 5)],
-                           [torch.tensor(ignore, dtype=torch.bool)])  # fmt: skip
-        confident = torch.from_numpy(det[detector_score >= conf, :4]).float()
-        for (lb, dist), side in zip(labels, sides, strict=True):
+        ev_labelled.update(preds, [every], [torch.tensor(ignore, dtype=torch.bool)])
+        confident = det[detector_score >= conf]
+        iou = box_iou(every[:, 1:5], torch.from_numpy(confident[:, :4]).float())
+        covered = (iou >= 0.5).any(dim=1)
+        for (lb, dist), side, hit in zip(labels, sides, covered.tolist(), strict=True):
             if lb.visible >= 0.5 and side >= 24 and dist <= 2.5:
                 counts[lb.index] = counts.get(lb.index, 0) + 1
-                iou = box_iou(torch.tensor([lb.box], dtype=torch.float32), confident)
-                boxed[lb.index] = boxed.get(lb.index, 0) + int(bool((iou >= 0.5).any()))
-        for x1, y1, x2, y2, s, cls in det[detector_score >= conf]:
+                boxed[lb.index] = boxed.get(lb.index, 0) + int(hit)
+        for x1, y1, x2, y2, s, cls in confident:
             box = (float(x1), float(y1), float(x2), float(y2))
             at = place(box, stereo, rig.K, record.vo_cam, rig.baseline)
             if at is not None:
