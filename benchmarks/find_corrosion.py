@@ -6,7 +6,9 @@ Issue 22's rules: a patch is *in view* when, from the true camera pose, it is un
 (≥ half of its in-frame pixels visible, MuJoCo's segmentation) with a box side ≥ 24 px
 within 2.5 m, in ≥ 3 of the detector's frames; a defect *matches* a patch within 0.15 m.
 Per mission: the share of patches in view found, class agreement of the matched ones,
-false defects (defects matching no patch; confirmed ones — seen in ≥ 3 frames — too),
+false defects (defects matching no patch; one on a patch the rules do not count as in view
+is neither found nor false, and counted apart — until session 45 it counted as false; and
+how many of the false were confirmed, seen in ≥ 3 frames, ``CONFIRM_FRAMES``),
 mean position error, size error (the defect's width against the patch's extent along the
 same axis, as a share of it), and detection mAP@0.5 on the detector's frames against the
 visible-pixel boxes (``map50``); beside it, as COCO and KITTI score a detector,
@@ -156,7 +158,16 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
         agree += defects[k].kind == p.kind
         extent = 2 * max(p.half)  # the patch's larger side (boxes are axis-aligned)
         sizes.append(abs(max(defects[k].width_m, defects[k].height_m) - extent) / extent)
-    false = [d for k, d in enumerate(defects) if k not in used]
+    # a defect on a patch the rules do not count as in view (seen too far, too small or in
+    # too few frames) is right, though not scored as found: false ones match no patch at all
+    beyond, claimed = set(), set(found)  # one defect a patch: a second is a duplicate
+    for k, d in enumerate(defects):
+        near = [(float(np.linalg.norm(d.position - q.centre)), i) for i, q in enumerate(patches)
+                if i not in claimed]  # fmt: skip
+        if k not in used and near and min(near)[0] <= 0.15:
+            beyond.add(k)
+            claimed.add(min(near)[1])
+    false = [d for k, d in enumerate(defects) if k not in used and k not in beyond]
     # why each patch in view was not found: never boxed, or boxed and placed off
     missed = [{"patch": i, "kind": patches[i].kind, "in_view_frames": counts[i],
                "boxed_frames": boxed.get(i, 0),
@@ -168,7 +179,9 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
         "found": len(errors), "found_share": len(errors) / len(in_view) if in_view else None,
         "class_agreement": agree / len(errors) if errors else None,
         "false_defects": len(false),
-        "false_confirmed": sum(len(d.frames) >= 3 for d in false),
+        "found_beyond_view": len(beyond),
+        "false_confirmed": sum(d.confirmed for d in false),
+        "unconfirmed": sum(not d.confirmed for d in defects),
         "position_error_m": float(np.mean(errors)) if errors else None,
         "size_error": float(np.mean(sizes)) if sizes else None,
         "map50": ev.result().map50, "map50_labelled": labelled.map50,
@@ -281,18 +294,24 @@ def readme_row(payload: dict) -> str:
         text = "–" if model is None else fmt.format(model * k)
         anchor = "" if base is None else f" (anchor {fmt.format(base * k)})"
         parts.append(f"{key.replace('_', ' ')} {text}{anchor}: {'holds' if ok else 'not met'}")
-    confirmed = np.mean([r["false_confirmed"] for r in rows if r["model"] == "model"])
+    mine = [r for r in rows if r["model"] == "model"]
     labelled = summary.get("map50_labelled", {}).get("model")  # runs since session 44
     if labelled is not None:
         parts.append(f"mAP with the unlabelled boxes ignored {labelled:.3f}")
     outcomes = sorted({r["outcome"] for r in rows})
     plates = payload.get("plates", "tiled")  # runs before the key was written: tiled
+    confirmed = np.mean([r["false_confirmed"] for r in mine])
+    tail = f"; confirmed false defects (≥ 3 frames) {confirmed:.1f} a mission"
+    if "unconfirmed" in mine[0]:  # runs since session 45
+        tail += (
+            f"; defects on patches not counted in view (neither found nor false) "
+            f"{np.mean([r['found_beyond_view'] for r in mine]):.1f} a mission; "
+            f"unconfirmed defects (candidates) {np.mean([r['unconfirmed'] for r in mine]):.1f}"
+        )
     return (
         f"vessels {seeds[0]}–{seeds[-1]} ({len(seeds)}), {plates} plates, "
         f"light {payload['light']:g}, "
-        f"missions {'/'.join(outcomes)}: "
-        + "; ".join(parts)
-        + f"; confirmed false defects (≥ 3 frames) {confirmed:.1f} a mission"
+        f"missions {'/'.join(outcomes)}: " + "; ".join(parts) + tail
     )
 
 

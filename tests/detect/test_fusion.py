@@ -107,6 +107,51 @@ def test_a_patch_seen_at_a_slant_is_placed_at_its_centre_and_keeps_its_size() ->
     assert np.allclose(a.position, b.position) and abs(a.width_m - b.width_m) < 1e-9
 
 
+def tilted_wall(rng, n: int, box, margin: float, depth_noise: float = 0.005):
+    """Keypoints on the wall z = 1.5 + 0.4 x (camera frame) in the box grown by
+    ``margin`` of its size, none in the box itself, with ``depth_noise`` relative."""
+    x1, y1, x2, y2 = box
+    w, h = x2 - x1, y2 - y1
+    xy = np.column_stack([rng.uniform(x1 - margin * w, x2 + margin * w, 4 * n),
+                          rng.uniform(y1 - margin * h, y2 + margin * h, 4 * n)])  # fmt: skip
+    outside = ~((xy[:, 0] > x1) & (xy[:, 0] < x2) & (xy[:, 1] > y1) & (xy[:, 1] < y2))
+    xy = xy[outside][:n]
+    nx = (xy[:, 0] - K[0, 2]) / K[0, 0]
+    depth = 1.5 / (1 - 0.4 * nx)  # z = 1.5 + 0.4 x with x = nx z
+    return xy, depth * (1 + rng.normal(0, depth_noise, len(xy)))
+
+
+def test_a_box_without_points_of_its_own_is_placed_on_the_wall_around_it() -> None:
+    """A smooth patch (no keypoint inside its box) on a tilted wall with keypoints around
+    it: placed on the wall's plane where the box's ray meets it, sized on it, and less sure
+    along the ray the fewer and noisier the wall's points; points on one side of it only
+    (the centre outside them: extrapolation) place nothing."""
+    rng = np.random.default_rng(5)
+    box = (340.0, 200.0, 420.0, 260.0)
+    xy, depth = tilted_wall(rng, 60, box, 0.5)
+    at = place(box, frame_with_points(xy, depth), K, np.eye(4), baseline=0.05)
+    assert at is not None and not at.own_points
+    ray = np.array([(380 - K[0, 2]) / K[0, 0], (230 - K[1, 2]) / K[1, 1], 1.0])
+    true_z = 1.5 / (1 - 0.4 * ray[0])
+    assert np.linalg.norm(at.position - ray * true_z) < 0.01, at.position - ray * true_z
+    assert abs(at.width_m - 80 / K[0, 0] * true_z * np.hypot(1, 0.4)) < 0.01 * at.width_m + 1e-3
+    assert abs(at.height_m - 60 / K[1, 1] * true_z) < 0.01 * at.height_m + 1e-3
+
+    def along_ray(placed) -> float:  # the depth's own variance (m²), without the pose's
+        ray = placed.position / np.linalg.norm(placed.position)
+        return float(ray @ placed.covariance @ ray) - POSE_SIGMA**2
+
+    frame = frame_with_points(xy, depth)
+    xy_n, depth_n = tilted_wall(np.random.default_rng(6), 12, box, 0.5, depth_noise=0.03)
+    noisy = place(box, frame_with_points(xy_n, depth_n), K, np.eye(4))
+    assert noisy is not None and np.linalg.norm(noisy.position - ray * true_z) < 0.05
+    assert along_ray(noisy) > 4 * along_ray(place(box, frame, K, np.eye(4)))
+    left = xy[:, 0] < 340
+    assert left.sum() >= 8
+    assert place(box, frame_with_points(xy[left], depth[left]), K, np.eye(4)) is None
+    assert place(box, frame_with_points(xy, depth), K, np.eye(4), surround=1.0) is None
+
+
 def observation(rng, centre, kind, frame, score=0.6, width=0.12, sigma=0.015) -> Detection:
     """A detection of the patch at ``centre``: its place scattered by ``sigma`` (a box
     centre's error and the pose's) with a covariance as :func:`place` gives one."""
@@ -142,6 +187,12 @@ def test_one_patch_boxed_as_two_classes_in_a_frame_is_one_defect_placed_once() -
     assert one is two and len(fused.defects) == 1 and two.detections == 2
     assert np.allclose(two.position, 0.0) and two.frames == [4]  # placed by the first only
     assert two.votes == {"bar": 0.7, "nubby": 0.4} and two.kind == "bar"
+    # confirmed by the frames it is seen in, not by the boxes: the third frame confirms it
+    assert not two.confirmed
+    fused.add(Detection(9, 0.45, "bar", 0.6, box, np.zeros(3), 0.1, cov))
+    assert not two.confirmed
+    fused.add(Detection(14, 0.7, "bar", 0.6, box, np.zeros(3), 0.1, cov))
+    assert two.confirmed and two.frames == [4, 9, 14]
 
 
 def test_two_patches_twenty_centimetres_apart_stay_two() -> None:

@@ -406,20 +406,11 @@ class Onboard:
             self._det_queue.close(drain=True)
 
     def _place(self, box, step: Step) -> Placed | None:
-        """Where a detection lies (:func:`place`): the box's centre at the stereo depth of
-        the keypoints inside it, or failing that of those in the box grown to twice its
-        size (a corroded patch is often too smooth for keypoints of its own), whose place
-        keeps the box's own size."""
+        """Where a detection lies (:func:`place`: on the stereo depths inside the box, or
+        failing them on the surface around it), in the tracking's pixels."""
         (u1, v1), (u2, v2) = self.vo.to_tracking_pixels([box[:2], box[2:]])
         K, baseline = self.vo.camera.K, self.vo.camera.baseline
-        at = place((u1, v1, u2, v2), step.frame, K, step.T_wc, baseline)
-        if at is None:
-            mx, my = 0.5 * (u2 - u1), 0.5 * (v2 - v1)
-            grown = place((u1 - mx, v1 - my, u2 + mx, v2 + my), step.frame, K, step.T_wc,
-                          baseline)  # fmt: skip
-            if grown is not None:
-                at = replace(grown, width_m=grown.width_m / 2, height_m=grown.height_m / 2)
-        return at
+        return place((u1, v1, u2, v2), step.frame, K, step.T_wc, baseline)
 
     def _detect(self) -> None:
         """Detection on the frames the tracking offers: a failure of the detector is logged

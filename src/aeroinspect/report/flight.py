@@ -103,7 +103,8 @@ def sample_strip(samples: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> byt
 
 def defect_figure(patches, seen: set[int], defects, vessel: tuple[float, float]) -> bytes:
     """The defect map: the vessel unrolled (x along it, angle around it), true patches
-    (filled: seen by the camera) and the merged defects, by class."""
+    (filled: seen by the camera) and the merged defects, by class (a ``+``: a candidate,
+    seen in too few frames to be confirmed; defects without the flag count as confirmed)."""
     length, _ = vessel
     kinds = sorted({p.kind for p in patches} | {d.kind for d in defects})
     colour = {k: f"C{i}" for i, k in enumerate(kinds)}
@@ -114,10 +115,14 @@ def defect_figure(patches, seen: set[int], defects, vessel: tuple[float, float])
                    facecolors=colour[p.kind] if i in seen else "none", linewidths=1.5)  # fmt: skip
     for d in defects:
         ang = np.degrees(np.arctan2(d.position[2], d.position[1]))
-        ax.scatter(d.position[0], ang, s=60, marker="x", c=colour[d.kind])
+        confirmed = getattr(d, "confirmed", True)
+        ax.scatter(d.position[0], ang, s=60 if confirmed else 40, marker="x" if confirmed else "+",
+                   c=colour[d.kind])  # fmt: skip
     for k in kinds:
         ax.scatter([], [], marker="s", c=colour[k], label=f"{k} (patch)")
     ax.scatter([], [], marker="x", c="k", label="defect found")
+    if any(not getattr(d, "confirmed", True) for d in defects):
+        ax.scatter([], [], marker="+", c="k", label="candidate (unconfirmed)")
     ax.set_xlim(0, length)
     ax.set_ylim(-180, 180)
     ax.set_xlabel("x along the vessel [m]")

@@ -12,7 +12,7 @@ import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 
-from aeroinspect.detect.localise import Defect, Detection, merge
+from aeroinspect.detect.localise import CONFIRM_FRAMES, Defect, Detection, merge
 from aeroinspect.detect.predict import COLOURS
 from aeroinspect.errors import InputError, read_text
 from aeroinspect.onboard.recorder import SUMMARY, event_counts
@@ -173,7 +173,8 @@ def _by_image_overlap(records: list[dict], gap: float = 1.0, min_iou: float = 0.
 
 def defects_of(rec: Recording) -> list[dict]:
     """De-duplicated defects: localised detections fused (:func:`merge`), the others
-    grouped by image overlap; strongest first."""
+    grouped by image overlap, each confirmed once seen in ``CONFIRM_FRAMES`` frames;
+    confirmed first, then strongest first."""
     placed = [r for r in rec.detections if r.get("position") is not None]
     by_frame = {(r["frame"], tuple(r["box"])): r for r in placed}
     merged: list[Defect] = merge([
@@ -191,7 +192,7 @@ def defects_of(rec: Recording) -> list[dict]:
             "position_m": [round(float(v), 3) for v in d.position],
             "width_m": round(d.width_m, 3), "time_s": best["timestamp"], "frame": d.best_frame,
             "box": best["box"], "image": best["image"], "confidence": round(d.confidence, 3),
-            "frames": len(d.frames),
+            "frames": len(d.frames), "confirmed": d.confirmed,
         })  # fmt: skip
     for g in _by_image_overlap([r for r in rec.detections if r.get("position") is None]):
         best = max(g, key=lambda r: r["score"])
@@ -200,8 +201,9 @@ def defects_of(rec: Recording) -> list[dict]:
             "position_m": None, "width_m": None, "time_s": best["timestamp"],
             "frame": best["frame"], "box": best["box"], "image": best["image"],
             "confidence": round(best["score"], 3), "frames": len({r["frame"] for r in g}),
+            "confirmed": len({r["frame"] for r in g}) >= CONFIRM_FRAMES,
         })  # fmt: skip
-    return sorted(out, key=lambda d: -d["score"])
+    return sorted(out, key=lambda d: (not d["confirmed"], -d["score"]))
 
 
 def thumbnail(rec: Recording, defect: dict, size: int = 160) -> bytes:
@@ -306,6 +308,8 @@ def build_report(root: Path, html_path: Path, json_path: Path) -> dict[str, obje
          "position (m)": d["position_m"] if d["position_m"] is not None else "no depth",
          "width (m)": d["width_m"] if d["width_m"] is not None else "–",
          "time (s)": round(d["time_s"] - (rec.poses.timestamps[0] if len(rec.poses) else 0), 2),
+         "frames": d["frames"],
+         "status": "confirmed" if d["confirmed"] else "candidate: look again",
          "thumbnail": thumbnail(rec, d)}
         for i, d in enumerate(defects)
     ]  # fmt: skip

@@ -8,8 +8,8 @@ VO, AMCD) in the middle, and out:
 - tf after REP-105: ``map → odom`` (the correction: identity, the odometry has no loop
   closure yet), ``odom → base_link`` from the VO, and a static ``base_link → camera``;
 - ``visualization_msgs/MarkerArray``: the map points on ``~map_points`` and the defects
-  (detections fused across frames, :class:`~aeroinspect.detect.localise.DefectMap`) on
-  ``~defects``, once a second;
+  (detections fused across frames, :class:`~aeroinspect.detect.localise.DefectMap`; grey
+  while a candidate, seen in too few frames to be confirmed) on ``~defects``, once a second;
 - ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics``: tracking state, rate, latency,
   drops, once a second.
 
@@ -247,12 +247,15 @@ class RosOutputs:
                 side = max(float(d.width_m or 0.05), 0.02)
                 if kind == Marker.CUBE:
                     m.scale.x = m.scale.y = m.scale.z = side
-                    m.color = ColorRGBA(0.9, 0.3, 0.1, 0.8)
+                    m.color = (ColorRGBA(0.9, 0.3, 0.1, 0.8) if d.confirmed
+                               else ColorRGBA(0.6, 0.6, 0.6, 0.4))  # a candidate: grey  # fmt: skip
                 else:
                     m.pose.position.z = z + side
                     m.scale.z = 0.08
                     m.color = ColorRGBA(1.0, 1.0, 1.0, 1.0)
-                    m.text = f"{k + 1} {d.kind} {d.confidence:.2f}"
+                    m.text = f"{k + 1} {d.kind} {d.confidence:.2f}" + (
+                        "" if d.confirmed else " (candidate)"
+                    )
                 out.append(m)
         self.defects_pub.publish(MarkerArray(markers=out))
         with self._lock:

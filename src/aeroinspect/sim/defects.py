@@ -12,7 +12,9 @@ def score_defects(
     defects: list[Defect], patches: list[CorrosionPatch], seen: set[int], max_dist: float = 0.5
 ) -> dict[str, object]:
     """Match each patch the camera saw (``seen``: patch indices) to the nearest defect
-    within ``max_dist``; position errors, share found, class agreement, unmatched defects."""
+    within ``max_dist``; position errors, share found, class agreement (and on each
+    patch's row whether its defect is confirmed), unmatched defects, and how many defects
+    are unconfirmed (seen in too few frames: candidates, listed apart in the report)."""
     used: set[int] = set()
     errors, correct, rows = [], 0, []
     for i in sorted(seen):
@@ -37,6 +39,7 @@ def score_defects(
                 "found": True,
                 "error_m": float(dist),
                 "class": defects[k].kind,
+                "confirmed": defects[k].confirmed,
             }
         )
     return {
@@ -47,6 +50,7 @@ def score_defects(
         "position_error_max_m": float(np.max(errors)) if errors else None,
         "class_agreement": correct / len(errors) if errors else None,
         "unmatched_defects": len(defects) - len(used),
+        "unconfirmed": sum(not d.confirmed for d in defects),
         "per_patch": rows,
     }
 

@@ -241,7 +241,8 @@ def _write_detections(out: Path, survey: DefectSurvey, defects: list[Defect], pe
          "position_sigma_m": [round(float(v), 4) for v in np.sqrt(np.diag(f.covariance))],
          "width_m": round(f.width_m, 3), "height_m": round(f.height_m, 3),
          "score": round(f.score, 4), "confidence": round(f.confidence, 4),
-         "detections": f.detections, "frames": f.frames, "best_frame": f.best_frame,
+         "detections": f.detections, "frames": f.frames, "confirmed": f.confirmed,
+         "best_frame": f.best_frame,
          "votes": {k: round(v, 4) for k, v in f.votes.items()}}
         for f in defects
     ]  # fmt: skip
@@ -336,21 +337,25 @@ def _report(
 
 def defect_rows(defects: list[Defect], survey: DefectSurvey) -> list[dict[str, object]]:
     """The report's defect table: where each defect is on the vessel, its size, class,
-    confidence, the frames it was seen in, and its best view."""
+    confidence, the frames it was seen in, whether that confirms it (else a candidate to
+    look at again), and its best view; confirmed defects first."""
     rows = []
-    for k, d in enumerate(defects, 1):
+    ordered = sorted(range(len(defects)), key=lambda k: not defects[k].confirmed)
+    for k in ordered:
+        d = defects[k]
         x, y, z = (float(v) for v in d.position)
         sigma = float(np.sqrt(np.trace(d.covariance) / 3))
         crop = survey.crops.get((d.best_frame, tuple(d.best_box)))
         ok, png = cv2.imencode(".png", crop) if crop is not None else (False, None)
         rows.append({
-            "id": k, "class": d.kind, "confidence": round(d.confidence, 2),
+            "id": k + 1, "class": d.kind, "confidence": round(d.confidence, 2),
             "along the vessel_m": round(x, 2),
             "round the axis_deg": round(float(np.degrees(np.arctan2(z, y))), 0),
             "position sigma_cm": round(100 * sigma, 1),
             "size_cm": f"{100 * d.width_m:.0f} × {100 * d.height_m:.0f}",
             "frames": len(d.frames),
             "seen": f"{d.frames[0]}–{d.frames[-1]}" if d.frames else "–",
+            "status": "confirmed" if d.confirmed else "candidate: look again",
             "thumbnail": png.tobytes() if ok else None,
         })  # fmt: skip
     return rows
