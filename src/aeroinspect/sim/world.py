@@ -194,9 +194,11 @@ def texture_seed(cfg: VesselConfig, purpose: int, index: int = 0) -> int:
 def _random_layout(cfg: VesselConfig) -> list[PatchSpec]:
     """``cfg.patches`` patches anywhere on the shell, none overlapping another: class
     uniform; half-size 4–18 cm (``bar`` 0.2–0.45 as wide as long, the others 0.6–1.4; a
-    larger flat patch would reach behind the next of the shell's flat plates); any
-    in-plane rotation; the rust 0.6–1.4 as bright, its red, green and blue each ±20 % on
-    top (from orange to dark brown)."""
+    larger flat patch would reach behind the next of the shell's flat plates), a ``bar``
+    up to 30 cm long (as long as the mission layout's, 22 cm) but then, longer than a
+    plate's half-width, laid along the plate (within ±18° of the axis); any in-plane
+    rotation; the rust 0.6–1.4 as bright, its red, green and blue each ±20 % on top (from
+    orange to dark brown)."""
     rng = np.random.default_rng(texture_seed(cfg, 4))
     specs: list[PatchSpec] = []
     for _ in range(50 * cfg.patches):
@@ -209,6 +211,12 @@ def _random_layout(cfg: VesselConfig) -> list[PatchSpec]:
         phi = float(rng.uniform(-np.pi, np.pi))
         angle = float(rng.uniform(-np.pi, np.pi))
         gain = float(rng.uniform(0.6, 1.4)) * rng.uniform(0.8, 1.2, 3)
+        if kind == "bar":  # the same draws stretched: the other patches keep their layout
+            longer = 0.04 + (hu - 0.04) * (0.30 - 0.04) / (0.18 - 0.04)
+            hu, hv = longer, hv * longer / hu  # the same aspect
+            half_plate = np.pi * cfg.radius / cfg.segments
+            if hu > half_plate:
+                angle = float(angle / 10 + (np.pi if angle > 0 else 0.0))  # ±18° of x
         spec = PatchSpec(kind, x, phi, (hu, hv), angle, tuple(float(g) for g in gain))
         arc = lambda a, b: abs(np.angle(np.exp(1j * (a - b)))) * cfg.radius  # noqa: E731
         if all(
