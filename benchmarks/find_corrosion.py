@@ -283,7 +283,7 @@ def readme_row(payload: dict) -> str:
     beside them."""
     summary, rows = payload["summary"], payload["rows"]
     seeds = sorted({r["seed"] for r in rows})
-    units = {"found_share": ("{:.0%}", 1), "class_agreement": ("{:.0%}", 1),
+    units = {"found_share": ("{:.1%}", 1), "class_agreement": ("{:.1%}", 1),
              "false_defects": ("{:.1f}", 1), "position_error_m": ("{:.1f} cm", 100),
              "size_error": ("{:.0%}", 1), "map50": ("{:.3f}", 1)}  # fmt: skip
     parts = []
