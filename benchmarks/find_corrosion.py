@@ -162,9 +162,11 @@ def score(seed, flown, truth, patches, name, model, conf: float) -> dict:
     # too few frames) is right, though not scored as found: false ones match no patch at all
     beyond, claimed = set(), set(found)  # one defect a patch: a second is a duplicate
     for k, d in enumerate(defects):
+        if k in used:
+            continue
         near = [(float(np.linalg.norm(d.position - q.centre)), i) for i, q in enumerate(patches)
                 if i not in claimed]  # fmt: skip
-        if k not in used and near and min(near)[0] <= 0.15:
+        if near and min(near)[0] <= 0.15:
             beyond.add(k)
             claimed.add(min(near)[1])
     false = [d for k, d in enumerate(defects) if k not in used and k not in beyond]

@@ -109,20 +109,14 @@ def place(
         spread = 1.4826 * float(np.median(np.abs(residuals))) / np.sqrt(len(points))
         plane_cov = None
     else:
-        fitted = None
-        for grow in np.arange(2.0, surround + 1e-9, 1.0):  # the nearest surface that will do
-            around = depth & _within(xy, box, (grow - 1) / 2)
-            offsets = xy[around] - np.array([(x1 + x2) / 2, (y1 + y2) / 2])
-            sides = [int((offsets[:, a] < 0).sum()) for a in (0, 1)]
-            sides += [int((offsets[:, a] > 0).sum()) for a in (0, 1)]
-            if min(sides) < 2:  # the box's centre is not among them: nothing to interpolate
-                continue
-            points = stereo.points_c[around]
-            fitted = _surface(points, min_plane_points)
-            if fitted is not None and _plausible(rays @ fitted[0], float(np.median(points[:, 2]))):
-                break
-            fitted = None
-        if fitted is None:
+        around = depth & _within(xy, box, (surround - 1) / 2)
+        offsets = xy[around] - np.array([(x1 + x2) / 2, (y1 + y2) / 2])
+        sides = np.concatenate([(offsets < 0).sum(axis=0), (offsets > 0).sum(axis=0)])
+        if sides.min() < 2:  # the box's centre is not among them: nothing to interpolate
+            return None
+        points = stereo.points_c[around]
+        fitted = _surface(points, min_plane_points)
+        if fitted is None or not _plausible(rays @ fitted[0], float(np.median(points[:, 2]))):
             return None
         plane, _, plane_cov = fitted
         spread = 0.0

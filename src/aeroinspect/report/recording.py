@@ -196,12 +196,13 @@ def defects_of(rec: Recording) -> list[dict]:
         })  # fmt: skip
     for g in _by_image_overlap([r for r in rec.detections if r.get("position") is None]):
         best = max(g, key=lambda r: r["score"])
+        frames = len({r["frame"] for r in g})
         out.append({
             "class": best["class"], "score": round(best["score"], 3), "detections": len(g),
             "position_m": None, "width_m": None, "time_s": best["timestamp"],
             "frame": best["frame"], "box": best["box"], "image": best["image"],
-            "confidence": round(best["score"], 3), "frames": len({r["frame"] for r in g}),
-            "confirmed": len({r["frame"] for r in g}) >= CONFIRM_FRAMES,
+            "confidence": round(best["score"], 3), "frames": frames,
+            "confirmed": frames >= CONFIRM_FRAMES,
         })  # fmt: skip
     return sorted(out, key=lambda d: (not d["confirmed"], -d["score"]))
 
