@@ -201,7 +201,11 @@ def main() -> None:
         default=str(WEIGHTS / "amcd_synth.pt"),
         help="the anchor checkpoint, or 'none'",
     )
-    parser.add_argument("--seeds", type=int, default=10, help="vessels from seed 1000")
+    parser.add_argument("--seeds", type=int, default=10, help="vessels from --first-seed")
+    parser.add_argument("--first-seed", type=int, default=HELD_OUT.start,
+                        help="the first vessel (default the held-out 1000; a seed outside "
+                             "1000–1099 and the training seeds validates a change before "
+                             "the held-out vessels judge it)")  # fmt: skip
     parser.add_argument("--light", type=float, default=1.0)
     parser.add_argument("--conf", type=float, default=0.25)
     parser.add_argument("--classifier", type=Path, help="a crop classifier for the model's boxes")
@@ -225,7 +229,8 @@ def main() -> None:
                    (("model", args.classifier), ("baseline", args.baseline_classifier))
                    if path is not None and name in models}  # fmt: skip
     rows = []
-    for seed in list(HELD_OUT)[: args.seeds]:
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    for seed in seeds:
         t0 = time.perf_counter()
         flown = fly_and_detect(seed, models, args.light, classifiers=classifiers,
                                plates=args.plates)  # fmt: skip
@@ -237,7 +242,8 @@ def main() -> None:
                         f"{r['model']} {r['found']}/{r['patches_in_view']} found, "
                         f"{r['false_defects']} false, mAP {r['map50']:.3f}"
                         for r in rows[-len(models):]))  # fmt: skip
-    table = Table(title=f"held-out vessels {HELD_OUT.start}–{HELD_OUT.start + args.seeds - 1}, "
+    kind = "held-out vessels" if all(s in HELD_OUT for s in seeds) else "vessels"
+    table = Table(title=f"{kind} {seeds[0]}–{seeds[-1]}, "
                         f"default mission, light {args.light:g}")  # fmt: skip
     table.add_column("")
     for name in models:

@@ -138,3 +138,35 @@ def test_cli_refuses_an_unknown_plating(tmp_path: Path, capsys) -> None:
     code = main(["sim", "dataset", "-o", str(out), "--vessels", "1", "--plates", "marble"])
     assert code == 2 and not out.exists()
     assert "unknown --plates 'marble'" in capsys.readouterr().err
+
+
+def test_half_the_views_are_sharp_and_the_light_is_drawn_log_uniform() -> None:
+    """Each sensor effect applies with probability ``effects``: at 0.5 about one view in
+    eight has none (the flights' frames are sharp and clean), at 0 none has any, at 1
+    (the views before session 46) every one is degraded; the spotlight gain is
+    log-uniform, so its median is the range's geometric mean and a fifth of the views are
+    at most as bright as a flight at the default light."""
+    from aeroinspect.sim.dataset import degrade, light_gain
+
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)
+    clean = {}
+    for effects in (0.0, 0.5, 1.0):
+        dc = DatasetConfig(effects=effects, blur=(0.3, 1.2), noise=(1.0, 4.0),
+                           motion_blur=(3.0, 9.0))  # fmt: skip
+        draws = np.random.default_rng(1)
+        clean[effects] = np.mean([np.array_equal(degrade(draws, image, dc), image)
+                                  for _ in range(400)])  # fmt: skip
+    assert clean[0.0] == 1.0 and clean[1.0] == 0.0
+    assert 0.08 < clean[0.5] < 0.18  # (1/2)³
+    dc = DatasetConfig()
+    gains = np.array([light_gain(rng, dc) for _ in range(4000)])
+    assert gains.min() >= 0.6 and gains.max() <= 6.0
+    assert abs(np.median(gains) - np.sqrt(0.6 * 6.0)) < 0.1
+    assert 0.18 < (gains <= 1.0).mean() < 0.27  # uniform draws gave 7 %
+    uniform = np.array([light_gain(rng, replace(dc, light_log=False)) for _ in range(4000)])
+    assert (uniform <= 1.0).mean() < 0.1
+    with pytest.raises(ConfigError, match="effects"):
+        DatasetConfig(effects=1.5)
+    with pytest.raises(ConfigError, match="light"):
+        DatasetConfig(light=(0.0, 2.0))

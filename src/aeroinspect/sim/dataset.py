@@ -5,9 +5,11 @@ Each vessel seed builds a vessel with a random patch layout (:class:`VesselConfi
 ``random`` layout: class, size, aspect, rotation, rust colour) and random plate texture
 contrast; each view places the camera in front of a patch (most views, the patch anywhere
 in the frame or cut off by its edge) or anywhere in the vessel (views with few or no
-patches, which teach the detector what is not corrosion), under a random spotlight level,
-with sensor noise, blur and motion blur, and enhanced as the front end enhances the frames
-the detector sees onboard.
+patches, which teach the detector what is not corrosion), under a random spotlight level
+(log-uniform: as many views from ×0.6 to ×1.9 the dark default as from ×1.9 to ×6), with
+sensor noise, blur and motion blur — each of the three applied with probability
+``effects``, so that half the views are as sharp and clean as the simulator's own frames —
+and enhanced as the front end enhances the frames the detector sees onboard.
 
 Labels come from MuJoCo's segmentation: a patch's box is the box of its *visible* pixels.
 A second segmentation without the pipes, the bars and the UAV's own geoms gives the pixels
@@ -56,12 +58,17 @@ class Label:
 class DatasetConfig:
     """``vessels`` seeds from ``first_seed``, ``views`` per vessel; ``patches`` per
     vessel; ``aimed``: share of views placed in front of a patch; distances (m) to it;
-    spotlight gain range (× the default dark level); noise σ (grey levels), blur σ (px)
-    and motion-blur length (px) ranges; ``enhancer``: the enhancement the detector's
+    spotlight gain range (× the default dark level), drawn log-uniform (``light_log``;
+    False: uniform, as before session 46, when 7 % of the views were as dark as a flight
+    at the default light 1); noise σ (grey levels), blur σ (px) and motion-blur length
+    (px) ranges, each effect applied with probability ``effects`` (1: always, as before
+    session 46, when the classifier learned bars from blurred views and named the sharp
+    bars of a flight nubby); ``enhancer``: the enhancement the detector's
     input gets onboard (``identity``: none); ``width``: the written images' width (the
     camera's 752 × 480 scaled; the detector letterboxes to its input anyway); ``plates``:
     the plate texturings (``VesselConfig.plates``) each vessel's is drawn from, on a stream
-    of its own (``("tiled",)`` writes the views of the datasets before session 43 exactly)."""
+    of its own (``("tiled",)``, ``effects=1`` and ``light_log=False`` write the views of
+    the datasets before session 43 exactly)."""
 
     vessels: int = 40
     views: int = 50
@@ -73,6 +80,8 @@ class DatasetConfig:
     noise: tuple[float, float] = (0.0, 4.0)
     blur: tuple[float, float] = (0.0, 1.2)
     motion_blur: tuple[float, float] = (0.0, 9.0)
+    effects: float = 0.5
+    light_log: bool = True
     enhancer: str = "afe"
     width: int = 376
     min_visible: float = 0.5
@@ -90,6 +99,10 @@ class DatasetConfig:
             raise ConfigError("a dataset needs at least one vessel and one view a vessel")
         if not self.plates or any(p not in PLATES for p in self.plates):
             raise ConfigError(f"plates are drawn from {', '.join(PLATES)}, got {self.plates}")
+        if not 0.0 <= self.effects <= 1.0:
+            raise ConfigError(f"effects is a probability in [0, 1], got {self.effects}")
+        if not 0 < self.light[0] <= self.light[1]:
+            raise ConfigError(f"light is a range of positive gains, got {self.light}")
         if self.first_seed < 0:
             raise ConfigError(f"vessel seeds are ≥ 0, got {self.first_seed}")
         seeds = self.seeds
@@ -201,15 +214,31 @@ def _motion_blur(image: np.ndarray, length: float, angle: float) -> np.ndarray:
 
 def degrade(rng: np.random.Generator, bgr: np.ndarray, dc: DatasetConfig) -> np.ndarray:
     """The sensor's effects on a colour frame: motion blur (random direction), Gaussian
-    blur and Gaussian noise, each drawn from its range."""
-    out = _motion_blur(bgr, float(rng.uniform(*dc.motion_blur)), float(rng.uniform(0, np.pi)))
-    blur = float(rng.uniform(*dc.blur))
+    blur and Gaussian noise, each applied with probability ``dc.effects`` and then drawn
+    from its range."""
+
+    def applied() -> bool:  # no draw when every effect applies: the old views exactly
+        return dc.effects >= 1 or bool(rng.random() < dc.effects)
+
+    out = bgr
+    if applied():
+        length = float(rng.uniform(*dc.motion_blur))
+        out = _motion_blur(out, length, float(rng.uniform(0, np.pi)))
+    blur = float(rng.uniform(*dc.blur)) if applied() else 0.0
     if blur > 0.05:
         out = cv2.GaussianBlur(out, (0, 0), blur)
-    noise = float(rng.uniform(*dc.noise))
+    noise = float(rng.uniform(*dc.noise)) if applied() else 0.0
     if noise > 0:
         out = np.clip(np.rint(out + rng.normal(0.0, noise, out.shape)), 0, 255).astype(np.uint8)
     return out
+
+
+def light_gain(rng: np.random.Generator, dc: DatasetConfig) -> float:
+    """A view's spotlight gain, drawn from ``dc.light`` (one draw either way)."""
+    if dc.light_log:
+        lo, hi = np.log(dc.light)
+        return float(np.exp(rng.uniform(lo, hi)))
+    return float(rng.uniform(*dc.light))
 
 
 def plating(dc: DatasetConfig, seed: int) -> str:
@@ -231,7 +260,7 @@ def views(dc: DatasetConfig, seed: int) -> Iterator[tuple[np.ndarray, list[Label
         for _ in range(dc.views):
             T_wc = camera_pose(rng, vessel, sim.world.patches, dc)
             sim.set_pose(T_wc @ T_cam_body)
-            sim.model.light_diffuse[spot] = base * float(rng.uniform(*dc.light))
+            sim.model.light_diffuse[spot] = base * light_gain(rng, dc)
             rgb = sim.camera.colour(sim.data)
             labels = label_view(sim, dc.min_visible, dc.min_side)
             bgr = degrade(rng, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), dc)
