@@ -492,6 +492,17 @@ def dataset_command(
         str,
         typer.Option(help=f"The vessels' plate texturing: 'mixed' (drawn per vessel), {_CHOICES}."),
     ] = "mixed",
+    effects: Annotated[
+        float,
+        typer.Option(
+            help="Probability that each sensor effect (motion blur, blur, noise) "
+            "degrades a view; 1: every view, as before session 46."
+        ),
+    ] = 0.5,
+    uniform_light: Annotated[
+        bool,
+        typer.Option(help="Draw the spotlight gain uniform (before session 46), not log-uniform."),
+    ] = False,
 ) -> None:
     """Render a labelled detector dataset from randomised vessels (patch layout, class,
     size, rotation and colour; plate texturing; light, noise, blur and motion blur),
@@ -507,7 +518,8 @@ def dataset_command(
         raise ConfigError(f"--width must be at least 32 px, got {width}")
     drawn = PLATES if plates == "mixed" else (_plates(plates),)
     config = DatasetConfig(vessels, views, first_seed, patches, enhancer=enhancer, width=width,
-                           held_out=held_out, plates=drawn)  # fmt: skip
+                           held_out=held_out, plates=drawn, effects=effects,
+                           light_log=not uniform_light)  # fmt: skip
     with staged_output(output) as staging, progress_bar() as bar:
         root = staging.path_for(output)
         task = bar.add_task("views", total=vessels * views)

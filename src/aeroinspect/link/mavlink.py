@@ -297,9 +297,11 @@ class MavlinkLink:
             elif kind == "SYS_STATUS":
                 self.peer.battery_percent = int(msg.battery_remaining)
             elif kind == "TIMESYNC" and msg.tc1 == 0:  # a request: answer with our clock
+                # counted before the answer leaves: whoever has the answer sees the count
+                # (counted after, a test on a loaded machine read 0 with the reply in hand)
+                self.peer.timesync_answered += 1
                 with self._lock:
                     self.conn.mav.timesync_send(time.time_ns(), msg.ts1)
-                self.peer.timesync_answered += 1
 
     def _ask_attitude(self, system: int, component: int) -> None:
         """Ask the autopilot for ``ATTITUDE`` at ``attitude_hz`` (PX4 and ArduPilot
